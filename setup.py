@@ -1,0 +1,40 @@
+"""Packaging for drill_rig: the pure simulation core (drill_sim) and the ROS 2 nodes (drill_rig).
+
+Works both with pip (``pip install -e '.[dev]'``, as scripts/setup does) and with colcon's
+ament_python build type (data_files below give the ament index entry and the share/ files).
+"""
+
+from glob import glob
+
+from setuptools import find_packages, setup
+
+PACKAGE = "drill_rig"
+
+setup(
+    name=PACKAGE,
+    version="0.1.0",
+    description=(
+        "ROS 2 node suite and analysis toolkit for the TU/e drill-string test rig "
+        "(simulated plant with exact stick-slip, equilibria, limit cycles, estimation)"
+    ),
+    license="Apache-2.0",
+    packages=find_packages(include=["drill_rig*", "drill_sim*"]),
+    data_files=[
+        ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
+        (f"share/{PACKAGE}", ["package.xml"]),
+        (f"share/{PACKAGE}/config", glob("config/*.yaml")),
+    ],
+    python_requires=">=3.10",
+    install_requires=["numpy", "scipy", "pyyaml", "matplotlib", "rosbags"],
+    extras_require={"dev": ["pytest", "ruff"]},
+    zip_safe=True,
+    entry_points={
+        "console_scripts": [
+            "drill-sim = drill_sim.cli:main",
+            # ROS 2 node entry points -- `plant`, `filter`, `experiment`, `recorder` and the
+            # all-in-one `drill-rig` -- are added here by the node-suite issue, together with
+            # the drill_rig modules they point at. Do not add entries for modules that do
+            # not exist yet: a console script naming a missing module fails only when run.
+        ],
+    },
+)
