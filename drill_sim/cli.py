@@ -1,0 +1,239 @@
+"""``drill-sim``: command line of the simulation core.
+
+    drill-sim simulate --config FILE [--set NAME=VALUE ...] (--voltage U | --schedule FILE.csv)
+                       --duration S [--rate HZ] [--sensors] --output FILE.csv [--plot FILE.png]
+                       [--hold T:DURATION] [--kick T:DOMEGA] [--release-lateral T]
+                       [--fix-lateral T] [--init NAME=VALUE] [--integrator fast|reference]
+    drill-sim equilibrium --config FILE [--set ...] --voltage U
+    drill-sim demo [--output-dir DIR]
+
+Bad input (a NaN voltage, a broken schedule, an unknown parameter, a
+malformed YAML) ends with one line ``drill-sim: error: ...`` and exit code 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from pathlib import Path
+
+from .inputs import (
+    FixLateral,
+    Hold,
+    InputError,
+    Kick,
+    ReleaseLateral,
+    check_voltage,
+    read_schedule,
+)
+from .parameters import ParameterError, RigParameters, load_parameters, parse_override
+
+
+class CliError(Exception):
+    """A usage problem reported as one line."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):  # one line, exit 2, like the other errors
+        raise CliError(message)
+
+
+def _float(text: str, what: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise CliError(f"{what} {text!r} is not a number") from None
+    if not math.isfinite(value):
+        raise CliError(f"{what} {text!r} is not a finite number")
+    return value
+
+
+def _pair(text: str, what: str) -> tuple[float, float]:
+    parts = text.split(":")
+    if len(parts) != 2:
+        raise CliError(f"{what} {text!r}: expected T:VALUE")
+    return _float(parts[0], f"{what} time"), _float(parts[1], what)
+
+
+def _load(args) -> RigParameters:
+    overrides = dict(parse_override(s) for s in args.set or [])
+    return load_parameters(args.config, overrides)
+
+
+def _add_config(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--config", required=True,
+                   help="ROS 2 parameter YAML (config/torsional.yaml, config/full.yaml), "
+                        "or the bare name torsional|full")
+    p.add_argument("--set", action="append", metavar="NAME=VALUE",
+                   help="override a parameter (repeatable), e.g. --set T_sl=0.25")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="drill-sim", description="Simulate the TU/e drill-string rig.")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    sim = sub.add_parser("simulate", help="simulate a run and write a CSV")
+    _add_config(sim)
+    src = sim.add_mutually_exclusive_group(required=True)
+    src.add_argument("--voltage", help="constant motor voltage, V")
+    src.add_argument("--schedule", help="piecewise-constant voltage, CSV with columns t,u")
+    sim.add_argument("--duration", required=True, help="simulated time, s")
+    sim.add_argument("--rate", default="100", help="output sample rate, Hz (default 100)")
+    sim.add_argument("--sensors", action="store_true",
+                     help="write what the rig's sensors read (quantised angles, noisy LVDTs, "
+                          "filtered velocities) plus the true state as *_true columns")
+    sim.add_argument("--output", required=True, help="CSV file to write")
+    sim.add_argument("--plot", help="PNG time-series plot to write")
+    sim.add_argument("--hold", action="append", metavar="T:DURATION",
+                     help="hold the lower disc still from T for DURATION s (repeatable)")
+    sim.add_argument("--kick", action="append", metavar="T:DOMEGA",
+                     help="change omega_l by DOMEGA rad/s at T (repeatable)")
+    sim.add_argument("--release-lateral", action="append", metavar="T",
+                     help="release the x/y constraints at T (full model)")
+    sim.add_argument("--fix-lateral", action="append", metavar="T",
+                     help="fix the x/y constraints at T (full model)")
+    sim.add_argument("--init", action="append", metavar="NAME=VALUE",
+                     help="initial state entry, e.g. --init omega_l=5 (default: rest)")
+    sim.add_argument("--integrator", choices=("fast", "reference"), default="fast",
+                     help="fast: built-in Dormand-Prince stepper; reference: solve_ivp DOP853")
+    sim.add_argument("--rtol", default=None, help="relative tolerance (default 1e-6 fast, "
+                                                  "1e-10 reference)")
+
+    eq = sub.add_parser("equilibrium", help="rotating equilibria at a voltage (4.5)/(5.3)")
+    _add_config(eq)
+    eq.add_argument("--voltage", required=True, help="V")
+
+    demo = sub.add_parser("demo", help="simulate both configurations at a few voltages")
+    demo.add_argument("--output-dir", default=None, help="folder for CSVs and plots")
+    demo.add_argument("--duration", default="100", help="simulated time per run, s")
+    return parser
+
+
+def _initial_state(model, items):
+    import numpy as np
+
+    y0 = model.rest_state()
+    for item in items or []:
+        if "=" not in item:
+            raise CliError(f"--init {item!r}: expected NAME=VALUE")
+        name, raw = item.split("=", 1)
+        name = name.strip()
+        if name not in model.state_names:
+            raise CliError(f"--init {item!r}: unknown state {name!r} "
+                           f"(states: {', '.join(model.state_names)})")
+        y0[model.state_names.index(name)] = _float(raw, f"--init {name}")
+    return np.asarray(y0)
+
+
+def cmd_simulate(args) -> int:
+    from .models import make_model
+    from .output import sensor_table, truth_table, write_csv
+    from .sensors import SensorConfig
+    from .simulator import simulate
+
+    params = _load(args)
+    duration = _float(args.duration, "--duration")
+    if duration <= 0:
+        raise CliError(f"--duration {args.duration!r} must be > 0 s")
+    rate = _float(args.rate, "--rate")
+    if rate <= 0:
+        raise CliError(f"--rate {args.rate!r} must be > 0 Hz")
+    if args.voltage is not None:
+        try:
+            voltage = check_voltage(float(args.voltage), "--voltage")
+        except ValueError:
+            raise CliError(f"--voltage {args.voltage!r} is not a number") from None
+    else:
+        voltage = read_schedule(args.schedule)
+    perturbations = []
+    for text in args.hold or []:
+        t, d = _pair(text, "--hold")
+        perturbations.append(Hold(t, d))
+    for text in args.kick or []:
+        t, d = _pair(text, "--kick")
+        perturbations.append(Kick(t, d))
+    for text in args.release_lateral or []:
+        perturbations.append(ReleaseLateral(_float(text, "--release-lateral")))
+    for text in args.fix_lateral or []:
+        perturbations.append(FixLateral(_float(text, "--fix-lateral")))
+    for p in perturbations:
+        if p.t > duration:
+            raise CliError(f"perturbation at t = {p.t:g} s is after the end of the run "
+                           f"({duration:g} s)")
+    model = make_model(params)
+    y0 = _initial_state(model, args.init)
+    out = Path(args.output)
+    if not out.parent.exists():
+        raise CliError(f"--output {args.output!r}: folder {str(out.parent)!r} does not exist")
+    if args.plot and not Path(args.plot).parent.exists():
+        raise CliError(f"--plot {args.plot!r}: folder does not exist")
+    if args.integrator == "reference":
+        from .reference import ReferenceSimulator
+        rtol = _float(args.rtol, "--rtol") if args.rtol else 1e-10
+        result = simulate(model, duration, voltage, y0=y0, perturbations=perturbations,
+                          rtol=rtol, simulator_class=ReferenceSimulator)
+    else:
+        rtol = _float(args.rtol, "--rtol") if args.rtol else 1e-6
+        result = simulate(model, duration, voltage, y0=y0, perturbations=perturbations,
+                          rtol=rtol)
+    if result.saturation is not None and result.saturation.count:
+        print(f"drill-sim: warning: {result.saturation.message(params.voltage_limit)}",
+              file=sys.stderr)
+    tr = result.sample_rate(rate)
+    if args.sensors:
+        cols = sensor_table(tr, model.has_lateral, SensorConfig.from_parameters(params))
+    else:
+        cols = truth_table(tr, model.has_lateral, params.r_brake)
+    write_csv(out, cols)
+    if args.plot:
+        from .plotting import plot_time_series
+        src = f"{args.voltage} V" if args.voltage is not None else Path(args.schedule).name
+        plot_time_series(cols, args.plot, title=f"{params.model} model, {src}")
+    print(f"wrote {out} ({tr.t.size} rows, {len(result.events)} events)"
+          + (f" and {args.plot}" if args.plot else ""))
+    return 0
+
+
+def cmd_equilibrium(args) -> int:
+    from .equilibria import equilibria, equilibrium_set
+
+    params = _load(args)
+    u = check_voltage(_float(args.voltage, "--voltage"), "--voltage")
+    print(f"u_Ep = {params.u_Ep:.6f} V, u_En = {params.u_En:.6f} V (4.7), (4.11)")
+    rest = equilibrium_set(params, u)
+    if rest is not None:
+        print(f"at rest: alpha in [{rest.alpha_min:.6f}, {rest.alpha_max:.6f}] rad (4.14)")
+    for eq in equilibria(params, u):
+        print(f"omega_eq = {eq.omega:.6f} rad/s, alpha_eq = {eq.alpha:.6f} rad, "
+              f"x_eq = {eq.x:.6e} m, y_eq = {eq.y:.6e} m, r_eq = {eq.r:.6e} m")
+    return 0
+
+
+def cmd_demo(args) -> int:
+    from .demo import run_demo
+
+    return run_demo(args.output_dir, _float(args.duration, "--duration"))
+
+
+def main(argv=None) -> int:
+    from .simulator import SimulationError
+
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+        return {"simulate": cmd_simulate, "equilibrium": cmd_equilibrium,
+                "demo": cmd_demo}[args.command](args)
+    except (CliError, ParameterError, InputError, SimulationError) as exc:
+        print(f"drill-sim: error: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:
+        print(f"drill-sim: error: {exc.filename or ''}: {exc.strerror}", file=sys.stderr)
+        return 2
+    except ValueError as exc:
+        print(f"drill-sim: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
