@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import re
 import sys
 from pathlib import Path
 
@@ -29,12 +30,21 @@ from .inputs import (
 )
 from .parameters import ParameterError, RigParameters, load_parameters, parse_override
 
+# cut-off of the velocity low-pass that output.sensor_table applies (signals.velocity_from_angle)
+_SENSOR_FILTER_RAD_S = 200.0
+
 
 class CliError(Exception):
     """A usage problem reported as one line."""
 
 
 class _Parser(argparse.ArgumentParser):
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        # argparse takes only -5 and -.5 for values, so "--voltage -1e-3" or "--voltage -inf"
+        # would fail as "expected one argument"; no option of ours looks like a number
+        self._negative_number_matcher = re.compile(r"^-(?:\.?\d|inf|nan)", re.IGNORECASE)
+
     def error(self, message):  # one line, exit 2, like the other errors
         raise CliError(message)
 
@@ -105,6 +115,10 @@ def build_parser() -> argparse.ArgumentParser:
     eq.add_argument("--voltage", required=True, help="V")
 
     demo = sub.add_parser("demo", help="simulate both configurations at a few voltages")
+    demo.add_argument("--config", action="append",
+                      help="configuration(s) to run (repeatable; default: torsional and full)")
+    demo.add_argument("--set", action="append", metavar="NAME=VALUE",
+                      help="override a parameter in every configuration (repeatable)")
     demo.add_argument("--output-dir", default=None, help="folder for CSVs and plots")
     demo.add_argument("--duration", default="100", help="simulated time per run, s")
     return parser
@@ -139,11 +153,12 @@ def cmd_simulate(args) -> int:
     rate = _float(args.rate, "--rate")
     if rate <= 0:
         raise CliError(f"--rate {args.rate!r} must be > 0 Hz")
+    if args.sensors and rate <= _SENSOR_FILTER_RAD_S / math.pi:
+        raise CliError(f"--rate {args.rate!r} Hz is too low for --sensors: the rig's "
+                       f"{_SENSOR_FILTER_RAD_S:g} rad/s velocity filter needs a rate above "
+                       f"{_SENSOR_FILTER_RAD_S / math.pi:.4g} Hz")
     if args.voltage is not None:
-        try:
-            voltage = check_voltage(float(args.voltage), "--voltage")
-        except ValueError:
-            raise CliError(f"--voltage {args.voltage!r} is not a number") from None
+        voltage = _float(args.voltage, "--voltage")
     else:
         voltage = read_schedule(args.schedule)
     perturbations = []
@@ -200,6 +215,11 @@ def cmd_equilibrium(args) -> int:
 
     params = _load(args)
     u = check_voltage(_float(args.voltage, "--voltage"), "--voltage")
+    limit = params.voltage_limit
+    if abs(u) > limit:
+        print(f"drill-sim: warning: --voltage {u:g} V saturated at +-{limit:g} V as the "
+              "amplifier does", file=sys.stderr)
+        u = max(-limit, min(limit, u))
     print(f"u_Ep = {params.u_Ep:.6f} V, u_En = {params.u_En:.6f} V (4.7), (4.11)")
     rest = equilibrium_set(params, u)
     if rest is not None:
@@ -213,7 +233,12 @@ def cmd_equilibrium(args) -> int:
 def cmd_demo(args) -> int:
     from .demo import run_demo
 
-    return run_demo(args.output_dir, _float(args.duration, "--duration"))
+    overrides = dict(parse_override(s) for s in args.set or [])
+    configs = [load_parameters(c, overrides) for c in (args.config or ["torsional", "full"])]
+    duration = _float(args.duration, "--duration")
+    if duration <= 0:
+        raise CliError(f"--duration {args.duration!r} must be > 0 s")
+    return run_demo(args.output_dir, duration, configs=configs)
 
 
 def main(argv=None) -> int:

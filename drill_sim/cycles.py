@@ -11,8 +11,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import minimize_scalar
 
+from .roots import golden_min
 from .simulator import SimulationResult
 
 
@@ -35,9 +35,8 @@ def _refine_max(result: SimulationResult, t_grid: np.ndarray, w: np.ndarray, sig
     def f(t):
         return -sign * result.sample([t])["omega_l"][0]
 
-    res = minimize_scalar(f, bounds=(lo, hi), method="bounded",
-                          options={"xatol": 1e-10 * max(1.0, abs(hi))})
-    return float(max(sign * w[i], -res.fun) * sign)
+    _, fmin = golden_min(f, lo, hi, xtol=1e-10 * max(1.0, abs(hi)))
+    return float(max(sign * w[i], -fmin) * sign)
 
 
 def stick_slip_metrics(result: SimulationResult, samples: int = 20001) -> CycleMetrics:

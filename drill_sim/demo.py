@@ -13,7 +13,7 @@ import numpy as np
 
 from .models import make_model
 from .output import truth_table, write_csv
-from .parameters import load_parameters
+from .parameters import RigParameters, load_parameters
 from .plotting import plot_time_series
 from .simulator import simulate
 from .steady_state import classify
@@ -21,12 +21,17 @@ from .steady_state import classify
 DEMO_VOLTAGES = (0.1, 1.0, 3.0, 5.0)   # V: stuck, stick-slip, stick-slip (coexisting), steady
 
 
-def run_demo(output_dir: str | None, duration: float = 100.0, rate: float = 100.0) -> int:
+def run_demo(output_dir: str | None, duration: float = 100.0, rate: float = 100.0,
+             configs: list[RigParameters] | None = None) -> int:
+    """Simulate each configuration at DEMO_VOLTAGES from rest; write CSV + PNG per run
+    and summary.csv (the steady state of the second half of each run)."""
     out = Path(output_dir) if output_dir else Path("out") / time.strftime("demo-%Y%m%d-%H%M%S")
     out.mkdir(parents=True, exist_ok=True)
     rows = []
-    for config in ("torsional", "full"):
-        params = load_parameters(config)
+    if configs is None:
+        configs = [load_parameters("torsional"), load_parameters("full")]
+    for params in configs:
+        config = params.model
         model = make_model(params)
         for u in DEMO_VOLTAGES:
             t0 = time.perf_counter()

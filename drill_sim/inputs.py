@@ -59,13 +59,13 @@ class VoltageSchedule:
         bad = np.flatnonzero(~np.isfinite(t) | ~np.isfinite(u))
         if bad.size:
             i = int(bad[0])
-            raise InputError(f"voltage schedule row {i + 1}: t = {t[i]!r}, u = {u[i]!r} "
-                             "is not a finite number")
+            raise InputError(f"voltage schedule row {i + 1}: t = {float(t[i])!r}, "
+                             f"u = {float(u[i])!r} is not a finite number")
         back = np.flatnonzero(np.diff(t) <= 0)
         if back.size:
             i = int(back[0]) + 1
             raise InputError(f"voltage schedule time is not increasing at row {i + 1}: "
-                             f"t = {t[i]!r} after {t[i - 1]!r}")
+                             f"t = {float(t[i])!r} after {float(t[i - 1])!r}")
         object.__setattr__(self, "t", t)
         object.__setattr__(self, "u", u)
 
@@ -86,8 +86,8 @@ class VoltageSchedule:
 
     def check_covers(self, t0: float) -> None:
         if self.t[0] > t0:
-            raise InputError(f"voltage schedule starts at t = {self.t[0]!r} s, after the start "
-                             f"t = {t0!r} s: the voltage before it is undefined (a gap)")
+            raise InputError(f"voltage schedule starts at t = {float(self.t[0])!r} s, after the "
+                             f"start t = {t0!r} s: the voltage before it is undefined (a gap)")
 
 
 def read_schedule(path: str | Path) -> VoltageSchedule:
@@ -98,7 +98,7 @@ def read_schedule(path: str | Path) -> VoltageSchedule:
     """
     path = Path(path)
     try:
-        with path.open(newline="") as fh:
+        with path.open(newline="", encoding="utf-8-sig") as fh:  # a spreadsheet's BOM
             rows = list(csv.reader(fh))
     except OSError as exc:
         raise InputError(f"schedule {str(path)!r}: cannot read ({exc.strerror})") from None
@@ -108,16 +108,24 @@ def read_schedule(path: str | Path) -> VoltageSchedule:
     if header != ["t", "u"]:
         raise InputError(f"schedule {str(path)!r}: header must be 't,u', got {','.join(header)!r}")
     ts, us = [], []
+    prev_line = 0
     for n, row in enumerate(rows[1:], start=2):
         if not row or all(not c.strip() for c in row):
             continue
         if len(row) != 2 or not row[0].strip() or not row[1].strip():
             raise InputError(f"schedule {str(path)!r} line {n}: expected 't,u', got {row!r}")
         try:
-            ts.append(float(row[0]))
-            us.append(float(row[1]))
+            t, u = float(row[0]), float(row[1])
         except ValueError:
             raise InputError(f"schedule {str(path)!r} line {n}: not a number in {row!r}") from None
+        if not (math.isfinite(t) and math.isfinite(u)):
+            raise InputError(f"schedule {str(path)!r} line {n}: {row!r} is not a finite number")
+        if ts and t <= ts[-1]:
+            raise InputError(f"schedule {str(path)!r} line {n}: time t = {t!r} s is not after "
+                             f"t = {ts[-1]!r} s on line {prev_line} (time must increase)")
+        ts.append(t)
+        us.append(u)
+        prev_line = n
     if not ts:
         raise InputError(f"schedule {str(path)!r} has no data rows")
     try:

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import re
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -31,6 +32,21 @@ import yaml
 
 class ParameterError(ValueError):
     """A parameter file or override is unusable; the message names key and value."""
+
+
+class _Loader(yaml.SafeLoader):
+    """SafeLoader that also reads ``1e-5`` and ``1.0e5`` as floats.
+
+    PyYAML follows YAML 1.1, where a float needs a dot and a signed exponent, so
+    ``2e-5`` would be the string '2e-5'; the ROS 2 parameter parser (and YAML 1.2)
+    read it as a number, and so must the core, since both read the same files.
+    """
+
+
+_Loader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"^[-+]?[0-9][0-9_]*(?:\.[0-9_]*)?[eE][-+]?[0-9]+$"),
+    list("-+0123456789"))
 
 
 MODELS = ("torsional", "full")
@@ -280,6 +296,14 @@ def _ros_parameters(doc: Any, source: str) -> dict[str, Any]:
     return params
 
 
+def _yaml_problem(exc: yaml.YAMLError) -> str:
+    """' at line L, column C: problem' on one line (PyYAML's own message spans several)."""
+    mark = getattr(exc, "problem_mark", None)
+    where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
+    problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
+    return f"{where}: {problem}"
+
+
 def parse_override(text: str) -> tuple[str, Any]:
     """Parse ``NAME=VALUE`` (VALUE in YAML syntax: 3.0, true, [1, 2], stribeck)."""
     if "=" not in text:
@@ -289,9 +313,10 @@ def parse_override(text: str) -> tuple[str, Any]:
     if name not in _FIELDS:
         raise ParameterError(f"--set {text!r}: unknown parameter {name!r}")
     try:
-        value = yaml.safe_load(raw) if raw.strip() else None
+        value = yaml.load(raw, Loader=_Loader) if raw.strip() else None
     except yaml.YAMLError as exc:
-        raise ParameterError(f"--set {text!r}: value is not valid YAML ({exc})") from None
+        raise ParameterError(f"--set {text!r}: value is not valid YAML"
+                             f"{_yaml_problem(exc)}") from None
     return name, value
 
 
@@ -332,12 +357,9 @@ def load_parameters(path: str | Path, overrides: Mapping[str, Any] | None = None
     except OSError as exc:
         raise ParameterError(f"{source}: cannot read ({exc.strerror})") from None
     try:
-        doc = yaml.safe_load(text)
+        doc = yaml.load(text, Loader=_Loader)
     except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
-        problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
-        raise ParameterError(f"{source}: malformed YAML{where}: {problem}") from None
+        raise ParameterError(f"{source}: malformed YAML{_yaml_problem(exc)}") from None
     values = dict(_ros_parameters(doc, source))
     params = parameters_from_mapping(values, source=source, require=True)
     if overrides:

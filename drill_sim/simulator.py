@@ -30,7 +30,6 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.optimize import brentq
 
 from . import rk
 from .inputs import (
@@ -43,6 +42,7 @@ from .inputs import (
     check_perturbation,
 )
 from .models import RigModel
+from .roots import brent_root
 
 DISCS = ("upper", "lower")
 
@@ -123,8 +123,8 @@ class Simulator:
     ``max_step`` (s). ``event_tol`` is the accuracy of event times (s).
     """
 
-    def __init__(self, model: RigModel, y0=None, t0: float = 0.0, rtol: float = 1e-8,
-                 atol=None, max_step: float = 0.1, event_tol: float = 1e-12,
+    def __init__(self, model: RigModel, y0=None, t0: float = 0.0, rtol: float = 1e-6,
+                 atol=None, max_step: float = 1.0, event_tol: float = 1e-12,
                  lateral_fixed: bool | None = None, keep_dense: bool = True):
         self.model = model
         self.n = model.n
@@ -158,6 +158,7 @@ class Simulator:
         self.n_rejected = 0
         self.n_rhs = 0
         self._h = None
+        self._fresh = True
         self._err_old = 1e-4
         self.voltage: Voltage | None = None
 
@@ -285,7 +286,7 @@ class Simulator:
                         return float(dQ @ np.array((1.0, sig, sig * sig, sig ** 3)))
 
                     try:
-                        tm = brentq(slope, t0, t1, xtol=self.event_tol)
+                        tm = brent_root(slope, t0, t1, xtol=self.event_tol)
                     except ValueError:
                         continue
                     if s * state(tm)[idx] > 0:
@@ -337,7 +338,7 @@ class Simulator:
         gb = g(b)
         if gb > 0:  # pragma: no cover - callers guarantee a sign change
             return b
-        r = brentq(g, a, b, xtol=self.event_tol, rtol=4 * np.finfo(float).eps)
+        r = brent_root(g, a, b, xtol=self.event_tol, fa=ga, fb=gb)
         step = self.event_tol
         while g(r) > 0 and r < b:
             r = min(b, r + step)
@@ -350,8 +351,13 @@ class Simulator:
             self.steps.add(t0, h, y0, K, len(self.segments) - 1)
 
     def _open_segment(self, voltage: Voltage):
-        seg = Segment(self.t, self.t, self.mode, voltage)
-        self.segments.append(seg)
+        """Start a phase record, or continue the last one if nothing changed since."""
+        last = self.segments[-1] if self.segments else None
+        if (last is not None and last.t1 == self.t and last.mode == self.mode
+                and last.voltage is voltage):
+            return
+        self.segments.append(Segment(self.t, self.t, self.mode, voltage))
+        self._fresh = True
 
     def _close_segment(self):
         if self.segments:
@@ -376,8 +382,13 @@ class Simulator:
             self._close_segment()
             return None
         rtol, atol, max_step = self.rtol, self.atol_list, self.max_step
-        h0 = rk.initial_step(fun, t, y, f, rtol, atol, max_step)
-        h = min(self._h, h0) if self._h else h0
+        if self._fresh or not self._h:
+            # a new phase: the dynamics may have changed abruptly (release, reversal)
+            h0 = rk.initial_step(fun, t, y, f, rtol, atol, max_step)
+            h = min(self._h, h0) if self._h else h0
+            self._fresh = False
+        else:
+            h = self._h
         checks = self._event_checks(voltage)
         err_old = self._err_old
         step = rk.step
@@ -423,6 +434,7 @@ class Simulator:
         return None
 
     def _handle(self, ev, voltage: Voltage):
+        self._fresh = True
         t_ev, disc, kind, sign = ev
         m = self.model
         u = voltage.value(t_ev)
@@ -483,9 +495,18 @@ class Simulator:
             self.fixed = True
             self.events.append(Event(self.t, "fix_lateral"))
         self._h = None
+        self._fresh = True
         self._resolve(u)
 
+    def voltage_step(self, voltage: Voltage) -> None:
+        """The voltage jumps at the current time: restart the step control and let
+        stuck discs release if their holding torque left the interval."""
+        self.events.append(Event(self.t, "voltage_step", voltage.value(self.t)))
+        self._fresh = True
+        self._resolve(voltage.value(self.t))
+
     def release_hold(self, voltage: Voltage) -> None:
+        self._fresh = True
         self.held = False
         self.events.append(Event(self.t, "hold_end"))
         self._resolve(voltage.value(self.t))
@@ -597,7 +618,7 @@ class Trajectory:
 
 
 def simulate(model: RigModel, duration: float, voltage=0.0, y0=None, perturbations=(),
-             rtol: float = 1e-8, atol=None, max_step: float = 0.1,
+             rtol: float = 1e-6, atol=None, max_step: float = 1.0,
              lateral_fixed: bool | None = None, t0: float = 0.0,
              simulator_class=None) -> SimulationResult:
     """Simulate the rig for ``duration`` seconds.
@@ -632,8 +653,7 @@ def simulate(model: RigModel, duration: float, voltage=0.0, y0=None, perturbatio
             break
         sim.advance(t_act, volt)
         if what == "voltage":
-            sim.events.append(Event(t_act, "voltage_step", volt.value(t_act)))
-            sim._h = None
+            sim.voltage_step(volt)
         elif what == "apply":
             sim.apply(p, volt)
         else:
