@@ -9,6 +9,7 @@ LVDTs see) and ``r``, then ``T_fu, T_fl, brake_force`` and the stick flags.
 from __future__ import annotations
 
 import csv
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -86,5 +87,9 @@ def read_csv(path: str | Path) -> dict[str, np.ndarray]:
     path = Path(path)
     with path.open(newline="") as fh:
         header = next(csv.reader(fh))
-    data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)  # "input contained no data": header only
+        data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+    if data.size == 0:
+        data = data.reshape(0, len(header))
     return {name: data[:, i] for i, name in enumerate(header)}
