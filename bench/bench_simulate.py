@@ -4,7 +4,8 @@
 
 For each configuration (torsional, full) the baseline (``--integrator
 reference``: solve_ivp DOP853 per phase with terminal events, rtol 1e-10) and
-the fast integrator (built-in Dormand-Prince, the CLI's default rtol 1e-6)
+the fast integrator (built-in lean Runge-Kutta stepper: the model's default
+pair, RK45 torsional / DOP853 full, at the CLI's default rtol)
 are run as separate processes of bench/simulate_run.py, alternating, R times
 each. Each run is timed end-to-end with time.perf_counter around
 subprocess.run: interpreter start, imports, parameter loading, the simulation
@@ -169,13 +170,10 @@ def profile_fast(config: str, args, top: int) -> None:
     from drill_sim.simulator import simulate
 
     model = make_model(load_parameters(config))
-    rtol = args.fast_rtol or simulate_run.DEFAULT_RTOL["fast"]
+    rtol = fast_rtol(args)
     t0 = time.perf_counter()
     first = simulate(model, args.duration, args.voltage, rtol=rtol)
     plain = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    first.simulator.steps.arrays()
-    t_arrays = time.perf_counter() - t0
     t0 = time.perf_counter()
     stick_slip_metrics(first)
     t_metrics = time.perf_counter() - t0
@@ -189,8 +187,8 @@ def profile_fast(config: str, args, top: int) -> None:
     print(f"\n[{config}] fast, rtol {rtol:g}: simulate {plain:.3f} s unprofiled, "
           f"{total:.3f} s under cProfile; {sim.n_steps} steps, {sim.n_rejected} rejected, "
           f"{sim.n_rhs} RHS calls, {len(result.events)} events")
-    print(f"  after simulate (unprofiled): dense-output arrays {t_arrays:.3f} s "
-          f"(_Steps.arrays, first sample), then stick_slip_metrics {t_metrics:.3f} s")
+    print(f"  after simulate (unprofiled): stick_slip_metrics {t_metrics:.3f} s "
+          f"(dense output of the last cycle); method {sim.method.name}")
     rows = sorted(stats.stats.items(), key=lambda kv: kv[1][2], reverse=True)[:top]
     print(f"  {'tottime s':>9} {'share':>6} {'calls':>9}  function")
     for (path, line, name), (_, nc, tt, _, _) in rows:
@@ -205,6 +203,12 @@ def profile_fast(config: str, args, top: int) -> None:
     print("  grouped: " + ", ".join(f"{g} {s / total:.0%}" for g, s in groups.items()))
 
 
+def fast_rtol(args) -> float:
+    from drill_sim.simulator import DEFAULT_RTOL
+
+    return args.fast_rtol or DEFAULT_RTOL
+
+
 # ------------------------------------------------------------------ main
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -213,7 +217,7 @@ def main(argv=None) -> int:
     p.add_argument("--voltage", type=float, default=3.0, help="V")
     p.add_argument("--fast-rtol", type=float, default=None,
                    help="rtol of the fast integrator (default: the CLI default, "
-                        f"{simulate_run.DEFAULT_RTOL['fast']:g})")
+                        "drill_sim.simulator.DEFAULT_RTOL)")
     p.add_argument("--top", type=int, default=12, help="functions shown per profile")
     p.add_argument("--no-profile", action="store_true", help="skip the cProfile part")
     args = p.parse_args(argv)
@@ -226,8 +230,7 @@ def main(argv=None) -> int:
     version = simulate_run.code_version()
     print(f"code: {version}")
     print(f"baseline: reference (solve_ivp DOP853, event-driven), rtol {BASELINE_RTOL:g}; "
-          f"fast: drill_sim.simulator Dormand-Prince, rtol "
-          f"{args.fast_rtol or simulate_run.DEFAULT_RTOL['fast']:g}")
+          f"fast: drill_sim.simulator lean stepper, rtol {fast_rtol(args):g}")
 
     empty_cmd = [sys.executable, "-c", "import drill_sim.simulator"]
     empty_ref_cmd = [sys.executable, "-c", "import drill_sim.reference"]

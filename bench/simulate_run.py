@@ -26,8 +26,9 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 
-# default tolerances, as in drill_sim.cli (`drill-sim simulate --integrator ...`)
-DEFAULT_RTOL = {"fast": 1e-6, "reference": 1e-10}
+# default tolerances, as in drill_sim.cli (`drill-sim simulate --integrator ...`):
+# the fast one is drill_sim.simulator.DEFAULT_RTOL (read at run time), the baseline 1e-10
+DEFAULT_RTOL = {"fast": None, "reference": 1e-10}
 
 
 def code_version() -> str:
@@ -56,7 +57,8 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--voltage", type=float, default=3.0, help="constant motor voltage, V")
     p.add_argument("--duration", type=float, default=1000.0, help="simulated time, s")
     p.add_argument("--rtol", type=float, default=None,
-                   help="relative tolerance (default 1e-6 fast, 1e-10 reference, as the CLI)")
+                   help="relative tolerance (default: DEFAULT_RTOL of drill_sim.simulator for "
+                        "fast, 1e-10 for reference, as the CLI)")
     return p.parse_args(argv)
 
 
@@ -66,10 +68,11 @@ def run(config: str, integrator: str, voltage: float, duration: float,
     from drill_sim.cycles import stick_slip_metrics
     from drill_sim.models import make_model
     from drill_sim.parameters import load_parameters
+    from drill_sim.simulator import DEFAULT_RTOL as FAST_RTOL
     from drill_sim.simulator import simulate
 
     if rtol is None:
-        rtol = DEFAULT_RTOL[integrator]
+        rtol = DEFAULT_RTOL[integrator] or FAST_RTOL
     model = make_model(load_parameters(config))
     kwargs = {}
     if integrator == "reference":

@@ -107,8 +107,11 @@ def build_parser() -> argparse.ArgumentParser:
                      help="initial state entry, e.g. --init omega_l=5 (default: rest)")
     sim.add_argument("--integrator", choices=("fast", "reference"), default="fast",
                      help="fast: built-in Dormand-Prince stepper; reference: solve_ivp DOP853")
-    sim.add_argument("--rtol", default=None, help="relative tolerance (default 1e-6 fast, "
+    sim.add_argument("--rtol", default=None, help="relative tolerance (default 1e-5 fast, "
                                                   "1e-10 reference)")
+    sim.add_argument("--method", choices=("RK45", "DOP853"), default=None,
+                     help="Runge-Kutta pair of the fast integrator (default: RK45 for the "
+                          "torsional model, DOP853 for the full model)")
 
     eq = sub.add_parser("equilibrium", help="rotating equilibria at a voltage (4.5)/(5.3)")
     _add_config(eq)
@@ -189,9 +192,10 @@ def cmd_simulate(args) -> int:
         result = simulate(model, duration, voltage, y0=y0, perturbations=perturbations,
                           rtol=rtol, simulator_class=ReferenceSimulator)
     else:
-        rtol = _float(args.rtol, "--rtol") if args.rtol else 1e-6
+        from .simulator import DEFAULT_RTOL
+        rtol = _float(args.rtol, "--rtol") if args.rtol else DEFAULT_RTOL
         result = simulate(model, duration, voltage, y0=y0, perturbations=perturbations,
-                          rtol=rtol)
+                          rtol=rtol, method=args.method)
     if result.saturation is not None and result.saturation.count:
         print(f"drill-sim: warning: {result.saturation.message(params.voltage_limit)}",
               file=sys.stderr)

@@ -35,7 +35,7 @@ def run_demo(output_dir: str | None, duration: float = 100.0, rate: float = 100.
         model = make_model(params)
         for u in DEMO_VOLTAGES:
             t0 = time.perf_counter()
-            result = simulate(model, duration, u, rtol=1e-6)
+            result = simulate(model, duration, u)
             tr = result.sample_rate(rate)
             cols = truth_table(tr, model.has_lateral, params.r_brake)
             stem = f"{config}_{u:.1f}V"

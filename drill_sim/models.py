@@ -61,6 +61,8 @@ class RigModel:
     """Common part of both models: parameters, friction laws, holding torques."""
 
     name = "rig"
+    integrator = "DOP853"       # default Runge-Kutta pair of the simulator (drill_sim.rk)
+    closed_form_stick = False   # lower-stick phases solved exactly (drill_sim.stick_phase)
     state_names: tuple[str, ...] = ()
     has_lateral = False
     THETA_U = 0
@@ -75,6 +77,9 @@ class RigModel:
         p = params
         self._k_m, self._k_th, self._J_u = p.k_m, p.k_theta, p.J_u
         self._J_lock = p.J_A_eff  # lower inertia about its axis, laterally fixed
+        # slip branches of the upper law as (offset, slope) per sign: T_fu = c + d w
+        self._up = {s: (self.upper.offset(s), self.upper.slope_of(s)) for s in (1, -1)}
+        self._mag = self.lower.magnitude
 
     # -- upper disc: independent of the lower disc in both models (first eq. of 4.1/5.1)
     def upper_holding_torque(self, alpha, u):
@@ -104,6 +109,8 @@ class TorsionalModel(RigModel):
     """Model (4.1): lower disc laterally fixed; 4 states."""
 
     name = "torsional"
+    integrator = "RK45"
+    closed_form_stick = True
     state_names = ("theta_u", "alpha", "omega_u", "omega_l")
     OMEGA_U = 2
     OMEGA_L = 3
@@ -133,14 +140,12 @@ class TorsionalModel(RigModel):
         if s_u == 0:
             dwu = 0.0
         else:
-            up = self.upper
-            T_fu = up.offset(s_u) + up.slope_of(s_u) * omega_u
-            dwu = (self._k_m * u + k_th * alpha - T_fu) / self._J_u
+            c, d = self._up[s_u]
+            dwu = (self._k_m * u + k_th * alpha - c - d * omega_u) / self._J_u
         if s_l == 0:
             dwl = 0.0
         else:
-            T_fl = s_l * self.lower.magnitude(s_l * omega_l, math)
-            dwl = (-k_th * alpha - T_fl) / self._J_lock
+            dwl = (-k_th * alpha - s_l * self._mag(s_l * omega_l, math)) / self._J_lock
         return (omega_u, omega_l - omega_u, dwu, dwl)
 
     def state_scale(self) -> np.ndarray:
@@ -163,6 +168,7 @@ class FullModel(RigModel):
     """Model (5.1): torsional + lateral, co-rotating frame; 8 states."""
 
     name = "full"
+    integrator = "DOP853"
     has_lateral = True
     state_names = ("theta_u", "alpha", "x", "y", "omega_u", "omega_l", "xdot", "ydot")
     X, Y, OMEGA_U, OMEGA_L, XDOT, YDOT = 2, 3, 4, 5, 6, 7
@@ -190,14 +196,14 @@ class FullModel(RigModel):
             T_fu = self._k_m * u + k_th * alpha
             dwu = 0.0 * wu
         else:
-            up = self.upper
-            T_fu = up.offset(s_u) + up.slope_of(s_u) * wu
+            c0, d0 = self._up[s_u]
+            T_fu = c0 + d0 * wu
             dwu = (self._k_m * u + k_th * alpha - T_fu) / self._J_u
         zero = 0.0 * wl
         if fixed:
             if s_l == 0:
                 return dwu, zero, zero, zero, T_fu, -k_th * alpha
-            T_fl = s_l * self.lower.magnitude(s_l * wl, xp)
+            T_fl = s_l * self._mag(s_l * wl, xp)
             return dwu, (-k_th * alpha - T_fl) / self._J, zero, zero, T_fu, T_fl
         M, eps, k, b = self._M, self._eps, self._k, self._b
         c, s = xp.cos(alpha), xp.sin(alpha)
@@ -211,7 +217,7 @@ class FullModel(RigModel):
         if s_l == 0:
             xdd, ydd = r2 / M, r3 / M
             return dwu, zero, xdd, ydd, T_fu, r4 + eps * (s * xdd - c * ydd)
-        T_fl = s_l * self.lower.magnitude(s_l * wl, xp)
+        T_fl = s_l * self._mag(s_l * wl, xp)
         es, ec = eps * s, eps * c
         dwl = (r4 - T_fl + (es * r2 - ec * r3) / M) / self._Jred
         return dwu, dwl, (r2 + es * dwl) / M, (r3 - ec * dwl) / M, T_fu, T_fl

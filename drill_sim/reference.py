@@ -20,7 +20,7 @@ class ReferenceSimulator(Simulator):
 
     def __init__(self, *args, method: str = "DOP853", **kwargs):
         super().__init__(*args, **kwargs)
-        self.method = method
+        self.ivp_method = method
         self._solutions: list = []   # (t0, t1, OdeSolution or constant state, segment index)
 
     def _phase(self, t_end: float, voltage):
@@ -54,7 +54,7 @@ class ReferenceSimulator(Simulator):
                     g.terminal, g.direction = True, -1
                     events.append(g)
                     meta.append((disc, "release", sign))
-        sol = solve_ivp(fun, (t, t_end), y, method=self.method, rtol=self.rtol, atol=self.atol,
+        sol = solve_ivp(fun, (t, t_end), y, method=self.ivp_method, rtol=self.rtol, atol=self.atol,
                         max_step=self.max_step, events=events or None, dense_output=True)
         if sol.status < 0:
             from .simulator import SimulationError

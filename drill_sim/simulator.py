@@ -27,7 +27,7 @@ step for callers that get their voltage as they go (the ROS plant).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -43,8 +43,12 @@ from .inputs import (
 )
 from .models import RigModel
 from .roots import brent_root
+from .stick_phase import TorsionalStickPhase
 
 DISCS = ("upper", "lower")
+# Default relative tolerance: the stick-slip period and peak speed at 3 V then agree
+# with a rtol-1e-10 reference to a few 1e-6 (bench/accuracy_sweep.py), far inside 1e-4.
+DEFAULT_RTOL = 1e-5
 
 
 class SimulationError(RuntimeError):
@@ -73,36 +77,68 @@ class Mode:
     held: bool = False
 
 
-@dataclass
 class _Steps:
-    """Accepted steps of the run (start, size, start state, stages), for dense output."""
+    """Accepted steps of the run, kept for dense output.
 
-    t0: list = field(default_factory=list)
-    h: list = field(default_factory=list)
-    y0: list = field(default_factory=list)
-    K: list = field(default_factory=list)
-    seg: list = field(default_factory=list)
-    _cache: tuple | None = None
+    Each record is (t0, h, y0, K, segment, fun, y1): the Runge-Kutta stages are
+    kept as they come and turned into interpolation coefficients only for the
+    steps a caller samples (DOP853 needs three more right-hand sides for that).
+    """
 
-    def add(self, t0, h, y0, K, seg):
-        self.t0.append(t0)
-        self.h.append(h)
-        self.y0.append(y0)
-        self.K.append(K)
-        self.seg.append(seg)
-        self._cache = None
+    def __init__(self, method: rk.Method = rk.DOP853):
+        self.method = method
+        self.records: list = []
+        self._t0: np.ndarray | None = None
+        self._dense: dict = {}
 
-    def arrays(self):
-        """(t0, h, y0, Q, seg) as arrays; Q[k] = K[k].T @ P is the step's interpolant."""
-        if self._cache is None:
-            K = np.array(self.K, dtype=float)            # (steps, 7, n)
-            Q = np.einsum("kmn,mj->knj", K, rk.P) if K.size else np.empty((0, 0, 4))
-            self._cache = (np.array(self.t0), np.array(self.h), np.array(self.y0, dtype=float),
-                           Q, np.array(self.seg, dtype=int))
-        return self._cache
+    def add(self, t0, h, y0, K, seg, fun, y1):
+        self.records.append((t0, h, y0, K, seg, fun, y1))
+        self._t0 = None
+
+    def coefficients(self, i: int) -> np.ndarray:
+        Cm = self._dense.get(i)
+        if Cm is None:
+            t0, h, y0, K, _, fun, y1 = self.records[i]
+            Cm = self._dense[i] = self.method.dense(fun, t0, y0, h, K, y1)
+        return Cm
+
+    def starts(self) -> np.ndarray:
+        if self._t0 is None or self._t0.size != len(self.records):
+            self._t0 = np.fromiter((r[0] for r in self.records), float, len(self.records))
+        return self._t0
+
+    def evaluate(self, k: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """States at times t inside steps k (arrays), and their segment indices.
+
+        Polynomial steps use their interpolant; closed-form phases (records whose
+        stages are None) evaluate their exact solution."""
+        n = len(self.records[0][2])
+        Y = np.empty((t.size, n))
+        seg = np.array([self.records[i][4] for i in k], dtype=int)
+        analytic = np.array([self.records[i][3] is None for i in k], dtype=bool)
+        for i in np.unique(k[analytic]):
+            sel = k == i
+            Y[sel] = self.records[i][5].states(t[sel])
+        poly = ~analytic
+        if poly.any():
+            kp, tp = k[poly], t[poly]
+            uniq, inv = np.unique(kp, return_inverse=True)
+            recs = [self.records[i] for i in uniq]
+            t0 = np.array([r[0] for r in recs])
+            h = np.array([r[1] for r in recs])
+            y0 = np.array([r[2] for r in recs], dtype=float)
+            Cm = np.array([self.coefficients(int(i)) for i in uniq])  # (m, n, d)
+            s = (tp - t0[inv]) / h[inv]
+            powers = s[:, None] ** np.arange(1, Cm.shape[2] + 1)
+            Y[poly] = y0[inv] + np.einsum("knj,kj->kn", Cm[inv], powers)
+        return Y, seg
+
+    def span(self) -> tuple[float, float]:
+        first, last = self.records[0], self.records[-1]
+        return first[0], last[0] + last[1]
 
     def clear(self):
-        self.__init__()
+        self.__init__(self.method)
 
 
 @dataclass(frozen=True)
@@ -120,12 +156,17 @@ class Simulator:
 
     Parameters follow ``scipy.integrate.solve_ivp``: ``rtol`` and ``atol``
     (absolute, per state or scalar; default ``rtol * model.state_scale()``),
-    ``max_step`` (s). ``event_tol`` is the accuracy of event times (s).
+    ``max_step`` (s), ``method`` ("RK45" or "DOP853"; default the model's
+    ``integrator``: RK45 for the 4-state torsional model, whose cheap right-hand
+    side favours few stage combinations, DOP853 for the 8-state full model,
+    whose lateral oscillation favours large high-order steps). ``event_tol`` is
+    the accuracy of event times (s).
     """
 
-    def __init__(self, model: RigModel, y0=None, t0: float = 0.0, rtol: float = 1e-6,
+    def __init__(self, model: RigModel, y0=None, t0: float = 0.0, rtol: float = DEFAULT_RTOL,
                  atol=None, max_step: float = 1.0, event_tol: float = 1e-12,
-                 lateral_fixed: bool | None = None, keep_dense: bool = True):
+                 lateral_fixed: bool | None = None, keep_dense: bool = True,
+                 method: str | None = None):
         self.model = model
         self.n = model.n
         y = model.rest_state() if y0 is None else np.array(y0, dtype=float)
@@ -150,8 +191,13 @@ class Simulator:
         self.held = False
         self.s_u = self._sign(y[model.OMEGA_U])
         self.s_l = self._sign(y[model.OMEGA_L])
+        method = method or model.integrator
+        if method not in rk.METHODS:
+            raise InputError(f"unknown integration method {method!r} "
+                             f"(choose {', '.join(rk.METHODS)})")
+        self.method = rk.METHODS[method]
         self.keep_dense = keep_dense
-        self.steps = _Steps()
+        self.steps = _Steps(self.method)
         self.segments: list[Segment] = []
         self.events: list[Event] = []
         self.n_steps = 0
@@ -255,7 +301,7 @@ class Simulator:
                 checks.append((disc, "hold", idx, 0))
         return checks
 
-    def _find_event(self, t0, y0, f0, h, y1, f1, K, voltage: Voltage, checks):
+    def _find_event(self, t0, y0, f0, h, y1, f1, K, voltage: Voltage, checks, fun):
         """Earliest event inside the accepted step [t0, t0 + h], or None.
 
         Speed events: sign change of s*omega at the step ends, or a dip through
@@ -265,33 +311,51 @@ class Simulator:
         t1 = t0 + h
         best = None
         Q = None
+        rows = None
+
+        def dense():
+            nonlocal rows
+            Qd = self.method.dense(fun, t0, y0, h, K, y1)
+            rows = Qd.tolist()
+            return Qd
+
+        def component(t, i):
+            """Dense output of one state entry, Horner in pure Python."""
+            x = (t - t0) / h
+            acc = 0.0
+            for c in reversed(rows[i]):
+                acc = (acc + c) * x
+            return y0[i] + acc
 
         def state(t):
-            return rk.evaluate(y0, h, Q, (t - t0) / h)
+            return [component(t, i) for i in range(len(y0))]
 
         for disc, kind, idx, s in checks:
             if kind == "speed":
                 g0, g1 = s * y0[idx], s * y1[idx]
                 if g0 > 0 and g1 <= 0:
                     if Q is None:
-                        Q = rk.dense_coefficients(K)
-                    tr = self._root(lambda t, i=idx, s=s: s * state(t)[i], t0, t1, g1 == 0)
-                elif g0 > 0 and g1 > 0 and s * f0[idx] < 0 and s * f1[idx] > 0:
+                        Q = dense()
+                    tr = self._root(lambda t, i=idx, s=s: s * component(t, i), t0, t1, g1 == 0)
+                elif (g0 > 0 and g1 > 0 and s * f0[idx] < 0 and s * f1[idx] > 0
+                      and min(g0, g1) < 2.0 * h * max(-s * f0[idx], s * f1[idx])):
+                    # a turning point inside the step, close enough to zero to dip through
                     if Q is None:
-                        Q = rk.dense_coefficients(K)
-                    dQ = Q[idx] * np.array([1.0, 2.0, 3.0, 4.0])
+                        Q = dense()
+                    d = Q.shape[1]
+                    dQ = Q[idx] * np.arange(1, d + 1)
+                    expo = np.arange(d)
 
-                    def slope(t, dQ=dQ):
-                        sig = (t - t0) / h
-                        return float(dQ @ np.array((1.0, sig, sig * sig, sig ** 3)))
+                    def slope(t, dQ=dQ, expo=expo):
+                        return float(dQ @ (((t - t0) / h) ** expo))
 
                     try:
                         tm = brent_root(slope, t0, t1, xtol=self.event_tol)
                     except ValueError:
                         continue
-                    if s * state(tm)[idx] > 0:
+                    if s * component(tm, idx) > 0:
                         continue
-                    tr = self._root(lambda t, i=idx, s=s: s * state(t)[i], t0, tm, False)
+                    tr = self._root(lambda t, i=idx, s=s: s * component(t, i), t0, tm, False)
                 else:
                     continue
                 cand = (tr, disc, "speed", 0)
@@ -299,7 +363,7 @@ class Simulator:
                 lo, hi = self._interval(disc)
                 T0 = self._holding(disc, y0, voltage.value(t0))
                 T1 = self._holding(disc, y1, voltage.value(t1))
-                ym = rk.interpolate(y0, h, K, self._w_mid)
+                ym = rk.hermite(y0, f0, y1, f1, h, 0.5)
                 Tm = self._holding(disc, ym, voltage.value(t0 + 0.5 * h))
                 cand = None
                 for bound, sign in ((hi, 1), (lo, -1)):
@@ -311,7 +375,7 @@ class Simulator:
                     else:
                         continue
                     if Q is None:
-                        Q = rk.dense_coefficients(K)
+                        Q = dense()
 
                     def gT(t, bound=bound, sign=sign, disc=disc):
                         return sign * (bound - self._holding(disc, state(t), voltage.value(t)))
@@ -346,9 +410,9 @@ class Simulator:
         return r
 
     # ------------------------------------------------------------------ phases
-    def _store(self, t0, h, y0, K):
+    def _store(self, t0, h, y0, K, fun, y1):
         if self.keep_dense:
-            self.steps.add(t0, h, y0, K, len(self.segments) - 1)
+            self.steps.add(t0, h, y0, K, len(self.segments) - 1, fun, y1)
 
     def _open_segment(self, voltage: Voltage):
         """Start a phase record, or continue the last one if nothing changed since."""
@@ -364,34 +428,41 @@ class Simulator:
             s = self.segments[-1]
             self.segments[-1] = Segment(s.t0, self.t, s.mode, s.voltage)
 
-    _w_mid = rk.weights(0.5)
-    _ZERO_K = None
 
     def _phase(self, t_end: float, voltage: Voltage):
         """Integrate in the current mode until t_end or the first event.
         Returns the event tuple or None."""
+        self._open_segment(voltage)
+        if (self.model.closed_form_stick and voltage.kind == "constant" and self.s_l == 0
+                and self.s_u != 0 and not self.held):
+            try:
+                return self._closed_form_stick(t_end, voltage)
+            except ArithmeticError:
+                pass                      # repeated eigenvalue: integrate numerically
         fun = self._phase_function(voltage)
         t, y = self.t, self.y.tolist()
         f = list(fun(t, y))
-        self._open_segment(voltage)
         if voltage.kind == "constant" and not any(f):
             # at rest in this mode with a constant input: nothing changes until t_end
             # (the holding torques are constant too, so no event can occur)
-            self._store(t, t_end - t, y, (f,) * 7)
+            self._store(t, t_end - t, y, (f,) * self.method.n_k, fun, y)
             self.t = t_end
             self._close_segment()
             return None
         rtol, atol, max_step = self.rtol, self.atol_list, self.max_step
+        method = self.method
         if self._fresh or not self._h:
             # a new phase: the dynamics may have changed abruptly (release, reversal)
-            h0 = rk.initial_step(fun, t, y, f, rtol, atol, max_step)
+            h0 = rk.initial_step(fun, t, y, f, rtol, atol, max_step, method.error_order)
             h = min(self._h, h0) if self._h else h0
             self._fresh = False
         else:
             h = self._h
         checks = self._event_checks(voltage)
+        speed = [(idx, sg) for _, kind, idx, sg in checks if kind == "speed"]
+        always = any(kind != "speed" for _, kind, _, _ in checks)
         err_old = self._err_old
-        step = rk.step
+        step = method.step
         while True:
             remaining = t_end - t
             if remaining <= 0:
@@ -404,32 +475,72 @@ class Simulator:
             y_new, f_new, err, K = step(fun, t, y, f, h, rtol, atol)
             if not err <= 1.0:
                 self.n_rejected += 1
-                h *= rk.rejected_factor(err)
+                h *= method.rejected_factor(err)
                 if h < 1e-14 * max(1.0, abs(t)):
                     raise SimulationError(f"step size underflow at t = {t!r} s in mode "
                                           f"{self.mode}")
                 continue
             self.n_steps += 1
-            ev = self._find_event(t, y, f, h, y_new, f_new, K, voltage, checks) if checks else None
+            # cheap screen first: a speed event needs a sign change or a turning point
+            look = always
+            for idx, sg in speed:
+                if sg * y_new[idx] <= 0 or (sg * f[idx] < 0 and sg * f_new[idx] > 0):
+                    look = True
+            ev = (self._find_event(t, y, f, h, y_new, f_new, K, voltage, checks, fun)
+                  if look else None)
             if ev is not None:
                 t_ev, Q = ev[0], ev[-1]
                 if t_ev > t:
-                    self._store(t, h, y, K)
-                    y_ev = rk.evaluate(y, h, Q if Q is not None else rk.dense_coefficients(K),
-                                       (t_ev - t) / h)
+                    self._store(t, h, y, K, fun, y_new)
+                    if Q is None:
+                        Q = method.dense(fun, t, y, h, K, y_new)
+                    y_ev = rk.evaluate(y, Q, (t_ev - t) / h)
                 else:
                     y_ev = np.array(y)
                 self._h, self._err_old = h, err_old
                 self.t, self.y = t_ev, np.array(y_ev, dtype=float)
                 self._close_segment()
                 return ev[:-1]
-            self._store(t, h, y, K)
+            self._store(t, h, y, K, fun, y_new)
             t = t_end if last else t + h
             y, f = y_new, f_new
-            h *= rk.accepted_factor(err, err_old)
+            h *= method.accepted_factor(err, err_old)
             err_old = max(err, 1e-4)
         self._h, self._err_old = h, err_old
         self.t, self.y = t, np.array(y, dtype=float)
+        self._close_segment()
+        return None
+
+    def _closed_form_stick(self, t_end: float, voltage: Voltage):
+        """Lower-stick phase of the torsional model solved exactly (drill_sim.stick_phase)."""
+        m = self.model
+        ph = TorsionalStickPhase(m, self.t, self.y, voltage.constant, self.s_u)
+        span = t_end - self.t
+        k, lo, hi = m.params.k_theta, m.lower.lo, m.lower.hi
+        (l1, l2), (a1, a2) = ph.lam, ph.amp
+        s_u, tol = self.s_u, self.event_tol
+        split_alpha = ph.extremum(a1, a2)
+        found = []
+        tau = ph.first_crossing(lambda x: s_u * ph.omega_u(x), span,
+                                ph.extremum(-l1 * a1, -l2 * a2), tol)
+        if tau is not None:
+            found.append((tau, "upper", "speed", 0))
+        for g, sign in ((lambda x: hi + k * ph.alpha(x), 1), (lambda x: -k * ph.alpha(x) - lo, -1)):
+            tau = ph.first_crossing(g, span, split_alpha, tol)
+            if tau is not None:
+                found.append((tau, "lower", "release", sign))
+        self.n_steps += 1
+        t0, y0 = self.t, self.y.tolist()
+        if found:
+            tau, disc, kind, sign = min(found)
+            if self.keep_dense:
+                self.steps.add(t0, tau, y0, None, len(self.segments) - 1, ph, None)
+            self.t, self.y = t0 + tau, np.array(ph.state(tau))
+            self._close_segment()
+            return (self.t, disc, kind, sign)
+        if self.keep_dense:
+            self.steps.add(t0, span, y0, None, len(self.segments) - 1, ph, None)
+        self.t, self.y = t_end, np.array(ph.state(span))
         self._close_segment()
         return None
 
@@ -516,17 +627,14 @@ class Simulator:
         """States at times ``t`` (array, within the integrated span) and the
         index of the segment (phase) each sample belongs to."""
         t = np.atleast_1d(np.asarray(t, dtype=float))
-        t0s, hs, y0s, Qs, segs = self.steps.arrays()
-        if t0s.size == 0:
+        if not self.steps.records:
             raise InputError("nothing has been integrated yet")
-        end = t0s[-1] + hs[-1]
-        if t.size and (t.min() < t0s[0] - 1e-12 or t.max() > end + 1e-9):
-            raise InputError(f"sample times must lie in [{t0s[0]!r}, {end!r}] s")
+        start, end = self.steps.span()
+        if t.size and (t.min() < start - 1e-12 or t.max() > end + 1e-9):
+            raise InputError(f"sample times must lie in [{start!r}, {end!r}] s")
+        t0s = self.steps.starts()
         k = np.clip(np.searchsorted(t0s, t, side="right") - 1, 0, t0s.size - 1)
-        s = (t - t0s[k]) / hs[k]
-        powers = np.stack([s, s * s, s ** 3, s ** 4], axis=1)
-        Y = y0s[k] + hs[k][:, None] * np.einsum("knj,kj->kn", Qs[k], powers)
-        return Y, segs[k]
+        return self.steps.evaluate(k, t)
 
 
 # ---------------------------------------------------------------------- results
@@ -618,9 +726,9 @@ class Trajectory:
 
 
 def simulate(model: RigModel, duration: float, voltage=0.0, y0=None, perturbations=(),
-             rtol: float = 1e-6, atol=None, max_step: float = 1.0,
+             rtol: float = DEFAULT_RTOL, atol=None, max_step: float = 1.0,
              lateral_fixed: bool | None = None, t0: float = 0.0,
-             simulator_class=None) -> SimulationResult:
+             simulator_class=None, method: str | None = None) -> SimulationResult:
     """Simulate the rig for ``duration`` seconds.
 
     ``voltage``: a number (V), a :class:`~drill_sim.inputs.VoltageSchedule` or a
@@ -637,8 +745,10 @@ def simulate(model: RigModel, duration: float, voltage=0.0, y0=None, perturbatio
     t_end = t0 + duration
     for p in perturbations:
         check_perturbation(p, t0, model.has_lateral)
+    kwargs = {"method": method} if method else {}
     sim = (simulator_class or Simulator)(model, y0=y0, t0=t0, rtol=rtol, atol=atol,
-                                         max_step=max_step, lateral_fixed=lateral_fixed)
+                                         max_step=max_step, lateral_fixed=lateral_fixed,
+                                         **kwargs)
     # time events: (time, order, action)
     actions = []
     for b in volt.breakpoints(t0, t_end):

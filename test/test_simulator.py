@@ -98,7 +98,7 @@ def test_full_model_at_3_V_settles_into_stick_slip_with_whirl(run_3V_full):
 def test_at_constant_speed_the_lvdt_orbit_is_a_circle_of_radius_r_eq(full):
     p = full.params
     eq = equilibrium(p, 5.0)
-    r = simulate(full, 40.0, 5.0, y0=eq.state(p))
+    r = simulate(full, 40.0, 5.0, y0=eq.state(p), rtol=1e-10)
     tr = r.sample(np.linspace(20, 40, 4001))
     x0, y0 = fixed_frame(tr["x"], tr["y"], tr["theta_u"])
     radius = np.hypot(x0, y0)
