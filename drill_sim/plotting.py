@@ -21,7 +21,8 @@ def _pyplot():
 
 
 def plot_time_series(cols: dict[str, np.ndarray], path: str | Path, title: str = "") -> None:
-    """omega_l (and omega_u) against t, plus r and the fixed-frame orbit when present."""
+    """omega_l and omega_u against t, the brake force and the voltage, plus r and the
+    lateral orbit (fixed and co-rotating frame, figures 5.5, 5.8) for the full model."""
     plt = _pyplot()
     lateral = "r" in cols
     nrows = 3 if lateral else 2
@@ -36,8 +37,11 @@ def plot_time_series(cols: dict[str, np.ndarray], path: str | Path, title: str =
     if title:
         ax.set_title(title, fontsize=10)
     ax2 = fig.add_subplot(grid[1, :], sharex=ax)
-    ax2.plot(t, cols["u"], color="k", lw=0.9)
-    ax2.set_ylabel("u [V]")
+    ax2.plot(t, cols["brake_force"], color="k", lw=0.8)
+    ax2.set_ylabel("brake force [N]")
+    ax2u = ax2.twinx()
+    ax2u.plot(t, cols["u"], color="0.55", lw=0.9, ls="--")
+    ax2u.set_ylabel("u [V] (dashed)", color="0.4")
     if lateral:
         ax3 = fig.add_subplot(grid[2, :], sharex=ax)
         ax3.plot(t, cols["r"] * 1e3, color="k", lw=0.8)
