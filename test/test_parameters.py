@@ -364,3 +364,11 @@ def test_every_numeric_default_is_finite():
     for key, value in RigParameters().as_dict().items():
         if isinstance(value, float):
             assert math.isfinite(value), key
+
+
+def test_a_key_given_twice_is_an_error_naming_it_and_both_lines(tmp_path):
+    path = tmp_path / "dup.yaml"
+    path.write_text("/**:\n  ros__parameters:\n    model: torsional\n    J_u: 0.4\n"
+                    "    J_u: 0.5\n")
+    with pytest.raises(ParameterError, match=r"'J_u' appears twice \(lines 4 and 5\)"):
+        load_parameters(path)

@@ -212,3 +212,13 @@ def test_bad_voltages_and_perturbations_raise(torsional):
         simulate(torsional, 1.0, 1.0, perturbations=[Hold(0.5, -1.0)])
     with pytest.raises(InputError, match="gap"):
         simulate(torsional, 1.0, VoltageSchedule(np.array([1.0]), np.array([1.0])))
+
+
+def test_stick_slip_from_rest_ends_near_fold_E_and_earlier_with_lateral_motion(torsional, full):
+    """Fold E at 3.835 V (4.3.1); with the constraints released the vibrations vanish
+    between 3.5 and 3.6 V on the rig (5.3.1)."""
+    def sticks_late(model, u):
+        return (simulate(model, 250.0, u).event_times("stick_lower") > 150.0).sum() > 0
+
+    assert sticks_late(torsional, 3.8) and not sticks_late(torsional, 3.9)
+    assert sticks_late(full, 3.5) and not sticks_late(full, 3.6)
