@@ -420,6 +420,9 @@ class Simulator:
         if (last is not None and last.t1 == self.t and last.mode == self.mode
                 and last.voltage is voltage):
             return
+        if not self.keep_dense and self.segments:
+            # streaming (e.g. the ROS plant): no dense output refers to old phases
+            del self.segments[:-1]
         self.segments.append(Segment(self.t, self.t, self.mode, voltage))
         self._fresh = True
 

@@ -222,3 +222,17 @@ def test_stick_slip_from_rest_ends_near_fold_E_and_earlier_with_lateral_motion(t
 
     assert sticks_late(torsional, 3.8) and not sticks_late(torsional, 3.9)
     assert sticks_late(full, 3.5) and not sticks_late(full, 3.6)
+
+
+def test_advancing_in_1_ms_ticks_matches_one_run_and_keeps_no_history(torsional):
+    """The ROS plant advances the simulator tick by tick without dense output."""
+    from drill_sim.inputs import Voltage
+    from drill_sim.simulator import Simulator
+
+    sim = Simulator(torsional, keep_dense=False, rtol=1e-8)
+    volt = Voltage.make(3.0, torsional.params.voltage_limit)
+    for k in range(1, 12001):
+        sim.advance(k * 1e-3, volt)
+    whole = simulate(torsional, 12.0, 3.0, rtol=1e-8).sample([12.0])
+    assert np.allclose(sim.y, whole.states[0], rtol=1e-5, atol=1e-6)
+    assert len(sim.segments) <= 2 and not sim.steps.records
