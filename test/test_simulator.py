@@ -236,3 +236,27 @@ def test_advancing_in_1_ms_ticks_matches_one_run_and_keeps_no_history(torsional)
     whole = simulate(torsional, 12.0, 3.0, rtol=1e-8).sample([12.0])
     assert np.allclose(sim.y, whole.states[0], rtol=1e-5, atol=1e-6)
     assert len(sim.segments) <= 2 and not sim.steps.records
+
+
+@pytest.mark.parametrize("config", ["torsional", "full"])
+def test_random_voltages_keep_every_invariant_and_match_the_reference(config):
+    """Reversals of both discs, stick of either or both: the fast integrator and the
+    solve_ivp reference see the same events, and stick is exact throughout."""
+    model = make_model(load_parameters(config))
+    rng = np.random.default_rng(3)
+    times = np.arange(0.0, 30.0, 0.5)
+    sched = VoltageSchedule(times, rng.uniform(-5.0, 5.0, times.size))
+    fast = simulate(model, 30.0, sched, rtol=1e-9)
+    ref = simulate(model, 30.0, sched, rtol=1e-10, simulator_class=ReferenceSimulator)
+    kinds = [(e.kind, e.detail) for e in fast.events]
+    assert kinds == [(e.kind, e.detail) for e in ref.events]
+    assert {"reverse_upper", "reverse_lower", "stick_lower"} <= {k for k, _ in kinds}
+    assert max(abs(a.t - b.t) for a, b in zip(fast.events, ref.events)) < 1e-6
+    tr = fast.sample(np.linspace(0.0, 30.0, 30001))
+    assert np.all(tr["omega_l"][tr.stick_lower] == 0.0)
+    assert np.all(tr["omega_u"][tr.stick_upper] == 0.0)
+    assert np.all(np.abs(tr.T_fl[tr.stick_lower]) <= model.lower.hi + 1e-12)
+    assert np.all((tr.T_fu[tr.stick_upper] >= model.upper.lo - 1e-12)
+                  & (tr.T_fu[tr.stick_upper] <= model.upper.hi + 1e-12))
+    ref_states = ref.sample(tr.t[::100]).states
+    assert np.allclose(tr.states[::100], ref_states, rtol=1e-5, atol=1e-6)
