@@ -5,6 +5,9 @@
   ros__parameters:
     model: full
     friction_law: stribeck        # stribeck (4.1) | coulomb | coulomb_viscous | neural (3.5)
+    # neural (3.5): T_cl(w) = T_sl + sum nn_T[i] tanh(nn_w[i] |w|) + b_l |w|, e.g.
+    #   nn_T: [-0.23, 0.0]        # N m
+    #   nn_w: [0.9, 1.0]          # s / rad
     lateral_fixed: false          # start with the x/y constraints released
     # upper part (3.25), (3.28)
     J_u: 0.4765                   # kg m^2

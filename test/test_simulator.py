@@ -260,3 +260,10 @@ def test_random_voltages_keep_every_invariant_and_match_the_reference(config):
                   & (tr.T_fu[tr.stick_upper] <= model.upper.hi + 1e-12))
     ref_states = ref.sample(tr.t[::100]).states
     assert np.allclose(tr.states[::100], ref_states, rtol=1e-5, atol=1e-6)
+
+
+def test_a_neural_network_friction_law_gives_stick_slip_too(torsional_params):
+    """(3.5) with one node shaped like the estimated hump: T_sl - 0.23 tanh(0.9 |w|)."""
+    p = torsional_params.replace(friction_law="neural", nn_T=(-0.23,), nn_w=(0.9,))
+    c = stick_slip_metrics(simulate(make_model(p), 80.0, 2.0))
+    assert c.n_cycles >= 5 and c.omega_l_min == 0.0
