@@ -2,9 +2,11 @@
 
 The flow is split into *phases* of constant mode (which disc sticks, whether
 the x/y constraints are locked). Within a phase the vector field is smooth
-and is integrated by the Dormand-Prince 5(4) stepper of :mod:`drill_sim.rk`;
-a stuck disc's speed is held at exactly 0 and its friction torque is the
-holding torque of the constrained dynamics. A phase ends at an event, located
+and is integrated by a lean embedded Runge-Kutta pair of :mod:`drill_sim.rk`
+(DOP853 or Dormand-Prince 5(4), the model's choice); a stuck disc's speed is
+held at exactly 0 and its friction torque is the holding torque of the
+constrained dynamics. The torsional model's lower-stick phases are linear and
+are solved in closed form (:mod:`drill_sim.stick_phase`). A phase ends at an event, located
 on the step's dense output to ``event_tol`` seconds (methods-notes):
 
 * slip -> stick: the speed reaches 0 and the holding torque lies in the stick
@@ -45,7 +47,6 @@ from .models import RigModel
 from .roots import brent_root
 from .stick_phase import TorsionalStickPhase
 
-DISCS = ("upper", "lower")
 # Default relative tolerance: the stick-slip period and peak speed at 3 V then agree
 # with a rtol-1e-10 reference to a few 1e-6 (bench/accuracy_sweep.py), far inside 1e-4.
 DEFAULT_RTOL = 1e-5
@@ -287,10 +288,11 @@ class Simulator:
 
     # ------------------------------------------------------------------ events
     def _event_checks(self, voltage: Voltage):
-        """Event functions of the current mode: (name, g(t, y), kind).
+        """Switching surfaces of the current mode: (disc, kind, state index, sign).
 
-        ``kind`` 'speed': g = s * omega (> 0 inside, event when it reaches 0);
-        'hold_hi'/'hold_lo': distance of the holding torque to the bound.
+        'speed': a slipping disc, event when s * omega reaches 0; 'hold': a stuck disc
+        (not held by a perturbation), event when its holding torque leaves the stick
+        interval.
         """
         m = self.model
         checks = []
@@ -555,13 +557,10 @@ class Simulator:
         idx = m.OMEGA_U if disc == "upper" else m.OMEGA_L
         if kind == "speed":
             self.y[idx] = 0.0                         # the speed reached 0: exactly
-            old = self.s_u if disc == "upper" else self.s_l
             new = self._decide(disc, self.y, u, 0)
-            attr = "s_u" if disc == "upper" else "s_l"
-            setattr(self, attr, new)
+            setattr(self, "s_u" if disc == "upper" else "s_l", new)
             self.events.append(Event(t_ev, f"stick_{disc}" if new == 0 else f"reverse_{disc}",
                                      float(new)))
-            _ = old
             self._resolve(u, forced={disc: new})
         else:
             self.y[idx] = 0.0
