@@ -15,7 +15,6 @@ from pathlib import Path
 import numpy as np
 
 from .sensors import SensorConfig, Sensors, brake_force, co_rotating, fixed_frame
-from .signals import velocity_from_angle
 from .simulator import Trajectory
 
 
@@ -44,6 +43,8 @@ def sensor_table(tr: Trajectory, has_lateral: bool, config: SensorConfig) -> dic
     are the noisy LVDTs, x, y and r are computed from them and the measured
     theta_u; brake_force is the force sensor.
     """
+    from .signals import velocity_from_angle  # scipy.signal: only when sensors are asked
+
     truth = truth_table(tr, has_lateral, config.r_brake)
     read = Sensors(config).read(tr.t, truth["theta_u"], truth["theta_l"], tr.T_flb,
                                 truth.get("x"), truth.get("y"))
