@@ -142,6 +142,22 @@ class _Steps:
         self.__init__(self.method)
 
 
+class _Ahead:
+    """A step taken past the requested time by a streaming simulator (see _phase)."""
+
+    def __init__(self, t0, h, y0, K, y1, f1, fun, voltage, mode, event, h_next, err_old,
+                 method, Q=None):
+        self.t0, self.h, self.y0, self.K, self.y1, self.f1 = t0, h, y0, K, y1, f1
+        self.t1 = t0 + h
+        self.fun, self.voltage, self.mode, self.event = fun, voltage, mode, event
+        self.h_next, self.err_old, self.method, self._Q = h_next, err_old, method, Q
+
+    def state(self, t: float) -> np.ndarray:
+        if self._Q is None:
+            self._Q = self.method.dense(self.fun, self.t0, self.y0, self.h, self.K, self.y1)
+        return rk.evaluate(self.y0, self._Q, (t - self.t0) / self.h)
+
+
 @dataclass(frozen=True)
 class Segment:
     """A phase of constant mode over [t0, t1] under one voltage."""
@@ -206,6 +222,7 @@ class Simulator:
         self.n_rhs = 0
         self._h = None
         self._fresh = True
+        self._ahead: _Ahead | None = None
         self._err_old = 1e-4
         self.voltage: Voltage | None = None
 
@@ -436,17 +453,40 @@ class Simulator:
 
     def _phase(self, t_end: float, voltage: Voltage):
         """Integrate in the current mode until t_end or the first event.
-        Returns the event tuple or None."""
+        Returns the event tuple or None.
+
+        Streaming (``keep_dense=False``): the last step may reach past t_end; it is
+        kept as a look-ahead, so the next call with the same voltage and mode only
+        interpolates, or continues from its end, instead of cutting a step per tick.
+        """
         self._open_segment(voltage)
-        if (self.model.closed_form_stick and voltage.kind == "constant" and self.s_l == 0
+        ahead, self._ahead = self._ahead, None
+        if ahead is not None and (self._fresh or ahead.voltage is not voltage
+                                  or ahead.mode != self.mode or ahead.t0 > self.t):
+            ahead = None
+        if ahead is not None:
+            if ahead.event is not None and ahead.event[0] <= t_end:
+                self.t, self.y = ahead.event[0], ahead.state(ahead.event[0])
+                self._close_segment()
+                return ahead.event
+            if ahead.t1 >= t_end:
+                self.t, self.y = t_end, ahead.state(t_end)
+                self._ahead = ahead
+                self._close_segment()
+                return None
+        elif (self.model.closed_form_stick and voltage.kind == "constant" and self.s_l == 0
                 and self.s_u != 0 and not self.held):
             try:
                 return self._closed_form_stick(t_end, voltage)
             except ArithmeticError:
                 pass                      # repeated eigenvalue: integrate numerically
-        fun = self._phase_function(voltage)
-        t, y = self.t, self.y.tolist()
-        f = list(fun(t, y))
+        if ahead is not None:             # continue from the end of the step taken ahead
+            fun, t, y, f = ahead.fun, ahead.t1, ahead.y1, ahead.f1
+            self._h, self._err_old = ahead.h_next, ahead.err_old
+        else:
+            fun = self._phase_function(voltage)
+            t, y = self.t, self.y.tolist()
+            f = list(fun(t, y))
         if voltage.kind == "constant" and not any(f):
             # at rest in this mode with a constant input: nothing changes until t_end
             # (the holding torques are constant too, so no event can occur)
@@ -468,6 +508,7 @@ class Simulator:
         always = any(kind != "speed" for _, kind, _, _ in checks)
         err_old = self._err_old
         step = method.step
+        lookahead = not self.keep_dense
         while True:
             remaining = t_end - t
             if remaining <= 0:
@@ -475,7 +516,7 @@ class Simulator:
             if h > max_step:
                 h = max_step
             last = h >= remaining * (1 - 1e-12)
-            if last:
+            if last and not lookahead:
                 h = remaining
             y_new, f_new, err, K = step(fun, t, y, f, h, rtol, atol)
             if not err <= 1.0:
@@ -493,6 +534,16 @@ class Simulator:
                     look = True
             ev = (self._find_event(t, y, f, h, y_new, f_new, K, voltage, checks, fun)
                   if look else None)
+            if lookahead and t + h > t_end and (ev is None or ev[0] > t_end):
+                # the step reaches past t_end: keep it, stop at t_end on its interpolant
+                h_next = h * method.accepted_factor(err, err_old)
+                self._ahead = _Ahead(t, h, y, K, y_new, f_new, fun, voltage, self.mode,
+                                     None if ev is None else ev[:-1], h_next,
+                                     max(err, 1e-4), method, ev[-1] if ev else None)
+                self._h, self._err_old = h_next, max(err, 1e-4)
+                self.t, self.y = t_end, self._ahead.state(t_end)
+                self._close_segment()
+                return None
             if ev is not None:
                 t_ev, Q = ev[0], ev[-1]
                 if t_ev > t:
@@ -551,6 +602,7 @@ class Simulator:
 
     def _handle(self, ev, voltage: Voltage):
         self._fresh = True
+        self._ahead = None
         t_ev, disc, kind, sign = ev
         m = self.model
         u = voltage.value(t_ev)

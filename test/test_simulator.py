@@ -267,3 +267,31 @@ def test_a_neural_network_friction_law_gives_stick_slip_too(torsional_params):
     p = torsional_params.replace(friction_law="neural", nn_T=(-0.23,), nn_w=(0.9,))
     c = stick_slip_metrics(simulate(make_model(p), 80.0, 2.0))
     assert c.n_cycles >= 5 and c.omega_l_min == 0.0
+
+
+@pytest.mark.parametrize("config", ["torsional", "full"])
+def test_streaming_with_commands_and_perturbations_matches_a_scheduled_run(config):
+    """A plant loop: 1 ms ticks, a voltage command at 20 s, a hold at 10 s for 0.5 s."""
+    from drill_sim.inputs import Voltage
+    from drill_sim.simulator import Simulator
+
+    model = make_model(load_parameters(config))
+    limit = model.params.voltage_limit
+    sim = Simulator(model, keep_dense=False, rtol=1e-9)
+    volt = Voltage.make(3.0, limit)
+    for k in range(1, 30001):
+        t = k * 1e-3
+        sim.advance(t, volt)
+        if k == 10000:
+            sim.apply(Hold(t, 0.5), volt)
+        elif k == 10500:
+            sim.release_hold(volt)
+        elif k == 20000:
+            volt = Voltage.make(1.0, limit)
+            sim.voltage_step(volt)
+    sched = VoltageSchedule(np.array([0.0, 20.0]), np.array([3.0, 1.0]))
+    whole = simulate(model, 30.0, sched, perturbations=[Hold(10.0, 0.5)], rtol=1e-9)
+    stream_kinds = [e.kind for e in sim.events]
+    assert stream_kinds == [e.kind for e in whole.events]
+    assert max(abs(a.t - b.t) for a, b in zip(sim.events, whole.events)) < 1e-6
+    assert np.allclose(sim.y, whole.sample([30.0]).states[0], rtol=1e-5, atol=1e-6)
