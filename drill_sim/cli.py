@@ -29,9 +29,7 @@ from .inputs import (
     read_schedule,
 )
 from .parameters import ParameterError, RigParameters, load_parameters, parse_override
-
-# cut-off of the velocity low-pass that output.sensor_table applies (signals.velocity_from_angle)
-_SENSOR_FILTER_RAD_S = 200.0
+from .sensors import VELOCITY_CUTOFF_RAD_S as _SENSOR_FILTER_RAD_S
 
 
 class CliError(Exception):

@@ -28,12 +28,17 @@ class CycleMetrics:
     n_cycles: int
 
 
+def _omega_l(result: SimulationResult, t) -> np.ndarray:
+    """omega_l at times t from the dense output (no derived quantities)."""
+    return result.simulator.sample(t)[0][:, result.model.OMEGA_L]
+
+
 def _refine_max(result: SimulationResult, t_grid: np.ndarray, w: np.ndarray, sign: float):
     i = int(np.argmax(sign * w))
     lo, hi = t_grid[max(i - 1, 0)], t_grid[min(i + 1, t_grid.size - 1)]
 
     def f(t):
-        return -sign * result.sample([t])["omega_l"][0]
+        return -sign * _omega_l(result, [t])[0]
 
     _, fmin = golden_min(f, lo, hi, xtol=1e-10 * max(1.0, abs(hi)))
     return float(max(sign * w[i], -fmin) * sign)
@@ -50,7 +55,7 @@ def stick_slip_metrics(result: SimulationResult, samples: int = 20001) -> CycleM
                          "no stick-slip limit cycle (yet)")
     t0, t1 = float(onsets[-2]), float(onsets[-1])
     ts = np.linspace(t0, t1, samples)
-    w = result.sample(ts)["omega_l"]
+    w = _omega_l(result, ts)
     releases = result.event_times("slip_lower")
     rel = releases[(releases > t0) & (releases < t1)]
     stick = float(rel[0] - t0) if rel.size else float("nan")

@@ -90,12 +90,13 @@ class RigModel:
         """d(omega_u)/dt and T_fu for upper mode s_u."""
         if s_u == 0:
             return 0.0 * omega_u, self.upper_holding_torque(alpha, u)
-        T_fu = self.upper.offset(s_u) + self.upper.slope_of(s_u) * omega_u
+        c, d = self._up[s_u]
+        T_fu = c + d * omega_u
         return (self._k_m * u + self._k_th * alpha - T_fu) / self._J_u, T_fu
 
     def lower_slip_torque(self, omega_l, s_l, xp=math):
         """T_fl on the slip branch of sign s_l (N m)."""
-        return s_l * self.lower.magnitude(s_l * omega_l, xp)
+        return s_l * self._mag(s_l * omega_l, xp)
 
     def state_scale(self) -> np.ndarray:
         """Typical magnitude of each state, used to scale absolute tolerances."""
@@ -192,18 +193,12 @@ class FullModel(RigModel):
         """
         alpha, x, y_, wu, wl, xd, yd = y[1], y[2], y[3], y[4], y[5], y[6], y[7]
         k_th = self._k_th
-        if s_u == 0:
-            T_fu = self._k_m * u + k_th * alpha
-            dwu = 0.0 * wu
-        else:
-            c0, d0 = self._up[s_u]
-            T_fu = c0 + d0 * wu
-            dwu = (self._k_m * u + k_th * alpha - T_fu) / self._J_u
+        dwu, T_fu = self.upper_acceleration(alpha, wu, u, s_u, xp)
         zero = 0.0 * wl
         if fixed:
             if s_l == 0:
                 return dwu, zero, zero, zero, T_fu, -k_th * alpha
-            T_fl = s_l * self._mag(s_l * wl, xp)
+            T_fl = self.lower_slip_torque(wl, s_l, xp)
             return dwu, (-k_th * alpha - T_fl) / self._J, zero, zero, T_fu, T_fl
         M, eps, k, b = self._M, self._eps, self._k, self._b
         c, s = xp.cos(alpha), xp.sin(alpha)
@@ -217,7 +212,7 @@ class FullModel(RigModel):
         if s_l == 0:
             xdd, ydd = r2 / M, r3 / M
             return dwu, zero, xdd, ydd, T_fu, r4 + eps * (s * xdd - c * ydd)
-        T_fl = s_l * self._mag(s_l * wl, xp)
+        T_fl = self.lower_slip_torque(wl, s_l, xp)
         es, ec = eps * s, eps * c
         dwl = (r4 - T_fl + (es * r2 - ec * r3) / M) / self._Jred
         return dwu, dwl, (r2 + es * dwl) / M, (r3 - ec * dwl) / M, T_fu, T_fl

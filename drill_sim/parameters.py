@@ -22,6 +22,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import re
+import sys
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -339,7 +340,6 @@ def config_dir() -> Path | None:
     """The folder holding the shipped ``torsional.yaml``/``full.yaml``, if found."""
     here = Path(__file__).resolve().parent
     candidates = [here.parent / "config"]
-    import sys
     candidates.append(Path(sys.prefix) / "share" / "drill_rig" / "config")
     for c in candidates:
         if (c / "torsional.yaml").is_file():

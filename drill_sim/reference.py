@@ -37,7 +37,7 @@ class ReferenceSimulator(Simulator):
             self.t = t_end
             self._close_segment()
             return None
-        checks = self._event_checks(voltage)
+        checks = self._event_checks()
         events, meta = [], []
         for disc, kind, idx, s in checks:
             if kind == "speed":

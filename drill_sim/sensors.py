@@ -33,6 +33,7 @@ GEAR_RATIO = 3969.0 / 289.0          # n, motor shaft to upper disc (section 3.1
 COUNTS_UPPER = 54934.26
 COUNTS_LOWER = 4 * 10000.0            # 40000 counts per lower-disc revolution
 R_BRAKE = 0.042                       # m, lever arm of the brake force sensor
+VELOCITY_CUTOFF_RAD_S = 200.0         # low-pass on the differentiated encoder angles (31.8 Hz)
 
 
 def quantize_angle(theta, counts_per_rev: float) -> np.ndarray:
@@ -208,4 +209,4 @@ class Sensors:
 
 __all__ = ["quantize_angle", "fixed_frame", "co_rotating", "brake_force", "SensorConfig",
            "SensorReadings", "Sensors", "COUNTS_UPPER", "COUNTS_LOWER", "GEAR_RATIO",
-           "R_BRAKE"]
+           "R_BRAKE", "VELOCITY_CUTOFF_RAD_S"]

@@ -18,6 +18,8 @@ from __future__ import annotations
 import numpy as np
 from scipy import signal
 
+from .sensors import VELOCITY_CUTOFF_RAD_S
+
 UNIFORM_RTOL = 1e-6   # allowed relative spread of the sample interval
 
 
@@ -123,7 +125,8 @@ class LowPass:
         return float(self.process(np.array([float(value)]))[0])
 
 
-def velocity_from_angle(t, theta, cutoff_rad_s: float = 200.0, order: int = 2) -> np.ndarray:
+def velocity_from_angle(t, theta, cutoff_rad_s: float = VELOCITY_CUTOFF_RAD_S,
+                        order: int = 2) -> np.ndarray:
     """The rig's velocity estimate from an encoder angle (section 3.1), rad/s.
 
     Backward difference (:func:`differentiate`), then the causal :class:`LowPass` with
@@ -158,8 +161,8 @@ class Differentiator:
     output is again identical to the batch result.
     """
 
-    def __init__(self, cutoff_rad_s: float = 200.0, fs_hz: float | None = None,
-                 order: int = 2) -> None:
+    def __init__(self, cutoff_rad_s: float = VELOCITY_CUTOFF_RAD_S,
+                 fs_hz: float | None = None, order: int = 2) -> None:
         self.cutoff_rad_s = float(cutoff_rad_s)
         self.order = order
         self.fs_hz = None if fs_hz is None else float(fs_hz)

@@ -34,6 +34,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import rk
+from .friction import brake_torque
 from .inputs import (
     FixLateral,
     Hold,
@@ -138,9 +139,6 @@ class _Steps:
         first, last = self.records[0], self.records[-1]
         return first[0], last[0] + last[1]
 
-    def clear(self):
-        self.__init__(self.method)
-
 
 class _Ahead:
     """A step taken past the requested time by a streaming simulator (see _phase)."""
@@ -223,8 +221,9 @@ class Simulator:
         self._h = None
         self._fresh = True
         self._ahead: _Ahead | None = None
+        self._hold_end: dict = {}
+        self._hold_end_t: float | None = None
         self._err_old = 1e-4
-        self.voltage: Voltage | None = None
 
     # ------------------------------------------------------------------ helpers
     @staticmethod
@@ -304,7 +303,7 @@ class Simulator:
         return fun
 
     # ------------------------------------------------------------------ events
-    def _event_checks(self, voltage: Voltage):
+    def _event_checks(self):
         """Switching surfaces of the current mode: (disc, kind, state index, sign).
 
         'speed': a slipping disc, event when s * omega reaches 0; 'hold': a stuck disc
@@ -380,8 +379,12 @@ class Simulator:
                 cand = (tr, disc, "speed", 0)
             else:
                 lo, hi = self._interval(disc)
-                T0 = self._holding(disc, y0, voltage.value(t0))
+                # the start of this step is the end of the previous one in this phase
+                T0 = self._hold_end.get(disc) if self._hold_end_t == t0 else None
+                if T0 is None:
+                    T0 = self._holding(disc, y0, voltage.value(t0))
                 T1 = self._holding(disc, y1, voltage.value(t1))
+                self._hold_end[disc] = T1
                 ym = rk.hermite(y0, f0, y1, f1, h, 0.5)
                 Tm = self._holding(disc, ym, voltage.value(t0 + 0.5 * h))
                 cand = None
@@ -406,6 +409,7 @@ class Simulator:
                     continue
             if best is None or cand[0] < best[0]:
                 best = cand
+        self._hold_end_t = t1
         if best is not None:
             best = best + (Q,)
         return best
@@ -462,7 +466,7 @@ class Simulator:
         self._open_segment(voltage)
         ahead, self._ahead = self._ahead, None
         if ahead is not None and (self._fresh or ahead.voltage is not voltage
-                                  or ahead.mode != self.mode or ahead.t0 > self.t):
+                                  or ahead.mode != self.mode):
             ahead = None
         if ahead is not None:
             if ahead.event is not None and ahead.event[0] <= t_end:
@@ -503,7 +507,8 @@ class Simulator:
             self._fresh = False
         else:
             h = self._h
-        checks = self._event_checks(voltage)
+        checks = self._event_checks()
+        self._hold_end, self._hold_end_t = {}, None   # holding torques at the last step end
         speed = [(idx, sg) for _, kind, idx, sg in checks if kind == "speed"]
         always = any(kind != "speed" for _, kind, _, _ in checks)
         err_old = self._err_old
@@ -623,7 +628,6 @@ class Simulator:
         """Integrate from the current time to ``t_end`` under ``voltage``."""
         if not t_end >= self.t:
             raise InputError(f"cannot advance to t = {t_end!r} s from t = {self.t!r} s")
-        self.voltage = voltage
         self._resolve(voltage.value(self.t))
         same_instant = 0
         while self.t < t_end:
@@ -772,7 +776,6 @@ class Trajectory:
             stick_u[sel] = mode.s_u == 0
             stick_l[sel] = mode.s_l == 0
             fixed[sel] = mode.fixed
-        from .friction import brake_torque
         w_l = Y[:, model.OMEGA_L]
         T_flb = brake_torque(T_fl, np.where(stick_l, 0.0, w_l), model.lower, model.bearing)
         return Trajectory(t, Y, model.state_names, u, T_fu, T_fl, T_flb, stick_u, stick_l,

@@ -67,7 +67,7 @@ class TorsionalStickPhase:
                                 np.zeros_like(alpha)])
 
     # -- first event ------------------------------------------------------------
-    def _brackets(self, g, span: float):
+    def _brackets(self, span: float):
         """Sub-intervals of [0, span] on which g is monotone (real eigenvalues: g is a
         constant plus two exponentials, so its derivative vanishes at most once) or
         shorter than a quarter period (complex eigenvalues)."""
@@ -79,7 +79,7 @@ class TorsionalStickPhase:
 
     def first_crossing(self, g, span: float, split: float | None, xtol: float):
         """First tau in (0, span] where g changes from > 0 to <= 0, or None."""
-        points = self._brackets(g, span)
+        points = self._brackets(span)
         if split is not None and 0.0 < split < span:
             points = sorted(set(points) | {split})
         ga = g(points[0])
