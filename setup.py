@@ -31,10 +31,12 @@ setup(
     entry_points={
         "console_scripts": [
             "drill-sim = drill_sim.cli:main",
-            # ROS 2 node entry points -- `plant`, `filter`, `experiment`, `recorder` and the
-            # all-in-one `drill-rig` -- are added here by the node-suite issue, together with
-            # the drill_rig modules they point at. Do not add entries for modules that do
-            # not exist yet: a console script naming a missing module fails only when run.
+            "drill-rig = drill_rig.cli:main",
+            # the nodes, for `ros2 run drill_rig <node>` (setup.cfg puts them in lib/drill_rig)
+            "plant = drill_rig.plant:main",
+            "filter = drill_rig.filter:main",
+            "experiment = drill_rig.experiment:main",
+            "recorder = drill_rig.recorder:main",
         ],
     },
 )

@@ -6,6 +6,12 @@
                        [--fix-lateral T] [--init NAME=VALUE] [--integrator fast|reference]
     drill-sim equilibrium --config FILE [--set ...] --voltage U
     drill-sim demo [--output-dir DIR]
+    drill-sim bifurcation --config FILE [--set ...] [--parameter u|NAME] --range A B
+                          [--json OUT.json] [--plot OUT.png] [--variant NAME=VALUE ...]
+                          [--map NAME A B]
+    drill-sim excitation --kind quasi-random|validation --duration S [--seed N] --output FILE.csv
+    drill-sim estimate (--csv FILE | --bag DIR) --config START.yaml (--free NAMES | --stage S)
+                       --output FITTED.yaml [--json REPORT.json] [--plot FIT.png]
 
 Bad input (a NaN voltage, a broken schedule, an unknown parameter, a
 malformed YAML) ends with one line ``drill-sim: error: ...`` and exit code 2.
@@ -122,6 +128,46 @@ def build_parser() -> argparse.ArgumentParser:
                       help="override a parameter in every configuration (repeatable)")
     demo.add_argument("--output-dir", default=None, help="folder for CSVs and plots")
     demo.add_argument("--duration", default="100", help="simulated time per run, s")
+
+    # --- bifurcation analysis (drill_sim.bifurcation) ---------------------------------
+    bif = sub.add_parser("bifurcation", help="bifurcation diagram: equilibrium and periodic "
+                                             "branches, Hopf points, folds, ... (JSON + plot)")
+    _add_config(bif)
+    bif.add_argument("--parameter", default="u",
+                     help="continuation parameter: u (motor voltage, V) or a parameter name "
+                          "as for --set (default u)")
+    bif.add_argument("--range", nargs=2, required=True, metavar=("A", "B"),
+                     help="parameter interval")
+    bif.add_argument("--voltage", default=None,
+                     help="fixed motor voltage, V, when --parameter is not u")
+    bif.add_argument("--json", default=None, help="JSON file to write (branches, bifurcations)")
+    bif.add_argument("--plot", default=None, help="PNG bifurcation diagram to write")
+    bif.add_argument("--variant", action="append", metavar="NAME=VALUE[,NAME=VALUE]",
+                     help="overlay the diagram of a parameter variant (repeatable; "
+                          "figures 4.10-4.14, 5.13)")
+    bif.add_argument("--map", nargs=3, default=None, metavar=("NAME", "A", "B"),
+                     help="two-parameter stability map over NAME in [A, B] against the "
+                          "--parameter range (figure 5.15)")
+
+    # --- parameter estimation (drill_sim.excitation, drill_sim.estimation) --------------
+    exc = sub.add_parser("excitation", help="excitation voltage signal (figure 3.13), CSV t,u")
+    exc.add_argument("--kind", choices=("quasi-random", "validation"), required=True)
+    exc.add_argument("--duration", required=True, help="s")
+    exc.add_argument("--seed", default="0", help="random seed (default 0)")
+    exc.add_argument("--output", required=True, help="CSV file to write (columns t,u)")
+
+    est = sub.add_parser("estimate", help="fit parameters to a record (nonlinear least "
+                                          "squares, section 3.3)")
+    src = est.add_mutually_exclusive_group(required=True)
+    src.add_argument("--csv", help="record as CSV (drill-sim simulate --sensors layout)")
+    src.add_argument("--bag", help="record as a rosbag2 folder (MCAP) from drill-rig")
+    _add_config(est)
+    est.add_argument("--free", default=None, help="comma-separated parameters to fit")
+    est.add_argument("--stage", choices=("upper", "lower", "lateral"), default=None,
+                     help="fit the parameters of one stage of section 3.3.2")
+    est.add_argument("--output", required=True, help="fitted parameter YAML to write")
+    est.add_argument("--json", default=None, help="JSON report to write")
+    est.add_argument("--plot", default=None, help="PNG fit plot to write")
     return parser
 
 
@@ -243,6 +289,24 @@ def cmd_demo(args) -> int:
     return run_demo(args.output_dir, duration, configs=configs)
 
 
+def cmd_bifurcation(args) -> int:
+    from .bifurcation import run_cli
+
+    return run_cli(args, _load(args))
+
+
+def cmd_excitation(args) -> int:
+    from .excitation import run_cli
+
+    return run_cli(args)
+
+
+def cmd_estimate(args) -> int:
+    from .estimation import run_cli
+
+    return run_cli(args, _load(args))
+
+
 def main(argv=None) -> int:
     from .simulator import SimulationError
 
@@ -250,7 +314,8 @@ def main(argv=None) -> int:
     try:
         args = parser.parse_args(argv)
         return {"simulate": cmd_simulate, "equilibrium": cmd_equilibrium,
-                "demo": cmd_demo}[args.command](args)
+                "demo": cmd_demo, "bifurcation": cmd_bifurcation,
+                "excitation": cmd_excitation, "estimate": cmd_estimate}[args.command](args)
     except (CliError, ParameterError, InputError, SimulationError) as exc:
         print(f"drill-sim: error: {exc}", file=sys.stderr)
         return 2
