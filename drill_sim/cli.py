@@ -9,7 +9,8 @@
     drill-sim bifurcation --config FILE [--set ...] [--parameter u|NAME] --range A B
                           [--json OUT.json] [--plot OUT.png] [--variant NAME=VALUE ...]
                           [--map NAME A B]
-    drill-sim excitation --kind quasi-random|validation --duration S [--seed N] --output FILE.csv
+    drill-sim excitation --kind quasi-random|validation --duration S [--seed N]
+                         [--amplitude V] --output FILE.csv
     drill-sim estimate (--csv FILE | --bag DIR) --config START.yaml (--free NAMES | --stage S)
                        --output FITTED.yaml [--json REPORT.json] [--plot FIT.png]
 
@@ -154,6 +155,8 @@ def build_parser() -> argparse.ArgumentParser:
     exc.add_argument("--kind", choices=("quasi-random", "validation"), required=True)
     exc.add_argument("--duration", required=True, help="s")
     exc.add_argument("--seed", default="0", help="random seed (default 0)")
+    exc.add_argument("--amplitude", default="5", help="largest |u|, V (default 5, the "
+                                                      "amplifier range)")
     exc.add_argument("--output", required=True, help="CSV file to write (columns t,u)")
 
     est = sub.add_parser("estimate", help="fit parameters to a record (nonlinear least "
