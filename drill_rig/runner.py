@@ -1,0 +1,75 @@
+"""Run one node in its own process: rclpy init, spin, clean stop on SIGINT/SIGTERM.
+
+``run_node(make, name, ros_args)`` is the ``main`` body every drill_rig node shares: it
+initialises rclpy with the ``--ros-args`` part of the command line (without rclpy's own
+signal handlers), builds the node with ``make()`` (an object with a ``.node`` attribute,
+and optionally ``.close()``, called before the node is destroyed, e.g. to close a bag),
+spins until SIGINT or SIGTERM, and returns the exit code: 0 after a clean stop, 2 with a
+one-line ``drill-rig: error: ...`` for bad parameters.
+"""
+
+from __future__ import annotations
+
+import signal
+import sys
+from collections.abc import Callable
+
+from drill_sim.inputs import InputError
+from drill_sim.parameters import ParameterError
+
+SPIN_TIMEOUT_S = 0.1   # the stop flag is checked at least this often
+
+
+def run_node(make: Callable[[], object], name: str, ros_args: list[str],
+             executor: str = "single") -> int:
+    """Build the node with ``make()`` and spin it until SIGINT/SIGTERM; the exit code.
+
+    ``executor``: "single" (rclpy's SingleThreadedExecutor) or "events"
+    (rclpy.experimental.EventsExecutor, for high-rate subscribers; ros-notes.md).
+    """
+    import rclpy
+    from rclpy.exceptions import ParameterException
+    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+    from rclpy.signals import SignalHandlerOptions
+
+    stop = []
+
+    def on_signal(signum, frame):
+        stop.append(signum)
+
+    previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    rclpy.init(args=[name] + list(ros_args), signal_handler_options=SignalHandlerOptions.NO)
+    wrapper = None
+    try:
+        wrapper = make()
+        if executor == "events":
+            from rclpy.experimental import EventsExecutor
+            ex = EventsExecutor()
+        else:
+            ex = SingleThreadedExecutor()
+        ex.add_node(wrapper.node)
+        try:
+            while not stop and rclpy.ok():
+                ex.spin_once(timeout_sec=SPIN_TIMEOUT_S)
+        except (KeyboardInterrupt, ExternalShutdownException):
+            pass
+        return 0
+    except (ParameterError, InputError, ParameterException) as exc:
+        print(f"drill-rig: error: {exc}", file=sys.stderr)
+        return 2
+    finally:
+        if wrapper is not None:
+            close = getattr(wrapper, "close", None)
+            if close is not None:
+                close()
+            try:
+                wrapper.node.destroy_node()
+            except Exception:  # noqa: BLE001 - shutting down anyway
+                pass
+        if rclpy.ok():
+            rclpy.shutdown()
+        for s, handler in previous.items():
+            signal.signal(s, handler)
+
+
+__all__ = ["run_node"]
