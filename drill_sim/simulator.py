@@ -224,6 +224,10 @@ class Simulator:
         self._hold_end: dict = {}
         self._hold_end_t: float | None = None
         self._err_old = 1e-4
+        #: event kinds that end advance() early (e.g. {"stick_lower"}: a Poincare section
+        #: at the stick onset); advance() then returns the event, see ``stopped``
+        self.stop_events: frozenset = frozenset()
+        self.stopped: Event | None = None
 
     # ------------------------------------------------------------------ helpers
     @staticmethod
@@ -624,10 +628,14 @@ class Simulator:
             self.events.append(Event(t_ev, f"slip_{disc}", float(sign)))
             self._resolve(u, forced={disc: sign})
 
-    def advance(self, t_end: float, voltage: Voltage) -> None:
-        """Integrate from the current time to ``t_end`` under ``voltage``."""
+    def advance(self, t_end: float, voltage: Voltage) -> Event | None:
+        """Integrate from the current time to ``t_end`` under ``voltage``.
+
+        Stops early at the first event whose kind is in ``stop_events`` (the state is
+        then the state right after that event) and returns it; else returns None."""
         if not t_end >= self.t:
             raise InputError(f"cannot advance to t = {t_end!r} s from t = {self.t!r} s")
+        self.stopped = None
         self._resolve(voltage.value(self.t))
         same_instant = 0
         while self.t < t_end:
@@ -635,7 +643,13 @@ class Simulator:
             ev = self._phase(t_end, voltage)
             if ev is None:
                 break
+            n_events = len(self.events)
             self._handle(ev, voltage)
+            if self.stop_events:
+                hit = [e for e in self.events[n_events:] if e.kind in self.stop_events]
+                if hit:
+                    self.stopped = hit[0]
+                    return hit[0]
             same_instant = same_instant + 1 if self.t - t_before <= 1e-9 else 0
             if same_instant > 50:
                 raise SimulationError(f"endless switching at t = {self.t!r} s "

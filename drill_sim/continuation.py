@@ -1,0 +1,324 @@
+"""Pseudo-arclength continuation of F(X) = 0, X = (x, p), F: R^(N+1) -> R^N.
+
+Generic: the equilibria and the periodic orbits (shooting) of the rig both use it. A
+*problem* is an object with
+
+* ``evaluate(X) -> (F, info)``: the residual (length N) and anything the problem wants
+  to keep about that evaluation (e.g. the simulated run); may raise
+  :class:`EvaluationError` when F is not defined at X (a run that leaves the section);
+* ``jacobian(X, F, info) -> J``: the N x (N+1) Jacobian at X (the last column is dF/dp);
+* optionally ``point_data(X, J, info) -> dict`` (e.g. Floquet multipliers of the point),
+  ``tests(X, J, info, data) -> dict[str, float]`` (test functions whose zeros are
+  bifurcations; located along the branch by the secant method on the arclength) and
+  ``admissible(X, info, data) -> str | None`` (a reason why a converged point does not
+  belong to the branch, e.g. its event sequence changed: the step is then shortened and
+  the boundary located by bisection, see :class:`ContinuationResult.boundary`).
+
+Method (Keller's pseudo-arclength; Allgower & Georg, *Numerical Continuation Methods*,
+ch. 2; Dankowicz & Schilder, *Recipes for Continuation*, ch. 10): at a converged point
+X_k with unit tangent t_k (null vector of J, oriented as the previous one), predict
+X_k + ds t_k and correct with Newton on [F(X); t_k . (X - X_k) - ds] = 0; a chord Newton
+(the Jacobian of the last point) first, one Jacobian refresh if it stalls, then halve ds.
+The step grows when the corrector needs few iterations. All of this in scaled unknowns
+X / scale, so that states in rad/s, lateral positions in m and the voltage in V weigh
+alike in the arclength.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+class EvaluationError(RuntimeError):
+    """F is not defined at this X (e.g. the run never reaches the Poincare section)."""
+
+
+class ConvergenceError(RuntimeError):
+    """Newton's method did not converge; ``iteration``, ``residual`` and ``X`` say where."""
+
+    def __init__(self, message: str, iteration: int = 0, residual: float = math.nan,
+                 X: np.ndarray | None = None):
+        super().__init__(message)
+        self.iteration = iteration
+        self.residual = residual
+        self.X = X
+
+
+@dataclass
+class ContinuationSettings:
+    """Step control and tolerances (in scaled unknowns, see :func:`continue_branch`)."""
+
+    ds: float = 0.02            #: first step
+    ds_min: float = 1e-6        #: give up (or locate a boundary) below this step
+    ds_max: float = 0.2         #: largest step
+    max_points: int = 200       #: points per branch
+    tol: float = 1e-8           #: Newton: scaled update norm
+    ftol: float = 1e-7          #: Newton: residual norm (in the residual's own units)
+    max_iter: int = 7           #: Newton iterations per attempt
+    grow: float = 1.5           #: step growth after an easy correction (<= 3 iterations)
+    locate_tol: float = 1e-6    #: arclength accuracy of located test-function zeros
+    max_angle: float = 0.5      #: rad: largest turn of the tangent accepted in one step
+
+
+@dataclass
+class ContinuationPoint:
+    X: np.ndarray               #: unknowns (unscaled), p last
+    tangent: np.ndarray         #: unit tangent in scaled unknowns, oriented along the run
+    J: np.ndarray               #: Jacobian (unscaled) at X
+    info: object = None         #: the problem's evaluation record at X
+    data: dict = field(default_factory=dict)
+    tests: dict = field(default_factory=dict)
+
+    @property
+    def p(self) -> float:
+        return float(self.X[-1])
+
+
+@dataclass
+class LocatedZero:
+    """A zero of test function ``name`` between points ``index - 1`` and ``index``."""
+
+    name: str
+    index: int
+    point: ContinuationPoint
+
+
+@dataclass
+class ContinuationResult:
+    points: list[ContinuationPoint]
+    zeros: list[LocatedZero]
+    stop: str                   #: why it stopped: "range", "max_points", "boundary: ...", ...
+    #: with stop "boundary: ...": the last admissible point found by bisection of the step
+    #: towards the first inadmissible one, and that inadmissible point's reason and X
+    boundary: ContinuationPoint | None = None
+    boundary_reason: str = ""
+    beyond: np.ndarray | None = None
+
+
+def null_vector(A: np.ndarray, guess: np.ndarray | None = None) -> np.ndarray:
+    """Unit vector spanning the null space of the N x (N+1) matrix A, oriented along
+    ``guess`` (if given)."""
+    N = A.shape[0]
+    if guess is not None:
+        M = np.vstack([A, guess])
+        rhs = np.zeros(N + 1)
+        rhs[-1] = 1.0
+        try:
+            t = np.linalg.solve(M, rhs)
+            if np.all(np.isfinite(t)):
+                return t / np.linalg.norm(t)
+        except np.linalg.LinAlgError:
+            pass
+    t = np.linalg.svd(A)[2][-1]
+    if guess is not None and t @ guess < 0:
+        t = -t
+    return t
+
+
+def newton(problem, X0: np.ndarray, row: np.ndarray, target: float, scale: np.ndarray,
+           settings: ContinuationSettings, J: np.ndarray | None = None):
+    """Solve F(X) = 0, row . (X / scale) = target by (chord) Newton from X0.
+
+    ``J``: a Jacobian to start with (chord iterations); refreshed once if the residual
+    stops decreasing. Returns (X, F, info, iterations). Raises ConvergenceError."""
+    X = np.array(X0, float)
+    refreshed = J is None
+    F, info = problem.evaluate(X)
+    if J is None:
+        J = problem.jacobian(X, F, info)
+    elif hasattr(problem, "update_jacobian"):
+        J = problem.update_jacobian(J)     # rows that are exact (e.g. a moved phase condition)
+    last = math.inf
+    for it in range(1, settings.max_iter + 1):
+        A = np.vstack([J * scale, row])
+        r = np.concatenate([F, [row @ (X / scale) - target]])
+        try:
+            dx = -np.linalg.solve(A, r)
+        except np.linalg.LinAlgError as exc:
+            raise ConvergenceError(f"singular Newton matrix at iteration {it}", it,
+                                   float(np.linalg.norm(F)), X) from exc
+        X = X + dx * scale
+        F, info = problem.evaluate(X)
+        res = float(np.linalg.norm(F))
+        if not math.isfinite(res):
+            raise ConvergenceError(f"residual not finite at iteration {it}", it, res, X)
+        step = float(np.linalg.norm(dx))
+        if step < settings.tol and res < settings.ftol:
+            return X, F, info, it
+        if res > 0.5 * last and it > 1:
+            if refreshed:
+                if it >= 3 and res > last:
+                    raise ConvergenceError(f"residual grows ({last:.3g} -> {res:.3g}) at "
+                                           f"iteration {it}", it, res, X)
+            else:
+                J = problem.jacobian(X, F, info)
+                refreshed = True
+        last = res
+    raise ConvergenceError(f"no convergence in {settings.max_iter} iterations "
+                           f"(residual {last:.3g})", settings.max_iter, last, X)
+
+
+def _point(problem, X, F, info, J, tangent_guess, scale):
+    if J is None:
+        J = problem.jacobian(X, F, info)
+    t = null_vector(J * scale, tangent_guess)
+    data = problem.point_data(X, J, info) if hasattr(problem, "point_data") else {}
+    pt = ContinuationPoint(X, t, J, info, data)
+    if hasattr(problem, "tests"):
+        pt.tests = dict(problem.tests(X, J, info, data))
+    return pt
+
+
+def continue_branch(problem, X0: np.ndarray, *, scale=None, direction: float = 1.0,
+                    tangent=None, constraint=None, p_range=(-math.inf, math.inf),
+                    settings: ContinuationSettings | None = None,
+                    first: ContinuationPoint | None = None) -> ContinuationResult:
+    """Continue the solution branch of ``problem`` through X0 (see the module doc).
+
+    ``constraint`` (scaled, length N+1) fixes the first point: row . (X - X0) = 0; by
+    default p is fixed (row = e_p). ``tangent`` (scaled): the initial direction, e.g. the
+    critical eigenvector at a Hopf point (then X0 is the predicted point and the
+    constraint defaults to that tangent); otherwise the null vector of J with positive
+    p-component times ``direction``. ``p_range``: stop when p leaves it (the last point
+    is placed on the bound). ``first``: an already converged first point.
+    """
+    settings = settings or ContinuationSettings()
+    X0 = np.asarray(X0, float)
+    n1 = X0.size
+    scale = np.ones(n1) if scale is None else np.asarray(scale, float)
+    lo, hi = p_range
+    if first is None:
+        if constraint is None:
+            constraint = (np.asarray(tangent, float) if tangent is not None
+                          else np.eye(n1)[-1])
+        row = np.asarray(constraint, float)
+        X, F, info, _ = newton(problem, X0, row, row @ (X0 / scale), scale, settings)
+        guess = None
+        if tangent is not None:
+            guess = np.asarray(tangent, float) * direction
+        first = _point(problem, X, F, info, None, guess, scale)
+        if tangent is None and first.tangent[-1] * direction < 0:
+            first.tangent = -first.tangent
+        reason = problem.admissible(X, info, first.data) if hasattr(problem, "admissible") \
+            else None
+        if reason:
+            return ContinuationResult([first], [], f"boundary: {reason}", None, reason, X)
+    points = [first]
+    zeros: list[LocatedZero] = []
+    ds = settings.ds
+    while True:
+        if len(points) >= settings.max_points:
+            return ContinuationResult(points, zeros, "max_points")
+        prev = points[-1]
+        if not lo <= prev.p <= hi:
+            return ContinuationResult(points, zeros, "range")
+        try:
+            new = _step(problem, prev, ds, scale, settings)
+        except (ConvergenceError, EvaluationError) as exc:
+            ds *= 0.5
+            if ds < settings.ds_min:
+                return ContinuationResult(points, zeros, f"no convergence: {exc}")
+            continue
+        reason = (problem.admissible(new.X, new.info, new.data)
+                  if hasattr(problem, "admissible") else None)
+        if reason:
+            # the boundary: bisect between prev (admissible) and the new point
+            last, beyond = _bisect_boundary(problem, prev, ds, scale, settings)
+            return ContinuationResult(points + ([last] if last is not prev else []), zeros,
+                                      f"boundary: {reason}", last, reason,
+                                      new.X if beyond is None else beyond)
+        angle = math.acos(max(-1.0, min(1.0, float(new.tangent @ prev.tangent))))
+        if angle > settings.max_angle and ds > 4 * settings.ds_min:
+            ds *= 0.5
+            continue
+        # bounds of p: place the last point on the bound
+        if not lo <= new.p <= hi:
+            bound = hi if new.p > hi else lo
+            try:
+                last = _locate(problem, prev, ds, scale, settings,
+                               lambda pt, b=bound: pt.p - b)
+                new = last
+            except (ConvergenceError, EvaluationError):
+                pass
+            points.append(new)
+            _detect(problem, points, zeros, scale, settings)
+            return ContinuationResult(points, zeros, "range")
+        points.append(new)
+        _detect(problem, points, zeros, scale, settings)
+        iters = new.data.get("_iterations", 3)
+        if iters <= 3:
+            ds = min(settings.ds_max, ds * settings.grow)
+
+
+def _step(problem, prev: ContinuationPoint, ds: float, scale, settings) -> ContinuationPoint:
+    Xs = prev.X / scale
+    pred = (Xs + ds * prev.tangent) * scale
+    target = prev.tangent @ Xs + ds
+    X, F, info, it = newton(problem, pred, prev.tangent, target, scale, settings, J=prev.J)
+    pt = _point(problem, X, F, info, None, prev.tangent, scale)
+    pt.data["_iterations"] = it
+    return pt
+
+
+def _bisect_boundary(problem, prev, ds, scale, settings):
+    """Bisect the arclength step between the admissible ``prev`` and an inadmissible
+    point ``ds`` ahead: returns the last admissible point and the first inadmissible X."""
+    a, b = 0.0, ds
+    last, beyond = prev, None
+    while b - a > settings.locate_tol:
+        m = 0.5 * (a + b)
+        try:
+            pt = _step(problem, prev, m, scale, settings)
+        except (ConvergenceError, EvaluationError):
+            b = m
+            continue
+        if problem.admissible(pt.X, pt.info, pt.data):
+            b, beyond = m, pt.X
+        else:
+            a, last = m, pt
+    return last, beyond
+
+
+def _locate(problem, prev, ds, scale, settings, g):
+    """Secant iteration on the arclength s in (0, ds] for g(point(s)) = 0."""
+    s0, g0 = 0.0, g(prev)
+    s1 = ds
+    pt1 = _step(problem, prev, s1, scale, settings)
+    g1 = g(pt1)
+    best = pt1
+    for _ in range(30):
+        if g1 == g0:
+            break
+        s2 = s1 - g1 * (s1 - s0) / (g1 - g0)
+        if not (min(0.0, ds) < s2 < max(ds, 0.0) * 1.5 + 1e-15):
+            s2 = 0.5 * (s0 + s1)
+        pt2 = _step(problem, prev, s2, scale, settings)
+        g2 = g(pt2)
+        s0, g0, s1, g1 = s1, g1, s2, g2
+        best = pt2
+        if abs(s1 - s0) < settings.locate_tol or g2 == 0:
+            break
+    return best
+
+
+def _detect(problem, points, zeros, scale, settings):
+    """Sign changes of the test functions (and of the tangent's p-component: a fold in
+    p) between the last two points; locate each by the secant method."""
+    a, b = points[-2], points[-1]
+    names = [("fold", lambda pt: float(pt.tangent[-1]))]
+    for name in b.tests:
+        if name in a.tests:
+            names.append((name, lambda pt, k=name: float(pt.tests.get(k, math.nan))))
+    ds = float(a.tangent @ ((b.X - a.X) / scale))
+    for name, g in names:
+        ga, gb = g(a), g(b)
+        if not (math.isfinite(ga) and math.isfinite(gb)) or ga * gb > 0 or ga == 0:
+            continue
+        try:
+            pt = _locate(problem, a, ds, scale, settings, g)
+        except (ConvergenceError, EvaluationError):
+            pt = b
+        zeros.append(LocatedZero(name, len(points) - 1, pt))
