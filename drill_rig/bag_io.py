@@ -181,6 +181,7 @@ class BagWriter:
         self.closed_splits: list[dict] = []
         self._writer = None
         self._conns: dict[str, object] = {}
+        self._msgdefs: dict[str, tuple[str, str]] = {}
         self._split_start: int | None = None
         self._index = 0
 
@@ -201,8 +202,21 @@ class BagWriter:
             raise BagError(f"topic {topic!r}: unknown message type {msgtype!r}")
         self.topics[topic] = msgtype
         self.counts[topic] = 0
+        if msgtype not in self._msgdefs:   # generating these costs ms: once per type
+            self._msgdefs[msgtype] = (self.store.generate_msgdef(msgtype, ros_version=2)[0],
+                                      self.store.hash_rihs01(msgtype))
         if self._writer is not None:
-            self._conns[topic] = self._writer.add_connection(topic, msgtype, typestore=self.store)
+            self._conns[topic] = self._add_connection(self._writer, topic)
+
+    def _add_connection(self, writer, topic: str):
+        msgtype = self.topics[topic]
+        msgdef, rihs01 = self._msgdefs[msgtype]
+        return writer.add_connection(topic, msgtype, msgdef=msgdef, rihs01=rihs01)
+
+    def open(self) -> None:
+        """Open the first split now (else the first write does; that takes a few ms)."""
+        if self._writer is None:
+            self._open_split()
 
     def _open_split(self) -> None:
         from rosbags.rosbag2 import StoragePlugin, Writer
@@ -214,8 +228,7 @@ class BagWriter:
             writer.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
         writer.open()
         self._writer = writer
-        self._conns = {topic: writer.add_connection(topic, msgtype, typestore=self.store)
-                       for topic, msgtype in self.topics.items()}
+        self._conns = {topic: self._add_connection(writer, topic) for topic in self.topics}
 
     def _close_split(self) -> None:
         from ruamel.yaml import YAML

@@ -1,0 +1,252 @@
+"""``drill-rig recorder``: record the rig's topics into a rosbag2 bag (MCAP, rosbags).
+
+    drill-rig recorder --output DIR [--namespace NS] [--split-duration S]
+                       [--topics a,b,...] [--compress] [--sim-time] [--ros-args ...]
+
+Subscribes with ``raw=True`` and writes the serialized messages straight into
+:class:`drill_rig.bag_io.BagWriter` (no deserialization), at log time = the node's clock
+(simulated time under ``use_sim_time``; the header stamps inside the messages are the
+plant's simulation time either way). The bag folder is split every ``--split-duration``
+seconds of log time into closed, indexed splits, so a killed recorder loses at most the
+split it was writing (and even that is mostly recovered by ``bag_io.open_bag``).
+SIGINT/SIGTERM close the bag cleanly. On exit it prints the number of messages received
+per topic (one JSON line ``recorder: counts {...}``), which benchmarks compare with what
+was published.
+
+Topics: by default ``interface.RECORDED_TOPICS`` relative to the node's namespace plus
+``/clock`` and ``/diagnostics``. Known rig topics are subscribed at once; other topics
+given with ``--topics`` are subscribed when they appear in the graph, with the type
+their publishers offer. QoS: ``interface.sensor_qos()`` (reliable KEEP_LAST, matching
+the rig's reliable publishers) with a deeper queue of RECORDER_QUEUE_DEPTH, so that the
+pause of a split rollover loses nothing.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import json
+import struct
+import sys
+import time
+
+from drill_rig import interface
+from drill_rig.bag_io import TOPIC_TYPES, BagError, BagWriter, check_output_folder
+
+DEFAULT_SPLIT_DURATION_S = 60.0
+DISCOVERY_PERIOD_S = 0.5     # graph poll for topics of unknown type
+#: the recorder's own queue depth per topic (QoS otherwise as interface.sensor_qos()):
+#: 10 s of a 1 kHz stream, so a split rollover (~0.1 s) or a busy core loses nothing
+RECORDER_QUEUE_DEPTH = 10_000
+_CLOCK = struct.Struct("<iI")     # little-endian CDR (encapsulation 0x0001)
+_CLOCK_BE = struct.Struct(">iI")  # big-endian CDR (0x0000)
+
+
+def default_topics() -> list[str]:
+    """Relative rig topics plus the absolute /clock and /diagnostics."""
+    return [*interface.RECORDED_TOPICS, interface.CLOCK, interface.DIAGNOSTICS]
+
+
+def message_class(msgtype: str):
+    """'sensor_msgs/msg/JointState' -> the rclpy message class."""
+    try:
+        pkg, sub, name = msgtype.split("/")
+        return getattr(importlib.import_module(f"{pkg}.{sub}"), name)
+    except (ValueError, ImportError, AttributeError):
+        raise BagError(f"message type {msgtype!r} is not available in this Python") from None
+
+
+def clock_ns(data: bytes) -> int:
+    """Time (ns) in a serialized rosgraph_msgs/Clock: CDR header, int32 sec, uint32 nanosec."""
+    sec, nanosec = (_CLOCK if data[1] == 1 else _CLOCK_BE).unpack_from(data, 4)
+    return sec * 1_000_000_000 + nanosec
+
+
+class Recorder:
+    """The recorder node: raw subscriptions into a BagWriter, counts per topic."""
+
+    def __init__(self, node, writer: BagWriter, topics: list[str]) -> None:
+        self.node = node
+        self.writer = writer
+        # log time: wall clock, or the last /clock under use_sim_time (what node.now()
+        # gives, read from the raw /clock message instead of a 5 us now() per message)
+        self.sim_time = bool(node.get_parameter("use_sim_time").value)
+        self._sim_ns = 0
+        self.qos = interface.sensor_qos()
+        self.qos.depth = RECORDER_QUEUE_DEPTH
+        self.received: dict[str, int] = {}
+        self.error: Exception | None = None
+        self._subs = {}
+        self._pending: list[str] = []
+        resolved = [node.resolve_topic_name(name) for name in topics]
+        if self.sim_time and interface.CLOCK not in resolved:
+            self._subscribe_clock_only()
+        for name in topics:
+            full = node.resolve_topic_name(name)
+            msgtype = TOPIC_TYPES.get(name) or TOPIC_TYPES.get(full)
+            if msgtype is None:
+                self._pending.append(full)
+            else:
+                self._subscribe(full, msgtype)
+        self._timer = (node.create_timer(DISCOVERY_PERIOD_S, self._discover)
+                       if self._pending else None)
+
+    def _subscribe(self, topic: str, msgtype: str) -> None:
+        self.writer.add_topic(topic, msgtype)
+        self.received[topic] = 0
+        write, wall_ns = self.writer.write, time.time_ns
+        is_clock = topic == interface.CLOCK
+
+        def callback(data: bytes, topic=topic) -> None:
+            if self.error is not None:
+                return
+            try:
+                if self.sim_time:
+                    if is_clock:
+                        self._sim_ns = clock_ns(data)
+                    t_ns = self._sim_ns
+                else:
+                    t_ns = wall_ns()
+                write(topic, t_ns, data)
+                self.received[topic] += 1
+            except Exception as err:  # noqa: BLE001 -- disk full etc.: stop and close
+                self.error = err
+                self.node.get_logger().error(f"writing {topic!r} failed: {err}; stopping")
+
+        self._subs[topic] = self.node.create_subscription(
+            message_class(msgtype), topic, callback, self.qos, raw=True)
+
+    def _subscribe_clock_only(self) -> None:
+        """Follow /clock for the log time without recording it."""
+        def on_clock(data: bytes) -> None:
+            self._sim_ns = clock_ns(data)
+
+        self._subs[interface.CLOCK] = self.node.create_subscription(
+            message_class(TOPIC_TYPES[interface.CLOCK]), interface.CLOCK, on_clock, self.qos,
+            raw=True)
+
+    def _discover(self) -> None:
+        found = dict(self.node.get_topic_names_and_types())
+        for topic in list(self._pending):
+            if topic in found and found[topic]:
+                self._subscribe(topic, found[topic][0])
+                self._pending.remove(topic)
+                self.node.get_logger().info(f"recording {topic} ({found[topic][0]})")
+        if not self._pending and self._timer is not None:
+            self._timer.cancel()
+
+    def stop(self) -> None:
+        """Stop receiving (destroy the subscriptions)."""
+        for sub in self._subs.values():
+            self.node.destroy_subscription(sub)
+        self._subs.clear()
+
+
+def parser() -> argparse.ArgumentParser:
+    class _Parser(argparse.ArgumentParser):
+        def error(self, message):
+            print(f"drill-rig: error: recorder: {message}", file=sys.stderr)
+            raise SystemExit(2)
+
+    p = _Parser(prog="drill-rig recorder",
+                description="Record the rig's topics into a rosbag2 bag (MCAP storage).")
+    p.add_argument("--output", "-o", required=True,
+                   help="new bag folder (must not exist; its parent must be writable)")
+    p.add_argument("--namespace", default="", help="the rig's namespace, e.g. rig2")
+    p.add_argument("--split-duration", type=float, default=DEFAULT_SPLIT_DURATION_S,
+                   help=f"s of log time per split (default {DEFAULT_SPLIT_DURATION_S:g})")
+    p.add_argument("--topics", help="comma-separated topics instead of the default set "
+                   "(relative names are in the namespace)")
+    p.add_argument("--compress", action="store_true", help="zstd-compress the MCAP chunks")
+    p.add_argument("--sim-time", action="store_true",
+                   help="log time from /clock (use_sim_time:=true)")
+    return p
+
+
+def _split_ros_args(argv: list[str]) -> tuple[list[str], list[str]]:
+    if "--ros-args" in argv:
+        i = argv.index("--ros-args")
+        return argv[:i], argv[i:]
+    return argv, []
+
+
+def main(argv=None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    own, ros_args = _split_ros_args(argv)
+    args = parser().parse_args(own)
+    split = args.split_duration
+    if not (split == split and 0 < split < float("inf")):
+        print(f"drill-rig: error: recorder: --split-duration {split!r}: must be a finite "
+              f"number of seconds > 0", file=sys.stderr)
+        return 2
+    topics = default_topics()
+    if args.topics is not None:
+        topics = [t.strip() for t in args.topics.split(",") if t.strip()]
+        if not topics:
+            print(f"drill-rig: error: recorder: --topics {args.topics!r}: no topic names",
+                  file=sys.stderr)
+            return 2
+    try:
+        check_output_folder(args.output)    # before anything subscribes
+    except BagError as err:
+        print(f"drill-rig: error: recorder: {err}", file=sys.stderr)
+        return 2
+
+    import rclpy
+    from rclpy.executors import ExternalShutdownException
+    from rclpy.experimental import EventsExecutor
+    from rclpy.parameter import Parameter
+
+    rclpy.init(args=["drill_rig_recorder", *ros_args])
+    writer = node = recorder = None
+    code = 0
+    try:
+        overrides = [Parameter("use_sim_time", value=True)] if args.sim_time else []
+        node = rclpy.create_node("drill_rig_recorder", namespace=args.namespace or None,
+                                 parameter_overrides=overrides)
+        writer = BagWriter(args.output, split_duration=split, compress=args.compress)
+        recorder = Recorder(node, writer, topics)
+        writer.open()
+        print(f"recorder: recording {len(recorder.received)} topics into {args.output}"
+              + (f" (waiting for {', '.join(recorder._pending)})" if recorder._pending else ""),
+              flush=True)
+        ex = EventsExecutor()
+        ex.add_node(node)
+        try:
+            while rclpy.ok() and recorder.error is None:
+                ex.spin_once(timeout_sec=0.2)
+        except (KeyboardInterrupt, ExternalShutdownException):
+            pass
+        if recorder.error is not None:
+            print(f"drill-rig: error: recorder: writing failed: {recorder.error}",
+                  file=sys.stderr)
+            code = 1
+    except BagError as err:
+        print(f"drill-rig: error: recorder: {err}", file=sys.stderr)
+        code = 2
+    finally:
+        if recorder is not None:
+            recorder.stop()
+        if writer is not None:
+            t0 = time.perf_counter()
+            try:
+                writer.close()
+                n_splits = len(writer.closed_splits)
+                print(f"recorder: closed {args.output}: {n_splits} split(s), "
+                      f"{sum(writer.counts.values())} messages "
+                      f"(closing took {time.perf_counter() - t0:.3f} s)", flush=True)
+            except Exception as err:  # noqa: BLE001 -- report, keep the closed splits
+                print(f"drill-rig: error: recorder: closing {args.output} failed: {err}",
+                      file=sys.stderr)
+                code = code or 1
+        if recorder is not None:
+            print("recorder: counts " + json.dumps(recorder.received), flush=True)
+        if node is not None:
+            node.destroy_node()
+        if rclpy.ok():
+            rclpy.shutdown()
+    return code
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
