@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import heapq
 import shutil
+import struct
 import warnings
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
@@ -49,6 +50,7 @@ TOPIC_TYPES = {
     interface.LATERAL_FILTERED: "sensor_msgs/msg/JointState",
     interface.LATERAL_DISPLACEMENT: "geometry_msgs/msg/Vector3Stamped",
     interface.BRAKE_FORCE: "geometry_msgs/msg/WrenchStamped",
+    getattr(interface, "EXPERIMENT_EVENT", "experiment_event"): "std_msgs/msg/String",
     interface.CLOCK: "rosgraph_msgs/msg/Clock",
     interface.DIAGNOSTICS: "diagnostic_msgs/msg/DiagnosticArray",
 }
@@ -430,7 +432,7 @@ def _recover_mcap(file: Path, store) -> tuple[list[tuple[int, str, bytes]], dict
                     msgs.append((rec.log_time, channels[rec.channel_id][0], bytes(rec.data)))
                 elif isinstance(rec, Footer):
                     ended = "complete"
-    except (McapError, EOFError, OSError, ValueError) as err:
+    except (McapError, EOFError, OSError, ValueError, struct.error) as err:
         ended = f"truncated ({type(err).__name__}{': ' + str(err) if str(err) else ''})"
     except Exception as err:  # noqa: BLE001 -- corrupt data of any kind ends the recovery
         ended = f"corrupt ({type(err).__name__}: {err})"
@@ -510,8 +512,10 @@ def open_bag(path) -> Bag:
                 if msgs else "")
         of = f" of {expected} listed" if expected >= 0 else ""
         state = "unfinished split" if file.parent != path else "split"
+        lost = ("no message lost" if expected == len(msgs)
+                else "the rest of it is lost")
         notes.append(f"{state} {file.relative_to(path)} {ended}: recovered {len(msgs)}{of} "
-                     f"messages{span}; the rest of it is lost")
+                     f"messages{span}; {lost}")
     recovered.sort(key=lambda m: m[0])
     if not indexed and not recovered:
         raise BagError(f"bag {str(path)!r}: no readable messages ({'; '.join(notes)})")

@@ -42,9 +42,15 @@ _CLOCK = struct.Struct("<iI")     # little-endian CDR (encapsulation 0x0001)
 _CLOCK_BE = struct.Struct(">iI")  # big-endian CDR (0x0000)
 
 
+#: the experiment's step events (drill_rig.experiment), so a bag can be cut into steps
+EXPERIMENT_EVENT = getattr(interface, "EXPERIMENT_EVENT", "experiment_event")
+
+
 def default_topics() -> list[str]:
-    """Relative rig topics plus the absolute /clock and /diagnostics."""
-    return [*interface.RECORDED_TOPICS, interface.CLOCK, interface.DIAGNOSTICS]
+    """Relative rig topics and experiment events, plus the absolute /clock, /diagnostics."""
+    topics = [*interface.RECORDED_TOPICS, EXPERIMENT_EVENT, interface.CLOCK,
+              interface.DIAGNOSTICS]
+    return list(dict.fromkeys(topics))
 
 
 def message_class(msgtype: str):
@@ -113,8 +119,11 @@ class Recorder:
                 self.error = err
                 self.node.get_logger().error(f"writing {topic!r} failed: {err}; stopping")
 
+        qos = self.qos
+        if topic.rsplit("/", 1)[-1] == EXPERIMENT_EVENT and hasattr(interface, "event_qos"):
+            qos = interface.event_qos()      # transient local: events sent before we joined
         self._subs[topic] = self.node.create_subscription(
-            message_class(msgtype), topic, callback, self.qos, raw=True)
+            message_class(msgtype), topic, callback, qos, raw=True)
 
     def _subscribe_clock_only(self) -> None:
         """Follow /clock for the log time without recording it."""

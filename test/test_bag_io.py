@@ -1,0 +1,247 @@
+"""Bags of the rig (drill_rig.bag_io): split recordings, read back by two independent
+readers with the same values, truncated and unclosed bags recovered and reported."""
+
+import os
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import pytest
+from mcap.reader import make_reader
+from mcap_ros2.decoder import DecoderFactory
+from rosbags.highlevel import AnyReader
+
+from drill_rig.bag_io import (
+    BagError,
+    BagRecoveryWarning,
+    BagWriter,
+    RigRecord,
+    open_bag,
+    read_record,
+    write_record,
+)
+
+BAGS = Path(__file__).resolve().parent.parent / "bags"
+SAMPLE_BAGS = sorted(p for p in BAGS.iterdir() if (p / "metadata.yaml").is_file()) \
+    if BAGS.is_dir() else []
+
+
+def make_record(n=3000, dt=1e-3, lateral=True):
+    t = np.arange(n) * dt
+    u = np.where(t < 0.5 * t[-1], 2.0, 3.0)
+    omega_l = 5.0 + np.sin(2 * np.pi * t)
+    rec = RigRecord(t=t, u=u, theta_u=4.0 * t, theta_l=np.cumsum(omega_l) * dt,
+                    omega_u=np.full(n, 4.0), omega_l=omega_l)
+    if lateral:
+        rec.x0, rec.y0 = 1e-3 * np.cos(4 * t), 1e-3 * np.sin(4 * t)
+        rec.r = np.hypot(rec.x0, rec.y0)
+        rec.brake_force = 0.5 + 0.1 * np.sin(t)
+    return rec
+
+
+@pytest.fixture(scope="module")
+def split_bag(tmp_path_factory):
+    path = tmp_path_factory.mktemp("bags") / "run"
+    rec = make_record()
+    counts = write_record(path, rec, split_duration=1.0, clock_period=0.01)
+    return path, rec, counts
+
+
+def test_a_record_comes_back_with_the_same_values_from_a_split_bag(split_bag):
+    path, rec, counts = split_bag
+    assert sorted(p.name for p in path.glob("*.mcap")) == ["run_0.mcap", "run_1.mcap",
+                                                           "run_2.mcap"]
+    back = read_record(path)
+    assert back.notes == ()
+    np.testing.assert_allclose(back.t, rec.t, rtol=0, atol=1e-9)   # ns stamps
+    for name in ("u", "theta_u", "theta_l", "x0", "y0", "brake_force", "omega_u", "omega_l",
+                 "r"):
+        np.testing.assert_array_equal(getattr(back, name), getattr(rec, name), err_msg=name)
+    assert counts["/joint_states"] == 3000 and counts["/applied_voltage"] == 2
+
+
+def test_the_split_folder_is_one_bag_for_anyreader_with_all_messages(split_bag):
+    path, _, counts = split_bag
+    with AnyReader([path]) as reader:
+        assert reader.message_count == sum(counts.values())
+        got = {c.topic: c.msgcount for c in reader.connections}
+    assert got == counts
+
+
+def _mcap_values(path: Path, topic: str):
+    """(log times, decoded messages) of a topic from every split, with the mcap library."""
+    out = []
+    for file in sorted(path.glob("*.mcap"), key=lambda p: int(p.stem.rsplit("_", 1)[1])):
+        with file.open("rb") as fh:
+            reader = make_reader(fh, decoder_factories=[DecoderFactory()])
+            out += [(m.log_time, d) for _, _, m, d in reader.iter_decoded_messages([topic])]
+    return out
+
+
+def _rosbags_values(path: Path, topic: str):
+    with AnyReader([path]) as reader:
+        conns = [c for c in reader.connections if c.topic == topic]
+        return [(t, reader.deserialize(data, c.msgtype))
+                for c, t, data in reader.messages(connections=conns)]
+
+
+def _compare_readers(path: Path):
+    with AnyReader([path]) as reader:
+        topics = {c.topic: c.msgtype for c in reader.connections if c.msgcount}
+    assert "/joint_states" in topics
+    for topic, msgtype in topics.items():
+        a, b = _rosbags_values(path, topic), _mcap_values(path, topic)
+        assert len(a) == len(b) > 0, topic
+        assert [t for t, _ in a] == [t for t, _ in b], topic
+        for (_, x), (_, y) in zip(a, b, strict=True):
+            if msgtype == "sensor_msgs/msg/JointState":
+                assert list(x.name) == list(y.name)
+                assert (x.header.stamp.sec, x.header.stamp.nanosec) == \
+                    (y.header.stamp.sec, y.header.stamp.nanosec)
+                np.testing.assert_array_equal(x.position, np.asarray(y.position))
+                np.testing.assert_array_equal(x.velocity, np.asarray(y.velocity))
+            elif msgtype == "std_msgs/msg/Float64":
+                assert x.data == y.data
+            elif msgtype == "geometry_msgs/msg/Vector3Stamped":
+                assert (x.vector.x, x.vector.y) == (y.vector.x, y.vector.y)
+            elif msgtype == "geometry_msgs/msg/WrenchStamped":
+                assert (x.wrench.force.x, x.wrench.torque.z) == \
+                    (y.wrench.force.x, y.wrench.torque.z)
+            elif msgtype == "rosgraph_msgs/msg/Clock":
+                assert (x.clock.sec, x.clock.nanosec) == (y.clock.sec, y.clock.nanosec)
+            elif msgtype == "std_msgs/msg/String":
+                assert x.data == y.data
+
+
+def test_rosbags_and_the_independent_mcap_reader_give_the_same_values(split_bag):
+    _compare_readers(split_bag[0])
+
+
+@pytest.mark.parametrize("bag", SAMPLE_BAGS, ids=lambda p: p.name)
+def test_sample_bags_read_the_same_with_rosbags_and_mcap_and_are_small(bag):
+    size = sum(f.stat().st_size for f in bag.iterdir())
+    assert size < 5e6, f"{bag.name} is {size / 1e6:.1f} MB"
+    _compare_readers(bag)
+    rec = read_record(bag)
+    assert rec.t.size > 1000 and rec.notes == ()
+
+
+@pytest.mark.parametrize("keep, expected", [(-200, 3000), (0.5, 2000)],
+                         ids=["index-cut-off", "cut-mid-chunk"])
+def test_a_truncated_split_is_recovered_up_to_the_cut_and_said_so(split_bag, tmp_path, keep,
+                                                                   expected):
+    """Cutting the end (index, footer) off the last split loses no message; cutting into
+    its data loses the chunk that was cut (rosbags writes chunks of up to 1 MiB), and
+    the closed splits before it stay whole."""
+    path, rec, _ = split_bag
+    bad = tmp_path / "run"
+    bad.mkdir()
+    for f in path.iterdir():
+        (bad / f.name).write_bytes(f.read_bytes())
+    last = bad / "run_2.mcap"
+    data = last.read_bytes()
+    last.write_bytes(data[:keep] if keep < 0 else data[: int(len(data) * keep)])
+    with pytest.warns(BagRecoveryWarning, match="run_2.mcap truncated"):
+        back = read_record(bad)
+    n_js = expected
+    note = next(n for n in back.notes if "run_2.mcap truncated" in n)
+    listed = 5100   # joint_states, lateral, brake, filtered x2 for 1000 samples + clock
+    assert f"of {listed} listed" in note
+    assert back.t.size == n_js
+    np.testing.assert_array_equal(back.theta_l, rec.theta_l[:n_js])
+    np.testing.assert_array_equal(back.u, rec.u[:n_js])
+
+
+KILLED_WRITER = textwrap.dedent("""
+    import os, signal, sys
+    from drill_rig.bag_io import BagWriter, joint_state
+    w = BagWriter(sys.argv[1], split_duration=1.0)
+    w.add_topic("/joint_states", "sensor_msgs/msg/JointState")
+    for k in range(int(sys.argv[2])):
+        t = k * 1e-3
+        w.write_msg("/joint_states", int(k * 1e6), joint_state(w.store, t, ["upper_disc",
+                    "lower_disc"], [t, 2 * t]))
+    os.kill(os.getpid(), signal.SIGKILL)
+""")
+
+
+def test_a_killed_writer_loses_at_most_its_last_split(tmp_path):
+    path = tmp_path / "killed"
+    env = {k: v for k, v in os.environ.items()}
+    proc = subprocess.run([sys.executable, "-c", KILLED_WRITER, str(path), "2500"], env=env,
+                          timeout=60)
+    assert proc.returncode == -9
+    assert (path / "metadata.yaml").is_file() and (path / "killed_2").is_dir()
+    with pytest.warns(BagRecoveryWarning, match="unfinished split killed_2"):
+        bag = open_bag(path)
+    # the two closed splits are complete; the unfinished one had nothing on disk yet
+    assert 2000 <= bag.counts["/joint_states"] <= 2500
+    with AnyReader([path]) as reader:            # the closed part is a valid bag as it is
+        assert reader.message_count == 2000
+
+
+def test_bad_bag_paths_give_errors_that_name_them(tmp_path):
+    with pytest.raises(BagError, match="does not exist"):
+        open_bag(tmp_path / "nope")
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(BagError, match="not a bag"):
+        open_bag(tmp_path / "empty")
+    (tmp_path / "file.mcap").write_bytes(b"not an mcap")
+    with pytest.raises(BagError, match="is a file"):
+        open_bag(tmp_path / "file.mcap")
+    junk = tmp_path / "junk"
+    junk.mkdir()
+    (junk / "junk_0.mcap").write_bytes(b"\x00" * 100)
+    with pytest.raises(BagError, match="no readable messages.*junk_0.mcap"):
+        open_bag(junk)
+
+
+def test_missing_topics_are_named(tmp_path):
+    path = tmp_path / "novolt"
+    with BagWriter(path) as bag:
+        bag.add_topic("/rig2/joint_states", "sensor_msgs/msg/JointState")
+    with pytest.raises(BagError, match=r"/joint_states.*/applied_voltage or /motor_voltage"):
+        read_record(path)
+    with pytest.raises(BagError, match=r"missing topic\(s\) /rig2/applied_voltage or"):
+        read_record(path, namespace="rig2")
+
+
+def test_an_existing_or_unwritable_bag_folder_is_refused_and_left_alone(tmp_path):
+    existing = tmp_path / "old"
+    existing.mkdir()
+    (existing / "keep.txt").write_text("data")
+    with pytest.raises(BagError, match="exists already"):
+        BagWriter(existing)
+    assert (existing / "keep.txt").read_text() == "data"
+    with pytest.raises(BagError, match="parent folder .* does not exist"):
+        BagWriter(tmp_path / "no" / "such" / "bag")
+    blocker = tmp_path / "a_file"
+    blocker.write_text("x")
+    with pytest.raises(BagError, match="does not exist"):
+        BagWriter(blocker / "bag")
+    with pytest.raises(BagError, match="split_duration"):
+        BagWriter(tmp_path / "x", split_duration=0.0)
+
+
+def test_voltage_on_wall_log_time_is_mapped_to_the_stamps(tmp_path):
+    """A recorder on wall time: the header stamps are simulation time, the log times are
+    not; the voltage (no header) is placed via the joint_states log time."""
+    path = tmp_path / "wall"
+    offset_ns = 1_700_000_000 * 10**9
+    with BagWriter(path) as bag:
+        from drill_rig.bag_io import float64, joint_state
+
+        bag.add_topic("/joint_states", "sensor_msgs/msg/JointState")
+        bag.add_topic("/applied_voltage", "std_msgs/msg/Float64")
+        for k in range(100):
+            t = k * 1e-2
+            if k in (0, 50):
+                bag.write_msg("/applied_voltage", offset_ns + k * 10**7,
+                              float64(bag.store, 1.0 if k == 0 else 4.0))
+            bag.write_msg("/joint_states", offset_ns + k * 10**7,
+                          joint_state(bag.store, t, ["upper_disc", "lower_disc"], [t, t]))
+    rec = read_record(path)
+    assert rec.x0 is None and rec.omega_l is None and rec.r is None
+    np.testing.assert_array_equal(rec.u, np.where(np.arange(100) < 50, 1.0, 4.0))
