@@ -1,0 +1,398 @@
+"""The filter node: velocities from the encoder angles, LVDT low-pass, radial displacement.
+
+    drill-rig filter [--rate HZ] [--ros-args -p velocity_cutoff:=200.0 -p use_sim_time:=true]
+
+As on the rig (section 3.1): the encoder angles of ``joint_states`` are differentiated
+numerically and low-passed causally at ``velocity_cutoff`` (200 rad/s) ->
+``joint_states_filtered`` (position = the encoder angles, velocity = the filtered speeds);
+the LVDT readings x0, y0 of ``lateral_displacement`` are low-passed at ``lvdt_cutoff``
+(5 Hz) -> ``lateral_filtered`` (names x0, y0, r; r = hypot(x0, y0)). The filters are
+:class:`drill_sim.signals.Differentiator` and :class:`drill_sim.signals.LowPass`
+(2nd-order Butterworth). Outputs carry the stamps of their inputs, so the node works the
+same in real time, in simulated time and on a played-back bag.
+
+Samples are buffered and filtered in chunks (at least every ``flush_period`` wall-clock
+seconds, or every ``max_batch`` samples): that is what lets a Python node keep up with
+several kHz of simulated time; the latency it adds is at most ``flush_period``.
+
+The sample rate comes from the stamps (or the ``rate`` parameter): a duplicate or
+out-of-order stamp is skipped, a gap of whole samples restarts the filters, stamps that
+jump backwards by more than a second (a new run, a bag played again) or leave the sample
+grid start a new stream; each kind is warned about once.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+
+import numpy as np
+
+from drill_rig import interface
+from drill_rig.params import (
+    NodeParam,
+    check_node_value,
+    declare_node_parameters,
+    read_node_parameters,
+    split_ros_args,
+    unknown_overrides,
+)
+from drill_rig.runner import run_node
+from drill_sim.parameters import PARAMETER_NAMES, ParameterError
+from drill_sim.sensors import VELOCITY_CUTOFF_RAD_S
+from drill_sim.signals import Differentiator, LowPass
+
+LVDT_CUTOFF_HZ = 5.0       # section 3.1
+RESTART_BACKWARDS_S = 1.0  # stamps this far back start a new stream
+GRID_TOLERANCE = 0.25      # of a sample interval: further off the grid is a new stream
+
+FILTER_PARAMETERS = (
+    NodeParam("rate", 0.0, "sample rate of the inputs, Hz (0 = from the stamps)",
+              minimum=0.0),
+    NodeParam("velocity_cutoff", VELOCITY_CUTOFF_RAD_S, "cut-off of the causal low-pass "
+              "on the differentiated encoder angles, rad/s", minimum=0.0,
+              exclusive_minimum=True),
+    NodeParam("lvdt_cutoff", LVDT_CUTOFF_HZ, "cut-off of the causal low-pass on the LVDT "
+              "readings, Hz", minimum=0.0, exclusive_minimum=True),
+    NodeParam("flush_period", 0.005, "wall-clock seconds between filter runs over the "
+              "buffered samples (the latency added)", minimum=0.0, exclusive_minimum=True,
+              maximum=1.0),
+    NodeParam("max_batch", 200, "filter as soon as this many samples are buffered",
+              minimum=1),
+)
+_ROWS = {row.name: row for row in FILTER_PARAMETERS}
+
+
+def _seconds(stamp) -> float:
+    return stamp.sec + stamp.nanosec * 1e-9
+
+
+class Sampling:
+    """Places the stamps of one stream on a uniform sample grid.
+
+    ``place(t)`` returns ("ok", index), ("gap", index) (samples were lost: restart the
+    filters), ("new", 0) (a new stream starts at this sample), ("skip", None) (duplicate
+    or out of order) or ("pending", None) (first sample, the rate is not known yet).
+    """
+
+    def __init__(self, rate_hz: float = 0.0):
+        self.fixed_rate = float(rate_hz) or None
+        self.fs: float | None = self.fixed_rate
+        self.t0: float | None = None     # stamp of grid index 0
+        self.index: int | None = None
+
+    def restart(self) -> None:
+        self.fs, self.t0, self.index = self.fixed_rate, None, None
+
+    def place(self, t: float) -> tuple[str, int | None]:
+        if self.t0 is None:
+            self.t0, self.index = t, 0
+            return ("new", 0) if self.fs else ("pending", None)
+        last = self.t0 + self.index / self.fs if self.fs else self.t0
+        if t <= last:
+            if last - t > RESTART_BACKWARDS_S:
+                self.restart()
+                self.t0, self.index = t, 0
+                return ("new", 0) if self.fs else ("pending", None)
+            return "skip", None
+        if self.fs is None:                    # second sample: the rate
+            self.fs = round(1.0 / (t - self.t0), 3)
+            self.index = 1
+            return "first", 1
+        k = (t - self.t0) * self.fs
+        n = int(round(k))
+        if abs(k - n) > GRID_TOLERANCE:
+            self.restart()
+            self.t0, self.index = t, 0
+            return ("new", 0) if self.fs else ("pending", None)
+        gap = n - self.index > 1
+        self.index = n
+        return ("gap" if gap else "ok"), n
+
+
+class _Stream:
+    """Buffered samples of one input topic and the filters that run over them."""
+
+    def __init__(self, name: str, width: int, rate_hz: float):
+        self.name = name
+        self.width = width
+        self.sampling = Sampling(rate_hz)
+        self.stamps: list = []        # header stamps (messages) to publish with
+        self.index: list[int] = []
+        self.values: list[tuple] = []
+        self.breaks: list[int] = []   # positions in the buffer where filters restart
+        self.pending = None           # (stamp, values) of a first sample, rate unknown
+        self.warned: set[str] = set()
+
+    def add(self, stamp, values, warn) -> None:
+        action, idx = self.sampling.place(_seconds(stamp))
+        if action == "pending":
+            self.pending = (stamp, values)
+            return
+        if action == "skip":
+            if "skip" not in self.warned:
+                warn(f"{self.name}: duplicate or out-of-order stamp {_seconds(stamp):.9f} s "
+                     "skipped (warned once)")
+                self.warned.add("skip")
+            return
+        if action in ("new", "gap"):
+            self.breaks.append(len(self.stamps))
+            if action == "gap" and "gap" not in self.warned:
+                warn(f"{self.name}: samples missing before {_seconds(stamp):.6f} s; filters "
+                     "restarted (warned once)")
+                self.warned.add("gap")
+            if action == "new" and self.stamps + self.index and "new" not in self.warned:
+                warn(f"{self.name}: stamps jumped to {_seconds(stamp):.6f} s; a new stream "
+                     "starts there (warned once)")
+                self.warned.add("new")
+        if action == "first":
+            self.breaks.append(len(self.stamps))
+            if self.pending is not None:
+                self.stamps.append(self.pending[0])
+                self.index.append(0)
+                self.values.append(self.pending[1])
+                self.pending = None
+        self.stamps.append(stamp)
+        self.index.append(idx)
+        self.values.append(values)
+
+    def __len__(self) -> int:
+        return len(self.stamps)
+
+    def take(self):
+        """(stamps, index array, values (N, width), restart positions); buffer emptied."""
+        out = (self.stamps, np.asarray(self.index, dtype=float),
+               np.asarray(self.values, dtype=float).reshape(-1, self.width), self.breaks)
+        self.stamps, self.index, self.values, self.breaks = [], [], [], []
+        return out
+
+
+class FilterNode:
+    """The filter: a ROS node (``self.node``) over drill_sim's streaming filters."""
+
+    def __init__(self, overrides: dict | None = None, node_name: str = "filter"):
+        from rclpy.clock import Clock, ClockType
+        from rclpy.node import Node
+        from sensor_msgs.msg import JointState
+
+        self.node = node = Node(node_name)
+        self.log = node.get_logger()
+        defaults = dict(overrides or {})
+        rows = [NodeParam(r.name, defaults.get(r.name, r.default), r.description, r.minimum,
+                          r.exclusive_minimum, r.maximum, r.read_only)
+                for r in FILTER_PARAMETERS]
+        declare_node_parameters(node, rows)
+        unknown = [n for n in unknown_overrides(node, tuple(_ROWS)) if n not in PARAMETER_NAMES]
+        if unknown:
+            raise ParameterError(f"unknown parameter {unknown[0]!r} (known: "
+                                 f"{', '.join(_ROWS)})")
+        self.settings = read_node_parameters(node, rows, source="filter parameters")
+        self._check_cutoffs(self.settings)
+        self._JointState = JointState
+        self._reset_streams()
+
+        qos = interface.sensor_qos()
+        from geometry_msgs.msg import Vector3Stamped
+
+        self.pub_joint = node.create_publisher(JointState, interface.JOINT_STATES_FILTERED, qos)
+        self.pub_lateral = node.create_publisher(JointState, interface.LATERAL_FILTERED, qos)
+        node.create_subscription(JointState, interface.JOINT_STATES, self._on_joint, qos)
+        node.create_subscription(Vector3Stamped, interface.LATERAL_DISPLACEMENT,
+                                 self._on_lateral, qos)
+        node.add_on_set_parameters_callback(self._on_set_parameters)
+        self._timer = node.create_timer(self.settings["flush_period"], self.flush,
+                                        clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self._warned: set[str] = set()
+        self.n_in = 0
+        self.n_out = 0
+        self.log.info(f"filter: {self.settings['velocity_cutoff']:g} rad/s on the encoder "
+                      f"speeds, {self.settings['lvdt_cutoff']:g} Hz on the LVDTs")
+
+    # ------------------------------------------------------------------ setup
+    @staticmethod
+    def _check_cutoffs(settings: dict) -> None:
+        rate = settings["rate"]
+        if rate:
+            for key, hz in (("velocity_cutoff", settings["velocity_cutoff"] / (2 * math.pi)),
+                            ("lvdt_cutoff", settings["lvdt_cutoff"])):
+                if hz >= rate / 2:
+                    raise ParameterError(f"filter parameters: parameter {key!r} = "
+                                         f"{settings[key]!r} must be below the Nyquist "
+                                         f"frequency {rate / 2:g} Hz of rate = {rate!r}")
+
+    def _reset_streams(self) -> None:
+        rate = self.settings["rate"]
+        self.joint = _Stream(interface.JOINT_STATES, 2, rate)
+        self.lateral = _Stream(interface.LATERAL_DISPLACEMENT, 2, rate)
+        self._diff: list[Differentiator] | None = None
+        self._lowpass: list[LowPass] | None = None
+        self._fs_joint = self._fs_lateral = None
+
+    def _warn_once(self, key: str, text: str) -> None:
+        if key not in self._warned:
+            self._warned.add(key)
+            self.log.warning(text + " (warned once)")
+
+    # ------------------------------------------------------------------ inputs
+    def _on_joint(self, msg) -> None:
+        self.n_in += 1
+        try:
+            iu = msg.name.index(interface.JOINTS[0])
+            il = msg.name.index(interface.JOINTS[1])
+            values = (msg.position[iu], msg.position[il])
+        except (ValueError, IndexError):
+            self._warn_once("names", f"joint_states without positions of "
+                            f"{list(interface.JOINTS)} (names {list(msg.name)}, "
+                            f"{len(msg.position)} positions) skipped")
+            return
+        if not all(math.isfinite(v) for v in values):
+            self._warn_once("nan", f"joint_states with non-finite angles {values} skipped")
+            return
+        self.joint.add(msg.header.stamp, values, self.log.warning)
+        if len(self.joint) >= self.settings["max_batch"]:
+            self.flush()
+
+    def _on_lateral(self, msg) -> None:
+        values = (msg.vector.x, msg.vector.y)
+        if not all(math.isfinite(v) for v in values):
+            self._warn_once("nan_lat", f"lateral_displacement with non-finite values "
+                            f"{values} skipped")
+            return
+        self.lateral.add(msg.header.stamp, values, self.log.warning)
+        if len(self.lateral) >= self.settings["max_batch"]:
+            self.flush()
+
+    # ------------------------------------------------------------------ filtering
+    def flush(self) -> None:
+        if len(self.joint):
+            self._flush_joint()
+        if len(self.lateral):
+            self._flush_lateral()
+
+    @staticmethod
+    def _runs(n: int, breaks: list[int]):
+        edges = sorted({0, n, *[b for b in breaks if 0 <= b < n]})
+        return [(a, b, a in breaks) for a, b in zip(edges[:-1], edges[1:])]
+
+    def _flush_joint(self) -> None:
+        fs = self.joint.sampling.fs
+        stamps, index, values, breaks = self.joint.take()
+        if fs != self._fs_joint or self._diff is None:
+            cutoff = self.settings["velocity_cutoff"]
+            self._diff = [Differentiator(cutoff, fs) for _ in range(2)]
+            self._fs_joint = fs
+        velocity = np.empty_like(values)
+        for a, b, restart in self._runs(len(stamps), breaks):
+            t = index[a:b] / fs
+            for j, d in enumerate(self._diff):
+                if restart:
+                    d.reset()
+                velocity[a:b, j] = d.process(t, values[a:b, j])
+        msg = self._JointState()
+        msg.name = list(interface.JOINTS)
+        for stamp, pos, vel in zip(stamps, values.tolist(), velocity.tolist()):
+            msg.header.stamp = stamp
+            msg.position = pos
+            msg.velocity = vel
+            self.pub_joint.publish(msg)
+        self.n_out += len(stamps)
+
+    def _flush_lateral(self) -> None:
+        fs = self.lateral.sampling.fs
+        stamps, _, values, breaks = self.lateral.take()
+        if fs != self._fs_lateral or self._lowpass is None:
+            cutoff = 2 * math.pi * self.settings["lvdt_cutoff"]
+            self._lowpass = [LowPass(cutoff, fs) for _ in range(2)]
+            self._fs_lateral = fs
+            breaks = sorted(set(breaks) | {0})
+        out = np.empty_like(values)
+        for a, b, restart in self._runs(len(stamps), breaks):
+            for j, lp in enumerate(self._lowpass):
+                if restart:
+                    lp.reset(values[a, j])
+                out[a:b, j] = lp.process(values[a:b, j])
+        r = np.hypot(out[:, 0], out[:, 1])
+        msg = self._JointState()
+        msg.name = list(interface.LATERAL_FILTERED_NAMES)
+        for stamp, (x0, y0), rr in zip(stamps, out.tolist(), r.tolist()):
+            msg.header.stamp = stamp
+            msg.position = [x0, y0, rr]
+            self.pub_lateral.publish(msg)
+
+    # ------------------------------------------------------------------ parameters
+    def _on_set_parameters(self, parameters):
+        from rcl_interfaces.msg import SetParametersResult
+
+        new = dict(self.settings)
+        try:
+            for p in parameters:
+                if p.name == "use_sim_time":
+                    continue
+                if p.name not in _ROWS:
+                    raise ParameterError(f"set_parameters: unknown parameter {p.name!r} "
+                                         f"(known: {', '.join(_ROWS)})")
+                new[p.name] = check_node_value(_ROWS[p.name], p.value, "set_parameters")
+            self._check_cutoffs(new)
+        except ParameterError as exc:
+            self.log.warning(f"rejected: {exc}")
+            return SetParametersResult(successful=False, reason=str(exc))
+        self.flush()
+        changed = {k for k in new if new[k] != self.settings[k]}
+        self.settings = new
+        if changed & {"rate", "velocity_cutoff", "lvdt_cutoff"}:
+            self._reset_streams()
+        if "flush_period" in changed:
+            from rclpy.clock import Clock, ClockType
+
+            self.node.destroy_timer(self._timer)
+            self._timer = self.node.create_timer(new["flush_period"], self.flush,
+                                                 clock=Clock(clock_type=ClockType.STEADY_TIME))
+        return SetParametersResult(successful=True)
+
+    def close(self) -> None:
+        """Filter and publish what is still buffered."""
+        try:
+            self.flush()
+        except Exception:  # noqa: BLE001 - shutting down
+            pass
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):
+        print(f"drill-rig: error: filter: {message}", file=sys.stderr)
+        raise SystemExit(2)
+
+
+def parser() -> argparse.ArgumentParser:
+    p = _Parser(prog="drill-rig filter", description="Velocities from the encoder angles "
+                "(differentiation + causal low-pass), LVDT low-pass and r.",
+                epilog="ROS options follow --ros-args: -p velocity_cutoff:=200.0, "
+                "-p lvdt_cutoff:=5.0, -p rate:=1000.0, -p use_sim_time:=true, "
+                "-r __ns:=/rig2.")
+    p.add_argument("--rate", type=float, help="input sample rate, Hz (default: from the "
+                   "stamps)")
+    p.add_argument("--velocity-cutoff", type=float, help="rad/s (default 200)")
+    p.add_argument("--lvdt-cutoff", type=float, help="Hz (default 5)")
+    return p
+
+
+def main(argv=None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    own, ros_args = split_ros_args(argv)
+    args = parser().parse_args(own)
+    overrides = {}
+    try:
+        for key in ("rate", "velocity_cutoff", "lvdt_cutoff"):
+            value = getattr(args, key)
+            if value is not None:
+                overrides[key] = check_node_value(_ROWS[key], value, "command line")
+    except ParameterError as exc:
+        print(f"drill-rig: error: {exc}", file=sys.stderr)
+        return 2
+    return run_node(lambda: FilterNode(overrides), "drill_rig_filter", ros_args,
+                    executor="events")
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
