@@ -1,0 +1,166 @@
+"""The recorder over DDS: what a publisher sends is in the bag after SIGINT or SIGTERM;
+SIGKILL loses at most the split being written; a bad output folder is refused at once."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+from rosbags.highlevel import AnyReader
+
+from drill_rig import interface
+from drill_rig.bag_io import BagRecoveryWarning, open_bag, read_record
+from drill_rig.processes import start_node
+
+#: this module's offset from the suite's ROS_DOMAIN_ID (other DDS test modules use others)
+DOMAIN_OFFSET = 3
+READY = r"recorder: recording"
+
+
+@pytest.fixture(scope="module")
+def domain_id():
+    return (int(os.environ.get("ROS_DOMAIN_ID", "42")) + DOMAIN_OFFSET) % 233
+
+
+@pytest.fixture(scope="module")
+def ros(domain_id):
+    """An rclpy context and node on this module's domain, shut down afterwards."""
+    rclpy = pytest.importorskip("rclpy")
+    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, domain_id=domain_id)
+    node = rclpy.create_node("test_recorder_pub", context=ctx)
+    yield rclpy, ctx, node
+    node.destroy_node()
+    rclpy.shutdown(context=ctx)
+
+
+class RigPublisher:
+    """joint_states (stamp k ms, positions k, -k mrad) and applied_voltage (every 100)."""
+
+    def __init__(self, ros, namespace=""):
+        rclpy, self.ctx, node = ros
+        from sensor_msgs.msg import JointState
+        from std_msgs.msg import Float64
+
+        ns = f"/{namespace}" if namespace else ""
+        self.js = node.create_publisher(JointState, f"{ns}/{interface.JOINT_STATES}",
+                                        interface.sensor_qos())
+        self.volt = node.create_publisher(Float64, f"{ns}/{interface.APPLIED_VOLTAGE}",
+                                          interface.sensor_qos())
+        self.node, self.msg, self.Float64 = node, JointState(), Float64
+        self.msg.name = list(interface.JOINTS)
+        self.k = 0
+
+    def wait_matched(self, timeout=15.0):
+        deadline = time.monotonic() + timeout
+        while self.js.get_subscription_count() == 0 or self.volt.get_subscription_count() == 0:
+            assert time.monotonic() < deadline, "recorder did not subscribe in time"
+            time.sleep(0.05)
+        time.sleep(0.5)    # let the recorder's side of the match settle too
+
+    def publish(self, n, rate_hz):
+        t0 = time.perf_counter()
+        for i in range(n):
+            k = self.k
+            if k % 100 == 0:
+                self.volt.publish(self.Float64(data=float(k // 100)))
+            self.msg.header.stamp.sec, self.msg.header.stamp.nanosec = divmod(k * 10**6, 10**9)
+            self.msg.position = [k * 1e-3, -k * 1e-3]
+            self.js.publish(self.msg)
+            self.k += 1
+            while time.perf_counter() < t0 + (i + 1) / rate_hz:
+                pass
+        return self.k
+
+
+def counts_from(output: str) -> dict:
+    line = next(ln for ln in output.splitlines() if ln.startswith("recorder: counts "))
+    return json.loads(line[len("recorder: counts "):])
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+def test_every_published_message_is_in_the_closed_bag_after_a_stop_signal(ros, domain_id,
+                                                                          tmp_path, sig):
+    bag = tmp_path / "rec"
+    rec = start_node("recorder", ["--output", bag, "--split-duration", "0.5"],
+                     domain_id=domain_id, ready=READY)
+    try:
+        rec.wait_ready(timeout=30)
+        pub = RigPublisher(ros)
+        pub.wait_matched()
+        n = pub.publish(1500, rate_hz=2000.0)
+        time.sleep(1.0)
+        rec.send(sig)
+        rec.popen.wait(timeout=20)
+    finally:
+        code = rec.stop()
+    assert code == 0, rec.output()
+    counts = counts_from(rec.output())
+    assert counts["/joint_states"] == n and counts["/applied_voltage"] == n // 100
+    r = read_record(bag)
+    assert r.notes == ()
+    k = np.arange(n)
+    np.testing.assert_allclose(r.t, k * 1e-3, atol=1e-9)
+    np.testing.assert_array_equal(r.theta_l, -k * 1e-3)
+    np.testing.assert_array_equal(r.u, k // 100)
+    assert len(list(bag.glob("rec_*.mcap"))) >= 2        # 0.75 s of wall time, 0.5 s splits
+    with AnyReader([bag]) as reader:
+        assert reader.message_count == n + n // 100
+
+
+def test_sigkill_loses_at_most_the_split_being_written(ros, domain_id, tmp_path):
+    bag = tmp_path / "killed"
+    rec = start_node("recorder", ["--output", bag, "--split-duration", "0.5",
+                                  "--namespace", "rig7"], domain_id=domain_id, ready=READY)
+    try:
+        rec.wait_ready(timeout=30)
+        pub = RigPublisher(ros, namespace="rig7")
+        pub.wait_matched()
+        n = pub.publish(2000, rate_hz=1000.0)      # 2 s: three or four closed splits
+        time.sleep(0.5)
+        rec.send(signal.SIGKILL)
+        rec.popen.wait(timeout=20)
+    finally:
+        rec.stop()
+    with AnyReader([bag]) as reader:                # the closed splits, as one bag
+        closed = {c.topic: c.msgcount for c in reader.connections}
+    assert n - 700 <= closed["/rig7/joint_states"] < n     # at most one 0.5 s split (+ slack)
+    with pytest.warns(BagRecoveryWarning, match="unfinished split"):
+        bag_read = open_bag(bag)
+    assert closed["/rig7/joint_states"] <= bag_read.counts["/rig7/joint_states"] <= n
+    with pytest.warns(BagRecoveryWarning):
+        r = read_record(bag, namespace="rig7")
+    k = np.arange(r.t.size)
+    np.testing.assert_array_equal(r.theta_u, k * 1e-3)     # no gaps in what was kept
+
+
+def _run_recorder(args, domain_id):
+    env = dict(os.environ, ROS_DOMAIN_ID=str(domain_id),
+               ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    return subprocess.run([sys.executable, "-m", "drill_rig.cli", "recorder", *args],
+                          env=env, capture_output=True, text=True, timeout=60)
+
+
+def test_an_existing_or_unwritable_output_folder_is_a_one_line_error(tmp_path, domain_id):
+    old = tmp_path / "old"
+    old.mkdir()
+    (old / "precious.mcap").write_bytes(b"recorded before")
+    proc = _run_recorder(["--output", str(old)], domain_id)
+    assert proc.returncode == 2
+    assert proc.stderr.strip().splitlines() == [
+        f"drill-rig: error: recorder: bag folder {str(old)!r} exists already; refusing to "
+        "overwrite it (choose a new name)"]
+    assert (old / "precious.mcap").read_bytes() == b"recorded before"
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    proc = _run_recorder(["--output", str(blocker / "bag")], domain_id)
+    assert proc.returncode == 2 and "does not exist" in proc.stderr
+    proc = _run_recorder(["--output", str(tmp_path / "new"), "--split-duration", "nan"],
+                         domain_id)
+    assert proc.returncode == 2 and "--split-duration nan" in proc.stderr
+    assert not (tmp_path / "new").exists()
