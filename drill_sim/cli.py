@@ -12,6 +12,7 @@
     drill-sim excitation --kind quasi-random|validation --duration S [--seed N]
                          [--amplitude V] --output FILE.csv
     drill-sim estimate (--csv FILE | --bag DIR) --config START.yaml (--free NAMES | --stage S)
+                       [--fix NAMES] [--validate RECORD] [--rate HZ] [--r2-min R2]
                        --output FITTED.yaml [--json REPORT.json] [--plot FIT.png]
 
 Bad input (a NaN voltage, a broken schedule, an unknown parameter, a
@@ -166,8 +167,22 @@ def build_parser() -> argparse.ArgumentParser:
     src.add_argument("--bag", help="record as a rosbag2 folder (MCAP) from drill-rig")
     _add_config(est)
     est.add_argument("--free", default=None, help="comma-separated parameters to fit")
-    est.add_argument("--stage", choices=("upper", "lower", "lateral"), default=None,
-                     help="fit the parameters of one stage of section 3.3.2")
+    est.add_argument("--stage", choices=("upper", "lower", "friction", "lateral"), default=None,
+                     help="fit one stage of section 3.3.2 / 4.1: upper (disc alone, theta_u), "
+                          "lower (string + bearings, brake off, theta_l), friction (brake "
+                          "law, theta_l), lateral (full model, r)")
+    est.add_argument("--fix", default=None,
+                     help="comma-separated parameters to keep out of the stage's free set")
+    est.add_argument("--validate", default=None, metavar="RECORD",
+                     help="second record (CSV or bag folder) to report the validation R^2 on")
+    est.add_argument("--namespace", default="", help="ROS namespace of the bag's topics")
+    est.add_argument("--rate", default=None,
+                     help="rate the residuals are compared at, Hz (default 100)")
+    est.add_argument("--r2-min", default=None,
+                     help="R^2 below which the fit counts as not converged (default 0.999 "
+                          "for theta_u, theta_l, 0.95 for r)")
+    est.add_argument("--max-iter", default=None,
+                     help="largest number of least-squares evaluations (default 40)")
     est.add_argument("--output", required=True, help="fitted parameter YAML to write")
     est.add_argument("--json", default=None, help="JSON report to write")
     est.add_argument("--plot", default=None, help="PNG fit plot to write")

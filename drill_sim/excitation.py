@@ -84,8 +84,9 @@ def quasi_random(duration: float, seed: int = 0, amplitude: float = 5.0,
     n_max = int(math.ceil(duration / hold_min)) + 1
     holds = np.maximum(np.round(rng.uniform(hold_min, hold_max, n_max) / grid), 1) * grid
     starts = np.concatenate(([0.0], np.cumsum(holds)[:-1]))
-    # on the grid exactly: k * grid, not a sum of rounded floats
-    starts = np.round(starts / grid) * grid
+    # on the grid exactly: k / (1 / grid) is the float nearest k * grid (e.g. 5.52, not
+    # 552 * 0.01 = 5.5200000000000005), the same float as a sample time k / rate
+    starts = np.round(starts / grid) / (1.0 / grid)
     keep = starts < duration
     t = starts[keep]
     u = rng.uniform(-amplitude, amplitude, n_max)[keep]
@@ -108,7 +109,7 @@ def validation(duration: float, seed: int = 0, amplitude: float = 5.0,
     phases = rng.uniform(0.0, 2.0 * np.pi, 3)
     weights = np.array([1.0, 0.8, 0.6])
     n = max(int(math.ceil(duration / step - 1e-9)), 1)
-    t = np.arange(n) * step
+    t = np.arange(n) / (1.0 / step)   # k / 20 = the sample time k * 50 / 1000 exactly
     tm = t + 0.5 * step  # value of each step: the multisine at its middle
     raw = (weights * np.sin(2.0 * np.pi * tm[:, None] / periods + phases)).sum(axis=1)
     peak = np.max(np.abs(raw))

@@ -102,3 +102,11 @@ def test_cli_writes_the_csv_and_refuses_bad_arguments(tmp_path, capsys):
     assert main(["excitation", "--kind", "quasi-random", "--duration", "5",
                  "--output", str(tmp_path / "nope" / "q.csv")]) == 2
     assert "does not exist" in capsys.readouterr().err
+
+
+def test_switching_times_are_the_same_floats_as_the_samples_of_a_1_khz_record():
+    q = quasi_random(60.0, seed=0)
+    samples = np.arange(60000) / 1000.0
+    assert np.isin(q.t, samples).all()
+    v = validation(10.0, seed=0)
+    assert np.isin(v.t, samples).all()
