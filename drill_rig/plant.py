@@ -39,6 +39,7 @@ from __future__ import annotations
 import argparse
 import math
 import os
+import struct
 import sys
 import tempfile
 import time
@@ -82,6 +83,12 @@ PLANT_PARAMETERS = (
     NodeParam("real_time_factor", 0.0, "simulated-time mode: simulated seconds per wall "
               "second; 0 = as fast as the reliable subscribers acknowledge", minimum=0.0),
     NodeParam("publish_true_state", True, "also publish joint_states_true (exact state)"),
+    NodeParam("pace_topic", interface.JOINT_STATES_FILTERED, "sim-time mode, factor 0: a "
+              "stamped topic derived from ours (the filter's output); the plant stays at most "
+              "max_ahead seconds ahead of its last stamp while it has a publisher ('' = off)",
+              read_only=True),
+    NodeParam("max_ahead", 0.5, "sim-time mode, factor 0: how far (simulated s) the plant "
+              "may run ahead of pace_topic", minimum=0.0, exclusive_minimum=True),
     NodeParam("config", "", "rig config (torsional|full|FILE); setting it at run time "
               "loads every rig parameter of that file"),
 )
@@ -91,6 +98,8 @@ BATCH_WALL_S = 0.02        # a timer callback works at most this long before yie
 ACK_TIMEOUT_S = 2.0        # sim-time mode, factor 0: longest wait for the subscribers
 CLOCK_HZ = 100.0           # /clock messages per simulated second in sim-time mode
 DIAGNOSTICS_PERIOD_S = 1.0  # wall clock
+PACE_STALL_S = 2.0         # wall s without progress of pace_topic before going on alone
+_STAMP_LE, _STAMP_BE = struct.Struct("<iI"), struct.Struct(">iI")
 MAX_LAG_S = 0.5            # real-time mode: further behind than this, drop the lag
 
 
@@ -142,6 +151,7 @@ class PlantNode:
         self.sim_time = bool(own["sim_time"])
         self.real_time_factor = float(own["real_time_factor"])
         self.publish_true = bool(own["publish_true_state"])
+        self.max_ahead = float(own["max_ahead"])
 
         self.model = make_model(self.params)
         self.sim = Simulator(self.model, keep_dense=False)
@@ -185,6 +195,15 @@ class PlantNode:
         node.create_service(Trigger, interface.RESET, self._on_reset)
         node.create_service(SetBool, interface.SET_LATERAL_FIXED, self._on_set_lateral)
         node.add_on_set_parameters_callback(self._on_set_parameters)
+        # back-pressure in unpaced sim time: DDS acknowledges a sample when it reaches
+        # the reader's queue, not when the node has processed it, so a slow subscriber
+        # would lose samples; the filter's output stamps say how far it has got
+        self._paced_stamp: float | None = None
+        self._pace_wait_since: float | None = None
+        self._pace_sub = None
+        if self.sim_time and own["pace_topic"]:
+            self._pace_sub = node.create_subscription(JointState, own["pace_topic"],
+                                                      self._on_pace, sensor_qos, raw=True)
 
         self._wall_anchor = time.monotonic()
         self._sim_anchor = 0.0
@@ -202,7 +221,12 @@ class PlantNode:
         if getattr(self, "_timer", None) is not None:
             self.node.destroy_timer(self._timer)
         unpaced = self.sim_time and self.real_time_factor == 0
-        period = 0.0 if unpaced else min(1.0 / self.rate, 0.001) if not self.sim_time else 0.002
+        if unpaced:
+            period = 0.001      # a blocked callback returns at once; no busy loop
+        elif self.sim_time:
+            period = 0.002
+        else:
+            period = min(1.0 / self.rate, 0.001)
         self._timer = self.node.create_timer(period, self._on_timer)
 
     @property
@@ -229,7 +253,7 @@ class PlantNode:
             if pace > 0:
                 target = self._sim_anchor + (start - self._wall_anchor) * pace
                 due = int(math.floor((target - self.t) * self.rate + 1e-9))
-                if due * pace / self.rate > MAX_LAG_S * max(pace, 1.0):
+                if due / self.rate > MAX_LAG_S * pace:
                     if not self.sim_time:
                         self.log.warning(f"plant cannot keep up with real time at "
                                          f"{self.rate:g} Hz: {due} ticks behind, "
@@ -242,7 +266,7 @@ class PlantNode:
                     due -= n
             else:
                 n = max(1, int(self.rate * 0.05))
-                while time.monotonic() - start < BATCH_WALL_S:
+                while time.monotonic() - start < BATCH_WALL_S and not self._pace_blocked():
                     self._run_ticks(n)
                     for pub in self._reliable:
                         if pub.get_subscription_count():
@@ -250,6 +274,32 @@ class PlantNode:
         except SimulationError as exc:
             self.log.error(f"simulation failed: {exc}; resetting to rest")
             self._reset_state()
+
+    def _on_pace(self, data: bytes) -> None:
+        # serialized std_msgs/Header first: CDR encapsulation (4 bytes), int32 sec,
+        # uint32 nanosec, in the byte order the encapsulation names
+        sec, nanosec = (_STAMP_LE if data[1] == 1 else _STAMP_BE).unpack_from(data, 4)
+        self._paced_stamp = sec + nanosec * 1e-9
+
+    def _pace_blocked(self) -> bool:
+        """True while the paced subscriber is more than max_ahead behind (bounded wait)."""
+        if self._pace_sub is None or self._pace_sub.get_publisher_count() == 0:
+            self._pace_wait_since = None
+            return False
+        seen = self._paced_stamp if self._paced_stamp is not None else 0.0
+        if self.t - seen <= self.max_ahead:
+            self._pace_wait_since = None
+            return False
+        now = time.monotonic()
+        if self._pace_wait_since is None:
+            self._pace_wait_since = now
+        elif now - self._pace_wait_since > PACE_STALL_S:
+            self.log.warning(f"{self._pace_sub.topic_name} has not followed for "
+                             f"{PACE_STALL_S:g} s (last stamp {seen:.3f} s, plant at "
+                             f"{self.t:.3f} s): going on without it",
+                             throttle_duration_sec=10.0)
+            return False
+        return True
 
     # ------------------------------------------------------------------ ticks
     def _voltage_now(self, t: float) -> None:

@@ -51,6 +51,7 @@ from typing import TextIO
 READY_PATTERNS = {
     "plant": r"\bplant: model \w+",
     "filter": r"\bfilter: ",
+    "recorder": r"^recorder: recording ",
 }
 OUTPUT_LINES = 2000           # lines of a child's output kept for error messages
 DEFAULT_STOP_TIMEOUT_S = 5.0
