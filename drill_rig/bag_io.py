@@ -38,6 +38,8 @@ import numpy as np
 from drill_rig import interface
 from drill_sim.sensors import R_BRAKE
 
+#: the experiment's step events (drill_rig.experiment; std_msgs/String with JSON)
+TOPIC_EXPERIMENT_EVENT = getattr(interface, "EXPERIMENT_EVENT", "experiment_event")
 #: message type of every topic the rig publishes (relative names, as in interface.py)
 TOPIC_TYPES = {
     interface.MOTOR_VOLTAGE: "std_msgs/msg/Float64",
@@ -50,7 +52,7 @@ TOPIC_TYPES = {
     interface.LATERAL_FILTERED: "sensor_msgs/msg/JointState",
     interface.LATERAL_DISPLACEMENT: "geometry_msgs/msg/Vector3Stamped",
     interface.BRAKE_FORCE: "geometry_msgs/msg/WrenchStamped",
-    getattr(interface, "EXPERIMENT_EVENT", "experiment_event"): "std_msgs/msg/String",
+    TOPIC_EXPERIMENT_EVENT: "std_msgs/msg/String",
     interface.CLOCK: "rosgraph_msgs/msg/Clock",
     interface.DIAGNOSTICS: "diagnostic_msgs/msg/DiagnosticArray",
 }
@@ -675,6 +677,27 @@ def read_record(path, namespace: str = "") -> RigRecord:
         notes=tuple(bag.notes))
 
 
+def read_events(path, namespace: str = "") -> list[dict]:
+    """The experiment's step events in the bag (JSON objects of ``<ns>/experiment_event``,
+    in log-time order); [] if the topic was not recorded. BagError on a malformed one."""
+    import json
+
+    bag = open_bag(path)
+    topic = topic_name(TOPIC_EXPERIMENT_EVENT, namespace)
+    if topic not in bag.topics:
+        return []
+    events = []
+    for _, log_ns, msg in bag.decoded([topic]):
+        try:
+            ev = json.loads(msg.data)
+        except ValueError as err:
+            raise BagError(f"bag {str(path)!r}: {topic} at log time {log_ns / NS_PER_S:.3f} s "
+                           f"is not JSON: {msg.data[:80]!r} ({err})") from None
+        if isinstance(ev, dict):
+            events.append(ev)
+    return events
+
+
 def write_record(path, record: RigRecord, namespace: str = "",
                  split_duration: float | None = None, compress: bool = True,
                  clock_period: float | None = None) -> dict[str, int]:
@@ -748,5 +771,5 @@ def write_record(path, record: RigRecord, namespace: str = "",
 
 
 __all__ = ["BagError", "BagRecoveryWarning", "BagWriter", "Bag", "RigRecord", "TOPIC_TYPES",
-           "open_bag", "read_record", "write_record", "check_output_folder", "topic_name",
-           "typestore"]
+           "open_bag", "read_record", "read_events", "write_record", "check_output_folder",
+           "topic_name", "typestore"]
