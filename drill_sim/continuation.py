@@ -12,7 +12,9 @@ Generic: the equilibria and the periodic orbits (shooting) of the rig both use i
   bifurcations; located along the branch by the secant method on the arclength) and
   ``admissible(X, info, data) -> str | None`` (a reason why a converged point does not
   belong to the branch, e.g. its event sequence changed: the step is then shortened and
-  the boundary located by bisection, see :class:`ContinuationResult.boundary`).
+  the boundary located by bisection, see :class:`ContinuationResult.boundary`), and
+  ``is_boundary(point, reason) -> bool``: whether that located point really ends the
+  branch (False: the corrector jumped onto a neighbouring branch; go on with short steps).
 
 Method (Keller's pseudo-arclength; Allgower & Georg, *Numerical Continuation Methods*,
 ch. 2; Dankowicz & Schilder, *Recipes for Continuation*, ch. 10): at a converged point
@@ -58,7 +60,8 @@ class ContinuationSettings:
     tol: float = 1e-8           #: Newton: scaled update norm
     ftol: float = 1e-7          #: Newton: residual norm (in the residual's own units)
     max_iter: int = 7           #: Newton iterations per attempt
-    grow: float = 1.5           #: step growth after an easy correction (<= 3 iterations)
+    grow: float = 1.5           #: step growth after an easy correction
+    easy: int = 4               #: corrector iterations that count as easy
     locate_tol: float = 1e-6    #: arclength accuracy of located test-function zeros
     max_angle: float = 0.5      #: rad: largest turn of the tangent accepted in one step
 
@@ -146,8 +149,9 @@ def newton(problem, X0: np.ndarray, row: np.ndarray, target: float, scale: np.nd
         if not math.isfinite(res):
             raise ConvergenceError(f"residual not finite at iteration {it}", it, res, X)
         step = float(np.linalg.norm(dx))
-        if step < settings.tol and res < settings.ftol:
-            return X, F, info, it
+        if res < settings.ftol and (step < settings.tol or
+                                    (res < 1e-2 * settings.ftol and step < 1e2 * settings.tol)):
+            return X, F, info, it       # (the second: at the noise level of the runs)
         if res > 0.5 * last and it > 1:
             if refreshed:
                 if it >= 3 and res > last:
@@ -209,6 +213,8 @@ def continue_branch(problem, X0: np.ndarray, *, scale=None, direction: float = 1
     points = [first]
     zeros: list[LocatedZero] = []
     ds = settings.ds
+    ds_cap = settings.ds_max
+    jumps = 0
     while True:
         if len(points) >= settings.max_points:
             return ContinuationResult(points, zeros, "max_points")
@@ -227,6 +233,16 @@ def continue_branch(problem, X0: np.ndarray, *, scale=None, direction: float = 1
         if reason:
             # the boundary: bisect between prev (admissible) and the new point
             last, beyond = _bisect_boundary(problem, prev, ds, scale, settings)
+            if (hasattr(problem, "is_boundary") and jumps < 6
+                    and not problem.is_boundary(last, reason)):
+                # not a boundary of the branch but a jump onto a neighbouring one: go on
+                # from the last admissible point with much shorter steps
+                jumps += 1
+                if last is not prev:
+                    points.append(last)
+                    _detect(problem, points, zeros, scale, settings)
+                ds = ds_cap = max(settings.ds_min, 0.1 * ds)
+                continue
             return ContinuationResult(points + ([last] if last is not prev else []), zeros,
                                       f"boundary: {reason}", last, reason,
                                       new.X if beyond is None else beyond)
@@ -248,9 +264,12 @@ def continue_branch(problem, X0: np.ndarray, *, scale=None, direction: float = 1
             return ContinuationResult(points, zeros, "range")
         points.append(new)
         _detect(problem, points, zeros, scale, settings)
+        ds_cap = min(settings.ds_max, 1.25 * ds_cap)
         iters = new.data.get("_iterations", 3)
-        if iters <= 3:
-            ds = min(settings.ds_max, ds * settings.grow)
+        if iters <= settings.easy:
+            ds = min(ds_cap, ds * settings.grow)
+        elif iters >= settings.max_iter - 1:
+            ds = max(settings.ds_min, 0.7 * ds)
 
 
 def _step(problem, prev: ContinuationPoint, ds: float, scale, settings) -> ContinuationPoint:

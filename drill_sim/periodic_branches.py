@@ -37,6 +37,7 @@ from .continuation import (
     EvaluationError,
     continue_branch,
     newton,
+    null_vector,
 )
 from .models import make_model
 from .parameters import RigParameters
@@ -77,9 +78,9 @@ class PeriodicSettings:
     """Continuation of periodic branches (arclength in state-scaled units + p)."""
 
     ds: float = 0.05
-    ds_max: float = 0.5
+    ds_max: float = 1.0
     ds_min: float = 1e-5
-    max_points: int = 80           #: per signature segment
+    max_points: int = 300          #: per signature segment
     max_segments: int = 4          #: grazing switches followed per start direction
     rtol: float = SHOOTING_RTOL
     p_scale: float | None = None   #: weight of p in the arclength (default: 1 for u)
@@ -264,6 +265,7 @@ class _Wrapped:
         self.p = problem
         self.stick = problem.stick
         self._tests = _tests(problem)
+        self.hopf_amplitude = None
 
     def evaluate(self, X):
         return self.p.evaluate(X)
@@ -282,11 +284,35 @@ class _Wrapped:
     def tests(self, X, J, info, data):
         return self._tests(X, J, info, data)
 
+    def is_boundary(self, point, reason) -> bool:
+        """A signature change of an orbit without stick is a grazing only if the orbit
+        really touches omega_l = 0; otherwise the corrector jumped to another branch."""
+        if self.stick or not reason.startswith("event sequence"):
+            return True
+        prof = orbit_profile(self.p.flow_at(point.p), self.p.state_of(point.X),
+                             self.p.period_of(point.X, point.info), samples=4001)
+        low = min(abs(prof.omega_l_min), abs(prof.omega_l_max))
+        return low < 1e-3 * max(1.0, prof.amplitude)
+
     def admissible(self, X, info, data):
         reason = self.p.admissible(X, info, data)
+        if reason is None and not self.stick:
+            # an orbit without stick that shrinks onto its equilibrium: a Hopf point
+            amp = _amplitude(self.p, X, info)
+            if self.hopf_amplitude is None:
+                self.hopf_amplitude = min(1e-3, 0.5 * amp)
+            elif amp < self.hopf_amplitude:
+                reason = f"hopf: omega_l amplitude {amp:.3g} rad/s"
         if reason is None:
             self.p.accept(X, info)
         return reason
+
+
+def _amplitude(problem, X, info) -> float:
+    """max - min of omega_l over the orbit (a dense run of one period)."""
+    flow = problem.flow_at(float(X[-1]))
+    return orbit_profile(flow, problem.state_of(X), problem.period_of(X, info),
+                         samples=401).amplitude
 
 
 def _branch_point(problem, pt) -> tuple[BranchPoint, PeriodicOrbit]:
@@ -361,7 +387,8 @@ def _follow(sys, guess: OrbitGuess, direction, p_range, settings, out: PeriodicR
             depth: int):
     section, state = _decide_section(sys, guess)
     seg_start = guess
-    previous_p_dir = None
+    tangent_full = guess.tangent
+    pending = None                     # (p_g, approach, branch index) of the last grazing
     for _segment in range(settings.max_segments):
         model = sys.model(seg_start.p)
         prob = make_problem(model, sys, state, seg_start.period, section, sys.parameter)
@@ -372,9 +399,11 @@ def _follow(sys, guess: OrbitGuess, direction, p_range, settings, out: PeriodicR
         cs = ContinuationSettings(ds=settings.ds, ds_max=settings.ds_max,
                                   ds_min=settings.ds_min, max_points=settings.max_points)
         tangent = None
-        if seg_start.tangent is not None:
-            t = np.asarray(seg_start.tangent, float)[prob.idx]
-            tangent = np.concatenate([t, np.zeros(X0.size - t.size)]) / scale
+        if tangent_full is not None:
+            t = np.asarray(tangent_full, float)
+            if t.size == model.n:
+                t = np.concatenate([t[prob.idx], np.zeros(X0.size - prob.idx.size)])
+            tangent = t / scale
             tangent /= np.linalg.norm(tangent)
         where = _where(sys, seg_start.p)
         try:
@@ -393,10 +422,12 @@ def _follow(sys, guess: OrbitGuess, direction, p_range, settings, out: PeriodicR
                 raise ShootingError(msg) from exc
             out.messages.append(msg)
             return
-        first_mu = res.points[0].data
         branch = Branch("periodic", sys.parameter, origin=seg_start.origin, end=res.stop)
+        pts = res.points
+        if len(pts) > 2 and not pts[-1].data.get("consistent", True):
+            pts = pts[:-1]          # at the grazing itself the finite differences straddle it
         orbits = []
-        for pt in res.points:
+        for pt in pts:
             bp, orbit = _branch_point(prob, pt)
             branch.points.append(bp)
             orbits.append(orbit)
@@ -407,28 +438,36 @@ def _follow(sys, guess: OrbitGuess, direction, p_range, settings, out: PeriodicR
             return
         bi = len(out.branches)
         out.branches.append(branch)
-        del first_mu
         out.messages.append(f"branch {bi} ({section} section, {len(branch.points)} points, "
                             f"{_where(sys, branch.points[0].p)} to "
                             f"{_where(sys, branch.points[-1].p)}): {res.stop}")
+        if pending is not None:
+            p_g, approach, bj = pending
+            k = min(len(branch.points) - 1, 5)
+            if (branch.points[k].p - p_g) * approach < 0:
+                out.bifurcations.append(Bifurcation(
+                    "discontinuous_fold", p_g, branch=bj, parameter=sys.parameter,
+                    state=out.bifurcations[-1].state,
+                    data={"period": out.bifurcations[-1].data.get("period"),
+                          "branches": [bj, bi]}))
         for z in res.zeros:
             _record_zero(sys, prob, z, bi, out, settings, direction, p_range, depth)
-        # the end of the segment
-        shrunk = [o for o in orbits[1:] if o.profile.amplitude < settings.hopf_end]
-        if shrunk:
+        if res.stop.startswith("boundary: hopf"):
             branch.end = "hopf: the orbit shrinks onto an equilibrium"
             return
         if not (res.stop.startswith("boundary") or res.stop.startswith("no convergence")):
             return
         last = res.points[-1]
-        approach = float(np.sign(last.tangent[-1])) or 1.0
+        if len(res.points) > 1:
+            approach = float(np.sign(last.p - res.points[-2].p)) or 1.0
+        else:
+            approach = float(np.sign(last.tangent[-1])) or 1.0
         switched = _switch(sys, prob, last, res, section, approach, settings, out, bi,
                            p_range)
         if switched is None:
             return
-        section, state, seg_start, direction = switched
-        previous_p_dir = approach
-    del previous_p_dir
+        section, state, seg_start, direction, tangent_full = switched
+        pending = (last.p, approach, bi)
     out.messages.append(f"stopped after {settings.max_segments} segments")
 
 
@@ -441,6 +480,10 @@ def _record_zero(sys, prob, z, bi, out, settings, direction, p_range, depth):
     if z.name == "fold":
         k = int(np.argmin(np.abs(nontriv - 1.0))) if nontriv.size else None
         crit = complex(nontriv[k]) if k is not None else complex(math.nan)
+        if not abs(crit - 1.0) < 0.2:
+            out.messages.append(f"turning point at {_where(sys, pt.p)} without a multiplier "
+                                f"near +1 (closest {crit:.3g}): not reported as a fold")
+            return
         out.bifurcations.append(Bifurcation("fold", pt.p, branch=bi, parameter=sys.parameter,
                                             state=state, data={"period": T,
                                                                "multiplier": crit.real}))
@@ -504,7 +547,11 @@ def _follow_doubled_stick(sys, guess, p_range, settings, out, depth):
 def _switch(sys, prob, last, res, section, approach, settings, out, bi, p_range):
     """Restart with the other section from the grazing orbit at the end of a segment.
 
-    Returns (section, state, guess, direction) for the next segment, or None."""
+    Orbit without stick -> stick-slip: fixed-p shooting on the stick-onset section from
+    the grazing orbit's touch point at p_g -+ dp (only stick-slip orbits solve it).
+    Stick-slip -> without stick: the same orbit continued with fixed-period shooting
+    through the grazing (that formulation holds both signatures); its first orbit without
+    stick starts the new segment. Returns (section, state, guess, direction, tangent)."""
     p_g = last.p
     model = sys.model(p_g)
     flow = sys(p_g)
@@ -516,23 +563,53 @@ def _switch(sys, prob, last, res, section, approach, settings, out, bi, p_range)
             "stick_duration": prof.stick_duration, "from": section, "to": new_section}
     out.bifurcations.append(Bifurcation("grazing", p_g, branch=bi, parameter=sys.parameter,
                                         state=state_g, data=data))
-    # a guess on the other signature next to the grazing orbit
     run = flow.run(state_g, T_g, dense=True)
     t = np.linspace(0.0, T_g, 4001)
     Y, _ = run.simulator.sample(t)
-    if new_section == "stick_onset":
-        i = int(np.argmin(Y[:, model.OMEGA_L]))
-        guess_state = Y[i].copy()
-        guess_state[model.OMEGA_L] = 0.0
-    else:
+    if new_section == "period":
         i = int(np.argmax(Y[:, model.OMEGA_L]))
-        guess_state = Y[i].copy()
+        start = Y[i].copy()
+        start[model.THETA_U] = 0.0
+        through = make_problem(model, sys, start, T_g, "period", sys.parameter)
+        through.p_name = sys.parameter
+        wrapped = _Wrapped(through)
+        scale = _scale(through, model, settings, p_g)
+        X0 = through.unknowns(start, T_g, p_g)
+        cs = ContinuationSettings(ds=1e-3, ds_max=0.05, ds_min=settings.ds_min,
+                                  max_points=40)
+        try:
+            r = continue_branch(wrapped, X0, scale=scale, direction=approach,
+                                p_range=p_range, settings=cs)
+        except (ConvergenceError, EvaluationError) as exc:
+            out.messages.append(f"grazing at {_where(sys, p_g)}: the fixed-period section "
+                                f"does not take over ({exc}); the branch ends there")
+            return None
+        if r.beyond is None or not r.stop.startswith("boundary"):
+            out.messages.append(f"grazing at {_where(sys, p_g)}: no orbit without stick "
+                                f"next to it ({r.stop}); the branch ends there")
+            return None
+        Xb = r.beyond
+        p1 = float(Xb[-1])
+        st = through.state_of(Xb)
+        T1 = float(Xb[-2])
+        # leave the grazing orbit along the new branch: its tangent at the first orbit
+        # without stick, pointing away from the last orbit with stick
+        d = (Xb - r.boundary.X) / scale
+        Fb, info_b = through.evaluate(Xb)
+        tb = null_vector(through.jacobian(Xb, Fb, info_b) * scale, d)
+        direction = float(np.sign(tb[-1])) or approach
+        out.messages.append(f"grazing at {_where(sys, p_g)}: continuing without stick "
+                            f"(fixed-period section) from {_where(sys, p1)}")
+        return "period", st, OrbitGuess(p1, st, T1, "grazing", section="period"), \
+            direction, None
+    i = int(np.argmin(Y[:, model.OMEGA_L]))
+    guess_state = Y[i].copy()
+    guess_state[model.OMEGA_L] = 0.0
     guess_state[model.THETA_U] = 0.0
     dp = max(1e-6 * max(1.0, abs(p_g)), 20 * abs(last.X[-1] - res.points[-2].X[-1])
              if len(res.points) > 1 else 1e-4)
     dp = min(dp, 1e-3 * max(1.0, abs(p_g)))
-    tries = [-approach, approach]
-    for sense in tries:
+    for sense in (-approach, approach):
         p1 = p_g + sense * dp
         if not p_range[0] <= p1 <= p_range[1]:
             continue
@@ -545,22 +622,16 @@ def _switch(sys, prob, last, res, section, approach, settings, out, bi, p_range)
                                    ContinuationSettings(max_iter=10))
         except (ConvergenceError, EvaluationError):
             continue
-        stick_now = "stick_lower" in info.signature
-        if stick_now != (new_section == "stick_onset"):
-            continue
         st = newprob.state_of(X)
         d = np.linalg.norm((st - guess_state)[newprob.idx] / model.state_scale()[newprob.idx])
         if d > 0.2 * max(1.0, np.linalg.norm(guess_state[newprob.idx])):
             continue
         T1 = newprob.period_of(X, info)
-        if sense == -approach:
-            out.bifurcations.append(Bifurcation(
-                "discontinuous_fold", p_g, branch=bi, parameter=sys.parameter, state=state_g,
-                data={"period": T_g, "stick_duration": prof.stick_duration}))
         out.messages.append(f"grazing at {_where(sys, p_g)}: continuing with the "
-                            f"{new_section} section towards "
+                            f"stick-onset section towards "
                             f"{'increasing' if sense > 0 else 'decreasing'} p")
-        return new_section, st, OrbitGuess(p1, st, T1, "grazing", section=new_section), sense
+        return new_section, st, OrbitGuess(p1, st, T1, "grazing", section=new_section), \
+            sense, None
     out.messages.append(f"grazing at {_where(sys, p_g)}: no orbit with the {new_section} "
                         "section next to it; the branch ends there")
     return None

@@ -149,6 +149,7 @@ def free_indices(model: RigModel, stick: bool) -> np.ndarray:
         drop.add(model.OMEGA_L)
     if model.has_lateral and model.params.lateral_fixed:
         drop.update(model.LATERAL)
+    drop.update(getattr(model, "frozen", ()))   # states a model declares constant
     return np.array([i for i in range(model.n) if i not in drop], int)
 
 

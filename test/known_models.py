@@ -1,0 +1,93 @@
+"""Small models with known periodic orbits, shaped like the rig models so that the
+event-driven Simulator and the shooting code run on them unchanged (methods-notes,
+"Checks with known answers"). Slot ``omega_u`` is a frozen dummy (declared in
+``frozen``), ``theta_u`` a cyclic dummy."""
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class _Interval:
+    lo: float
+    hi: float
+
+
+@dataclass(frozen=True)
+class _Params:
+    lateral_fixed: bool = True
+
+
+class _Known:
+    integrator = "DOP853"
+    closed_form_stick = False
+    has_lateral = False
+    state_names = ("theta_u", "alpha", "omega_u", "omega_l")
+    THETA_U, ALPHA, OMEGA_U, OMEGA_L = 0, 1, 2, 3
+    frozen = (2,)
+    n = 4
+    params = _Params()
+    upper = _Interval(-1.0, 1.0)      # the dummy upper disc stays stuck (holding torque 0)
+
+    def upper_holding_torque(self, alpha, u):
+        return 0.0
+
+    def state_scale(self):
+        return np.ones(4)
+
+    def rest_state(self):
+        return np.zeros(4)
+
+
+class HopfNormalForm(_Known):
+    """z' = (mu + i omega) z - |z|^2 z with z = alpha + i (omega_l - offset): a circle of
+    radius sqrt(mu), period 2 pi / omega, nontrivial multiplier exp(-4 pi mu / omega).
+    The offset keeps omega_l > 0, so no speed event ever happens."""
+
+    def __init__(self, mu: float, omega: float, offset: float = 10.0):
+        self.mu, self.omega, self.offset = mu, omega, offset
+        self.lower = _Interval(-1.0, 1.0)
+
+    def lower_holding_torque(self, y, u, s_u, fixed=True):
+        return 0.0
+
+    def rhs(self, y, u, s_u, s_l, fixed=True):
+        x, w = y[1], y[3] - self.offset
+        r2 = x * x + w * w
+        return (0.0, self.mu * x - self.omega * w - r2 * x, 0.0,
+                self.omega * x + self.mu * w - r2 * w)
+
+
+class BeltOscillator(_Known):
+    """Mass m on a belt moving at v_b, spring k to the wall, Coulomb friction with static
+    level mu_s N and sliding level mu_d N. alpha = x (m), omega_l = relative speed
+    v - v_b (m/s); the friction force is the 'lower friction torque'."""
+
+    def __init__(self, m=1.0, k=4.0, v_b=0.5, F_s=1.0, F_d=0.6):
+        self.m, self.k, self.v_b, self.F_s, self.F_d = m, k, v_b, F_s, F_d
+        self.lower = _Interval(-F_s, F_s)
+
+    # known answers (methods-notes)
+    @property
+    def delta(self):
+        return (self.F_s - self.F_d) / self.k
+
+    @property
+    def omega(self):
+        return math.sqrt(self.k / self.m)
+
+    def stick_time(self):
+        return 2 * self.delta / self.v_b
+
+    def slip_time(self):
+        return (math.pi + 2 * math.atan(self.v_b / (self.omega * self.delta))) / self.omega
+
+    def lower_holding_torque(self, y, u, s_u, fixed=True):
+        return -self.k * y[1]          # keeps d(v_rel)/dt = 0
+
+    def rhs(self, y, u, s_u, s_l, fixed=True):
+        x, vr = y[1], y[3]
+        dv = 0.0 if s_l == 0 else (-self.k * x - s_l * self.F_d) / self.m
+        return (0.0, vr + self.v_b, 0.0, dv)
