@@ -8,7 +8,7 @@
     drill-sim demo [--output-dir DIR]
     drill-sim bifurcation --config FILE [--set ...] [--parameter u|NAME] --range A B
                           [--json OUT.json] [--plot OUT.png] [--variant NAME=VALUE ...]
-                          [--map NAME A B]
+                          [--map NAME A B] [--equilibria-only] [--strict]
     drill-sim excitation --kind quasi-random|validation --duration S [--seed N]
                          [--amplitude V] --output FILE.csv
     drill-sim estimate (--csv FILE | --bag DIR) --config START.yaml (--free NAMES | --stage S)
@@ -150,6 +150,11 @@ def build_parser() -> argparse.ArgumentParser:
     bif.add_argument("--map", nargs=3, default=None, metavar=("NAME", "A", "B"),
                      help="two-parameter stability map over NAME in [A, B] against the "
                           "--parameter range (figure 5.15)")
+    bif.add_argument("--equilibria-only", action="store_true",
+                     help="equilibrium branches, Hopf points and markers only (no shooting)")
+    bif.add_argument("--strict", action="store_true",
+                     help="fail (exit 2) if a periodic branch cannot be computed, instead "
+                          "of a warning")
 
     # --- parameter estimation (drill_sim.excitation, drill_sim.estimation) --------------
     exc = sub.add_parser("excitation", help="excitation voltage signal (figure 3.13), CSV t,u")

@@ -117,6 +117,7 @@ class EquilibriumCurve:
     eigenvalues: np.ndarray  #: (N, m) of the reduced Jacobian
     u: np.ndarray            #: voltage at each point (N,), V
     r: np.ndarray            #: whirl radius (N,), m
+    s: np.ndarray | None = None  #: curve coordinate (omega for u; index for arclength)
 
     @property
     def stable(self) -> np.ndarray:
@@ -169,7 +170,8 @@ class _Curve:
             rr = np.hypot(X[:, 2], X[:, 3])
         else:
             rr = np.zeros(len(p))
-        return EquilibriumCurve(self.parameter, self.sign, p, w, X, np.asarray(eig), uu, rr)
+        return EquilibriumCurve(self.parameter, self.sign, p, w, X, np.asarray(eig), uu, rr,
+                                np.atleast_1d(np.asarray(s_values, float)))
 
 
 def _signature(eigenvalues: np.ndarray) -> np.ndarray:
@@ -473,12 +475,20 @@ def parameter_branches(params: RigParameters, name: str, p_range: tuple[float, f
             pv, wv, _ = curve.point(x)
             return float(grad(wv, pv)[0])
         evs = find_events(curve, samples, fold_test=fold_test, s_tol=1e-10)
+        if evs:
+            samples = curve.evaluate(np.unique(np.concatenate([curve.s, [e.s for e in evs]])))
         curves.append(samples)
         events.append(evs)
+    grid = np.linspace(a, b, 201)
+    rest = np.array([_raw(params, name, v).u_En <= u <= _raw(params, name, v).u_Ep
+                     for v in grid])
+    stuck = (float(grid[rest][0]), float(grid[rest][-1])) if rest.any() else None
+    if not curves and stuck is None:
+        raise BranchError(f"no equilibrium at u = {u:g} V for {name} in [{a:g}, {b:g}]")
     if not curves:
-        raise BranchError(f"no rotating equilibrium at u = {u:g} V for {name} in "
-                          f"[{a:g}, {b:g}] (u_Ep = {params.u_Ep:.6g} V)")
-    return EquilibriumAnalysis(name, curves, events, None, msgs)
+        msgs.append(f"no rotating equilibrium at u = {u:g} V for {name} in [{a:g}, {b:g}]: "
+                    "the rig rests (4.14)")
+    return EquilibriumAnalysis(name, curves, events, stuck, msgs)
 
 
 def _arclength_curve(params, name, u, sign, pts, g, grad) -> _Curve:
