@@ -9,9 +9,10 @@ Subscribes with ``raw=True`` and writes the serialized messages straight into
 plant's simulation time either way). The bag folder is split every ``--split-duration``
 seconds of log time into closed, indexed splits, so a killed recorder loses at most the
 split it was writing (and even that is mostly recovered by ``bag_io.open_bag``).
-SIGINT/SIGTERM close the bag cleanly. On exit it prints the number of messages received
-per topic (one JSON line ``recorder: counts {...}``), which benchmarks compare with what
-was published.
+SIGINT/SIGTERM close the bag cleanly, after writing what was already queued (until
+nothing arrived for DRAIN_QUIET_S; a second signal closes at once). On exit it prints
+the number of messages received per topic (one JSON line ``recorder: counts {...}``),
+which benchmarks compare with what was published.
 
 Topics: by default ``interface.RECORDED_TOPICS`` relative to the node's namespace plus
 ``/clock`` and ``/diagnostics``. Known rig topics are subscribed at once; other topics
@@ -26,6 +27,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import json
+import signal
 import struct
 import sys
 import time
@@ -35,6 +37,10 @@ from drill_rig.bag_io import TOPIC_TYPES, BagError, BagWriter, check_output_fold
 
 DEFAULT_SPLIT_DURATION_S = 60.0
 DISCOVERY_PERIOD_S = 0.5     # graph poll for topics of unknown type
+#: after a stop signal, keep writing queued messages until none came for DRAIN_QUIET_S s
+#: (at most DRAIN_MAX_S s; a second signal stops at once)
+DRAIN_QUIET_S = 0.3
+DRAIN_MAX_S = 10.0
 #: the recorder's own queue depth per topic (QoS otherwise as interface.sensor_qos()):
 #: 10 s of a 1 kHz stream, so a split rollover (~0.1 s) or a busy core loses nothing
 RECORDER_QUEUE_DEPTH = 10_000
@@ -151,6 +157,23 @@ class Recorder:
         self._subs.clear()
 
 
+def drain(ex, recorder: Recorder, abort) -> int:
+    """Write what is still queued after a stop signal: spin until nothing has arrived for
+    DRAIN_QUIET_S (at most DRAIN_MAX_S, or until ``abort()``). Messages written."""
+    start = sum(recorder.received.values())
+    last, quiet_since = start, time.monotonic()
+    deadline = quiet_since + DRAIN_MAX_S
+    while recorder.error is None and not abort() and time.monotonic() < deadline:
+        ex.spin_once(timeout_sec=0.02)
+        n = sum(recorder.received.values())
+        now = time.monotonic()
+        if n != last:
+            last, quiet_since = n, now
+        elif now - quiet_since >= DRAIN_QUIET_S:
+            break
+    return last - start
+
+
 def parser() -> argparse.ArgumentParser:
     class _Parser(argparse.ArgumentParser):
         def error(self, message):
@@ -205,8 +228,18 @@ def main(argv=None) -> int:
     from rclpy.executors import ExternalShutdownException
     from rclpy.experimental import EventsExecutor
     from rclpy.parameter import Parameter
+    from rclpy.signals import SignalHandlerOptions
 
-    rclpy.init(args=["drill_rig_recorder", *ros_args])
+    # our own SIGINT/SIGTERM handlers: the first signal stops subscribing after what is
+    # already queued has been written (DRAIN_*), a second one stops at once
+    signals: list[int] = []
+
+    def on_signal(signum, _frame):
+        signals.append(signum)
+
+    previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    rclpy.init(args=["drill_rig_recorder", *ros_args],
+               signal_handler_options=SignalHandlerOptions.NO)
     writer = node = recorder = None
     code = 0
     try:
@@ -222,8 +255,9 @@ def main(argv=None) -> int:
         ex = EventsExecutor()
         ex.add_node(node)
         try:
-            while rclpy.ok() and recorder.error is None:
+            while rclpy.ok() and recorder.error is None and not signals:
                 ex.spin_once(timeout_sec=0.2)
+            drain(ex, recorder, lambda: len(signals) > 1)
         except (KeyboardInterrupt, ExternalShutdownException):
             pass
         if recorder.error is not None:
@@ -254,6 +288,8 @@ def main(argv=None) -> int:
             node.destroy_node()
         if rclpy.ok():
             rclpy.shutdown()
+        for s, handler in previous.items():
+            signal.signal(s, handler)
     return code
 
 

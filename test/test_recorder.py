@@ -94,8 +94,7 @@ def test_every_published_message_is_in_the_closed_bag_after_a_stop_signal(ros, d
         pub = RigPublisher(ros)
         pub.wait_matched()
         n = pub.publish(1500, rate_hz=2000.0)
-        time.sleep(1.0)
-        rec.send(sig)
+        rec.send(sig)         # at once: what is still queued is written before closing
         rec.popen.wait(timeout=20)
     finally:
         code = rec.stop()
@@ -122,14 +121,15 @@ def test_sigkill_loses_at_most_the_split_being_written(ros, domain_id, tmp_path)
         pub = RigPublisher(ros, namespace="rig7")
         pub.wait_matched()
         n = pub.publish(2000, rate_hz=1000.0)      # 2 s: three or four closed splits
-        time.sleep(0.5)
+        time.sleep(1.5)                            # let a loaded recorder catch up
         rec.send(signal.SIGKILL)
         rec.popen.wait(timeout=20)
     finally:
         rec.stop()
     with AnyReader([bag]) as reader:                # the closed splits, as one bag
         closed = {c.topic: c.msgcount for c in reader.connections}
-    assert n - 700 <= closed["/rig7/joint_states"] < n     # at most one 0.5 s split (+ slack)
+    # the open split held at most 0.5 s = 500 messages (+ slack for the rollover message)
+    assert n - 600 <= closed["/rig7/joint_states"] < n
     with pytest.warns(BagRecoveryWarning, match="unfinished split"):
         bag_read = open_bag(bag)
     assert closed["/rig7/joint_states"] <= bag_read.counts["/rig7/joint_states"] <= n
