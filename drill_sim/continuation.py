@@ -122,14 +122,19 @@ def null_vector(A: np.ndarray, guess: np.ndarray | None = None) -> np.ndarray:
 
 
 def newton(problem, X0: np.ndarray, row: np.ndarray, target: float, scale: np.ndarray,
-           settings: ContinuationSettings, J: np.ndarray | None = None):
+           settings: ContinuationSettings, J: np.ndarray | None = None,
+           start_converged: bool = False):
     """Solve F(X) = 0, row . (X / scale) = target by (chord) Newton from X0.
 
     ``J``: a Jacobian to start with (chord iterations); refreshed once if the residual
-    stops decreasing. Returns (X, F, info, iterations). Raises ConvergenceError."""
+    stops decreasing. ``start_converged``: accept X0 as it is if it already satisfies the
+    tolerances. Returns (X, F, info, iterations). Raises ConvergenceError."""
     X = np.array(X0, float)
     refreshed = J is None
     F, info = problem.evaluate(X)
+    if (np.linalg.norm(F) < settings.ftol and abs(row @ (X / scale) - target) < settings.tol
+            and start_converged):
+        return X, F, info, 0            # already a solution (e.g. from another formulation)
     if J is None:
         J = problem.jacobian(X, F, info)
     elif hasattr(problem, "update_jacobian"):
@@ -199,7 +204,8 @@ def continue_branch(problem, X0: np.ndarray, *, scale=None, direction: float = 1
             constraint = (np.asarray(tangent, float) if tangent is not None
                           else np.eye(n1)[-1])
         row = np.asarray(constraint, float)
-        X, F, info, _ = newton(problem, X0, row, row @ (X0 / scale), scale, settings)
+        X, F, info, _ = newton(problem, X0, row, row @ (X0 / scale), scale, settings,
+                               start_converged=True)
         guess = None
         if tangent is not None:
             guess = np.asarray(tangent, float) * direction

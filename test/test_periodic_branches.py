@@ -1,0 +1,96 @@
+"""Periodic branches of the torsional rig (figure 4.9, section 4.3.1): p1 from Hopf B
+grazes at the discontinuous fold D, p2 (stable stick-slip) ends at E, where it meets the
+unstable p3 without stick."""
+
+import numpy as np
+import pytest
+from scipy.optimize import brentq
+
+from drill_sim.equilibria import equilibrium
+from drill_sim.periodic_branches import (
+    OrbitGuess,
+    PeriodicSettings,
+    ShootingError,
+    continue_periodic,
+    orbit_from_hopf,
+    orbit_from_simulation,
+)
+
+
+def _critical(params, model, u):
+    """Equilibrium and the eigenpair with the largest real part among the complex ones
+    (finite-difference Jacobian of the slip field)."""
+    y = equilibrium(params, u).state(params)
+    f0 = np.array(model.rhs(y.tolist(), u, 1, 1, True))
+    J = np.empty((4, 4))
+    for j in range(4):
+        yj = y.copy()
+        yj[j] += 1e-7
+        J[:, j] = (np.array(model.rhs(yj.tolist(), u, 1, 1, True)) - f0) / 1e-7
+    w, V = np.linalg.eig(J)
+    k = int(np.argmax(np.where(np.abs(w.imag) > 1e-6, w.real, -np.inf)))
+    return y, w[k], V[:, k]
+
+
+def _hopf(params, model, a, b):
+    u = brentq(lambda u: _critical(params, model, u)[1].real, a, b, xtol=1e-12)
+    y, lam, v = _critical(params, model, u)
+    return u, y, v, abs(lam.imag)
+
+
+def test_p1_from_hopf_B_is_unstable_without_stick_and_grazes_at_fold_D(torsional_params,
+                                                                       torsional):
+    u_B, eq, v, omega = _hopf(torsional_params, torsional, 0.1848, 0.19)
+    assert u_B == pytest.approx(0.1849, rel=2e-3)
+    start = orbit_from_hopf(torsional_params, u_B, eq, v, omega)
+    assert start.period == pytest.approx(2 * np.pi / omega)
+    res = continue_periodic(torsional_params, start, p_range=(0.18, 0.19),
+                            settings=PeriodicSettings(max_segments=2))
+    p1 = res.branches[0]
+    assert p1.origin == "hopf" and len(p1.points) > 5
+    assert all(not pt.stick and not pt.stable for pt in p1.points[1:])
+    assert all(pt.p < u_B + 1e-6 for pt in p1.points)           # subcritical
+    fold_D = [b for b in res.bifurcations if b.type == "discontinuous_fold"]
+    assert fold_D and fold_D[0].p == pytest.approx(0.1846, rel=2e-3)
+    graze = [b for b in res.bifurcations if b.type == "grazing"][0]
+    assert abs(graze.data["omega_l_min"]) < 1e-3
+    # past D the branch goes on as stable stick-slip (p2) towards higher voltages
+    p2 = res.branches[1]
+    assert p2.points[-1].p > p2.points[0].p
+    assert all(pt.stick and pt.stable for pt in p2.points)
+    assert any(abs(m) < 1e-2 for m in p2.points[-1].multipliers)
+    assert any(abs(m - 1) < 1e-9 for m in p2.points[-1].multipliers)
+
+
+def test_p2_is_stable_stick_slip_up_to_fold_E_where_unstable_p3_takes_over(torsional_params):
+    start = orbit_from_simulation(torsional_params, 3.8)
+    assert start.origin == "simulation"
+    res = continue_periodic(torsional_params, start, p_range=(3.79, 4.0), directions=(+1,),
+                            settings=PeriodicSettings(max_segments=2))
+    p2, p3 = res.branches[0], res.branches[1]
+    assert all(pt.stick and pt.stable for pt in p2.points)
+    fold_E = [b for b in res.bifurcations if b.type == "discontinuous_fold"]
+    assert fold_E and fold_E[0].p == pytest.approx(3.835, rel=2e-3)
+    assert len(p3.points) > 3
+    assert all(not pt.stick and not pt.stable for pt in p3.points[1:])
+    assert all(pt.p < fold_E[0].p + 1e-4 for pt in p3.points)   # p3 lies below E
+    assert res.branches[1].points[-1].p == pytest.approx(3.79, abs=1e-6)
+
+
+def test_no_periodic_orbit_from_a_simulation_that_settles_on_the_equilibrium(torsional_params):
+    eq = equilibrium(torsional_params, 4.5).state(torsional_params)
+    with pytest.raises(ShootingError, match="u = 4.5 V.*equilibrium"):
+        orbit_from_simulation(torsional_params, 4.5, y0=eq, duration=50.0)
+
+
+def test_a_start_far_from_any_orbit_is_a_clear_error(torsional_params):
+    bad = OrbitGuess(4.5, np.array([0.0, -3.0, 6.0, 0.0]), 4.7, "simulation",
+                     section="stick_onset")
+    with pytest.raises(ShootingError, match="u = 4.5 V"):
+        continue_periodic(torsional_params, bad, p_range=(4.0, 5.0))
+
+
+def test_unknown_parameter_is_refused(torsional_params):
+    start = OrbitGuess(0.0775, np.zeros(4), 4.7, "simulation")
+    with pytest.raises(ValueError, match="k_thta"):
+        continue_periodic(torsional_params, start, parameter="k_thta", u=3.0)
