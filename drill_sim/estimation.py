@@ -56,7 +56,9 @@ DEFAULT_R2_MIN = {"theta_u": 0.999, "theta_l": 0.999, "r": 0.95}
 DEFAULT_MAX_ITERATIONS = 40
 LVDT_CUTOFF_HZ = 5.0          # zero-phase low-pass on x0, y0 before r (section 3.1)
 CONDITION_MAX = 1e10          # of the scaled J^T J: beyond it parameters are not identifiable
-CORRELATION_MAX = 0.9999      # |correlation| of two estimates beyond which they are not told apart
+CORRELATION_MAX = 0.9999      # |correlation| of two estimates beyond which they may not be
+RELATIVE_STD_CORRELATED = 1e-3  # ... told apart, if either's std error exceeds this share
+RELATIVE_STD_MAX = 0.25       # std error / scale beyond which a parameter is not determined
 _PENALTY = 1e3                # residual of an unusable parameter set (per sample)
 
 
@@ -532,13 +534,25 @@ def fit(record: Record, start: RigParameters, stage: str | None = None, free=Non
     if on_bound:
         reasons.append(f"parameter(s) {', '.join(on_bound)} ended on a bound "
                        f"({', '.join(f'{n} = {values[n]:.4g}' for n in on_bound)})")
+    # identifiability: strongly correlated pairs that are also poorly determined (a well
+    # determined pair may be correlated: k_theta and J_A are, at 1e-5 relative error)
+    rel_std = std / scale
     off = np.abs(np.nan_to_num(corr, nan=1.0) - np.eye(len(names)))
-    if cond > CONDITION_MAX or (len(names) > 1 and off.max() > CORRELATION_MAX):
-        i, j = np.unravel_index(np.argmax(off), off.shape) if len(names) > 1 else (0, 0)
+    pairs = [(i, j) for i in range(len(names)) for j in range(i + 1, len(names))
+             if off[i, j] > CORRELATION_MAX
+             and max(rel_std[i], rel_std[j]) > RELATIVE_STD_CORRELATED]
+    if cond > CONDITION_MAX or pairs:
+        i, j = max(pairs, key=lambda ij: off[ij]) if pairs else \
+            np.unravel_index(np.argmax(off), off.shape)
         pair = f"{names[i]} and {names[j]} (correlation {corr[i, j]:.6f})" if i != j \
             else names[i]
         reasons.append(f"the data cannot tell the parameters apart: {pair}, condition "
                        f"number of J^T J {cond:.3g}; fix one of them (--fix)")
+    loose = [n for n, r in zip(names, rel_std) if not r <= RELATIVE_STD_MAX]
+    if loose:
+        reasons.append("the data do not determine " + ", ".join(
+            f"{n} (std error {std_errors[n]:.3g}, {100 * r:.0f} % of its scale)"
+            for n, r in zip(names, rel_std) if n in loose))
     for s in problem.signals:
         need = DEFAULT_R2_MIN[s] if r2_min is None else r2_min
         if not r2[s] >= need:

@@ -32,9 +32,10 @@ with m_r is still possible and is then reported as not identifiable if it is.
 Why the lower stage compares theta_u as well as theta_l (the thesis's index (3.32) is
 theta_l alone): the lower-disc equation J_A dw_l/dt = -k_theta alpha - T_fla(w_l) is
 unchanged when k_theta, J_A, T_sla and b_la are all multiplied by one factor, so theta_l
-fixes that common scale only through the string's small back-action on the heavy,
+fixes that common scale only weakly, through the string's small back-action on the heavy,
 strongly damped upper disc. The same run's theta_u (the upper part known from stage 1)
-shows the string torque k_theta alpha directly, and fixes the scale.
+shows the string torque k_theta alpha directly (on a 30 s virtual record the errors drop
+from about 0.1 % with theta_l alone to 0.01-0.03 %).
 
 The upper stage has its own exact simulator, :func:`simulate_upper`: with the voltage
 piecewise constant, (3.10) is linear between friction events, so each slip phase is an

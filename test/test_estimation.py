@@ -257,11 +257,13 @@ def test_a_start_far_from_the_optimum_reports_that_it_did_not_converge(brake_col
     assert any("iteration limit" in r for r in capped.reasons), capped.reasons
 
 
-def test_parameters_the_record_cannot_tell_apart_are_reported(true_torsional, upper_cols):
-    # the upper part alone sees J_u and k_m only through J_u / k_m when the friction is
-    # known: fitting both is degenerate along J_u = c k_m
-    result = fit(record_from_columns(upper_cols, "upper.csv"), true_torsional, stage="upper",
-                 free="J_u,k_m,T_su,b_u")
+def test_parameters_the_record_cannot_tell_apart_are_reported(true_torsional):
+    # (3.10) is unchanged when J_u, k_m and the friction (3.26) are scaled together; with
+    # db_u = 0 held fixed, freeing the other five leaves exactly that direction flat
+    true = true_torsional.replace(k_theta=DISCONNECTED, db_u=0.0)
+    rec = record_from_columns(virtual_record(true, quasi_random(8, 6), 8), "symmetric.csv")
+    result = fit(rec, true.replace(k_m=true.k_m * 1.02), stage="upper",
+                 free="J_u,k_m,T_su,dT_su,b_u")
     assert not result.converged
     assert any("cannot tell the parameters apart" in r for r in result.reasons), result.reasons
 
