@@ -44,6 +44,12 @@ JOINT_STATES_FILTERED = "joint_states_filtered"
 #: x0, y0 and the radial displacement r = sqrt(x0^2 + y0^2) (m)
 LATERAL_FILTERED = "lateral_filtered"
 
+# --- what the experiment publishes (drill_rig.experiment) --------------------------
+#: std_msgs/String, one JSON object per step event ("step_start", "record_start",
+#: "step_end" with the CSV row, "lead_in", "done", "error"; fields namespace, step,
+#: voltage, direction, t = plant time in s), so a bag can be cut into steps
+EXPERIMENT_EVENT = "experiment_event"
+
 # --- absolute topics ----------------------------------------------------------------
 CLOCK = "/clock"            # rosgraph_msgs/Clock (simulated-time mode)
 DIAGNOSTICS = "/diagnostics"  # diagnostic_msgs/DiagnosticArray
@@ -77,3 +83,12 @@ def command_qos():
 
     return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                       reliability=ReliabilityPolicy.RELIABLE)
+
+
+def event_qos():
+    """QoS of the experiment events: reliable, last 100 (a late recorder still gets them)."""
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
+                      reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
