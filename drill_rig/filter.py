@@ -176,7 +176,8 @@ class FilterNode:
         from rclpy.node import Node
         from sensor_msgs.msg import JointState
 
-        self.node = node = Node(node_name)
+        # undeclared names reach _on_set_parameters, which refuses them by name
+        self.node = node = Node(node_name, allow_undeclared_parameters=True)
         self.log = node.get_logger()
         defaults = dict(overrides or {})
         rows = [NodeParam(r.name, defaults.get(r.name, r.default), r.description, r.minimum,

@@ -95,6 +95,7 @@ PLANT_PARAMETERS = (
 _NODE_ROWS = {row.name: row for row in PLANT_PARAMETERS}
 
 BATCH_WALL_S = 0.02        # a timer callback works at most this long before yielding
+ACK_BATCH = 200            # sim-time mode, factor 0: ticks published between ack waits
 ACK_TIMEOUT_S = 2.0        # sim-time mode, factor 0: longest wait for the subscribers
 CLOCK_HZ = 100.0           # /clock messages per simulated second in sim-time mode
 DIAGNOSTICS_PERIOD_S = 1.0  # wall clock
@@ -132,7 +133,8 @@ class PlantNode:
         from std_msgs.msg import Float64
         from std_srvs.srv import SetBool, Trigger
 
-        self.node = node = Node(node_name)
+        # undeclared names reach _on_set_parameters, which refuses them by name
+        self.node = node = Node(node_name, allow_undeclared_parameters=True)
         self.log = node.get_logger()
         declare_rig_parameters(node, params)
         defaults = dict(overrides or {})
@@ -265,7 +267,7 @@ class PlantNode:
                     self._run_ticks(n)
                     due -= n
             else:
-                n = max(1, int(self.rate * 0.05))
+                n = max(1, min(ACK_BATCH, int(self.rate * 0.2)))
                 while time.monotonic() - start < BATCH_WALL_S and not self._pace_blocked():
                     self._run_ticks(n)
                     for pub in self._reliable:
@@ -425,7 +427,7 @@ class PlantNode:
             return
         self.sim.apply(Hold(self.sim.t, d), self.volt)
         self.hold_end = self.sim.t + d
-        self.log.info(f"holding the lower disc for {d:g} s from t = {self.sim.t:.3f} s")
+        self.log.info(f"holding the lower disc for {d:g} s from t = {self.sim.t:.6f} s")
 
     def _on_kick(self, msg) -> None:
         dw = msg.data
@@ -437,19 +439,22 @@ class PlantNode:
                              f"until t = {self.hold_end:.3f} s")
             return
         self.sim.apply(Kick(self.sim.t, dw), self.volt)
-        self.log.info(f"kick of {dw:g} rad/s to the lower disc at t = {self.sim.t:.3f} s")
+        self.log.info(f"kick of {dw:g} rad/s to the lower disc at t = {self.sim.t:.6f} s")
 
     def _reset_state(self) -> None:
+        """Rest: angles, speeds, lateral state 0, no hold, 0 V until the next command."""
         fixed = self.sim.fixed
         self.sim = Simulator(self.model, t0=self.sim.t, keep_dense=False,
                              lateral_fixed=fixed if self.model.has_lateral else None)
         self.sensors.reset()
         self.hold_end = None
+        self.command, self.command_time, self.timed_out = 0.0, None, False
+        self.volt = Voltage.make(0.0, self.params.voltage_limit)
 
     def _on_reset(self, request, response):
         self._reset_state()
         response.success = True
-        response.message = f"rig at rest at t = {self.sim.t:.3f} s"
+        response.message = f"rig at rest at t = {self.sim.t:.6f} s, 0 V until the next command"
         self.log.info(response.message)
         return response
 
@@ -479,8 +484,11 @@ class PlantNode:
             elif p.name in PARAMETER_NAMES:
                 rig[p.name] = p.value
             elif p.name != "use_sim_time":
-                return SetParametersResult(successful=False,
-                                           reason=f"unknown parameter {p.name!r}")
+                reason = (f"unknown parameter {p.name!r} = {p.value!r}: neither a rig "
+                          "parameter (drill_sim RigParameters) nor one of the plant's "
+                          f"({', '.join(_NODE_ROWS)})")
+                self.log.warning(f"rejected: {reason}")
+                return SetParametersResult(successful=False, reason=reason)
         try:
             for name, value in own.items():
                 check_node_value(_NODE_ROWS[name], value, "set_parameters")
@@ -549,7 +557,7 @@ class PlantNode:
         self.sensors = Sensors(SensorConfig.from_parameters(params))
         self.sensors._rng = rng
         self.params, self.model, self.sim, self.volt = params, model, sim, volt
-        self.log.info(f"model rebuilt at t = {sim.t:.3f} s ({params.model})")
+        self.log.info(f"model rebuilt at t = {sim.t:.6f} s ({params.model})")
 
     # ------------------------------------------------------------------ diagnostics
     def _publish_diagnostics(self) -> None:

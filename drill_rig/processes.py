@@ -22,8 +22,9 @@ API:
   copied there prefixed with ``[name]``.
 * ``NodeProcess``: ``.pid``, ``.alive()``, ``.returncode``, ``.wait_ready(timeout)`` (the
   node's start-up line, :data:`READY_PATTERNS`, or ``ready=`` given to start_node),
-  ``.wait_for_output(regex, timeout)``, ``.output()``, ``.stop(timeout=5.0) -> returncode``
-  (SIGINT to the group, then SIGTERM, then SIGKILL, each after ``timeout`` s).
+  ``.wait_for_output(regex, timeout, since=0)`` (lines after ``.mark()``), ``.output()``,
+  ``.stop(timeout=5.0) -> returncode`` (SIGINT to the group, then SIGTERM, then SIGKILL,
+  each after ``timeout`` s).
 * ``ProcessGroup(env=None, domain_id=None, echo=None)``: context manager; ``.start(...)``
   as start_node; ``.dead()`` lists children that exited; ``.stop_all(timeout)`` stops
   in reverse start order (so a recorder started first is stopped last) and returns the
@@ -84,6 +85,7 @@ class NodeProcess:
         self.ready_pattern = ready if ready is not None else READY_PATTERNS.get(name)
         self._lines: collections.deque[str] = collections.deque(maxlen=OUTPUT_LINES)
         self._cond = threading.Condition()
+        self._n_lines = 0
         self._echo = echo
         self.popen = subprocess.Popen(cmd, env=env, stdin=subprocess.DEVNULL,
                                       stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
@@ -102,6 +104,7 @@ class NodeProcess:
             line = line.rstrip("\n")
             with self._cond:
                 self._lines.append(line)
+                self._n_lines += 1
                 self._cond.notify_all()
             if self._echo is not None:
                 try:
@@ -129,21 +132,27 @@ class NodeProcess:
         return ProcessError(f"{self.name} (pid {self.pid}) {what}; last output:\n"
                             f"{self.output(last=30)}")
 
-    def wait_for_output(self, pattern: str, timeout: float) -> str:
+    def mark(self) -> int:
+        """The number of output lines so far (for ``wait_for_output(since=...)``)."""
+        with self._cond:
+            return self._n_lines
+
+    def wait_for_output(self, pattern: str, timeout: float, since: int = 0) -> str:
         """Wait until a line matching the regex ``pattern`` appears; that line.
 
-        ProcessError if the child exits first or ``timeout`` seconds pass.
+        Only lines after the first ``since`` (a :meth:`mark`) count. ProcessError if the
+        child exits first or ``timeout`` seconds pass.
         """
         regex = re.compile(pattern)
         deadline = time.monotonic() + timeout
-        seen = 0
         with self._cond:
+            seen = since
             while True:
-                lines = list(self._lines)
-                for line in lines[seen:]:
+                first = self._n_lines - len(self._lines)   # number of the oldest kept line
+                for line in list(self._lines)[max(seen - first, 0):]:
                     if regex.search(line):
                         return line
-                seen = len(lines)
+                seen = self._n_lines
                 if not self.alive() and not self._reader.is_alive():
                     raise self._error(f"exited with code {self.returncode} before printing "
                                       f"{pattern!r}")
