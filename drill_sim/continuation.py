@@ -14,7 +14,9 @@ Generic: the equilibria and the periodic orbits (shooting) of the rig both use i
   belong to the branch, e.g. its event sequence changed: the step is then shortened and
   the boundary located by bisection, see :class:`ContinuationResult.boundary`), and
   ``is_boundary(point, reason) -> bool``: whether that located point really ends the
-  branch (False: the corrector jumped onto a neighbouring branch; go on with short steps).
+  branch (False: the corrector jumped onto a neighbouring branch; go on with short steps);
+  ``max_step(point) -> float``: a cap on the next step (e.g. a fraction of the orbit's
+  size, so that a branch shrinking onto a Hopf point is not stepped over).
 
 Method (Keller's pseudo-arclength; Allgower & Georg, *Numerical Continuation Methods*,
 ch. 2; Dankowicz & Schilder, *Recipes for Continuation*, ch. 10): at a converged point
@@ -64,6 +66,7 @@ class ContinuationSettings:
     easy: int = 4               #: corrector iterations that count as easy
     locate_tol: float = 1e-6    #: arclength accuracy of located test-function zeros
     max_angle: float = 0.5      #: rad: largest turn of the tangent accepted in one step
+    refresh: float = 0.3        #: recompute J once when the residual falls slower than this
 
 
 @dataclass
@@ -126,9 +129,10 @@ def newton(problem, X0: np.ndarray, row: np.ndarray, target: float, scale: np.nd
            start_converged: bool = False):
     """Solve F(X) = 0, row . (X / scale) = target by (chord) Newton from X0.
 
-    ``J``: a Jacobian to start with (chord iterations); refreshed once if the residual
-    stops decreasing. ``start_converged``: accept X0 as it is if it already satisfies the
-    tolerances. Returns (X, F, info, iterations). Raises ConvergenceError."""
+    ``J``: a Jacobian to start with (chord iterations with Broyden updates); recomputed
+    once if the residual falls slower than ``settings.refresh`` per iteration.
+    ``start_converged``: accept X0 as it is if it already satisfies the tolerances.
+    Returns (X, F, info, iterations). Raises ConvergenceError."""
     X = np.array(X0, float)
     refreshed = J is None
     F, info = problem.evaluate(X)
@@ -149,6 +153,7 @@ def newton(problem, X0: np.ndarray, row: np.ndarray, target: float, scale: np.nd
             raise ConvergenceError(f"singular Newton matrix at iteration {it}", it,
                                    float(np.linalg.norm(F)), X) from exc
         X = X + dx * scale
+        F_old = F
         F, info = problem.evaluate(X)
         res = float(np.linalg.norm(F))
         if not math.isfinite(res):
@@ -157,7 +162,13 @@ def newton(problem, X0: np.ndarray, row: np.ndarray, target: float, scale: np.nd
         if res < settings.ftol and (step < settings.tol or
                                     (res < 1e-2 * settings.ftol and step < 1e2 * settings.tol)):
             return X, F, info, it       # (the second: at the noise level of the runs)
-        if res > 0.5 * last and it > 1:
+        # Broyden's update of the chord Jacobian along the step (scaled unknowns)
+        Js = J * scale
+        Js = Js + np.outer(F - F_old - Js @ dx, dx) / float(dx @ dx)
+        J = Js / scale
+        if hasattr(problem, "update_jacobian"):
+            J = problem.update_jacobian(J)
+        if res > settings.refresh * last and it > 1:
             if refreshed:
                 if it >= 3 and res > last:
                     raise ConvergenceError(f"residual grows ({last:.3g} -> {res:.3g}) at "
@@ -227,6 +238,8 @@ def continue_branch(problem, X0: np.ndarray, *, scale=None, direction: float = 1
         prev = points[-1]
         if not lo <= prev.p <= hi:
             return ContinuationResult(points, zeros, "range")
+        if hasattr(problem, "max_step"):
+            ds = min(ds, problem.max_step(prev))
         try:
             new = _step(problem, prev, ds, scale, settings)
         except (ConvergenceError, EvaluationError) as exc:
@@ -276,6 +289,12 @@ def continue_branch(problem, X0: np.ndarray, *, scale=None, direction: float = 1
             ds = min(ds_cap, ds * settings.grow)
         elif iters >= settings.max_iter - 1:
             ds = max(settings.ds_min, 0.7 * ds)
+
+
+def step_from(problem, prev: ContinuationPoint, ds: float, scale,
+              settings: ContinuationSettings) -> ContinuationPoint:
+    """One predictor-corrector step of arclength ds (scaled) from a converged point."""
+    return _step(problem, prev, ds, scale, settings)
 
 
 def _step(problem, prev: ContinuationPoint, ds: float, scale, settings) -> ContinuationPoint:

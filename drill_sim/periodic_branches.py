@@ -78,7 +78,7 @@ class PeriodicSettings:
     """Continuation of periodic branches (arclength in state-scaled units + p)."""
 
     ds: float = 0.05
-    ds_max: float = 1.0
+    ds_max: float = 0.5
     ds_min: float = 1e-5
     max_points: int = 300          #: per signature segment
     max_segments: int = 4          #: grazing switches followed per start direction
@@ -284,6 +284,14 @@ class _Wrapped:
     def tests(self, X, J, info, data):
         return self._tests(X, J, info, data)
 
+    def max_step(self, point) -> float:
+        """Steps of at most half the omega_l amplitude: an orbit shrinking onto a Hopf
+        point is followed down to the threshold instead of stepped over."""
+        amp = point.data.get("amplitude")
+        if self.stick or amp is None:
+            return math.inf
+        return max(0.5 * amp, 1e-4)
+
     def is_boundary(self, point, reason) -> bool:
         """A signature change of an orbit without stick is a grazing only if the orbit
         really touches omega_l = 0; otherwise the corrector jumped to another branch."""
@@ -298,7 +306,7 @@ class _Wrapped:
         reason = self.p.admissible(X, info, data)
         if reason is None and not self.stick:
             # an orbit without stick that shrinks onto its equilibrium: a Hopf point
-            amp = _amplitude(self.p, X, info)
+            amp = data["amplitude"] = _amplitude(self.p, X, info)
             if self.hopf_amplitude is None:
                 self.hopf_amplitude = min(1e-3, 0.5 * amp)
             elif amp < self.hopf_amplitude:
@@ -458,6 +466,10 @@ def _follow(sys, guess: OrbitGuess, direction, p_range, settings, out: PeriodicR
         if not (res.stop.startswith("boundary") or res.stop.startswith("no convergence")):
             return
         last = res.points[-1]
+        if not _near_grazing(prob, last):
+            out.messages.append(f"branch {bi} ends at {_where(sys, last.p)} away from a "
+                                f"grazing: {res.stop}")
+            return
         if len(res.points) > 1:
             approach = float(np.sign(last.p - res.points[-2].p)) or 1.0
         else:
@@ -469,6 +481,17 @@ def _follow(sys, guess: OrbitGuess, direction, p_range, settings, out: PeriodicR
         section, state, seg_start, direction, tangent_full = switched
         pending = (last.p, approach, bi)
     out.messages.append(f"stopped after {settings.max_segments} segments")
+
+
+def _near_grazing(prob, point) -> bool:
+    """Monitor of a grazing: min omega_l ~ 0 for an orbit without stick, a stick phase
+    shrunk below 1 % of the period for a stick-slip orbit."""
+    flow = prob.flow_at(point.p)
+    T = prob.period_of(point.X, point.info)
+    prof = orbit_profile(flow, prob.state_of(point.X), T, samples=4001)
+    if prob.stick:
+        return prof.stick_duration < 0.01 * T
+    return min(abs(prof.omega_l_min), abs(prof.omega_l_max)) < 1e-3 * max(1.0, prof.amplitude)
 
 
 def _record_zero(sys, prob, z, bi, out, settings, direction, p_range, depth):
@@ -597,11 +620,10 @@ def _switch(sys, prob, last, res, section, approach, settings, out, bi, p_range)
         d = (Xb - r.boundary.X) / scale
         Fb, info_b = through.evaluate(Xb)
         tb = null_vector(through.jacobian(Xb, Fb, info_b) * scale, d)
-        direction = float(np.sign(tb[-1])) or approach
         out.messages.append(f"grazing at {_where(sys, p_g)}: continuing without stick "
                             f"(fixed-period section) from {_where(sys, p1)}")
         return "period", st, OrbitGuess(p1, st, T1, "grazing", section="period"), \
-            direction, None
+            1.0, tb * scale
     i = int(np.argmin(Y[:, model.OMEGA_L]))
     guess_state = Y[i].copy()
     guess_state[model.OMEGA_L] = 0.0

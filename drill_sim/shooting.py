@@ -226,11 +226,14 @@ class StickOnsetProblem(_Base):
         h = _fd_steps(flow.model, z, self.idx)
         self.consistent = True
         for j in range(N):
-            zj = z.copy()
-            zj[j] += h[j]
-            run = flow.to_section(self.lift(zj, p), self.returns, self.t_max())
+            for shrink in (1.0, 1e-2):         # near a grazing: a smaller step may keep
+                zj = z.copy()                   # the event sequence
+                zj[j] += h[j] * shrink
+                run = flow.to_section(self.lift(zj, p), self.returns, self.t_max())
+                if run.signature == info.signature:
+                    break
             self.consistent &= run.signature == info.signature
-            J[:, j] = (run.y[self.idx] - zj - F) / h[j]
+            J[:, j] = (run.y[self.idx] - zj - F) / (h[j] * shrink)
         hp = self.fd_step_p(p)
         run = self.flow_at(p + hp).to_section(self.lift(z, p + hp), self.returns, self.t_max())
         self.consistent &= run.signature == info.signature
@@ -302,11 +305,14 @@ class PeriodProblem(_Base):
         h = _fd_steps(flow.model, x, self.idx)
         self.consistent = True
         for j in range(n):
-            xj = x.copy()
-            xj[j] += h[j]
-            run = flow.run(self.lift(xj, p), T)
+            for shrink in (1.0, 1e-2):         # near a grazing: a smaller step may keep
+                xj = x.copy()                   # the event sequence
+                xj[j] += h[j] * shrink
+                run = flow.run(self.lift(xj, p), T)
+                if run.signature == info.signature:
+                    break
             self.consistent &= run.signature == info.signature
-            J[:n, j] = (run.y[self.idx] - xj - F[:n]) / h[j]
+            J[:n, j] = (run.y[self.idx] - xj - F[:n]) / (h[j] * shrink)
         J[:n, n] = flow.field(info.y)[self.idx]
         hp = self.fd_step_p(p)
         run = self.flow_at(p + hp).run(self.lift(x, p + hp), T)

@@ -62,19 +62,38 @@ def test_p1_from_hopf_B_is_unstable_without_stick_and_grazes_at_fold_D(torsional
     assert any(abs(m - 1) < 1e-9 for m in p2.points[-1].multipliers)
 
 
-def test_p2_is_stable_stick_slip_up_to_fold_E_where_unstable_p3_takes_over(torsional_params):
+def test_p2_is_stable_stick_slip_up_to_fold_E(torsional_params):
     start = orbit_from_simulation(torsional_params, 3.8)
     assert start.origin == "simulation"
     res = continue_periodic(torsional_params, start, p_range=(3.79, 4.0), directions=(+1,),
-                            settings=PeriodicSettings(max_segments=2))
-    p2, p3 = res.branches[0], res.branches[1]
+                            settings=PeriodicSettings(max_segments=1))
+    p2 = res.branches[0]
     assert all(pt.stick and pt.stable for pt in p2.points)
+    graze = [b for b in res.bifurcations if b.type == "grazing"]
+    assert graze and graze[0].p == pytest.approx(3.835, rel=2e-3)
+    assert graze[0].data["stick_duration"] < 0.01       # the stick phase has shrunk away
+    # simulated from rest: stick-slip persists to 3.82 V and is gone at 3.83 (measured)
+    assert 3.82 < graze[0].p
+
+
+def test_p3_from_hopf_C_is_unstable_without_stick_and_meets_p2_at_fold_E(torsional_params,
+                                                                        torsional):
+    u_C, eq, v, omega = _hopf(torsional_params, torsional, 1.6, 1.75)
+    assert u_C == pytest.approx(1.6865, rel=2e-3)
+    res = continue_periodic(torsional_params, orbit_from_hopf(torsional_params, u_C, eq, v,
+                                                              omega),
+                            p_range=(1.6, 4.0),
+                            settings=PeriodicSettings(max_segments=2, max_points=120))
+    p3, p2 = res.branches[0], res.branches[1]
+    assert all(not pt.stick and not pt.stable for pt in p3.points[1:])
+    assert all(pt.p > u_C - 1e-6 for pt in p3.points)             # subcritical
     fold_E = [b for b in res.bifurcations if b.type == "discontinuous_fold"]
     assert fold_E and fold_E[0].p == pytest.approx(3.835, rel=2e-3)
-    assert len(p3.points) > 3
-    assert all(not pt.stick and not pt.stable for pt in p3.points[1:])
-    assert all(pt.p < fold_E[0].p + 1e-4 for pt in p3.points)   # p3 lies below E
-    assert res.branches[1].points[-1].p == pytest.approx(3.79, abs=1e-6)
+    # the multipliers jump across the unit circle at E instead of passing +1
+    assert max(abs(m) for m in p3.points[-1].multipliers) > 1.5
+    assert max(abs(m) for m in p2.points[0].multipliers if abs(m - 1) > 1e-6) < 0.5
+    assert all(pt.stick and pt.stable for pt in p2.points)
+    assert p2.points[-1].p == pytest.approx(1.6, abs=1e-6)
 
 
 def test_no_periodic_orbit_from_a_simulation_that_settles_on_the_equilibrium(torsional_params):
