@@ -78,9 +78,11 @@ def analyze(bag, output_dir, namespace: str = "", min_step=None, record=None,
         steps = ra.segment_steps(rec.t, rec.u, record=record, **kw)
         source = "voltage changes"
     omega_l = ra.lower_speed(rec.t, rec.theta_l, rec.omega_l)
-    has_lateral = rec.x0 is not None
-    r = ra.lateral_radius(rec.t, rec.x0, rec.y0, rec.r) if has_lateral or rec.r is not None \
-        else None
+    import numpy as np
+
+    # a torsional plant publishes LVDTs that read exactly 0: no lateral motion to show
+    has_lateral = rec.x0 is not None and bool(np.any(rec.x0) or np.any(rec.y0))
+    r = ra.lateral_radius(rec.t, rec.x0, rec.y0, rec.r) if has_lateral else None
     rows = ra.classify_steps(rec.t, omega_l, steps, r=r, namespace=namespace)
 
     out = Path(output_dir)

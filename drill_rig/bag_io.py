@@ -543,6 +543,9 @@ class RigRecord:
     brake_force: N at t, None if not recorded.
     omega_u, omega_l: rad/s from joint_states_filtered at t, None if not recorded.
     r: m, radial displacement from lateral_filtered at t, None if not recorded.
+    The optional streams are NaN at times they do not cover: before their first sample,
+    and in gaps longer than 2.5 of their median sample intervals (a topic that lost
+    messages, or started later than joint_states).
     notes: what was recovered from an unclosed or truncated bag (empty if it was clean).
     """
 
@@ -559,18 +562,30 @@ class RigRecord:
     notes: tuple[str, ...] = ()
 
 
-def _hold(t_src: np.ndarray, v_src: np.ndarray, t: np.ndarray, before=None) -> np.ndarray:
+def _hold(t_src: np.ndarray, v_src: np.ndarray, t: np.ndarray, before=None,
+          max_gap: float | None = None) -> np.ndarray:
     """Zero-order hold of samples (t_src, v_src) at times t (latest sample at or before t).
 
     Before the first sample: ``before`` if given, else the first sample's value.
+    ``max_gap`` (s): NaN where the latest sample is older than this, and before the
+    first sample -- for sampled streams, so a gap is not hidden by the hold.
     """
     order = np.argsort(t_src, kind="stable")
     t_src, v_src = t_src[order], v_src[order]
     idx = np.searchsorted(t_src, t, side="right") - 1
     out = v_src[np.clip(idx, 0, None)].astype(float)
-    if before is not None:
+    if max_gap is not None:
+        out[(idx < 0) | (t - t_src[np.clip(idx, 0, None)] > max_gap)] = np.nan
+    elif before is not None:
         out[idx < 0] = before
     return out
+
+
+def _stream_gap(t_src: np.ndarray) -> float:
+    """Gap (s) beyond which a sampled stream counts as missing: 2.5 median intervals."""
+    if t_src.size < 2:
+        return np.inf
+    return 2.5 * float(np.median(np.diff(np.sort(t_src))))
 
 
 def _joint_index(names, wanted: str, topic: str) -> int:
@@ -666,7 +681,9 @@ def read_record(path, namespace: str = "") -> RigRecord:
 
     def held(topic: str, column: int):
         a = arr[topic]
-        return _hold(a[:, 0], a[:, column], t) if a.size else None
+        if not a.size:
+            return None
+        return _hold(a[:, 0], a[:, column], t, max_gap=_stream_gap(a[:, 0]))
 
     lat = name[interface.LATERAL_DISPLACEMENT]
     jf = name[interface.JOINT_STATES_FILTERED]

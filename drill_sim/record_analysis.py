@@ -132,27 +132,44 @@ def _uniform(t: np.ndarray) -> tuple[np.ndarray, float]:
 
 
 def lower_speed(t, theta_l, omega_l=None) -> np.ndarray:
-    """omega_l (rad/s) at t: the recorded filtered speed if given, else the rig's
-    estimate from the encoder angle (differentiation + 200 rad/s low-pass, section 3.1),
-    computed on a uniform grid of the median sample interval and put back on t."""
+    """omega_l (rad/s) at t: the recorded filtered speed where it is given (not NaN),
+    elsewhere the rig's estimate from the encoder angle (differentiation + 200 rad/s
+    low-pass, section 3.1), computed on a uniform grid of the median sample interval and
+    put back on t."""
     if omega_l is not None:
-        return np.asarray(omega_l, dtype=float)
+        omega_l = np.asarray(omega_l, dtype=float)
+        if not np.isnan(omega_l).any():
+            return omega_l
     t = np.asarray(t, dtype=float)
     grid, _ = _uniform(t)
-    w = velocity_from_angle(grid, np.interp(grid, t, np.asarray(theta_l, dtype=float)))
-    return np.interp(t, grid, w)
+    w = np.interp(t, grid, velocity_from_angle(grid, np.interp(grid, t, np.asarray(
+        theta_l, dtype=float))))
+    if omega_l is None:
+        return w
+    return np.where(np.isnan(omega_l), w, omega_l)
 
 
 def lateral_radius(t, x0, y0, r=None) -> np.ndarray:
-    """r (m) at t: the recorded filtered radius if given, else sqrt(x0^2 + y0^2) of the
-    LVDT signals low-passed at 5 Hz without phase lag (section 3.1)."""
+    """r (m) at t: the recorded filtered radius where given (not NaN), elsewhere
+    sqrt(x0^2 + y0^2) of the LVDT signals low-passed at 5 Hz without phase lag
+    (section 3.1; gaps in the LVDT stream are bridged linearly)."""
     if r is not None:
-        return np.asarray(r, dtype=float)
+        r = np.asarray(r, dtype=float)
+        if not np.isnan(r).any():
+            return r
     t = np.asarray(t, dtype=float)
     grid, fs = _uniform(t)
-    xf, yf = (zero_phase_lowpass(np.interp(grid, t, np.asarray(a, dtype=float)), fs,
-                                 LVDT_CUTOFF_HZ) for a in (x0, y0))
-    return np.interp(t, grid, np.hypot(xf, yf))
+
+    def on_grid(a):
+        a = np.asarray(a, dtype=float)
+        ok = ~np.isnan(a)
+        if not ok.any():
+            raise RecordError("no LVDT sample in the record")
+        return np.interp(grid, t[ok], a[ok])
+
+    xf, yf = (zero_phase_lowpass(on_grid(a), fs, LVDT_CUTOFF_HZ) for a in (x0, y0))
+    est = np.interp(t, grid, np.hypot(xf, yf))
+    return est if r is None else np.where(np.isnan(r), est, r)
 
 
 def classify_steps(t, omega_l, steps: list[Step], r=None, namespace: str = "",
