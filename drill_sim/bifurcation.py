@@ -187,7 +187,8 @@ def _periodic_part(params, parameter, p_range, u, hopf_starts, eq_branches, sett
         orbit_from_simulation,
     )
 
-    settings = settings or PeriodicSettings(max_points=400)
+    # three segments follow B -> D -> E -> C of figure 4.9; more would retrace them
+    settings = settings or PeriodicSettings(max_points=400, max_segments=3)
     span = p_range[1] - p_range[0]
     kept: list[Branch] = []
     bifs: list[Bifurcation] = []
@@ -234,6 +235,11 @@ def _periodic_part(params, parameter, p_range, u, hopf_starts, eq_branches, sett
 
     for event, hopf_bif in hopf_starts:
         text = f"Hopf point {hopf_bif.label or ''} at {where(event.p)}".replace("  ", " ")
+        already = _reached(kept, event, span)
+        if already is not None:
+            messages.append(f"the periodic branch born at the {text} was reached from "
+                            "another start already: not started again")
+            continue
         try:
             guess = orbit_from_hopf(params, event.p, event.state, event.hopf.q,
                                     event.hopf.omega, parameter=parameter, u=u)
@@ -306,13 +312,31 @@ def _simulation_starts(eq_branches: list[Branch], p_range) -> list[float]:
 
 
 def _guess_on(kept: list[Branch], guess, span: float) -> bool:
+    """Whether a simulated orbit (p, period) lies on a kept branch: its period, linearly
+    interpolated along the branch at the same p, within 1 %."""
     for b in kept:
-        p = b.array("p")
-        T = b.array("period")
-        ok = np.isfinite(T) & (np.abs(p - guess.p) < 0.02 * span)
-        if np.any(ok & (np.abs(T - guess.period) < 0.01 * guess.period)):
-            return True
+        p, T = b.array("p"), b.array("period")
+        for i in range(len(p) - 1):
+            lo, hi = sorted((p[i], p[i + 1]))
+            if not lo <= guess.p <= hi or not np.isfinite(T[i] + T[i + 1]):
+                continue
+            t = 0.0 if hi == lo else (guess.p - p[i]) / (p[i + 1] - p[i])
+            if abs(T[i] + t * (T[i + 1] - T[i]) - guess.period) < 0.01 * guess.period:
+                return True
     return False
+
+
+def _reached(kept: list[Branch], event, span: float) -> str | None:
+    """The label of a kept branch that already shrinks onto this Hopf point (same p, the
+    Hopf period, an amplitude of a few % of omega_eq), else None."""
+    T_h = event.hopf.period
+    for b in kept:
+        for pt in b.points:
+            if (abs(pt.p - event.p) < 1e-3 * span and pt.period is not None
+                    and abs(pt.period - T_h) < 2e-3 * T_h
+                    and pt.omega_l_max - pt.omega_l_min < 0.05 * max(1.0, abs(event.omega_eq))):
+                return b.label or "a branch"
+    return None
 
 
 def _discontinuous_folds(branches: list[Branch], bifs: list[Bifurcation], offset: int,
