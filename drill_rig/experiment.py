@@ -75,6 +75,7 @@ NODE_PARAMETERS = {
     "settle": (SETTLE, "settle window per step, s of plant time"),
     "first_settle": (FIRST_SETTLE, "settle window of the first step of each run, s"),
     "record": (0.0, "record window per step, s; 0: 50 s, 100 s below 1 V (section 4.3.1)"),
+    "record_low": (0.0, "record window below 1 V, s; 0: 100 s, or record if that is set"),
     "perturbation": ("none", "per-step perturbation: none | hold:SECONDS | kick:RAD_PER_S"),
     "namespaces": (["/rig1"], "plant namespaces; the sweep is split over them"),
     "schedule": ("", "t,u CSV played into motor_voltage instead of a sweep"),
@@ -316,7 +317,8 @@ def _check_config(p: dict) -> dict:
             raise SweepError(f"parameter 'voltages': {v!r} is not finite")
         if abs(v) > limit:
             raise SweepError(f"voltage {v:g} V is outside the amplifier range +-{limit:g} V")
-    for name in ("settle", "first_settle", "record", "stall_timeout", "start_timeout"):
+    for name in ("settle", "first_settle", "record", "record_low", "stall_timeout",
+                 "start_timeout"):
         v = p[name]
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) \
                 or v < 0 or (name.endswith("timeout") and v == 0):
@@ -350,7 +352,8 @@ def make_plans(p: dict, checked: dict) -> list[SweepPlan]:
         return [SweepPlan((), ns) for ns in checked["namespaces"]]
     plan = plan_sweep(checked["voltages"], checked["directions"], settle=p["settle"],
                       record=p["record"] or None, first_settle=p["first_settle"],
-                      perturbation=checked["perturbation"])
+                      perturbation=checked["perturbation"],
+                      record_low=p["record_low"] or None)
     return split_plan(plan, len(checked["namespaces"]), checked["namespaces"])
 
 
@@ -443,7 +446,7 @@ def make_executor(context=None):
 
 
 def run_node(parameters: dict, context=None, alive=None, match_timeout: float = 30.0,
-             progress=None):
+             progress=None, stop=None):
     """Run an ExperimentNode with ``parameters`` until it finishes or fails; returns
     (results, error). ``alive()``: optional check of the child processes, returning an
     error text when one died. rclpy must be initialised (``context``)."""
@@ -458,6 +461,8 @@ def run_node(parameters: dict, context=None, alive=None, match_timeout: float = 
         node.wait_for_commands_matched(match_timeout)
         next_check = time.monotonic()
         while not node.finished:
+            if stop is not None and stop():
+                raise KeyboardInterrupt
             executor.spin_once(timeout_sec=0.1)
             now = time.monotonic()
             for run in node.runs:
@@ -498,6 +503,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="settle window of the first step of each run, s")
     p.add_argument("--record", type=float, default=None,
                    help="record window per step, s (default: 50 s, 100 s below 1 V)")
+    p.add_argument("--record-low", type=float, default=None,
+                   help="record window below 1 V, s (default: 100 s, or --record if given)")
     p.add_argument("--perturb", default="none", help="hold:SECONDS | kick:RAD_PER_S per step")
     p.add_argument("--plants", type=int, default=None,
                    help="number of plants to split the sweep over (default: one per direction)")
@@ -505,7 +512,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--sim-time", action="store_true", help="plants run in simulated time")
     p.add_argument("--rate", type=float, default=None, help="plant sample rate, Hz")
     p.add_argument("--bag", help="record a bag per plant into this folder")
-    p.add_argument("--output", required=True, help="results CSV")
+    p.add_argument("--output", help="results CSV (required for a sweep)")
     p.add_argument("--plot", help="experimental bifurcation diagram (PNG)")
     p.add_argument("--stall-timeout", type=float, default=15.0,
                    help="error if a plant stops publishing this long, s")
@@ -542,17 +549,21 @@ def parse_args(argv) -> tuple[argparse.Namespace, dict]:
         if n < 1 or n > 16:
             raise SweepError(f"--plants {n}: must be between 1 and 16")
         namespaces = default_namespaces(n)
-    for name in ("settle", "first_settle", "record", "stall_timeout", "rate"):
+    for name in ("settle", "first_settle", "record", "record_low", "stall_timeout", "rate"):
         v = getattr(args, name)
         if v is not None and (not math.isfinite(v) or v < 0 or (name == "rate" and v == 0)):
             raise SweepError(f"--{name.replace('_', '-')} {v!r}: must be a finite number >= 0")
-    out = Path(args.output)
-    if out.suffix.lower() != ".csv":
+    if args.schedule is None and args.output is None:
+        raise SweepError("--output FILE.csv is required for a sweep")
+    if args.schedule is not None and args.bag is None and args.attach is None:
+        raise SweepError("--schedule needs --bag DIR (the record is the product)")
+    if args.output is not None and Path(args.output).suffix.lower() != ".csv":
         raise SweepError(f"--output {args.output!r}: expected a .csv file name")
     if args.bag is not None and Path(args.bag).exists() and any(Path(args.bag).iterdir()):
         raise SweepError(f"--bag {args.bag!r}: folder exists and is not empty")
     params = {"voltages": voltages, "directions": list(directions), "settle": args.settle,
               "first_settle": args.first_settle, "record": args.record or 0.0,
+              "record_low": args.record_low or 0.0,
               "perturbation": args.perturb, "namespaces": namespaces,
               "schedule": args.schedule or "", "stall_timeout": args.stall_timeout}
     return args, params
@@ -586,46 +597,99 @@ def main(argv=None) -> int:
     return run_experiment(args, params, plans, config_path if rig else None, rig)
 
 
+READY_TIMEOUT_S = 60.0   # a loaded 2-core machine may take this long to start rclpy
+
+
+def start_plants(config: str, namespaces, sim_time: bool, bag: str | None = None,
+                 rate: float | None = None, echo=None, domain_id: int | None = None,
+                 plant_ros_args=()):
+    """Start recorder (with ``bag``: one bag per plant, ``bag/<ns>``), filter and plant
+    in each namespace as child processes (drill_rig.processes), waiting for each to be
+    ready. With several plants in simulated time each plant's ``/clock`` is remapped to
+    ``<ns>/clock`` (for its plant, filter and recorder), so the plants' clocks do not mix.
+    Returns the ProcessGroup (the caller stops it); on a start-up failure everything
+    started so far is stopped and ProcessError raised."""
+    from .processes import ProcessGroup
+
+    group = ProcessGroup(echo=echo, domain_id=domain_id)
+    if bag is not None:
+        Path(bag).mkdir(parents=True, exist_ok=True)
+    try:
+        for ns in namespaces:
+            clock = ["-r", f"{itf.CLOCK}:={ns}{itf.CLOCK}"] if len(namespaces) > 1 else []
+            sim_ros = (["-p", "use_sim_time:=true"] if sim_time else []) + clock
+            if bag is not None:
+                rec = ["--output", str(Path(bag) / ns.strip("/")), "--namespace", ns.strip("/")]
+                group.start("recorder", rec + (["--sim-time"] if sim_time else []),
+                            ros_args=clock).wait_ready(READY_TIMEOUT_S)
+            group.start("filter", namespace=ns, ros_args=sim_ros).wait_ready(READY_TIMEOUT_S)
+            plant = ["--config", str(config)] + (["--sim-time"] if sim_time else [])
+            if rate is not None:
+                plant += ["--rate", repr(float(rate))]
+            group.start("plant", plant, namespace=ns,
+                        ros_args=clock + list(plant_ros_args)).wait_ready(READY_TIMEOUT_S)
+    except BaseException:
+        group.stop_all()
+        raise
+    return group
+
+
+def _dead_check(group):
+    def dead():
+        gone = group.dead()
+        if gone:
+            p = gone[0]
+            return (f"{p.name} (pid {p.pid}) exited with code {p.returncode} during the "
+                    f"experiment; its last output: {p.output(last=3).strip()!r}")
+        return None
+    return dead
+
+
 def run_experiment(args, params: dict, plans, config_path, rig) -> int:
     """Start the children (unless --attach), run the node, write CSV and plot."""
     import rclpy
 
-    from . import processes
+    from .processes import ProcessError
 
     group = None
-    stop = {"signal": None}
+    results, error = [], None
+    stopped: list[int] = []
 
     def on_signal(signum, _frame):
-        stop["signal"] = signum
-        raise KeyboardInterrupt
+        # only note it: raising inside an rclpy callback would surface as a RuntimeError
+        stopped.append(signum)
 
     old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
     t_wall = time.monotonic()
     try:
         if args.attach is None:
-            group = processes.start_rig(
-                config=config_path, namespaces=[p.namespace for p in plans],
-                sim_time=args.sim_time, bag=args.bag, rate=args.rate)
-        expected = sum(p.duration for p in plans) if not params["schedule"] else math.nan
-        print(f"{PROG}: {len(plans)} plant(s) {', '.join(p.namespace for p in plans)}; "
-              f"longest run {max((p.duration for p in plans), default=0):.0f} s of plant time"
-              f" ({expected:.0f} s in all)", flush=True)
+            group = start_plants(config_path, [p.namespace for p in plans], args.sim_time,
+                                 bag=args.bag, rate=args.rate, echo=sys.stderr)
+            if stopped:
+                raise KeyboardInterrupt
+        if params["schedule"]:
+            print(f"{PROG}: playing {params['schedule']} into "
+                  f"{', '.join(p.namespace for p in plans)}", flush=True)
+        else:
+            print(f"{PROG}: {len(plans)} plant(s) {', '.join(p.namespace for p in plans)}; "
+                  f"longest run {max(p.duration for p in plans):.0f} s of plant time",
+                  flush=True)
         context = rclpy.Context()
-        rclpy.init(context=context, args=["--ros-args", "-p",
-                                          f"use_sim_time:={'true' if args.sim_time else 'false'}"])
+        rclpy.init(context=context)
         try:
             results, error = run_node(params, context=context,
-                                      alive=group.dead if group is not None else None)
+                                      alive=_dead_check(group) if group is not None else None,
+                                      stop=lambda: bool(stopped))
         finally:
             rclpy.shutdown(context=context)
     except KeyboardInterrupt:
         print(f"{PROG}: interrupted; stopping the plants", file=sys.stderr)
         return 130
-    except (ExperimentError, SweepError, RuntimeError) as exc:
+    except (ExperimentError, SweepError, ProcessError, InputError) as exc:
         return _fail(str(exc))
     finally:
         if group is not None:
-            group.stop()
+            group.stop_all()
         for s, h in old.items():
             signal.signal(s, h)
     wall = time.monotonic() - t_wall

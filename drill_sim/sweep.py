@@ -138,7 +138,7 @@ def parse_voltages(text: str) -> list[float]:
     parts = [p.strip() for p in str(text).split(",")]
     if not parts or any(p == "" for p in parts):
         raise SweepError(f"voltages {text!r}: expected a comma-separated list V1,V2,...")
-    return [_finite(f"voltage {p!r}", p) for p in parts]
+    return [_finite("voltage", p) for p in parts]
 
 
 def voltage_range(start: float, stop: float, step: float) -> list[float]:
@@ -166,22 +166,29 @@ def parse_directions(text: str) -> tuple[str, ...]:
     return dirs
 
 
-def record_window(voltage: float, record: float | None = None) -> float:
-    """The record window for a step (s): ``record`` if given, else RECORD, or RECORD_LOW
-    below LOW_VOLTAGE (section 4.3.1: 'the last 50 and sometimes 100 seconds (mainly
-    for low input voltages)')."""
-    if record is not None:
-        return _finite("record", record, positive=True)
-    return RECORD_LOW if abs(voltage) < LOW_VOLTAGE else RECORD
+def record_window(voltage: float, record: float | None = None,
+                  record_low: float | None = None) -> float:
+    """The record window for a step (s): RECORD, or RECORD_LOW below LOW_VOLTAGE
+    (section 4.3.1: 'the last 50 and sometimes 100 seconds (mainly for low input
+    voltages)'); ``record`` / ``record_low`` replace those two values when given
+    (``record`` alone: the same window at every voltage)."""
+    high = RECORD if record is None else _finite("record", record, positive=True)
+    if record_low is not None:
+        low = _finite("record_low", record_low, positive=True)
+    else:
+        low = RECORD_LOW if record is None else high
+    return low if abs(voltage) < LOW_VOLTAGE else high
 
 
 def plan_sweep(voltages, directions=("up", "down"), settle: float = SETTLE,
                record: float | None = None, first_settle: float | None = FIRST_SETTLE,
-               perturbation: Perturbation | None = None) -> SweepPlan:
+               perturbation: Perturbation | None = None,
+               record_low: float | None = None) -> SweepPlan:
     """The steps of a sweep on one plant: for each direction the voltages in ascending
     ("up") or descending ("down") order, one after the other without a reset.
 
-    ``record=None`` uses the thesis's windows (:func:`record_window`); ``first_settle``
+    ``record``/``record_low`` as in :func:`record_window` (None, None: the thesis's
+    50 s / 100 s); ``first_settle``
     is the settle time of the first step of each direction (it starts from rest or
     after a jump; None: ``settle``). ``perturbation`` is applied at the start of every
     step."""
@@ -197,8 +204,9 @@ def plan_sweep(voltages, directions=("up", "down"), settle: float = SETTLE,
     for d in dirs:
         order = vs if d == "up" else vs[::-1]
         for k, v in enumerate(order):
-            steps.append(SweepStep(v, d, first if k == 0 else settle, record_window(v, record),
-                                   perturbation, index=len(steps)))
+            steps.append(SweepStep(v, d, first if k == 0 else settle,
+                                   record_window(v, record, record_low), perturbation,
+                                   index=len(steps)))
     return SweepPlan(tuple(steps))
 
 

@@ -152,3 +152,9 @@ def test_plot_writes_a_png_with_model_branches(tmp_path):
     path = tmp_path / "fig.png"
     plot_experiment(rows, path, branches=[eq])
     assert path.stat().st_size > 10_000
+
+
+def test_shorter_windows_keep_the_longer_one_at_low_voltage():
+    plan = plan_sweep([0.5, 2.0], ("up",), settle=10, record=30, record_low=60)
+    assert [s.record for s in plan.steps] == [60, 30]
+    assert [s.record for s in plan_sweep([0.5, 2.0], ("up",), record=30).steps] == [30, 30]
