@@ -167,7 +167,7 @@ def main(argv=None) -> int:
         elif name == "friction":
             start = fitted.replace(**friction_start)
         else:
-            start = carry_over(fitted, lateral_template)
+            start = carry_over(fitted, lateral_template, "lateral")
         result = fit(rec, start, stage=name)
         validate(result, rec_v)
         (out / f"{name}_fitted.yaml").write_text(to_yaml(result.parameters))

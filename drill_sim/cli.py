@@ -8,11 +8,12 @@
     drill-sim demo [--output-dir DIR]
     drill-sim bifurcation --config FILE [--set ...] [--parameter u|NAME] --range A B
                           [--json OUT.json] [--plot OUT.png] [--variant NAME=VALUE ...]
-                          [--map NAME A B] [--equilibria-only] [--strict]
+                          [--map NAME A B] [--equilibria-only] [--strict] [--start-at P]
     drill-sim excitation --kind quasi-random|validation --duration S [--seed N]
                          [--amplitude V] --output FILE.csv
     drill-sim estimate (--csv FILE | --bag DIR) --config START.yaml (--free NAMES | --stage S)
-                       [--fix NAMES] [--validate RECORD] [--rate HZ] [--r2-min R2]
+                       [--fix NAMES] [--carry FITTED.yaml] [--validate RECORD]
+                       [--rate HZ] [--r2-min R2] [--max-iter N] [--namespace NS]
                        --output FITTED.yaml [--json REPORT.json] [--plot FIT.png]
 
 Bad input (a NaN voltage, a broken schedule, an unknown parameter, a
@@ -155,6 +156,9 @@ def build_parser() -> argparse.ArgumentParser:
     bif.add_argument("--strict", action="store_true",
                      help="fail (exit 2) if a periodic branch cannot be computed, instead "
                           "of a warning")
+    bif.add_argument("--start-at", action="append", metavar="P",
+                     help="also start a periodic branch from the orbit simulated from rest "
+                          "at this parameter value (repeatable)")
 
     # --- parameter estimation (drill_sim.excitation, drill_sim.estimation) --------------
     exc = sub.add_parser("excitation", help="excitation voltage signal (figure 3.13), CSV t,u")
@@ -178,6 +182,9 @@ def build_parser() -> argparse.ArgumentParser:
                           "law, theta_l), lateral (full model, r)")
     est.add_argument("--fix", default=None,
                      help="comma-separated parameters to keep out of the stage's free set")
+    est.add_argument("--carry", default=None, metavar="FITTED.yaml",
+                     help="take what the stages before --stage estimated from this fitted "
+                          "file (J_C from its J_A by (3.23) for the lateral stage)")
     est.add_argument("--validate", default=None, metavar="RECORD",
                      help="second record (CSV or bag folder) to report the validation R^2 on")
     est.add_argument("--namespace", default="", help="ROS namespace of the bag's topics")
@@ -187,7 +194,8 @@ def build_parser() -> argparse.ArgumentParser:
                      help="R^2 below which the fit counts as not converged (default 0.999 "
                           "for theta_u, theta_l, 0.95 for r)")
     est.add_argument("--max-iter", default=None,
-                     help="largest number of least-squares evaluations (default 40)")
+                     help="largest number of least-squares evaluations per fitting horizon "
+                          "(default 60)")
     est.add_argument("--output", required=True, help="fitted parameter YAML to write")
     est.add_argument("--json", default=None, help="JSON report to write")
     est.add_argument("--plot", default=None, help="PNG fit plot to write")

@@ -37,6 +37,7 @@ from .estimation_stages import (
     EstimationError,
     Stage,
     allowed_names,
+    carry_over,
     signals_for,
     simulate_upper,
     stage_parameters,
@@ -53,7 +54,9 @@ DEFAULT_RTOL = 1e-8           # simulator tolerance inside the fit (smooth finit
 # R^2 (3.22) below which a fit is not accepted, per signal; the thesis reached 0.9991 to
 # 1.0000 on the angles and 0.9653 on r with the real rig
 DEFAULT_R2_MIN = {"theta_u": 0.999, "theta_l": 0.999, "r": 0.95}
-DEFAULT_MAX_ITERATIONS = 40
+DEFAULT_MAX_ITERATIONS = 60  # least-squares evaluations per horizon (Jacobians not counted)
+HORIZON_START_S = 15.0        # first fitting horizon; doubled until the whole record
+MAX_RESTARTS = 3
 LVDT_CUTOFF_HZ = 5.0          # zero-phase low-pass on x0, y0 before r (section 3.1)
 CONDITION_MAX = 1e10          # of the scaled J^T J: beyond it parameters are not identifiable
 CORRELATION_MAX = 0.9999      # |correlation| of two estimates beyond which they may not be
@@ -255,7 +258,7 @@ def make_problem(start: RigParameters, stage: str | None = None, free=None,
         if model == "full" and start.model != "full":
             raise EstimationError(f"stage 'lateral' fits the full model (3.17): the start "
                                   f"config has model {start.model!r}; use a full config "
-                                  "(drill_sim.estimation_stages.carry_over makes one)")
+                                  "(e.g. --config full --carry FITTED_FRICTION.yaml)")
         allowed = allowed_names(model, start.friction_law)
         # the friction stage frees the parameters of the config's lower law
         default = LAW_NAMES[start.friction_law] if stage == "friction" else st.default_free
@@ -296,6 +299,18 @@ class _Data:
     measured: dict
     y0: dict
     rate_hz: float
+
+
+def _truncate(rec: Record, t_end: float) -> Record:
+    """The record up to ``t_end`` (s)."""
+    n = int(np.searchsorted(rec.t, t_end, side="right"))
+
+    def cut(v):
+        return None if v is None else v[:n]
+
+    return Record(t=rec.t[:n], u=rec.u[:n], theta_u=cut(rec.theta_u), theta_l=cut(rec.theta_l),
+                  x0=cut(rec.x0), y0=cut(rec.y0), omega_u=cut(rec.omega_u),
+                  omega_l=cut(rec.omega_l), source=rec.source)
 
 
 def _prepare(rec: Record, problem: Problem, fit_rate: float) -> _Data:
@@ -477,30 +492,64 @@ def fit(record: Record, start: RigParameters, stage: str | None = None, free=Non
                       for n in names])
     upper = np.full(len(names), np.inf)
     x0 = np.clip(p0 / scale, lower, upper)
-    sigma = {s: float(np.std(data.measured[s])) for s in problem.signals}
-    n_res = sum(data.measured[s].size for s in problem.signals)
     counters = {"simulate_s": 0.0, "evaluations": 0, "failed": 0}
 
-    def residuals(x):
-        values = dict(zip(names, (x * scale).tolist()))
-        t0 = time.perf_counter()
-        try:
-            params = _apply(problem, values)
-            sim = simulate_signals(params, problem, data, rtol)
-        except (ParameterError, InputError, ArithmeticError, ValueError) as exc:
-            counters["failed"] += 1
-            counters["last_failure"] = str(exc)
-            return np.full(n_res, _PENALTY)
-        finally:
-            counters["simulate_s"] += time.perf_counter() - t0
-            counters["evaluations"] += 1
-        res = np.concatenate([(sim[s] - data.measured[s]) / sigma[s] for s in problem.signals])
-        return np.where(np.isfinite(res), res, _PENALTY)
+    def make_residuals(d: _Data):
+        sigma = {s: float(np.std(d.measured[s])) for s in problem.signals}
+        n_res = sum(d.measured[s].size for s in problem.signals)
+
+        def residuals(x):
+            values = dict(zip(names, (x * scale).tolist()))
+            t0 = time.perf_counter()
+            try:
+                params = _apply(problem, values)
+                sim = simulate_signals(params, problem, d, rtol)
+            except (ParameterError, InputError, ArithmeticError, ValueError) as exc:
+                counters["failed"] += 1
+                counters["last_failure"] = str(exc)
+                return np.full(n_res, _PENALTY)
+            finally:
+                counters["simulate_s"] += time.perf_counter() - t0
+                counters["evaluations"] += 1
+            res = np.concatenate([(sim[s] - d.measured[s]) / sigma[s]
+                                  for s in problem.signals])
+            return np.where(np.isfinite(res), res, _PENALTY)
+
+        return residuals, n_res
+
+    def solve(d: _Data, x_start, budget: int):
+        fun, _ = make_residuals(d)
+        return least_squares(fun, x_start, bounds=(lower, upper), method="trf", x_scale=1.0,
+                             diff_step=1e-4, ftol=1e-10, xtol=1e-8, gtol=1e-10,
+                             max_nfev=budget)
 
     t_fit = time.perf_counter()
-    sol = least_squares(residuals, x0, bounds=(lower, upper), method="trf", x_scale=1.0,
-                        diff_step=1e-4, ftol=1e-10, xtol=1e-8, gtol=1e-10,
-                        max_nfev=max_iterations)
+    # growing horizons: the simulation-error cost of a long record is rugged far from the
+    # optimum (stick-slip shifts accumulate), so fit the first 15 s, then 30 s, ... and
+    # start each from the last
+    horizons = []
+    h = HORIZON_START_S
+    while record.t[0] + h < record.t[-1] - 0.25 * h:
+        horizons.append(h)
+        h *= 2.0
+    for h in horizons:
+        part = _prepare(_truncate(record, record.t[0] + h), problem, fit_rate)
+        x0 = solve(part, x0, max_iterations).x
+    sol = solve(data, x0, max_iterations)
+    nfev = int(sol.nfev)
+    # a trust region that shrank in a narrow valley ends on xtol early: restart from
+    # there while that still lowers the cost
+    for _ in range(MAX_RESTARTS):
+        if sol.status not in (2, 3, 4) or nfev >= max_iterations:
+            break
+        again = solve(data, sol.x, max_iterations - nfev)
+        nfev += int(again.nfev)
+        improved = again.cost < sol.cost * (1 - 1e-6)
+        if again.cost <= sol.cost:
+            sol = again
+        if not improved:
+            break
+    n_res = make_residuals(data)[1]
     fit_s = time.perf_counter() - t_fit
     values = dict(zip(names, (sol.x * scale).tolist()))
     reasons = []
@@ -563,7 +612,7 @@ def fit(record: Record, start: RigParameters, stage: str | None = None, free=Non
         problem=problem, parameters=fitted, values=values, std_errors=std_errors,
         start_values=dict(zip(names, p0.tolist())), r2=r2, cost=cost, index=index,
         converged=not reasons, reasons=reasons, status=int(sol.status), message=sol.message,
-        nfev=int(sol.nfev), n_samples=int(data.t.size), elapsed_s=time.perf_counter() - t_begin,
+        nfev=nfev, n_samples=int(data.t.size), elapsed_s=time.perf_counter() - t_begin,
         correlation=[[None if not np.isfinite(c) else round(float(c), 6) for c in row]
                      for row in corr],
         times={"fit_s": fit_s, "simulate_s": counters["simulate_s"],
@@ -649,6 +698,13 @@ def run_cli(args, params: RigParameters) -> int:
     max_iter = int(_positive(getattr(args, "max_iter", None) or str(DEFAULT_MAX_ITERATIONS),
                              "--max-iter"))
     namespace = getattr(args, "namespace", "") or ""
+    if getattr(args, "carry", None):
+        from .parameters import load_parameters
+
+        if not args.stage:
+            raise CliError("--carry needs --stage: it takes what the stages before it "
+                           "estimated")
+        params = carry_over(load_parameters(args.carry), params, args.stage)
     try:
         problem = make_problem(params, args.stage, args.free, getattr(args, "fix", None))
         record = _load_record(args.bag or args.csv, bool(args.bag), namespace)

@@ -142,22 +142,35 @@ def stage_parameters(stage_model: str, params: RigParameters) -> RigParameters:
     return params
 
 
-def carry_over(fitted: RigParameters, template: RigParameters) -> RigParameters:
-    """Start values of the next stage: ``template`` with everything fitted so far.
+# what each stage leaves estimated, in the order of section 3.3.2 / 4.1
+STAGE_RESULTS = {
+    "upper": UPPER_NAMES,
+    "lower": STRING_NAMES + BEARING_NAMES,
+    "friction": ("friction_law", "nn_T", "nn_w") + LAW_NAMES["stribeck"],
+}
 
-    Copies the upper part, the string and bearing values and the lower law from
-    ``fitted``; when ``template`` is a full-model start, J_C is set from the fitted
-    J_A by (3.23) with the template's (starting) e and m_r.
+
+def carry_over(fitted: RigParameters, template: RigParameters,
+               stage: str = "lateral") -> RigParameters:
+    """Start values of ``stage``: ``template`` with the results of the stages before it.
+
+    Copies from ``fitted`` what the earlier stages estimate (:data:`STAGE_RESULTS`: the
+    upper part before ``lower``, also the string and bearings before ``friction``, also
+    the lower law before ``lateral``); the template keeps its own start values of the
+    stage's parameters. For a full-model template J_C is set from the fitted J_A by
+    (3.23) with the template's (starting) e and m_r.
     """
-    values = {n: getattr(fitted, n) for n in UPPER_NAMES + ("k_theta",) + BEARING_NAMES}
-    for n in ("friction_law", "nn_T", "nn_w") + LAW_NAMES["stribeck"]:
-        values[n] = getattr(fitted, n)
-    if template.model == "full":
-        J_A = fitted.J_A_eff if fitted.model == "torsional" else fitted.J_A
-        values["J_C"] = J_A - template.e ** 2 * template.m_r
+    if stage not in STAGE_ORDER:
+        raise EstimationError(f"unknown stage {stage!r} (stages: {', '.join(STAGE_ORDER)})")
+    earlier = STAGE_ORDER[:STAGE_ORDER.index(stage)]
+    names = [n for st in earlier for n in STAGE_RESULTS[st]]
+    values = {n: getattr(fitted, n) for n in names if n != "J_A"}
+    if "J_A" in names:
+        J_A = fitted.J_A_eff if fitted.model == "torsional" else fitted.J_C + fitted.m_r * \
+            fitted.e ** 2
         values["J_A"] = J_A
-    else:
-        values["J_A"] = fitted.J_A
+        if template.model == "full":
+            values["J_C"] = J_A - template.e ** 2 * template.m_r
     return template.replace(**values)
 
 
@@ -249,4 +262,4 @@ def simulate_upper(params: RigParameters, t_u, u, t, theta0: float = 0.0,
 
 __all__ = ["Stage", "STAGES", "STAGE_ORDER", "EstimationError", "FITTABLE", "UPPER_NAMES",
            "LATERAL_NAMES", "LAW_NAMES", "allowed_names", "signals_for", "stage_parameters",
-           "carry_over", "simulate_upper"]
+           "carry_over", "STAGE_RESULTS", "simulate_upper"]

@@ -192,10 +192,14 @@ def test_lateral_stage_recovers_unbalance_and_lateral_stiffness_with_J_C_from_3_
 def test_carry_over_starts_the_lateral_stage_from_the_torsional_estimates(true_torsional,
                                                                           true_full):
     fitted = true_torsional.replace(k_m=4.5, k_theta=0.08, J_A=0.042, T_sl=0.3)
-    start = carry_over(fitted, true_full)
+    start = carry_over(fitted, true_full, "lateral")
     assert start.model == "full"
     assert (start.k_m, start.k_theta, start.T_sl) == (4.5, 0.08, 0.3)
     assert start.J_C + start.m_r * start.e ** 2 == pytest.approx(0.042)
+    # before the lower stage only the upper part is known: the string keeps its start
+    template = true_torsional.replace(k_theta=0.09)
+    lower = carry_over(fitted, template, "lower")
+    assert (lower.k_m, lower.k_theta, lower.T_sl) == (4.5, 0.09, true_torsional.T_sl)
 
 
 # ------------------------------------------------------------------------ bad input
@@ -326,3 +330,28 @@ def test_cli_refuses_bad_names_and_data_in_one_line(tmp_path, upper_cols, capsys
                  "--stage", "upper", "--output", str(out)]) == 2
     assert "cannot read" in capsys.readouterr().err
     assert not out.exists()
+
+
+# ---------------------------------------------------------------------------- bags
+def test_a_bag_from_the_recorder_fits_like_its_csv_and_one_without_the_voltage_is_refused(
+        tmp_path, upper_cols, capsys):
+    bag_io = pytest.importorskip("drill_rig.bag_io")
+    every = slice(None, None, 5)   # 200 Hz keeps the bag small
+    rec = bag_io.RigRecord(t=upper_cols["t"][every], u=upper_cols["u"][every],
+                           theta_u=upper_cols["theta_u"][every],
+                           theta_l=upper_cols["theta_l"][every])
+    bag = tmp_path / "upper_bag"
+    bag_io.write_record(bag, rec)
+    out = tmp_path / "fit.yaml"
+    args = ["estimate", "--bag", str(bag), "--config", "torsional", "--stage", "upper",
+            "--set", "k_m=4.5", "--output", str(out)]
+    assert main(args) == 0, capsys.readouterr().err
+    assert load_parameters(out).k_m == pytest.approx(4.3228, rel=0.01)
+    # a bag with the encoders but no voltage command cannot be fitted
+    bare = tmp_path / "no_voltage"
+    with bag_io.BagWriter(bare) as w:
+        w.add_topic("/joint_states", "sensor_msgs/msg/JointState")
+    assert main(args[:2] + [str(bare)] + args[3:]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("drill-sim: error: bag ") and "missing topic" in err
+    assert err.count("\n") == 1
