@@ -178,7 +178,7 @@ def _covered(new: Branch, kept: list[Branch], span: float, tol: float = 2e-3) ->
 
 
 def _periodic_part(params, parameter, p_range, u, hopf_starts, eq_branches, settings,
-                   simulate, messages, strict=False):
+                   simulate, messages, strict=False, starts=()):
     from .periodic_branches import (
         PeriodicSettings,
         ShootingError,
@@ -226,6 +226,7 @@ def _periodic_part(params, parameter, p_range, u, hopf_starts, eq_branches, sett
                 bf.data["branches"] = [index.get(j) for j in bf.data["branches"]]
             bifs.append(bf)
         messages.extend(f"{origin_text}: {m}" for m in result.messages)
+        _merge_two_directions(kept, list(index.values()), bifs)
 
     def failed(text, exc):
         msg = f"periodic branch from the {text} not computed: {exc}"
@@ -249,8 +250,9 @@ def _periodic_part(params, parameter, p_range, u, hopf_starts, eq_branches, sett
             failed(text, exc)
             continue
         absorb(res, f"the {text}")
-    if simulate:
-        for p_sim in _simulation_starts(eq_branches, p_range):
+    sim_at = list(starts) + (_simulation_starts(eq_branches, p_range) if simulate else [])
+    if sim_at:
+        for p_sim in sim_at:
             try:
                 guess = orbit_from_simulation(params, p_sim, parameter=parameter, u=u)
             except ShootingError as exc:
@@ -268,6 +270,30 @@ def _periodic_part(params, parameter, p_range, u, hopf_starts, eq_branches, sett
                 continue
             absorb(res, f"the orbit simulated at {where(p_sim)}")
     return kept, bifs
+
+
+def _merge_two_directions(kept: list[Branch], new: list[int], bifs) -> None:
+    """A simulated start is continued both ways: two branches leaving the same orbit.
+    Join them into one (the decreasing-p part reversed in front)."""
+    sims = [i for i in new if kept[i].origin == "simulation"]
+    if len(sims) != 2:
+        return
+    i, j = sims
+    a, b = kept[i], kept[j]
+    if np.max(np.abs(np.asarray(a.points[0].state) - np.asarray(b.points[0].state))) > 1e-9:
+        return
+    if a.points[-1].p > b.points[-1].p:
+        a, b = b, a
+    joined = Branch("periodic", a.parameter, a.points[::-1] + b.points[1:], origin="simulation",
+                    end=f"{a.end} / {b.end}")
+    keep, drop = min(i, j), max(i, j)
+    kept[keep] = joined
+    del kept[drop]
+    for bf in bifs:
+        if bf.branch in (i, j):
+            bf.branch = keep
+        elif bf.branch is not None and bf.branch > drop:
+            bf.branch -= 1
 
 
 def _nearest_branch(kept: list[Branch], p: float) -> int | None:
@@ -390,10 +416,11 @@ def _dedupe(bifs: list[Bifurcation], span: float, messages: list[str]) -> list[B
     return out
 
 
-def _label(bifs: list[Bifurcation]) -> None:
-    """Letters as in figures 4.9/5.6: Hopf points B, C, F, G, ...; discontinuous folds D,
-    E, then smooth folds of periodic branches H, ...; the rest numbered (PD1, NS1, ...)."""
-    hopf = iter(HOPF_LETTERS)
+def _label(bifs: list[Bifurcation], hopf_before: int = 0) -> None:
+    """Letters as in figures 4.9/5.6: Hopf points B, C, F, G, ... (``hopf_before``: Hopf
+    points below the range, so a partial diagram keeps the letters); discontinuous folds
+    D, E, then smooth folds of periodic branches H, ...; the rest numbered (PD1, ...)."""
+    hopf = iter(HOPF_LETTERS[hopf_before:])
     other = iter(OTHER_LETTERS)
     counts: dict[str, int] = {}
 
@@ -420,12 +447,15 @@ def _label(bifs: list[Bifurcation]) -> None:
 def compute_diagram(params: RigParameters, parameter: str = "u",
                     p_range: tuple[float, float] = (0.0, 5.0), *, u: float | None = None,
                     periodic: bool = True, simulate: bool = True, settings=None,
-                    n_samples: int = 800, strict: bool = False) -> Diagram:
+                    n_samples: int = 800, strict: bool = False,
+                    starts: tuple[float, ...] = ()) -> Diagram:
     """The bifurcation diagram over ``parameter`` in ``p_range`` (module doc).
 
     ``parameter``: "u" (motor voltage, V) or a :class:`RigParameters` name (``u`` then
     fixes the voltage). ``periodic=False`` gives the equilibrium part only (fast);
-    ``simulate``: also start periodic branches from simulated orbits; ``settings``: a
+    ``simulate``: also start periodic branches from orbits simulated from rest where no
+    equilibrium is stable; ``starts``: parameter values where to do so in any case;
+    ``settings``: a
     :class:`drill_sim.periodic_branches.PeriodicSettings`. Raises :class:`DiagramError`
     for an unknown parameter, a bad range or a range without any equilibrium; failures
     of single periodic starts are reported in ``messages`` (``strict=True``: raised as
@@ -461,11 +491,23 @@ def compute_diagram(params: RigParameters, parameter: str = "u",
                         f"[{params.u_En:.6g}, {params.u_Ep:.6g}] V: only the resting rig")
     messages.extend(analysis.messages)
     branches, bifs, hopf_starts = _equilibrium_part(analysis, params, parameter, u)
-    _label(bifs)
+    hopf_before = 0
+    if parameter == "u" and a > params.u_Ep:
+        # keep the letters of the whole diagram (e1 the resting rig, B the first Hopf point)
+        below = voltage_branches(params, (params.u_Ep, a), n=n_samples)
+        ev = [e for evs in below.events for e in evs if e.p < a]
+        hopf_before = sum(e.type == "hopf" for e in ev)
+        for i, br in enumerate(branches):
+            br.label = f"e{i + 2 + len(ev)}"
+    _label(bifs, hopf_before)
     n_eq = len(branches)
     if periodic:
+        for v in starts:
+            if not a <= float(v) <= b:
+                raise DiagramError(f"start {v!r} lies outside the range [{a:g}, {b:g}]")
         per, pbifs = _periodic_part(params, parameter, (a, b), u, hopf_starts, branches,
-                                    settings, simulate, messages, strict)
+                                    settings, simulate, messages, strict,
+                                    tuple(float(v) for v in starts))
         for i, br in enumerate(per):
             br.label = f"p{i + 1}"
         for bf in pbifs:
@@ -475,7 +517,7 @@ def compute_diagram(params: RigParameters, parameter: str = "u",
         branches += per
         bifs += pbifs
     bifs = _dedupe(bifs, b - a, messages)
-    _label(bifs)
+    _label(bifs, hopf_before)
     limit = params.voltage_limit
     if parameter == "u" and (b > limit or a < -limit):
         messages.append(f"the range goes beyond the amplifier's +-{limit:g} V: the diagram "
@@ -551,8 +593,9 @@ def run_cli(args, params: RigParameters) -> int:
     periodic = not getattr(args, "equilibria_only", False)
     try:
         strict = bool(getattr(args, "strict", False))
+        starts = tuple(_float(v, "--start-at") for v in getattr(args, "start_at", None) or [])
         diagram = compute_diagram(params, parameter, (a, b), u=u, periodic=periodic,
-                                  strict=strict)
+                                  strict=strict, starts=starts)
         variant_diagrams = []
         for ov in variants:
             merged = params.as_dict()

@@ -134,3 +134,35 @@ def test_cli_round_trip(tmp_path, capsys):
     assert doc["markers"]["omega_c"] > 0
     assert any("amplifier" in m for m in doc["messages"])
     assert png.stat().st_size > 10000
+
+
+def test_unstable_orbits_from_hopf_c_and_stable_stick_slip_beside_them(torsional_params):
+    """Near C (figure 4.9(a)): the branch born at C (p3) is unstable and does not stick;
+    the orbit simulated in the unstable window of e3 continues into the stable stick-slip
+    branch p2, on both sides of C."""
+    d = compute_diagram(torsional_params, "u", (1.6, 1.8))
+    (C,) = d.hopf_points()
+    assert C.label == "C"                         # letters of the whole diagram
+    assert [b.label for b in d.branches if b.kind == "equilibrium"] == ["e3", "e4"]
+    p3 = next(b for b in d.branches if b.origin == "hopf")
+    p2 = next(b for b in d.branches if b.origin == "simulation")
+    assert not any(pt.stable or pt.stick for pt in p3.points)
+    assert all(pt.stable and pt.stick for pt in p2.points)
+    assert p2.points[0].p == pytest.approx(1.6) and p2.points[-1].p == pytest.approx(1.8)
+    assert min(pt.omega_l_max for pt in p2.points) > max(pt.omega_l_max for pt in p3.points)
+
+
+def test_cli_variants_and_map(tmp_path, capsys):
+    out, png = tmp_path / "v.json", tmp_path / "v.png"
+    assert main(["bifurcation", "--config", "torsional", "--range", "0", "5",
+                 "--equilibria-only", "--variant", "T_sl=0.2", "--map", "T_cl", "0.04", "0.06",
+                 "--json", str(out), "--plot", str(png)]) == 0
+    doc = json.loads(out.read_text())
+    (var,) = doc["variants"]
+    assert var["set"] == {"T_sl": 0.2}
+    # (4.34): a lower static level moves both Hopf points to lower voltages
+    nominal = [b["u"] for b in doc["bifurcations"] if b["type"] == "hopf"]
+    lower = [b["u"] for b in var["diagram"]["bifurcations"] if b["type"] == "hopf"]
+    assert all(x < y for x, y in zip(lower, nominal, strict=True))
+    assert doc["map"]["name"] == "T_cl" and len(doc["map"]["hopf"]) >= 2 * 21
+    assert png.stat().st_size > 20000
