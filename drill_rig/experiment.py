@@ -42,7 +42,6 @@ from drill_sim.inputs import InputError, VoltageSchedule, read_schedule
 from drill_sim.sweep import (
     FIRST_SETTLE,
     SETTLE,
-    Perturbation,
     StepResult,
     SweepError,
     SweepPlan,
@@ -50,6 +49,7 @@ from drill_sim.sweep import (
     classify_step,
     default_namespaces,
     parse_directions,
+    parse_perturbations,
     parse_voltages,
     plan_sweep,
     plot_experiment,
@@ -76,7 +76,8 @@ NODE_PARAMETERS = {
     "first_settle": (FIRST_SETTLE, "settle window of the first step of each run, s"),
     "record": (0.0, "record window per step, s; 0: 50 s, 100 s below 1 V (section 4.3.1)"),
     "record_low": (0.0, "record window below 1 V, s; 0: 100 s, or record if that is set"),
-    "perturbation": ("none", "per-step perturbation: none | hold:SECONDS | kick:RAD_PER_S"),
+    "perturbation": ("none", "per-step perturbation: none | hold:SECONDS | kick:RAD_PER_S, "
+                     "or per direction: up=hold:0.5,down=kick:4"),
     "namespaces": (["/rig1"], "plant namespaces; the sweep is split over them"),
     "schedule": ("", "t,u CSV played into motor_voltage instead of a sweep"),
     "signal": ("filtered", "omega_l and r from: filtered (joint_states_filtered, "
@@ -333,7 +334,7 @@ def _check_config(p: dict) -> dict:
                          f"/rig1 expected")
     if len(set(namespaces)) != len(namespaces):
         raise SweepError(f"parameter 'namespaces' = {namespaces!r}: duplicates")
-    perturbation = Perturbation.parse(str(p["perturbation"]))
+    perturbation = parse_perturbations(str(p["perturbation"]))
     directions = parse_directions(",".join(p["directions"]))
     schedule = None
     if p["schedule"]:
@@ -505,7 +506,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="record window per step, s (default: 50 s, 100 s below 1 V)")
     p.add_argument("--record-low", type=float, default=None,
                    help="record window below 1 V, s (default: 100 s, or --record if given)")
-    p.add_argument("--perturb", default="none", help="hold:SECONDS | kick:RAD_PER_S per step")
+    p.add_argument("--perturb", default="none", help="hold:SECONDS | kick:RAD_PER_S at every "
+                   "step, or per direction: up=hold:0.5[,down=kick:4]")
     p.add_argument("--plants", type=int, default=None,
                    help="number of plants to split the sweep over (default: one per direction)")
     p.add_argument("--attach", help="NS1,NS2: drive running plants, start nothing")

@@ -98,6 +98,25 @@ class Perturbation:
         return f"{self.kind}:{self.value:g}"
 
 
+def parse_perturbations(text: str) -> dict[str, Perturbation | None]:
+    """Perturbation per direction: ``"hold:0.5"`` (every step of every direction),
+    ``"up=hold:0.5"`` (only the up sweep), ``"up=hold:0.5,down=kick:4"``, ``"none"``.
+    Returns {"up": ..., "down": ...} with None where there is none."""
+    text = (text or "").strip()
+    out: dict[str, Perturbation | None] = {d: None for d in DIRECTIONS}
+    if "=" not in text:
+        p = Perturbation.parse(text)
+        return {d: p for d in DIRECTIONS}
+    for part in text.split(","):
+        d, sep, spec = part.partition("=")
+        d = d.strip()
+        if not sep or d not in DIRECTIONS:
+            raise SweepError(f"perturbation {part!r}: expected DIRECTION=KIND:VALUE with "
+                             f"DIRECTION one of {DIRECTIONS}")
+        out[d] = Perturbation.parse(spec)
+    return out
+
+
 @dataclass(frozen=True)
 class SweepStep:
     """One constant-voltage step: settle, then record (s). ``lead_in`` steps are only
@@ -188,10 +207,11 @@ def plan_sweep(voltages, directions=("up", "down"), settle: float = SETTLE,
     ("up") or descending ("down") order, one after the other without a reset.
 
     ``record``/``record_low`` as in :func:`record_window` (None, None: the thesis's
-    50 s / 100 s); ``first_settle``
+    50 s / 100 s); ``perturbation``: a Perturbation for every step, or a dict direction
+    -> Perturbation (:func:`parse_perturbations`); ``first_settle``
     is the settle time of the first step of each direction (it starts from rest or
-    after a jump; None: ``settle``). ``perturbation`` is applied at the start of every
-    step."""
+    after a jump; None: ``settle``). A perturbation is applied at the start of a step,
+    with its voltage."""
     vs = sorted({_finite("voltage", v) for v in voltages})
     if not vs:
         raise SweepError("no voltages to sweep")
@@ -200,12 +220,14 @@ def plan_sweep(voltages, directions=("up", "down"), settle: float = SETTLE,
     settle = _finite("settle", settle, nonneg=True)
     first = settle if first_settle is None else _finite("first_settle", first_settle,
                                                           nonneg=True)
+    per = perturbation if isinstance(perturbation, dict) else \
+        {d: perturbation for d in DIRECTIONS}
     steps = []
     for d in dirs:
         order = vs if d == "up" else vs[::-1]
         for k, v in enumerate(order):
             steps.append(SweepStep(v, d, first if k == 0 else settle,
-                                   record_window(v, record, record_low), perturbation,
+                                   record_window(v, record, record_low), per.get(d),
                                    index=len(steps)))
     return SweepPlan(tuple(steps))
 
@@ -393,6 +415,40 @@ def read_results_csv(path: str | Path) -> list[StepResult]:
     return out
 
 
+def simulate_plan(model, plan: SweepPlan, rate: float = 200.0, **classify_kw
+                  ) -> list[StepResult]:
+    """The model's answer to a sweep: run ``plan`` on ``model`` (drill_sim.simulate with
+    a piecewise-constant VoltageSchedule and the steps' holds/kicks, from rest, no
+    resets), sample the exact state at ``rate`` Hz and classify each recorded step as the
+    experiment does. What a noise-free plant would give; the demo compares the ROS
+    experiment with it."""
+    from .inputs import Hold, Kick, VoltageSchedule
+    from .simulator import simulate
+
+    if not plan.steps:
+        return []
+    starts = np.concatenate(([0.0], np.cumsum([s.duration for s in plan.steps])[:-1]))
+    sched = VoltageSchedule(starts, np.array([s.voltage for s in plan.steps]))
+    perturb = []
+    for t0, s in zip(starts, plan.steps):
+        if s.perturbation is not None:
+            p = s.perturbation
+            perturb.append(Hold(t0, p.value) if p.kind == "hold" else Kick(t0, p.value))
+    tr = simulate(model, plan.duration, sched, perturbations=perturb).sample_rate(rate)
+    lateral = model.has_lateral and "x" in tr.state_names
+    out = []
+    for t0, s in zip(starts, plan.steps):
+        if s.lead_in:
+            continue
+        a = t0 + s.settle
+        win = (tr.t >= a) & (tr.t <= a + s.record)
+        r = np.hypot(tr["x"][win], tr["y"][win]) if lateral else None
+        out.append(classify_step(s.voltage, s.direction, tr.t[win], tr["omega_l"][win], r,
+                                 namespace="model", step=s.index,
+                                 perturbation=s.perturbation, **classify_kw))
+    return out
+
+
 @dataclass
 class _Series:
     u: list = field(default_factory=list)
@@ -482,7 +538,7 @@ def plot_experiment(rows, path: str | Path, diagram=None, branches=None, title: 
 
 
 __all__ = ["RECORD", "RECORD_LOW", "LOW_VOLTAGE", "SETTLE", "FIRST_SETTLE", "CSV_COLUMNS",
-           "SweepError", "Perturbation", "SweepStep", "SweepPlan", "parse_voltages",
-           "voltage_range", "parse_directions", "record_window", "plan_sweep", "split_plan",
-           "default_namespaces", "StepResult", "classify_step", "write_results_csv",
-           "read_results_csv", "plot_experiment"]
+           "SweepError", "Perturbation", "parse_perturbations", "SweepStep", "SweepPlan",
+           "parse_voltages", "voltage_range", "parse_directions", "record_window",
+           "plan_sweep", "split_plan", "default_namespaces", "StepResult", "classify_step",
+           "simulate_plan", "write_results_csv", "read_results_csv", "plot_experiment"]

@@ -17,10 +17,12 @@ from drill_sim.sweep import (
     SweepError,
     classify_step,
     parse_directions,
+    parse_perturbations,
     parse_voltages,
     plan_sweep,
     plot_experiment,
     read_results_csv,
+    simulate_plan,
     split_plan,
     voltage_range,
     write_results_csv,
@@ -158,3 +160,26 @@ def test_shorter_windows_keep_the_longer_one_at_low_voltage():
     plan = plan_sweep([0.5, 2.0], ("up",), settle=10, record=30, record_low=60)
     assert [s.record for s in plan.steps] == [60, 30]
     assert [s.record for s in plan_sweep([0.5, 2.0], ("up",), record=30).steps] == [30, 30]
+
+
+def test_perturbation_per_direction():
+    per = parse_perturbations("up=hold:0.5")
+    assert per == {"up": Perturbation("hold", 0.5), "down": None}
+    plan = plan_sweep([1, 2], ("up", "down"), perturbation=per)
+    assert [str(s.perturbation or "") for s in plan.steps] == ["hold:0.5"] * 2 + [""] * 2
+    with pytest.raises(SweepError, match="sideways"):
+        parse_perturbations("sideways=hold:1")
+
+
+def test_model_sweep_shows_the_hysteresis_of_figure_4_17(torsional):
+    """Up with a brief hold per step: stick-slip persists to 3.75 V (fold E at 3.835 V);
+    down from steady rotation: the equilibrium persists to 2 V and stick-slip returns
+    below Hopf C (1.6865 V)."""
+    plan = plan_sweep([1.5, 2.0, 2.5, 3.0, 3.75, 4.0], ("up", "down"), settle=10, record=25,
+                      first_settle=20, perturbation=parse_perturbations("up=hold:0.5"))
+    rows = [r for p in split_plan(plan, 2) for r in simulate_plan(torsional, p)]
+    got = {(r.direction, r.voltage): r.cls for r in rows if r.voltage not in (2.5, 3.0)}
+    assert got == {("up", 1.5): "limit_cycle", ("up", 2.0): "limit_cycle",
+                   ("up", 3.75): "limit_cycle", ("up", 4.0): "equilibrium",
+                   ("down", 4.0): "equilibrium", ("down", 3.75): "equilibrium",
+                   ("down", 2.0): "equilibrium", ("down", 1.5): "limit_cycle"}
