@@ -42,7 +42,7 @@ class Sample:
     schedule: list[tuple[float, float]]   # (t start in s of plant time, u in V)
     duration: float                        # s of plant time
     rate: float = 200.0                    # Hz
-    rtf: float = 3.0                       # simulated seconds per wall second
+    rtf: float = 2.0                       # simulated seconds per wall second
     topics: str | None = None              # recorder --topics (None: its default set)
     note: str = ""
 
@@ -53,6 +53,8 @@ TORSIONAL_TOPICS = ",".join([
     interface.MOTOR_VOLTAGE, interface.APPLIED_VOLTAGE, interface.JOINT_STATES,
     interface.BRAKE_FORCE, interface.JOINT_STATES_FILTERED, interface.CLOCK,
     interface.DIAGNOSTICS])
+#: the sweep keeps what the bifurcation analysis needs (no brake force), to stay small
+SWEEP_TOPICS = ",".join(t for t in TORSIONAL_TOPICS.split(",") if t != interface.BRAKE_FORCE)
 
 
 SAMPLES = [
@@ -62,10 +64,10 @@ SAMPLES = [
            note="full model (table 5.1), 3 V from rest: stick-slip with lateral whirl "
                 "(LVDTs)"),
     Sample("torsional_upsweep", "torsional",
-           [(0.0, 1.0), (30.0, 2.0), (55.0, 3.0), (80.0, 4.0), (105.0, 5.0)], 130.0,
-           topics=TORSIONAL_TOPICS,
-           note="torsional up-sweep 1-2-3-4-5 V, 25-30 s steps: stick-slip up to 3 V, "
-                "equilibrium at 4 and 5 V (above fold E, 3.835 V)"),
+           [(0.0, 2.0), (45.0, 3.0), (80.0, 4.0), (115.0, 5.0)], 150.0,
+           topics=SWEEP_TOPICS,
+           note="torsional up-sweep 2-3-4-5 V (45 s, then 35 s steps): stick-slip at 2 and "
+                "3 V, equilibrium at 4 and 5 V (above fold E, 3.835 V)"),
 ]
 
 

@@ -58,6 +58,8 @@ def _positive(name: str, value):
 def analyze(bag, output_dir, namespace: str = "", min_step=None, record=None,
             log=print) -> list:
     """Run the analysis; returns the StepResults (raises BagError / RecordError)."""
+    import numpy as np
+
     from drill_sim import record_analysis as ra
     from drill_sim.sweep import plot_experiment, write_results_csv
 
@@ -71,6 +73,18 @@ def analyze(bag, output_dir, namespace: str = "", min_step=None, record=None,
         print(f"drill-rig: warning: analyze: {bag} was not closed cleanly; analysing the "
               f"{rec.t.size} samples ({rec.t[0]:.3f} .. {rec.t[-1]:.3f} s) that were "
               f"recovered", file=sys.stderr)
+    n_gaps, longest = ra.gaps(rec.t)
+    if n_gaps:
+        print(f"drill-rig: warning: analyze: {bag}: joint_states has {n_gaps} gap(s), the "
+              f"longest {longest:.3f} s: samples were lost before they reached the bag; "
+              f"steps across a gap are classified on what is there", file=sys.stderr)
+    for name in ("omega_l", "r"):
+        values = getattr(rec, name)
+        if values is not None and np.isnan(values).any():
+            print(f"drill-rig: warning: analyze: {bag}: the filtered {name} is missing at "
+                  f"{int(np.isnan(values).sum())} of {values.size} samples; computed from "
+                  f"the {'encoder angle' if name == 'omega_l' else 'LVDTs'} there",
+                  file=sys.stderr)
     steps = ra.steps_from_events(events, float(rec.t[-1])) if events else []
     source = "experiment events"
     if not steps:
@@ -78,8 +92,6 @@ def analyze(bag, output_dir, namespace: str = "", min_step=None, record=None,
         steps = ra.segment_steps(rec.t, rec.u, record=record, **kw)
         source = "voltage changes"
     omega_l = ra.lower_speed(rec.t, rec.theta_l, rec.omega_l)
-    import numpy as np
-
     # a torsional plant publishes LVDTs that read exactly 0: no lateral motion to show
     has_lateral = rec.x0 is not None and bool(np.any(rec.x0) or np.any(rec.y0))
     r = ra.lateral_radius(rec.t, rec.x0, rec.y0, rec.r) if has_lateral else None

@@ -123,6 +123,16 @@ def steps_from_events(events: list[dict], t_end: float) -> list[Step]:
     return steps
 
 
+def gaps(t, factor: float = 2.5) -> tuple[int, float]:
+    """(number, longest in s) of gaps in sample times t: intervals above ``factor``
+    median intervals (samples lost somewhere between the plant and the bag)."""
+    dt = np.diff(np.asarray(t, dtype=float))
+    if dt.size == 0:
+        return 0, 0.0
+    big = dt[dt > factor * np.median(dt)]
+    return int(big.size), float(big.max()) if big.size else 0.0
+
+
 def _uniform(t: np.ndarray) -> tuple[np.ndarray, float]:
     dt = float(np.median(np.diff(t)))
     if not dt > 0:
@@ -269,5 +279,5 @@ def plot_orbits(t, x0, y0, theta_u, steps: list[Step], rows: list[StepResult], p
     plt.close(fig)
 
 
-__all__ = ["Step", "RecordError", "segment_steps", "steps_from_events", "lower_speed",
+__all__ = ["Step", "RecordError", "gaps", "segment_steps", "steps_from_events", "lower_speed",
            "lateral_radius", "classify_steps", "step_psd", "step_orbit", "plot_psd", "plot_orbits"]
