@@ -285,12 +285,12 @@ class _Wrapped:
         return self._tests(X, J, info, data)
 
     def max_step(self, point) -> float:
-        """Steps of at most half the omega_l amplitude: an orbit shrinking onto a Hopf
+        """Steps of at most the omega_l amplitude: an orbit shrinking onto a Hopf
         point is followed down to the threshold instead of stepped over."""
         amp = point.data.get("amplitude")
         if self.stick or amp is None:
             return math.inf
-        return max(0.5 * amp, 1e-4)
+        return max(amp, 1e-4)
 
     def is_boundary(self, point, reason) -> bool:
         """A signature change of an orbit without stick is a grazing only if the orbit

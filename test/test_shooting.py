@@ -87,3 +87,14 @@ def test_a_guess_that_settles_on_the_equilibrium_is_refused(torsional):
     with pytest.raises(ShootingError, match="u = 4.5 V"):
         find_periodic_orbit(torsional, 4.5, eq + np.array([0, 0.01, 0, 0]), 4.6,
                             section="period")
+
+
+def test_full_model_stick_slip_orbit_at_3_V(full):
+    y = simulate(full, 60.0, 3.0, rtol=1e-8).simulator.y
+    orbit = find_periodic_orbit(full, 3.0, y, 4.78)
+    assert orbit.section == "stick_onset" and orbit.profile.stick and orbit.stable
+    assert orbit.period == pytest.approx(4.775770668, rel=1e-8)
+    assert orbit.profile.omega_l_max == pytest.approx(11.1576972, rel=2e-6)
+    assert orbit.profile.r_max > 0                       # the disc whirls while it slips
+    assert orbit.multipliers.size == full.n - 1           # theta_u left out
+    assert min(np.abs(orbit.multipliers)) < 1e-3
