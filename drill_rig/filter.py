@@ -45,6 +45,9 @@ from drill_sim.signals import Differentiator, LowPass
 
 LVDT_CUTOFF_HZ = 5.0       # section 3.1
 RESTART_BACKWARDS_S = 1.0  # stamps this far back start a new stream
+#: the inputs' queue: DDS acknowledges a sample once it is queued, not when it is
+#: filtered, so a filter descheduled on a busy machine needs room (10 s of 1 kHz)
+INPUT_QUEUE_DEPTH = 10_000
 GRID_TOLERANCE = 0.25      # of a sample interval: further off the grid is a new stream
 
 FILTER_PARAMETERS = (
@@ -87,28 +90,30 @@ class Sampling:
 
     def place(self, t: float) -> tuple[str, int | None]:
         if self.t0 is None:
-            self.t0, self.index = t, 0
-            return ("new", 0) if self.fs else ("pending", None)
-        last = self.t0 + self.index / self.fs if self.fs else self.t0
-        if t <= last:
-            if last - t > RESTART_BACKWARDS_S:
-                self.restart()
-                self.t0, self.index = t, 0
-                return ("new", 0) if self.fs else ("pending", None)
-            return "skip", None
+            return self._start(t)
         if self.fs is None:                    # second sample: the rate
+            if t <= self.t0:
+                return self._start(t) if self.t0 - t > RESTART_BACKWARDS_S else ("skip", None)
             self.fs = round(1.0 / (t - self.t0), 3)
             self.index = 1
             return "first", 1
         k = (t - self.t0) * self.fs
         n = int(round(k))
+        if n <= self.index:                    # not after the last sample
+            if (self.index - k) / self.fs > RESTART_BACKWARDS_S:
+                return self._start(t)
+            return "skip", None
         if abs(k - n) > GRID_TOLERANCE:
-            self.restart()
-            self.t0, self.index = t, 0
-            return ("new", 0) if self.fs else ("pending", None)
+            return self._start(t)
         gap = n - self.index > 1
         self.index = n
         return ("gap" if gap else "ok"), n
+
+    def _start(self, t: float) -> tuple[str, int | None]:
+        """A new stream starts at ``t``."""
+        self.restart()
+        self.t0, self.index = t, 0
+        return ("new", 0) if self.fs else ("pending", None)
 
 
 class _Stream:
@@ -193,14 +198,18 @@ class FilterNode:
         self._JointState = JointState
         self._reset_streams()
 
-        qos = interface.sensor_qos()
         from geometry_msgs.msg import Vector3Stamped
+
+        qos = interface.sensor_qos()          # output: deep too, bursts of a flush
+        qos.depth = INPUT_QUEUE_DEPTH
+        qos_in = interface.sensor_qos()
+        qos_in.depth = INPUT_QUEUE_DEPTH
 
         self.pub_joint = node.create_publisher(JointState, interface.JOINT_STATES_FILTERED, qos)
         self.pub_lateral = node.create_publisher(JointState, interface.LATERAL_FILTERED, qos)
-        node.create_subscription(JointState, interface.JOINT_STATES, self._on_joint, qos)
+        node.create_subscription(JointState, interface.JOINT_STATES, self._on_joint, qos_in)
         node.create_subscription(Vector3Stamped, interface.LATERAL_DISPLACEMENT,
-                                 self._on_lateral, qos)
+                                 self._on_lateral, qos_in)
         node.add_on_set_parameters_callback(self._on_set_parameters)
         self._timer = node.create_timer(self.settings["flush_period"], self.flush,
                                         clock=Clock(clock_type=ClockType.STEADY_TIME))

@@ -95,6 +95,7 @@ PLANT_PARAMETERS = (
 _NODE_ROWS = {row.name: row for row in PLANT_PARAMETERS}
 
 BATCH_WALL_S = 0.02        # a timer callback works at most this long before yielding
+WRITER_QUEUE_DEPTH = 10_000  # samples each sensor writer keeps for slow readers
 ACK_BATCH = 200            # sim-time mode, factor 0: ticks published between ack waits
 ACK_TIMEOUT_S = 2.0        # sim-time mode, factor 0: longest wait for the subscribers
 CLOCK_HZ = 100.0           # /clock messages per simulated second in sim-time mode
@@ -172,6 +173,10 @@ class PlantNode:
         self.n_ticks = 0
 
         sensor_qos, command_qos = interface.sensor_qos(), interface.command_qos()
+        # our writers keep more than interface.SENSOR_QUEUE_DEPTH: in sim time 1000
+        # samples are a fraction of a second, and an unacknowledged sample pushed out
+        # of a KEEP_LAST writer is lost for a subscriber descheduled that long
+        sensor_qos.depth = WRITER_QUEUE_DEPTH
         self._JointState, self._Float64 = JointState, Float64
         self._Vector3Stamped, self._WrenchStamped, self._Clock = (Vector3Stamped, WrenchStamped,
                                                                   Clock)
