@@ -110,12 +110,16 @@ def _equilibrium_part(analysis: EquilibriumAnalysis, params: RigParameters, para
                                else "edge of the stuck rig's set (4.14)"))
     for curve, events in zip(analysis.curves, analysis.events, strict=True):
         sv = curve.s
-        edges = [sv[0]] + sorted(float(e.s) for e in events if sv[0] < e.s < sv[-1]) + [sv[-1]]
+        # cut the curve (in its own sample order) at the samples nearest to each event
+        cut = sorted({int(np.argmin(np.abs(sv - e.s))) for e in events} - {0, len(sv) - 1})
+        bounds = [0] + cut + [len(sv) - 1]
         first = len(branches)
-        for lo_s, hi_s in zip(edges[:-1], edges[1:], strict=True):
-            sel = np.flatnonzero((sv >= lo_s) & (sv <= hi_s))
+        seg_ends = []
+        for i0, i1 in zip(bounds[:-1], bounds[1:], strict=True):
+            sel = np.arange(i0, i1 + 1)
             if sel.size < 2:
                 continue
+            seg_ends.append(float(sv[i1]))
             pts = [BranchPoint(p=float(curve.p[i]), state=curve.states[i],
                                stable=bool(curve.stable[i]),
                                omega_l_max=float(curve.omega[i]),
@@ -127,7 +131,6 @@ def _equilibrium_part(analysis: EquilibriumAnalysis, params: RigParameters, para
             branches.append(Branch("equilibrium", parameter, pts,
                                    label=f"e{len(branches) + 1}", origin="analytic",
                                    end="stable" if mid else "unstable"))
-        seg_ends = [float(curve.s[np.flatnonzero(curve.s <= hi)[-1]]) for hi in edges[1:]]
         for e in events:
             # index of the segment that ends at the event
             k = int(np.argmin(np.abs(np.array(seg_ends) - e.s)))
@@ -427,8 +430,9 @@ def _label(bifs: list[Bifurcation], hopf_before: int = 0) -> None:
     def rank(x):
         letter = x.type == "discontinuous_fold" or (x.type == "fold"
                                                     and x.data.get("kind") == "periodic")
+        side = 0 if x.data.get("omega_eq", x.p) >= 0 else 1   # forward rotation first
         return (0 if x.type == "hopf" else 1 if x.type == "discontinuous_fold"
-                else 2 if letter else 3, x.p)
+                else 2 if letter else 3, side, abs(x.p))
 
     for b in sorted(bifs, key=rank):
         r = rank(b)[0]

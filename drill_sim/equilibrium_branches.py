@@ -329,8 +329,11 @@ def _clip_to_range(curve: _Curve, samples: EquilibriumCurve, a: float, b: float,
             cur.append(s[i])
     if cur:
         pieces.append(np.array(cur))
-    pieces = [np.unique(np.concatenate([pc, [e.s for e in events if pc[0] <= e.s <= pc[-1]]]))
+    pieces = [np.unique(np.concatenate([pc, [e.s for e in events
+                                             if min(pc) <= e.s <= max(pc)]]))
               for pc in pieces if len(pc) >= 2]
+    if curve.sign < 0:      # keep the sample order: from the stick range outwards
+        pieces = [pc[::-1] for pc in pieces]
     kept = [e for e in events if a <= e.p <= b]
     return pieces, kept
 
@@ -353,7 +356,7 @@ def voltage_branches(params: RigParameters, u_range: tuple[float, float],
         pieces, kept = _clip_to_range(curve, samples, a, b, evs)
         for pc in pieces:
             curves.append(_u_curve(params, sign, pc).evaluate(pc))
-            events.append([e for e in kept if pc[0] <= e.s <= pc[-1]])
+            events.append([e for e in kept if min(pc) <= e.s <= max(pc)])
     lo, hi = max(a, params.u_En), min(b, params.u_Ep)
     stuck = (lo, hi) if lo <= hi else None
     if not curves and stuck is None:

@@ -130,3 +130,15 @@ def test_bad_parameter_names_are_refused_with_the_valid_ones(torsional_params):
         parameter_branches(torsional_params, "k_thetaa", (0.05, 0.1), 1.0)
     with pytest.raises(BranchError, match="must be > 0"):
         parameter_branches(torsional_params, "k_theta", (-1.0, 0.1), 1.0)
+
+
+def test_reverse_rotation_has_its_own_hopf_points(torsional_params):
+    """(4.9)-(4.11): below u_En the discs turn backwards; the asymmetric upper friction
+    (dT_su, db_u) moves the mirrored Hopf points slightly."""
+    an = voltage_branches(torsional_params, (-3.0, 3.0))
+    neg = sorted(h.p for h in _hopf(an) if h.omega_eq < 0)
+    pos = sorted(h.p for h in _hopf(an) if h.omega_eq > 0)
+    assert len(neg) == len(pos) == 2
+    assert neg[1] == pytest.approx(-pos[0], rel=0.03) and neg[0] == pytest.approx(-pos[1],
+                                                                                 rel=0.03)
+    assert an.stuck == (pytest.approx(torsional_params.u_En), pytest.approx(torsional_params.u_Ep))
