@@ -1,0 +1,124 @@
+"""`drill-rig up`: plant, filter and recorder as separate processes over DDS, all stopped
+cleanly on SIGINT (the recorder last, so its bag is closed), nonzero exit if one dies."""
+
+from __future__ import annotations
+
+import os
+import re
+import signal
+import subprocess
+import sys
+import threading
+import time
+
+import pytest
+
+pytest.importorskip("rclpy")
+
+from ros_harness import Probe, domain_id  # noqa: E402
+
+from drill_rig import interface  # noqa: E402
+from drill_rig.bringup import main  # noqa: E402
+from drill_rig.processes import node_env  # noqa: E402
+
+WAIT = 90.0
+
+
+class Up:
+    """`drill-rig up ...` as a child process group, its stderr collected by a thread."""
+
+    def __init__(self, args, domain):
+        self.popen = subprocess.Popen(
+            [sys.executable, "-m", "drill_rig.cli", "up", *args],
+            env=node_env(domain_id=domain), stdout=subprocess.DEVNULL,
+            stderr=subprocess.PIPE, text=True, start_new_session=True)
+        self.lines: list[str] = []
+        self._reader = threading.Thread(target=self._read, daemon=True)
+        self._reader.start()
+
+    def _read(self):
+        for line in self.popen.stderr:
+            self.lines.append(line.rstrip("\n"))
+
+    def text(self) -> str:
+        return "\n".join(self.lines)
+
+    def wait_for(self, pattern: str, timeout: float) -> re.Match:
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            m = re.search(pattern, self.text())
+            if m:
+                return m
+            if self.popen.poll() is not None and not self._reader.is_alive():
+                break
+            time.sleep(0.1)
+        raise AssertionError(f"no {pattern!r} in the output of drill-rig up:\n{self.text()}")
+
+    def stop(self, sig=signal.SIGINT, timeout: float = 60.0) -> int:
+        if self.popen.poll() is None:
+            os.killpg(self.popen.pid, sig)
+        try:
+            return self.popen.wait(timeout)
+        finally:
+            if self.popen.poll() is None:
+                os.killpg(self.popen.pid, signal.SIGKILL)
+                self.popen.wait(5)
+            self._reader.join(5)
+
+
+def test_up_runs_plant_filter_and_recorder_in_a_namespace_and_stops_them_on_sigint(
+        tmp_path):
+    from sensor_msgs.msg import JointState
+
+    domain = domain_id(15)
+    bag = tmp_path / "run"
+    up = Up(["--config", "torsional", "--sim-time", "--real-time-factor", "4",
+             "--namespace", "rig2", "--rate", "250", "--bag", str(bag)], domain)
+    try:
+        running = up.wait_for(r"running recorder \(pid (\d+)\), filter \(pid (\d+)\), "
+                              r"plant \(pid (\d+)\)", WAIT)
+        pids = [int(p) for p in running.groups()]
+        probe = Probe(domain)
+        try:
+            probe.sub(f"/rig2/{interface.JOINT_STATES_FILTERED}", JointState)
+            probe.wait_sim_time(f"/rig2/{interface.JOINT_STATES_FILTERED}", 1.0, WAIT)
+        finally:
+            probe.close()
+        code = up.stop(signal.SIGINT)
+    finally:
+        up.stop(signal.SIGKILL)
+    assert code == 0, up.text()
+    assert "stopped (recorder 0, filter 0, plant 0)" in up.text()
+    # the recorder stopped last and closed its bag
+    assert up.text().index("[recorder] recorder: closed") > up.text().index("[plant]")
+    assert (bag / "metadata.yaml").is_file()
+    for pid in pids:
+        with pytest.raises(ProcessLookupError):
+            os.kill(pid, 0)
+
+
+def test_up_exits_nonzero_when_a_child_dies():
+    up = Up(["--config", "torsional", "--sim-time", "--no-filter"], domain_id(15))
+    try:
+        running = up.wait_for(r"plant \(pid (\d+)\)", WAIT)
+        os.kill(int(running.group(1)), signal.SIGKILL)    # a child it started, by PID
+        code = up.popen.wait(WAIT)
+    finally:
+        up.stop(signal.SIGKILL)
+    assert code == 1
+    assert re.search(r"plant \(pid \d+\) exited on its own with code -9", up.text())
+
+
+def test_bad_arguments_are_one_line_errors_with_exit_2(capsys, tmp_path):
+    assert main(["--config", "no_such_config"]) == 2
+    assert capsys.readouterr().err.strip() == (
+        "drill-rig: error: up: config file 'no_such_config' does not exist")
+    assert main(["--config", "torsional", "--rate", "-5"]) == 2
+    assert "--rate -5.0" in capsys.readouterr().err
+    (tmp_path / "exists").mkdir()
+    assert main(["--config", "torsional", "--bag", str(tmp_path / "exists")]) == 2
+    assert "--bag" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as exit_:
+        main([])
+    assert exit_.value.code == 2
+    assert "the following arguments are required: --config" in capsys.readouterr().err

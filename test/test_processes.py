@@ -1,0 +1,81 @@
+"""drill_rig.processes: nodes as child process groups, readiness, stop by PID."""
+
+from __future__ import annotations
+
+import os
+import signal
+import sys
+
+import pytest
+from ros_harness import domain_id
+
+from drill_rig.processes import (
+    ProcessError,
+    ProcessGroup,
+    node_command,
+    node_env,
+    start_node,
+)
+
+WAIT = 60.0
+
+
+def test_children_get_local_discovery_and_their_domain():
+    env = node_env({"PATH": "/bin", "ROS_DOMAIN_ID": "7"}, domain_id=55)
+    assert env["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST"
+    assert env["ROS_DOMAIN_ID"] == "55" and env["PATH"] == "/bin"
+    assert node_env({"ROS_DOMAIN_ID": "7"})["ROS_DOMAIN_ID"] == "7"     # inherited
+    with pytest.raises(ValueError, match="domain_id = 300"):
+        node_env({}, domain_id=300)
+
+
+def test_the_command_puts_namespace_and_ros_args_after_one_ros_args_flag():
+    cmd = node_command("plant", ["--config", "full"], namespace="rig2",
+                       ros_args=["-p", "rate:=500.0"])
+    assert cmd[:3] == [sys.executable, "-m", "drill_rig.cli"]
+    assert cmd[3:] == ["plant", "--config", "full", "--ros-args", "-r", "__ns:=/rig2",
+                       "-p", "rate:=500.0"]
+    cmd = node_command("plant", ["--ros-args", "-p", "x:=1"], namespace="/a")
+    assert cmd.count("--ros-args") == 1 and cmd[-2:] == ["-r", "__ns:=/a"]
+
+
+def test_a_node_starts_in_its_own_process_group_and_stops_cleanly_on_sigint():
+    proc = start_node("plant", ["--config", "torsional", "--sim-time"],
+                      domain_id=domain_id(14))
+    try:
+        proc.wait_ready(WAIT)
+        assert os.getpgid(proc.pid) == proc.pid != os.getpgid(0)
+        assert proc.alive()
+        mark = proc.mark()            # only lines after the mark count
+        with pytest.raises(ProcessError, match="no line matching"):
+            proc.wait_for_output(r"plant: model torsional", 0.5, since=mark)
+    finally:
+        code = proc.stop(timeout=10.0)
+    assert code == 0 and not proc.alive()
+    assert "plant: model torsional" in proc.output()
+
+
+def test_a_node_that_fails_at_start_up_raises_with_its_error_line():
+    proc = start_node("plant", ["--config", "no_such_config"], domain_id=domain_id(14))
+    try:
+        with pytest.raises(ProcessError, match="exited with code 2") as err:
+            proc.wait_ready(WAIT)
+        assert "drill-rig: error: config file 'no_such_config' does not exist" in str(
+            err.value)
+    finally:
+        proc.stop()
+
+
+def test_a_group_stops_in_reverse_start_order_and_reports_exit_codes():
+    with ProcessGroup(domain_id=domain_id(14)) as group:
+        filt = group.start("filter")
+        plant = group.start("plant", ["--config", "torsional", "--sim-time"])
+        filt.wait_ready(WAIT)
+        plant.wait_ready(WAIT)
+        assert group.dead() == []
+        os.kill(plant.pid, signal.SIGKILL)         # the child we started, by its PID
+        plant.popen.wait(WAIT)
+        assert group.dead() == [plant]
+        codes = group.stop_all()
+    assert codes == {"filter": 0, "plant": -signal.SIGKILL}
+    assert not filt.alive()
