@@ -140,27 +140,38 @@ class _PlantRun:
         self.wall_last = time.monotonic()
         self.wall_start = self.wall_last
         self.n_msgs = 0
+        self.n_bad, self._bad_warned = 0, -math.inf
         self.results: list[StepResult] = []
         self._sched_i = -1         # index of the schedule value last sent
         self.u_now, self.t_sent, self.wall_sent = 0.0, -math.inf, -math.inf
 
     # ---------------------------------------------------------------- messages in
+    def _bad(self, text: str) -> None:
+        """A malformed sample: skipped and counted, the experiment goes on (warned once
+        per 5 s of wall time)."""
+        self.n_bad += 1
+        now = time.monotonic()
+        if now - self._bad_warned > 5.0:
+            self._bad_warned = now
+            self.node.get_logger().warning(f"{text} ({self.n_bad} bad samples so far)")
+
     def _on_joints(self, msg) -> None:
         if self.phase == "done":
             return
+        t = _stamp(msg)
         try:
             i = list(msg.name).index(itf.JOINTS[1])
             w = float(msg.velocity[i])
         except (ValueError, IndexError):
-            self.node.fail(f"{self.topic}: message without a velocity for "
-                           f"{itf.JOINTS[1]!r} (names {list(msg.name)})")
+            self._bad(f"{self.topic}: message without a velocity for {itf.JOINTS[1]!r} "
+                      f"(names {list(msg.name)}, {len(msg.velocity)} velocities) skipped")
             return
-        t = _stamp(msg)
+        if not math.isfinite(w) or not math.isfinite(t):
+            self._bad(f"{self.topic}: non-finite sample omega_l = {w!r} at t = {t!r} s "
+                      f"skipped")
+            return
         self.n_msgs += 1
         self.wall_last = time.monotonic()
-        if not math.isfinite(w):
-            self.node.fail(f"{self.topic}: non-finite omega_l = {w!r} at t = {t:.3f} s")
-            return
         if self.t_last == self.t_last and t < self.t_last:
             # the plant went back in time (reset or restarted): the history is lost
             self.node.fail(f"plant {self.ns}: time went back from {self.t_last:.3f} s to "
@@ -446,7 +457,7 @@ def make_executor(context=None):
         return SingleThreadedExecutor(context=context)
 
 
-def run_node(parameters: dict, context=None, alive=None, match_timeout: float = 30.0,
+def run_node(parameters: dict, context=None, alive=None, match_timeout: float | None = None,
              progress=None, stop=None):
     """Run an ExperimentNode with ``parameters`` until it finishes or fails; returns
     (results, error). ``alive()``: optional check of the child processes, returning an
@@ -459,7 +470,8 @@ def run_node(parameters: dict, context=None, alive=None, match_timeout: float = 
     executor = make_executor(context)
     executor.add_node(node)
     try:
-        node.wait_for_commands_matched(match_timeout)
+        node.wait_for_commands_matched(node.p["start_timeout"] if match_timeout is None
+                                       else match_timeout)
         next_check = time.monotonic()
         while not node.finished:
             if stop is not None and stop():

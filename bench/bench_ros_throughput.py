@@ -1,0 +1,150 @@
+"""Sustained simulated-time throughput of plant -> filter -> recorder at a 1 kHz sample rate.
+
+    .venv/bin/python bench/bench_ros_throughput.py [--factors 1,5,10,0] [--duration 20]
+                                                   [--rate 1000] [--config torsional]
+
+For each real-time factor (simulated seconds per wall second; 0 = unpaced: the plant runs
+as fast as the filter's output stamps let it) the recorder, filter and plant are started
+as separate processes in simulated time (``drill_rig.experiment.start_plants``), the plant
+is driven at 1 V (stick-slip, so every stream changes), and after ``--duration`` wall
+seconds everything is stopped by PID (plant first, recorder last, so the bag holds all
+that was published). Then, per sensor topic, the samples the plant/filter published
+between the first and the last recorded stamp (stamps are exact multiples of 1/rate) are
+compared with the samples in the bag: lost = published - recorded, plus duplicates.
+
+Printed: the achieved real-time factor (ratio of simulated to wall time, i.e. the ratio to
+the real-time baseline), the sample rate through the chain (messages/s of wall time per
+topic) and the losses per topic. The target: >= 5x real time with zero lost samples.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from drill_rig import interface as itf  # noqa: E402
+
+CHECKED = (itf.JOINT_STATES, itf.LATERAL_DISPLACEMENT, itf.BRAKE_FORCE, itf.TRUE_STATE,
+           itf.JOINT_STATES_FILTERED, itf.LATERAL_FILTERED)
+
+
+def drive(ns: str, voltage: float, stop: threading.Event, context) -> None:
+    """Publish ``voltage`` on <ns>/motor_voltage every 50 ms (wall) until ``stop``."""
+    from rclpy.node import Node
+    from std_msgs.msg import Float64
+
+    node = Node("bench_driver", context=context)
+    pub = node.create_publisher(Float64, f"{ns}/{itf.MOTOR_VOLTAGE}", itf.command_qos())
+    while not stop.is_set():
+        pub.publish(Float64(data=voltage))
+        stop.wait(0.05)
+    node.destroy_node()
+
+
+def stamps_of(bag_dir: Path, ns: str) -> dict[str, np.ndarray]:
+    """Header stamps (s) per checked topic in the bag."""
+    from drill_rig.bag_io import open_bag
+
+    bag = open_bag(bag_dir)
+    out = {}
+    for topic in CHECKED:
+        name = f"{ns}/{topic}"
+        if name not in bag.topics:
+            out[topic] = np.zeros(0)
+            continue
+        ts = [m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec
+              for _, _, m in bag.decoded([name])]
+        out[topic] = np.asarray(ts)
+    return out
+
+
+def run(factor: float, duration: float, rate: float, config: str, tmp: Path) -> dict:
+    import rclpy
+
+    from drill_rig.experiment import start_plants
+
+    ns = "/bench"
+    bag = tmp / f"rtf{factor:g}"
+    ros_args = ["-p", f"real_time_factor:={float(factor)}"]
+    group = start_plants(config, [ns], sim_time=True, bag=str(bag), rate=rate,
+                         plant_ros_args=ros_args)
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    stop = threading.Event()
+    driver = threading.Thread(target=drive, args=(ns, 1.0, stop, ctx), daemon=True)
+    driver.start()
+    try:
+        t0 = time.monotonic()
+        time.sleep(duration)
+        plant = [p for p in group.processes if p.name == "plant"][0]
+        plant.stop()
+        wall = time.monotonic() - t0
+        time.sleep(1.0)             # let the filter and recorder take what is in flight
+    finally:
+        stop.set()
+        driver.join(2.0)
+        rclpy.shutdown(context=ctx)
+        group.stop_all()
+    st = stamps_of(bag / ns.strip("/"), ns)
+    res = {"factor": factor, "wall": wall, "topics": {}}
+    span = 0.0
+    for topic, ts in st.items():
+        if ts.size < 2:
+            res["topics"][topic] = (0, 0, 0)
+            continue
+        k = np.round(ts * rate).astype(np.int64)
+        published = int(k.max() - k.min() + 1)
+        unique = np.unique(k).size
+        res["topics"][topic] = (published, published - unique, ts.size - unique)
+        span = max(span, (k.max() - k.min()) / rate)
+    res["sim"] = span
+    res["rtf"] = span / wall
+    return res
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--factors", default="1,5,10,0",
+                    help="real-time factors to try (0 = unpaced, as fast as it goes)")
+    ap.add_argument("--duration", type=float, default=20.0, help="wall seconds per factor")
+    ap.add_argument("--rate", type=float, default=1000.0, help="sample rate, Hz")
+    ap.add_argument("--config", default="torsional")
+    args = ap.parse_args(argv)
+    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    factors = [float(f) for f in args.factors.split(",")]
+    print(f"plant -> filter -> recorder, {args.config}, {args.rate:g} Hz, sim time, "
+          f"{args.duration:g} s wall per factor (ROS_DOMAIN_ID "
+          f"{os.environ.get('ROS_DOMAIN_ID', '0')}, load {os.getloadavg()[0]:.1f})")
+    best = None
+    with tempfile.TemporaryDirectory(prefix="bench_ros_") as tmp:
+        for f in factors:
+            r = run(f, args.duration, args.rate, args.config, Path(tmp))
+            lost = sum(v[1] for v in r["topics"].values())
+            dup = sum(v[2] for v in r["topics"].values())
+            label = "unpaced" if f == 0 else f"{f:g}x requested"
+            print(f"  {label:14s}: {r['sim']:7.1f} s simulated in {r['wall']:5.1f} s wall = "
+                  f"{r['rtf']:5.2f}x real time, {r['rtf'] * args.rate:7.0f} samples/s per "
+                  f"topic; lost {lost}, duplicated {dup}")
+            for topic, (pub, lo, du) in r["topics"].items():
+                print(f"      {topic:24s} published {pub:7d}  lost {lo:5d}  dup {du}")
+            if lost == 0 and dup == 0 and r["sim"] > 0 and (best is None or r["rtf"] > best):
+                best = r["rtf"]
+    if best is None:
+        print("no factor ran without losses")
+        return 1
+    print(f"highest real-time factor with zero lost samples: {best:.2f}x "
+          f"(target >= 5x: {'met' if best >= 5 else 'NOT met'})")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

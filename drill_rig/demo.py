@@ -1,0 +1,285 @@
+"""The main job (``./scripts/demo``): the bifurcation experiment of figure 4.17 on the node suite.
+
+In simulated time, for the torsional configuration (and with ``--full`` the full one):
+plant, filter and recorder run as separate processes in two namespaces; the up sweep runs
+on ``/up`` and the down sweep on ``/down`` at the same time (each keeps its own history,
+so the up sweep follows the stick-slip branch and the down sweep the equilibrium branch).
+Each up step starts with a brief hold of the lower disc (figure 4.18: the perturbation
+that finds the stick-slip attractor where it coexists with steady rotation); the down
+sweep is not perturbed. Meanwhile a separate process computes the model's bifurcation
+diagram (``drill_sim.bifurcation.compute_diagram``) for the overlay.
+
+Output, in one folder (default ``out/demo-<date>-<time>/``):
+
+* ``<config>.csv``: one row per step (drill_sim.sweep.CSV_COLUMNS);
+* ``<config>_diagram.png``: the experimental points over the model's branches (fig. 4.17);
+* ``<config>_experiment.png``: the points alone, with the period panel;
+* ``bag/<config>/<ns>/``: the MCAP bags of each plant (all topics, experiment events);
+* ``summary.txt``: each step's class against the model's, and the wall times.
+
+The model's expected class of a step comes from the bifurcation points: stuck below
+u_Ep (4.7); on the up sweep stick-slip up to the discontinuous fold E, steady rotation
+above; on the down sweep steady rotation down to Hopf C, stick-slip below. The same
+plan is also run on the noise-free model (``drill_sim.sweep.simulate_plan``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import multiprocessing
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+from drill_sim.sweep import (
+    SweepError,
+    parse_perturbations,
+    parse_voltages,
+    plan_sweep,
+    plot_experiment,
+    simulate_plan,
+    split_plan,
+    write_results_csv,
+)
+
+#: voltages of the demo (V): stuck (0.1), stick-slip only (0.5-1.5), coexistence
+#: (2-3.75: stick-slip going up, steady rotation going down), steady rotation (4-5)
+DEMO_VOLTAGES = (0.1, 0.5, 1.0, 1.5, 2.0, 2.5, 3.0, 3.5, 3.75, 4.0, 4.5, 5.0)
+#: windows of the demo (s of simulated time): shorter than the thesis's 50 s / 100 s to
+#: fit a few minutes, still 4-5 stick-slip periods per record (period 5-7 s above 1 V,
+#: 10.7 s at 0.5 V)
+DEMO_SETTLE, DEMO_FIRST_SETTLE, DEMO_RECORD, DEMO_RECORD_LOW = 10.0, 30.0, 25.0, 50.0
+#: the up sweep's perturbation (figure 4.18): stop the lower disc for 0.5 s per step
+DEMO_PERTURBATION = "up=hold:0.5"
+#: sample rate of the demo's plants (Hz); the benchmarks measure 1 kHz
+DEMO_RATE = 200.0
+#: thesis values (section 4.3.1), used if the diagram cannot be computed
+THESIS_C, THESIS_E = 1.6865, 3.835
+
+
+def _diagram(config: str):
+    """The model's bifurcation diagram over u in [0, 5] V (runs in a worker process)."""
+    from drill_sim.bifurcation import compute_diagram
+    from drill_sim.parameters import load_parameters
+
+    return compute_diagram(load_parameters(config), "u", (0.0, 5.0))
+
+
+def model_thresholds(params, diagram=None) -> dict:
+    """u_Ep (4.7), Hopf C (largest Hopf point) and fold E (largest discontinuous fold)
+    from the diagram, the thesis's values where the diagram has none."""
+    c = e = None
+    source = "thesis (section 4.3.1)"
+    if diagram is not None:
+        hopf = [b.p for b in diagram.of_type("hopf")]
+        folds = [b.p for b in diagram.of_type("discontinuous_fold")]
+        if hopf and folds:
+            c, e, source = max(hopf), max(folds), "computed diagram"
+    if c is None:
+        c, e = THESIS_C, THESIS_E
+    return {"u_Ep": float(params.u_Ep), "C": float(c), "E": float(e), "source": source}
+
+
+def expected_class(u: float, direction: str, th: dict) -> str | None:
+    """The model's class of a step (None in the narrow band u_Ep..0.19 V around the small
+    Hopf B/fold D pair, where the answer depends on details)."""
+    if u < th["u_Ep"]:
+        return "stuck"
+    if u < 0.19:
+        return None
+    if direction == "up":
+        return "limit_cycle" if u < th["E"] else "equilibrium"
+    return "equilibrium" if u > th["C"] else "limit_cycle"
+
+
+def _parser() -> argparse.ArgumentParser:
+    class P(argparse.ArgumentParser):
+        def error(self, message):
+            raise SweepError(message)
+
+    p = P(prog="drill-rig demo", description="The bifurcation experiment of figure 4.17 on "
+          "the node suite in simulated time, with the model's branches overlaid.")
+    p.add_argument("--output", help="output folder (default out/demo-<date>-<time>)")
+    p.add_argument("--full", action="store_true", help="also the full configuration (5.1)")
+    p.add_argument("--configs", help="comma-separated configs instead (torsional,full)")
+    p.add_argument("--voltages", default=",".join(f"{v:g}" for v in DEMO_VOLTAGES))
+    p.add_argument("--settle", type=float, default=DEMO_SETTLE)
+    p.add_argument("--first-settle", type=float, default=DEMO_FIRST_SETTLE)
+    p.add_argument("--record", type=float, default=DEMO_RECORD)
+    p.add_argument("--record-low", type=float, default=DEMO_RECORD_LOW)
+    p.add_argument("--perturb", default=DEMO_PERTURBATION)
+    p.add_argument("--rate", type=float, default=DEMO_RATE, help="plant sample rate, Hz")
+    p.add_argument("--no-diagram", action="store_true",
+                   help="skip the model's diagram (overlay the equilibrium branch only)")
+    p.add_argument("--no-bag", action="store_true", help="do not record bags")
+    return p
+
+
+def _equilibrium_branches(params):
+    """Fallback overlay: the equilibrium branch from drill_sim.equilibria (stability from
+    Hopf C of the thesis when no diagram is available)."""
+    import numpy as np
+
+    from drill_sim.branches import Branch, BranchPoint
+    from drill_sim.equilibria import equilibria
+
+    pts = []
+    for u in np.linspace(0.16, 5.0, 120):
+        for eq in equilibria(params, float(u)):
+            pts.append(BranchPoint(float(u), eq.state(params), bool(u > THESIS_C),
+                                   eq.omega, eq.omega, eq.r, eq.r))
+    return [Branch("equilibrium", "u", pts, label="e", origin="analytic")]
+
+
+def run_config(config: str, args, out: Path, diagram_future, log) -> dict:
+    """One configuration: the experiment on two plants, CSV, plots, comparison."""
+    import rclpy
+
+    from drill_sim.models import make_model
+    from drill_sim.parameters import load_parameters
+
+    from .experiment import NODE_PARAMETERS, _check_config, _dead_check, run_node, start_plants
+
+    params_rig = load_parameters(config)
+    node_params = {k: v for k, (v, _) in NODE_PARAMETERS.items()}
+    node_params.update(voltages=parse_voltages(args.voltages), directions=["up", "down"],
+                       settle=args.settle, first_settle=args.first_settle,
+                       record=args.record, record_low=args.record_low,
+                       perturbation=args.perturb, namespaces=["/up", "/down"],
+                       voltage_limit=float(params_rig.voltage_limit))
+    checked = _check_config(node_params)
+    plan = plan_sweep(checked["voltages"], checked["directions"], settle=args.settle,
+                      record=args.record, record_low=args.record_low,
+                      first_settle=args.first_settle, perturbation=checked["perturbation"])
+    plans = split_plan(plan, 2, ["/up", "/down"])
+    log(f"{config}: {len(plan.steps)} steps, {max(p.duration for p in plans):.0f} s of "
+        f"simulated time per plant, {args.rate:g} Hz")
+    bag = None if args.no_bag else out / "bag" / config
+    t0 = time.monotonic()
+    group = start_plants(config, ["/up", "/down"], sim_time=True,
+                         bag=str(bag) if bag else None, rate=args.rate)
+    try:
+        t_started = time.monotonic()
+        context = rclpy.Context()
+        rclpy.init(context=context)
+        try:
+            rows, error = run_node(node_params, context=context, alive=_dead_check(group))
+        finally:
+            rclpy.shutdown(context=context)
+    finally:
+        group.stop_all()
+    wall = time.monotonic() - t0
+    if error:
+        raise SweepError(f"{config}: {error}")
+    csv_path = out / f"{config}.csv"
+    write_results_csv(csv_path, rows)
+    model_rows = [r for p in plans for r in simulate_plan(make_model(params_rig), p,
+                                                          rate=args.rate)]
+    model_cls = {(r.direction, r.voltage): r.cls for r in model_rows}
+    diagram = None
+    if diagram_future is not None:
+        try:
+            diagram = diagram_future.result(timeout=600)
+        except Exception as exc:  # noqa: BLE001 - the overlay falls back, and says so
+            log(f"{config}: the model's diagram failed ({exc}); overlaying the equilibrium "
+                f"branch only")
+    th = model_thresholds(params_rig, diagram)
+    title = f"{config} configuration: experiment (points) and model (lines), figure 4.17"
+    plot_path = out / f"{config}_diagram.png"
+    if diagram is not None:
+        plot_experiment(rows, plot_path, diagram=diagram)
+    else:
+        plot_experiment(rows, plot_path, branches=_equilibrium_branches(params_rig),
+                        title=title + " - equilibrium branch only")
+    plot_experiment(rows, out / f"{config}_experiment.png",
+                    title=f"{config} configuration: experimental bifurcation diagram")
+    checks = []
+    for r in rows:
+        exp = expected_class(r.voltage, r.direction, th)
+        checks.append((r, exp, model_cls.get((r.direction, r.voltage))))
+    return {"config": config, "rows": rows, "checks": checks, "thresholds": th,
+            "wall": wall, "run_wall": time.monotonic() - t_started, "csv": csv_path,
+            "plot": plot_path, "bag": bag, "diagram": diagram is not None,
+            "sim_time": max(p.duration for p in plans)}
+
+
+def _summary(results: list[dict], out: Path, wall: float) -> str:
+    lines = [f"drill-rig demo: bifurcation experiment in simulated time ({wall:.0f} s wall)",
+             ""]
+    for res in results:
+        th = res["thresholds"]
+        matched = res["checks"]
+        n_match = sum(1 for r, exp, _ in matched if exp is None or r.cls == exp)
+        lines += [f"== {res['config']}: {len(res['rows'])} steps, {res['sim_time']:.0f} s "
+                  f"simulated per plant in {res['wall']:.0f} s wall (start-up included)",
+                  f"   model thresholds ({th['source']}): u_Ep = {th['u_Ep']:.4f} V, "
+                  f"Hopf C = {th['C']:.4f} V, fold E = {th['E']:.4f} V",
+                  f"   {'dir':4s} {'u [V]':>6s}  {'class':12s} {'model':12s} "
+                  f"{'sim(plan)':12s} {'mean':>7s} {'max':>7s} {'min':>7s} {'T [s]':>6s}"]
+        for r, exp, m in matched:
+            flag = "" if exp is None or r.cls == exp else "  <-- differs"
+            lines.append(f"   {r.direction:4s} {r.voltage:6.2f}  {r.cls:12s} "
+                         f"{exp or '-':12s} {m or '-':12s} {r.omega_l_mean:7.3f} "
+                         f"{r.omega_l_max_mean:7.3f} {r.omega_l_min_mean:7.3f} "
+                         + (f"{r.period:6.2f}" if math.isfinite(r.period) else f"{'-':>6s}")
+                         + flag)
+        lines += [f"   classes matching the model: {n_match} of {len(matched)}",
+                  f"   CSV:   {res['csv']}",
+                  f"   plot:  {res['plot']}" + ("" if res["diagram"] else
+                                                 " (equilibrium branch only)"),
+                  f"   plot:  {out / (res['config'] + '_experiment.png')}"]
+        if res["bag"]:
+            lines.append(f"   bags:  {res['bag']}/up, {res['bag']}/down")
+        lines.append("")
+    lines.append(f"everything is in {out.resolve()}")
+    return "\n".join(lines)
+
+
+def main(argv=None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    t_start = time.monotonic()
+    try:
+        args = _parser().parse_args(argv)
+        configs = (args.configs.split(",") if args.configs
+                   else ["torsional"] + (["full"] if args.full else []))
+        parse_voltages(args.voltages)
+        parse_perturbations(args.perturb)
+        if not (math.isfinite(args.rate) and args.rate > 0):
+            raise SweepError(f"--rate {args.rate!r}: must be a positive number of Hz")
+    except SweepError as exc:
+        print(f"drill-rig: error: demo: {exc}", file=sys.stderr)
+        return 2
+    out = Path(args.output) if args.output else \
+        Path("out") / time.strftime("demo-%Y%m%d-%H%M%S")
+    out.mkdir(parents=True, exist_ok=True)
+
+    def log(text):
+        print(f"demo: {text}", flush=True)
+
+    pool = None
+    futures = {}
+    if not args.no_diagram:
+        # the diagram (about a minute per config here) is computed while the plants run
+        pool = ProcessPoolExecutor(max_workers=1,
+                                   mp_context=multiprocessing.get_context("spawn"))
+        futures = {c: pool.submit(_diagram, c) for c in configs}
+    results = []
+    try:
+        for config in configs:
+            results.append(run_config(config, args, out, futures.get(config), log))
+    except Exception as exc:  # noqa: BLE001 - one line for the user, the bags stay
+        print(f"drill-rig: error: demo: {exc}", file=sys.stderr)
+        return 1
+    finally:
+        if pool is not None:
+            pool.shutdown(wait=False, cancel_futures=True)
+    text = _summary(results, out, time.monotonic() - t_start)
+    (out / "summary.txt").write_text(text + "\n")
+    print(text)
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

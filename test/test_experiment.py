@@ -1,0 +1,167 @@
+"""The experiment orchestrator on the real plant and filter (DDS, simulated time).
+
+Each test runs in its own ROS domain (scripts/test's ROS_DOMAIN_ID + an offset) and
+stops every process it starts by PID.
+"""
+
+import os
+import subprocess
+import sys
+import time
+
+import pytest
+
+from drill_rig.experiment import main, parse_args
+from drill_sim.sweep import SweepError, read_results_csv
+
+DOMAIN = str((int(os.environ.get("ROS_DOMAIN_ID", "42")) + 17) % 233)
+ENV = {**os.environ, "ROS_DOMAIN_ID": DOMAIN, "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
+       "MPLBACKEND": "Agg"}
+
+
+@pytest.fixture
+def domain(monkeypatch):
+    monkeypatch.setenv("ROS_DOMAIN_ID", DOMAIN)
+    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    return DOMAIN
+
+
+def test_sweep_on_the_plant_gives_stuck_stick_slip_and_steady_rotation(tmp_path):
+    """Below u_Ep the discs stay stuck; at 1 V stick-slip with a period of about 6.7 s;
+    at 5 V (above fold E) steady rotation near the 8.83 rad/s of section 4.3.1."""
+    out = tmp_path / "exp.csv"
+    cmd = [sys.executable, "-m", "drill_rig.cli", "experiment", "--config", "torsional",
+           "--voltages", "0.1,1,5", "--directions", "up", "--sim-time", "--rate", "200",
+           "--first-settle", "5", "--settle", "8", "--record", "22", "--record-low", "8",
+           "--output", str(out), "--plot", str(tmp_path / "exp.png"),
+           "--bag", str(tmp_path / "bag")]
+    proc = subprocess.Popen(cmd, env=ENV, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                            text=True, start_new_session=True)
+    try:
+        text, _ = proc.communicate(timeout=240)
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, 2)
+        text, _ = proc.communicate(timeout=30)
+        pytest.fail(f"experiment did not finish in 240 s:\n{text[-3000:]}")
+    assert proc.returncode == 0, text[-3000:]
+    rows = {r.voltage: r for r in read_results_csv(out)}
+    assert rows[0.1].cls == "stuck"
+    assert rows[1.0].cls == "limit_cycle", rows[1.0]
+    assert 6.0 < rows[1.0].period < 7.3
+    assert abs(rows[1.0].omega_l_min_mean) < 0.3 < rows[1.0].omega_l_max_mean - 5
+    assert rows[5.0].cls == "equilibrium"
+    assert rows[5.0].omega_l_mean == pytest.approx(8.83, abs=0.3)
+    assert (tmp_path / "exp.png").stat().st_size > 10_000
+    # the bag holds the step events, one step_end per step
+    from drill_rig.bag_io import read_events
+
+    events = read_events(tmp_path / "bag" / "rig1", "rig1")
+    ends = [e for e in events if e["event"] == "step_end"]
+    assert [e["voltage"] for e in ends] == [0.1, 1.0, 5.0]
+    assert ends[1]["result"]["class"] == "limit_cycle"
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--config", "torsional", "--voltages", "1,abc", "--output", "x.csv"], "'abc'"),
+    (["--config", "torsional", "--voltages", "7", "--output", "x.csv"], "7 V is outside"),
+    (["--config", "torsional", "--range", "0", "5", "0", "--output", "x.csv"], "step"),
+    (["--config", "torsional", "--voltages", "1", "--perturb", "push:1", "--output",
+      "x.csv"], "'push'"),
+    (["--config", "torsional", "--voltages", "1", "--directions", "up,left", "--output",
+      "x.csv"], "'left'"),
+    (["--config", "torsional", "--voltages", "1"], "--output"),
+    (["--config", "no_such_config", "--voltages", "1", "--output", "x.csv"],
+     "no_such_config"),
+    (["--config", "torsional", "--voltages", "1", "--output", "x.csv", "--plants", "0"],
+     "--plants 0"),
+    (["--config", "torsional", "--voltages", "1", "--output", "x.csv", "--settle", "nan"],
+     "--settle"),
+    (["--config", "torsional", "--voltages", "1", "--output", "x.csv", "--frobnicate"],
+     "--frobnicate"),
+    (["--config", "torsional", "--schedule", "missing.csv"], "--bag"),
+])
+def test_bad_command_lines_fail_with_one_line_naming_the_value(argv, message, capsys,
+                                                               tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("drill-rig: error: "), err
+    assert message in err[0]
+
+
+def test_schedule_file_errors_name_the_row(tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "s.csv").write_text("t,u\n0,1\n1,9\n")
+    assert main(["--config", "torsional", "--schedule", "s.csv", "--bag", "b"]) == 2
+    err = capsys.readouterr().err
+    assert "row 3" in err and "9" in err and "amplifier" in err
+
+
+def test_the_default_split_runs_one_direction_per_plant():
+    _, params = parse_args(["--config", "torsional", "--range", "0", "1", "0.5",
+                            "--output", "x.csv"])
+    assert params["namespaces"] == ["/rig1", "/rig2"]
+    with pytest.raises(SweepError, match="--attach"):
+        parse_args(["--attach", "/a", "--plants", "2", "--voltages", "1", "--output", "x.csv"])
+
+
+def test_a_plant_that_dies_ends_the_run_with_an_error_naming_it(domain):
+    """The plant is killed mid-sweep: the node reports the namespace within the stall
+    timeout instead of waiting for ever; a plant that never comes is reported too."""
+    import rclpy
+
+    from drill_rig.experiment import run_node, start_plants
+
+    group = start_plants("torsional", ["/dying"], sim_time=True, rate=200.0)
+    try:
+        plant = [p for p in group.processes if p.name == "plant"][0]
+        killed = []
+
+        def kill_after_start(node):
+            if not killed and node.runs[0].n_msgs > 200:
+                plant.stop(timeout=2.0)
+                killed.append(time.monotonic())
+
+        ctx = rclpy.Context()
+        rclpy.init(context=ctx)
+        try:
+            t0 = time.monotonic()
+            rows, error = run_node({"voltages": [1.0], "directions": ["up"],
+                                    "namespaces": ["/dying"], "stall_timeout": 3.0,
+                                    "first_settle": 200.0}, context=ctx,
+                                   progress=kill_after_start)
+            assert killed and time.monotonic() - t0 < 60
+            assert error is not None and "/dying" in error and "stopped" in error, error
+            assert rows == []
+            with pytest.raises(Exception, match="/nobody"):
+                run_node({"voltages": [1.0], "directions": ["up"], "namespaces": ["/nobody"],
+                          "start_timeout": 2.0}, context=ctx)
+        finally:
+            rclpy.shutdown(context=ctx)
+    finally:
+        group.stop_all()
+
+
+def test_parameters_are_checked_and_not_changed_mid_run(domain):
+    import rclpy
+    from rclpy.parameter import Parameter
+
+    from drill_rig.experiment import _node_class
+
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    try:
+        cls = _node_class()
+        with pytest.raises(SweepError, match="frequency"):
+            cls(parameter_overrides=[Parameter("frequency", value=3.0)], context=ctx)
+        with pytest.raises(SweepError, match="outside"):
+            cls(parameter_overrides=[Parameter("voltages", value=[1.0, 6.0])], context=ctx)
+        with pytest.raises(SweepError, match="namespaces"):
+            cls(parameter_overrides=[Parameter("namespaces", value=["rig1"])], context=ctx)
+        node = cls(parameter_overrides=[Parameter("voltages", value=[1.0])], context=ctx)
+        result = node.set_parameters([Parameter("settle", value=5.0)])[0]
+        assert not result.successful and "start a new experiment" in result.reason
+        assert node.get_parameter("settle").value == 30.0
+        node.destroy_node()
+    finally:
+        rclpy.shutdown(context=ctx)
