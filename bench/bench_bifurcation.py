@@ -1,6 +1,6 @@
 """Speed of the bifurcation diagram, as whole processes of ``drill-sim bifurcation``.
 
-    .venv/bin/python bench/bench_bifurcation.py [--skip-full] [--grid-step 0.1]
+    .venv/bin/python bench/bench_bifurcation.py [--skip-full] [--grid-step 0.1] [--keep DIR]
 
 1. **Torsional, 0-5 V** (target < 60 s): ``python -m drill_sim bifurcation --config
    torsional --range 0 5 --json ...`` with all branches (equilibria, Hopf points, the
@@ -59,7 +59,7 @@ def diagram_run(config: str, out_dir: Path) -> dict:
     a, b = RANGES[config]
     js = out_dir / f"{config}.json"
     cmd = [sys.executable, "-m", "drill_sim", "bifurcation", "--config", config, "--range",
-           str(a), str(b), "--json", str(js)]
+           str(a), str(b), "--json", str(js), "--plot", str(out_dir / f"{config}.png")]
     wall, cpu, proc = timed(cmd)
     found = {"wall": wall, "cpu": cpu, "rc": proc.returncode, "stdout": proc.stdout,
              "stderr": proc.stderr}
@@ -109,6 +109,8 @@ def report(config: str, d: dict, base: dict) -> None:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--skip-full", action="store_true", help="torsional model only")
+    ap.add_argument("--keep", default=None,
+                    help="folder to keep the diagrams' JSON and PNG in (default: discarded)")
     ap.add_argument("--grid-step", type=float, default=0.1,
                     help="voltage step of the brute-force baseline, V (default 0.1)")
     ap.add_argument("--settle", type=float, default=150.0,
@@ -118,8 +120,10 @@ def main(argv=None) -> int:
     print(f"load average {load[0]:.2f} {load[1]:.2f} {load[2]:.2f} on {os.cpu_count()} "
           "cores (other processes share the machine: compare CPU times too)")
     with tempfile.TemporaryDirectory() as tmp:
+        out_dir = Path(args.keep) if args.keep else Path(tmp)
+        out_dir.mkdir(parents=True, exist_ok=True)
         for config in ("torsional",) + (() if args.skip_full else ("full",)):
-            d = diagram_run(config, Path(tmp))
+            d = diagram_run(config, out_dir)
             base = baseline_run(config, args.grid_step, args.settle)
             report(config, d, base)
     return 0

@@ -141,7 +141,9 @@ def _equilibrium_part(analysis: EquilibriumAnalysis, params: RigParameters, para
                                         parameter=parameter, state=e.state,
                                         data={"omega": h.omega, "period": h.period,
                                               "l1": h.l1, "omega_eq": e.omega_eq,
-                                              "kind": "equilibrium"}))
+                                              "kind": "equilibrium",
+                                              "eigenvector": [[float(z.real), float(z.imag)]
+                                                              for z in h.q]}))
                 hopf_starts.append((e, bifs[-1]))
             else:
                 bifs.append(Bifurcation("fold", e.p, subtype="equilibrium", branch=bi,

@@ -42,6 +42,8 @@ def test_json_layout(torsional_equilibria):
     hopf = [x for x in doc["bifurcations"] if x["type"] == "hopf"]
     assert {"type", "u", "subtype", "branch", "label"} <= set(hopf[0])
     assert hopf[0]["period"] == pytest.approx(2 * np.pi / hopf[0]["omega"])
+    # the critical eigenvector in the model's state order, theta_u padded with 0
+    assert len(hopf[0]["eigenvector"]) == 4 and hopf[0]["eigenvector"][0] == [0.0, 0.0]
 
 
 def test_stick_slip_branch_from_hopf_b(torsional_params):
