@@ -141,12 +141,50 @@ def plot_diagram(diagram, path: str | Path, experiment_rows=None, variants=None,
         ax["w"].legend(fontsize=7, loc="best")
     if stability is not None:
         _map(ax["map"], stability)
+    _zoom(ax["w"], diagram, lateral)
     head = title or (f"{diagram.model} model: bifurcation diagram over {diagram.parameter}"
                      + (f" at u = {diagram.u:g} V" if diagram.u is not None else ""))
     fig.suptitle(head, fontsize=10)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
+
+
+def _zoom(ax, diagram, lateral):
+    """An inset on the tightest cluster of labelled points (figures 4.9(b), 5.7: D and B
+    are 2.5e-4 V apart), if two of them are closer than 2 % of the range."""
+    pts = sorted(b.p for b in diagram.bifurcations if b.label)
+    span = diagram.p_range[1] - diagram.p_range[0]
+    pairs = [(q1, q2) for q1, q2 in zip(pts[:-1], pts[1:], strict=True) if q2 - q1 < 0.02 * span]
+    if not pairs:
+        return
+    lo, hi = min(pairs, key=lambda q: q[1] - q[0])
+    pad = max(1.5 * (hi - lo), 1e-5 * span)
+    x0, x1 = lo - pad, hi + pad
+    ins = ax.inset_axes([0.06, 0.55, 0.36, 0.4])
+    _draw(_Window(diagram, x0, x1), (ins, None, None), "k", lateral)
+    ys = [pt.omega_l_max for b in diagram.branches for pt in b.points if x0 <= pt.p <= x1]
+    ys += [pt.omega_l_min for b in diagram.branches for pt in b.points if x0 <= pt.p <= x1]
+    if ys:
+        y0, y1 = min(ys), max(ys)
+        ins.set_ylim(y0 - 0.1 * (y1 - y0 + 1e-3), y1 + 0.1 * (y1 - y0 + 1e-3))
+    ins.set_xlim(x0, x1)
+    ins.tick_params(labelsize=6)
+    ins.ticklabel_format(useOffset=False, style="plain", axis="x")
+    ins.grid(alpha=0.3)
+
+
+class _Window:
+    """The part of a diagram inside x0 <= p <= x1 (for the inset)."""
+
+    def __init__(self, diagram, x0, x1):
+        from .branches import Branch
+
+        self.branches = []
+        for b in diagram.branches:
+            keep = [pt for pt in b.points if x0 <= pt.p <= x1]
+            self.branches.append(Branch(b.kind, b.parameter, keep, label=b.label))
+        self.bifurcations = [bf for bf in diagram.bifurcations if x0 <= bf.p <= x1]
 
 
 def _experiment(ax, rows, lateral):
