@@ -50,7 +50,11 @@ from drill_sim.estimation import (  # noqa: E402
     record_from_columns,
     validate,
 )
-from drill_sim.estimation_stages import carry_over, stage_parameters  # noqa: E402
+from drill_sim.estimation_stages import (  # noqa: E402
+    carry_over,
+    simulate_upper,
+    stage_parameters,
+)
 from drill_sim.excitation import quasi_random, validation, write_excitation  # noqa: E402
 from drill_sim.models import make_model  # noqa: E402
 from drill_sim.output import sensor_table, write_csv  # noqa: E402
@@ -101,6 +105,12 @@ def baseline_ratio(result, rec) -> tuple[float, float]:
         return min(times)
 
     span = data.t[-1] - data.t[0]
+    if problem.model == "upper":   # the closed form against the simulator, string cut
+        model = make_model(params.replace(k_theta=DISCONNECTED))
+        base = best(lambda: _simulate_levels(model, data.schedule, data.t[0], data.t[-1],
+                                             model.rest_state(), 1e-8).sample(data.t))
+        fast = best(lambda: simulate_upper(params, data.schedule.t, data.schedule.u, data.t))
+        return base, fast
     base = best(lambda: simulate(model, span, data.schedule, y0=y0, t0=data.t[0],
                                  rtol=1e-8).sample(data.t))
     fast = best(lambda: _simulate_levels(model, data.schedule, data.t[0], data.t[-1], y0,
@@ -195,11 +205,16 @@ def main(argv=None) -> int:
         tm = result.times
         per = tm["simulate_s"] / max(tm["simulations"], 1)
         print(f"  time: fit {result.elapsed_s:.2f} s wall ({result.nfev} iterations, "
-              f"{tm['simulations']} simulations of {dur:g} s, {per * 1e3:.1f} ms each; "
+              f"{tm['simulations']} simulations over growing horizons of up to {dur:g} s, "
+              f"{per * 1e3:.1f} ms each on average; "
               f"{100 * tm['simulate_s'] / max(tm['fit_s'], 1e-12):.0f} % of the fit inside "
               f"the simulations); records {t_records:.2f} s")
-        if name != "upper":
-            base, fast = baseline_ratio(result, rec)
+        base, fast = baseline_ratio(result, rec)
+        if name == "upper":
+            print(f"  one simulation: the event-driven simulator (rtol 1e-8, string torque 0) "
+                  f"{base * 1e3:.1f} ms, the closed form (3.10) {fast * 1e3:.2f} ms: "
+                  f"ratio {base / fast:.0f}x")
+        else:
             print(f"  one simulation: simulate() with the schedule {base * 1e3:.1f} ms, "
                   f"level by level (the fit's drive) {fast * 1e3:.1f} ms: "
                   f"ratio {base / fast:.2f}x")

@@ -55,7 +55,7 @@ DEFAULT_RTOL = 1e-8           # simulator tolerance inside the fit (smooth finit
 # 1.0000 on the angles and 0.9653 on r with the real rig
 DEFAULT_R2_MIN = {"theta_u": 0.999, "theta_l": 0.999, "r": 0.95}
 DEFAULT_MAX_ITERATIONS = 60  # least-squares evaluations per horizon (Jacobians not counted)
-HORIZON_START_S = 15.0        # first fitting horizon; doubled until the whole record
+HORIZON_START_S = 10.0        # first fitting horizon; doubled until the whole record
 MAX_RESTARTS = 3
 LVDT_CUTOFF_HZ = 5.0          # zero-phase low-pass on x0, y0 before r (section 3.1)
 CONDITION_MAX = 1e10          # of the scaled J^T J: beyond it parameters are not identifiable
@@ -525,7 +525,7 @@ def fit(record: Record, start: RigParameters, stage: str | None = None, free=Non
 
     t_fit = time.perf_counter()
     # growing horizons: the simulation-error cost of a long record is rugged far from the
-    # optimum (stick-slip shifts accumulate), so fit the first 15 s, then 30 s, ... and
+    # optimum (stick-slip shifts accumulate), so fit the first 10 s, then 20 s, ... and
     # start each from the last
     horizons = []
     h = HORIZON_START_S
