@@ -129,3 +129,33 @@ def test_plant_command_line_errors_are_one_line_and_exit_2(capsys):
         plant.main(["--no-such-option"])
     assert exit_.value.code == 2
     assert capsys.readouterr().err.startswith("drill-rig: error: plant: unrecognized")
+
+
+def test_setting_config_at_run_time_swaps_in_every_parameter_of_that_file(ros_args):
+    """Torsional -> full while turning: the full model takes over the angles and speeds
+    (lateral state 0), and the ROS parameters now read as config/full.yaml."""
+    from rclpy.parameter import Parameter
+
+    from drill_rig.params import read_rig_parameters
+    from drill_rig.plant import PlantNode
+
+    ros_args()
+    plant = PlantNode(load_parameters("torsional"), {"sim_time": True})
+    try:
+        plant._set_voltage(4.0)
+        plant._run_ticks(2000)
+        before = plant.sim.y.copy()
+        bad = plant.node.set_parameters([Parameter("config", value="nope")])[0]
+        assert not bad.successful and "'nope' does not exist" in bad.reason
+        ok = plant.node.set_parameters([Parameter("config", value="full")])[0]
+        assert ok.successful, ok.reason
+        plant._apply_config(plant._pending_config)       # what the next timer tick does
+        assert plant.params == load_parameters("full")
+        assert read_rig_parameters(plant.node) == plant.params
+        y = plant.sim.y
+        assert plant.model.name == "full" and y.shape == (8,)
+        assert list(y[[0, 1, 4, 5]]) == list(before) and not y[[2, 3, 6, 7]].any()
+        plant._run_ticks(100)
+        assert plant.sim.t == pytest.approx(2.1)
+    finally:
+        plant.node.destroy_node()
