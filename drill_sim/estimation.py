@@ -15,6 +15,34 @@ A fit that ends on the iteration limit, with a parameter on a bound, with parame
 that the data cannot tell apart, or with an R^2 below ``r2_min`` is reported as not
 converged (``FitResult.converged`` False with the reasons); ``drill-sim estimate``
 then writes no parameter file.
+
+The staged recipe from the command line (records of the virtual rig; a real rig's
+records, CSV or bags, take the place of the ``simulate`` lines)::
+
+    drill-sim excitation --kind quasi-random --duration 60 --seed 1 --output q.csv
+    drill-sim excitation --kind validation --duration 60 --seed 2 --output v.csv
+    # 1. upper disc alone (string cut: no torque through it)
+    drill-sim simulate --config torsional --set k_theta=1e-9 --schedule q.csv \
+        --duration 60 --sensors --rate 1000 --output upper.csv
+    drill-sim estimate --csv upper.csv --config torsional --stage upper \
+        --set k_m=4.0 --set T_su=0.42 --set dT_su=0 --set b_u=2.2 --set db_u=0 \
+        --output upper.yaml
+    # 2. string connected, lower disc fixed laterally, brake off (bearings only)
+    drill-sim simulate --config torsional --set friction_law=coulomb_viscous \
+        --set T_sl=0.0171 --set b_l=0.0092 --schedule q.csv --duration 60 --sensors \
+        --rate 1000 --output lower.csv
+    drill-sim estimate --csv lower.csv --config torsional --carry upper.yaml --stage lower \
+        --set k_theta=0.0801 --set J_A=0.0371 --set T_sla=0.02 --set b_la=0.008 \
+        --output lower.yaml
+    # 3. brake applied (section 4.1), validated on the second signal
+    drill-sim estimate --csv brake.csv --config torsional --carry lower.yaml \
+        --stage friction --validate brake_v.csv --output friction.yaml --plot fit.png
+    # 4. lower disc released (full model)
+    drill-sim estimate --csv lateral.csv --config full --carry friction.yaml \
+        --stage lateral --output full_fitted.yaml --json lateral.json
+
+``bench/estimation_recipe.py`` runs the same four stages in-process and prints the
+recovered against the true values, R^2 and the time of each stage.
 """
 
 from __future__ import annotations
