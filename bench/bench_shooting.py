@@ -136,7 +136,7 @@ def full():
     count = runs_counter()
     res, t_br = timed(continue_periodic, params,
                       orbit_from_hopf(params, u_F, eq, q, omega, amplitude=0.01),
-                      p_range=(8.0, 9.3), settings=PeriodicSettings(max_points=150))
+                      p_range=(8.0, 8.85), settings=PeriodicSettings(max_points=150))
     print(f"  branch from the coupling-induced Hopf point F = {u_F:.6f} V: "
           f"{len(res.branches)} branches, {count['n']} runs, {t_br:.1f} s")
     for bf in res.bifurcations:

@@ -333,7 +333,7 @@ def _locate(problem, prev, ds, scale, settings, g):
     pt1 = _step(problem, prev, s1, scale, settings)
     g1 = g(pt1)
     best = pt1
-    for _ in range(30):
+    for _ in range(12):
         if g1 == g0:
             break
         s2 = s1 - g1 * (s1 - s0) / (g1 - g0)

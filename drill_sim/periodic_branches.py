@@ -14,7 +14,8 @@ Along a branch (each *signature*, i.e. event sequence, separately):
 * **period doubling**: det(M + I) changes sign (a real multiplier passes -1); the doubled
   branch is started along the critical eigenvector on twice the period;
 * **Neimark-Sacker**: a complex pair of multipliers crosses the unit circle
-  (prod (lambda_i lambda_j - 1) over the nontrivial pairs changes sign with complex ones);
+  (the bialternate product prod_{i<j} (lambda_i lambda_j - 1) of the nontrivial
+  multipliers changes sign, and the located pair is complex with modulus 1);
 * **grazing**: the event sequence changes (min omega_l of an orbit without stick reaches
   0, or the stick phase of a stick-slip orbit shrinks to nothing); the point is located
   by bisection of the step, the branch is restarted with the other section from the
@@ -251,9 +252,12 @@ def _tests(problem):
     def tests(X, J, info, data):
         mu = data["nontrivial"]
         out = {"period_doubling": float(np.real(np.prod(1.0 + mu)))}
-        cplx = mu[np.abs(mu.imag) > 1e-9]
-        if cplx.size:
-            out["neimark_sacker"] = float(np.prod(np.abs(cplx[cplx.imag > 0]) ** 2 - 1.0))
+        if mu.size >= 2:
+            # bialternate product prod_{i<j} (mu_i mu_j - 1): continuous in the multipliers
+            # whether they are real or complex; 0 for a pair on the unit circle (or a
+            # real reciprocal pair, a neutral saddle, sorted out when located)
+            i, j = np.triu_indices(mu.size, 1)
+            out["neimark_sacker"] = float(np.real(np.prod(mu[i] * mu[j] - 1.0)))
         return out
     return tests
 
