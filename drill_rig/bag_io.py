@@ -588,6 +588,121 @@ def _stream_gap(t_src: np.ndarray) -> float:
     return 2.5 * float(np.median(np.diff(np.sort(t_src))))
 
 
+def _align(o: int, n: int) -> int:
+    return o + (-o) % n
+
+
+def _u32(data, o: int) -> int:
+    return struct.unpack_from("<I", data, 4 + o)[0]
+
+
+def _skip_header(data) -> int:
+    """Payload offset after std_msgs/Header (stamp, frame_id) in little-endian CDR."""
+    return 12 + _u32(data, 8)
+
+
+def _float64_offsets(data, msgtype: str, fields) -> list[int] | None:
+    """Payload offsets of the float64 ``fields`` of one CDR message (None: unsupported).
+
+    fields: "stamp" (two offsets: int32 sec, uint32 nanosec), "data", "vector.x|y",
+    "wrench.force.x", or ("position"|"velocity"|"effort", index) of a JointState.
+    """
+    offsets: list[int] = []
+    if msgtype == "std_msgs/msg/Float64":
+        named = {"data": 0}
+    elif msgtype in ("geometry_msgs/msg/Vector3Stamped", "geometry_msgs/msg/WrenchStamped"):
+        o = _align(_skip_header(data), 8)
+        named = ({"vector.x": o, "vector.y": o + 8} if msgtype.endswith("Vector3Stamped")
+                 else {"wrench.force.x": o, "wrench.torque.z": o + 40})
+    elif msgtype == "sensor_msgs/msg/JointState":
+        o = _align(_skip_header(data), 4)
+        n, o = _u32(data, o), o + 4
+        for _ in range(n):
+            o = _align(o, 4)
+            o += 4 + _u32(data, o)
+        named = {}
+        for seq in ("position", "velocity", "effort"):
+            o = _align(o, 4)
+            n, o = _u32(data, o), o + 4
+            if n:
+                o = _align(o, 8)
+            named.update({(seq, k): o + 8 * k for k in range(n)})
+            o += 8 * n
+    else:
+        return None
+    for f in fields:
+        if f == "stamp":
+            offsets += [0, 4]
+        elif f in named:
+            offsets.append(named[f])
+        else:
+            return None
+    return offsets
+
+
+def _field_value(msg, f):
+    if f == "stamp":
+        return stamp_seconds(msg.header.stamp)
+    if isinstance(f, tuple):
+        return getattr(msg, f[0])[f[1]]
+    for part in f.split("."):
+        msg = getattr(msg, part)
+    return msg
+
+
+def _columns(store, msgtype: str, datas: list, fields, topic: str = "") -> np.ndarray:
+    """(n, len(fields)) float array of the fields of n serialized messages.
+
+    Fast path: when every message has the same length and is little-endian CDR, the
+    fields sit at the same byte offsets in each; they are read with numpy from one
+    buffer, and checked against rosbags' decoding of the first and last message.
+    Otherwise (or if that check fails) every message is decoded with rosbags.
+    """
+    n = len(datas)
+    lengths = {len(d) for d in datas}
+    fast = None
+    if len(lengths) == 1 and all(d[1] == 1 for d in (datas[0], datas[-1])):
+        try:
+            offs = _float64_offsets(datas[0], msgtype, fields)
+        except struct.error:
+            offs = None
+        if offs is not None:
+            buf = np.frombuffer(b"".join(bytes(d) for d in datas), dtype=np.uint8)
+            buf = buf.reshape(n, lengths.pop())
+            if np.all(buf[:, 1] == 1):
+                out, k = np.empty((n, len(fields))), 0
+                for j, f in enumerate(fields):
+                    if f == "stamp":
+                        sec = buf[:, 4 + offs[k]:8 + offs[k]].copy().view("<i4")[:, 0]
+                        nsec = buf[:, 8 + offs[k]:12 + offs[k]].copy().view("<u4")[:, 0]
+                        out[:, j] = sec + nsec * 1e-9
+                        k += 2
+                    else:
+                        out[:, j] = buf[:, 4 + offs[k]:12 + offs[k]].copy().view("<f8")[:, 0]
+                        k += 1
+                fast = out
+    if fast is not None:
+        for i in (0, n - 1):
+            msg = store.deserialize_cdr(datas[i], msgtype)
+            if [_field_value(msg, f) for f in fields] != fast[i].tolist():
+                fast = None
+                break
+    if fast is not None:
+        return fast
+    rows = []
+    for i, d in enumerate(datas):
+        try:
+            msg = store.deserialize_cdr(d, msgtype)
+        except Exception as err:  # noqa: BLE001 -- a corrupt message is bad input
+            raise BagError(f"topic {topic!r}: message {i} is not a valid {msgtype}: "
+                           f"{err}") from None
+        try:
+            rows.append([_field_value(msg, f) for f in fields])
+        except IndexError:
+            rows.append([np.nan] * len(fields))    # e.g. a JointState without velocities
+    return np.asarray(rows, dtype=float).reshape(n, len(fields))
+
+
 def _joint_index(names, wanted: str, topic: str) -> int:
     try:
         return list(names).index(wanted)
@@ -624,37 +739,52 @@ def read_record(path, namespace: str = "") -> RigRecord:
     wanted = [js, *voltage_topics, name[interface.LATERAL_DISPLACEMENT],
               name[interface.BRAKE_FORCE], name[interface.JOINT_STATES_FILTERED],
               name[interface.LATERAL_FILTERED]]
-    cols: dict[str, list] = {topic: [] for topic in wanted}
-    log_js: list[int] = []
-    js_names = jf_names = None
-    for topic, log_ns, msg in bag.decoded(wanted):
-        if topic == js:
-            if js_names is None:
-                js_names = list(msg.name)
-                iu = _joint_index(js_names, interface.JOINTS[0], js)
-                il = _joint_index(js_names, interface.JOINTS[1], js)
-            cols[js].append((stamp_seconds(msg.header.stamp), msg.position[iu], msg.position[il]))
-            log_js.append(log_ns)
-        elif topic in voltage_topics:
-            cols[topic].append((log_ns / NS_PER_S, msg.data))
-        elif topic == name[interface.LATERAL_DISPLACEMENT]:
-            cols[topic].append((stamp_seconds(msg.header.stamp), msg.vector.x, msg.vector.y))
-        elif topic == name[interface.BRAKE_FORCE]:
-            cols[topic].append((stamp_seconds(msg.header.stamp), msg.wrench.force.x))
-        elif topic == name[interface.JOINT_STATES_FILTERED]:
-            if jf_names is None:
-                jf_names = list(msg.name)
-                fu = _joint_index(jf_names, interface.JOINTS[0], topic)
-                fl = _joint_index(jf_names, interface.JOINTS[1], topic)
-            if len(msg.velocity) > max(fu, fl):
-                cols[topic].append((stamp_seconds(msg.header.stamp), msg.velocity[fu],
-                                    msg.velocity[fl]))
-        elif topic == name[interface.LATERAL_FILTERED]:
-            ir = _joint_index(msg.name, interface.LATERAL_FILTERED_NAMES[2], topic)
-            cols[topic].append((stamp_seconds(msg.header.stamp), msg.position[ir]))
-    if not cols[js]:
+    raw: dict[str, tuple[list, list]] = {topic: ([], []) for topic in wanted}
+    for topic, _, log_ns, data in bag.messages(wanted):
+        raw[topic][0].append(log_ns)
+        raw[topic][1].append(data)
+    store = bag.store
+    cols: dict[str, list | np.ndarray] = {}
+    logs, datas = raw[js]
+    log_js = logs
+    if datas:
+        first = store.deserialize_cdr(datas[0], TOPIC_TYPES[interface.JOINT_STATES])
+        iu = _joint_index(first.name, interface.JOINTS[0], js)
+        il = _joint_index(first.name, interface.JOINTS[1], js)
+        cols[js] = _columns(store, "sensor_msgs/msg/JointState", datas,
+                            ["stamp", ("position", iu), ("position", il)], js)
+    for topic in voltage_topics:
+        logs, datas = raw[topic]
+        if datas:
+            values = _columns(store, "std_msgs/msg/Float64", datas, ["data"], topic)
+            cols[topic] = np.column_stack([np.asarray(logs, dtype=float) / NS_PER_S,
+                                           values[:, 0]])
+    topic = name[interface.LATERAL_DISPLACEMENT]
+    if raw[topic][1]:
+        cols[topic] = _columns(store, "geometry_msgs/msg/Vector3Stamped", raw[topic][1],
+                               ["stamp", "vector.x", "vector.y"], topic)
+    topic = name[interface.BRAKE_FORCE]
+    if raw[topic][1]:
+        cols[topic] = _columns(store, "geometry_msgs/msg/WrenchStamped", raw[topic][1],
+                               ["stamp", "wrench.force.x"], topic)
+    topic = name[interface.JOINT_STATES_FILTERED]
+    if raw[topic][1]:
+        first = store.deserialize_cdr(raw[topic][1][0], "sensor_msgs/msg/JointState")
+        fu = _joint_index(first.name, interface.JOINTS[0], topic)
+        fl = _joint_index(first.name, interface.JOINTS[1], topic)
+        cols[topic] = _columns(store, "sensor_msgs/msg/JointState", raw[topic][1],
+                               ["stamp", ("velocity", fu), ("velocity", fl)], topic)
+    topic = name[interface.LATERAL_FILTERED]
+    if raw[topic][1]:
+        first = store.deserialize_cdr(raw[topic][1][0], "sensor_msgs/msg/JointState")
+        ir = _joint_index(first.name, interface.LATERAL_FILTERED_NAMES[2], topic)
+        cols[topic] = _columns(store, "sensor_msgs/msg/JointState", raw[topic][1],
+                               ["stamp", ("position", ir)], topic)
+    cols = {topic: cols.get(topic, []) for topic in wanted}
+    if not len(cols[js]):
         raise BagError(f"bag {str(path)!r}: topic {js!r} has no readable messages")
-    arr = {k: np.array(v, dtype=float) if v else np.empty((0, 3)) for k, v in cols.items()}
+    arr = {k: np.asarray(v, dtype=float) if len(v) else np.empty((0, 3))
+           for k, v in cols.items()}
     order = np.argsort(arr[js][:, 0], kind="stable")
     t = arr[js][order, 0]
     # log time -> stamp time, from joint_states (identity under sim time; wall -> sim else)

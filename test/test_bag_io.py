@@ -70,29 +70,44 @@ def test_the_split_folder_is_one_bag_for_anyreader_with_all_messages(split_bag):
     assert got == counts
 
 
-def _mcap_values(path: Path, topic: str):
-    """(log times, decoded messages) of a topic from every split, with the mcap library."""
-    out = []
-    for file in sorted(path.glob("*.mcap"), key=lambda p: int(p.stem.rsplit("_", 1)[1])):
+def _mcap_split_files(path: Path):
+    return sorted(path.glob("*.mcap"), key=lambda p: int(p.stem.rsplit("_", 1)[1]))
+
+
+def _compare_readers(path: Path, decoded_per_topic: int = 300):
+    """Both readers see the same messages (topic, log time, CDR bytes) in every split,
+    and their two independent decoders (rosbags, mcap-ros2-support) give the same values
+    (on up to ``decoded_per_topic`` messages per topic, evenly spread)."""
+    raw_a: dict = {}
+    types: dict = {}
+    with AnyReader([path]) as reader:
+        for c, t, data in reader.messages():
+            raw_a.setdefault(c.topic, []).append((t, bytes(data)))
+            types[c.topic] = c.msgtype
+        for msgs in raw_a.values():
+            msgs.sort()
+        pick = {topic: max(1, len(msgs) // decoded_per_topic) for topic, msgs in raw_a.items()}
+        dec_a = {topic: [(t, reader.deserialize(d, types[topic]))
+                         for t, d in msgs[::pick[topic]]] for topic, msgs in raw_a.items()}
+    raw_b: dict = {}
+    decoders: dict = {}
+    factory = DecoderFactory()
+    for file in _mcap_split_files(path):
         with file.open("rb") as fh:
-            reader = make_reader(fh, decoder_factories=[DecoderFactory()])
-            out += [(m.log_time, d) for _, _, m, d in reader.iter_decoded_messages([topic])]
-    return out
-
-
-def _rosbags_values(path: Path, topic: str):
-    with AnyReader([path]) as reader:
-        conns = [c for c in reader.connections if c.topic == topic]
-        return [(t, reader.deserialize(data, c.msgtype))
-                for c, t, data in reader.messages(connections=conns)]
-
-
-def _compare_readers(path: Path):
-    with AnyReader([path]) as reader:
-        topics = {c.topic: c.msgtype for c in reader.connections if c.msgcount}
-    assert "/joint_states" in topics
-    for topic, msgtype in topics.items():
-        a, b = _rosbags_values(path, topic), _mcap_values(path, topic)
+            for schema, channel, m in make_reader(fh).iter_messages(log_time_order=True):
+                raw_b.setdefault(channel.topic, []).append((m.log_time, bytes(m.data)))
+                if channel.topic not in decoders:
+                    decoders[channel.topic] = factory.decoder_for(channel.message_encoding,
+                                                                  schema)
+    for msgs in raw_b.values():
+        msgs.sort()
+    assert sorted(raw_a) == sorted(raw_b)
+    for topic in raw_a:
+        assert raw_a[topic] == raw_b[topic], topic
+    assert "/joint_states" in raw_a
+    for topic, msgtype in types.items():
+        a = dec_a[topic]
+        b = [(t, decoders[topic](d)) for t, d in raw_b[topic][::pick[topic]]]
         assert len(a) == len(b) > 0, topic
         assert [t for t, _ in a] == [t for t, _ in b], topic
         for (_, x), (_, y) in zip(a, b, strict=True):
@@ -245,3 +260,32 @@ def test_voltage_on_wall_log_time_is_mapped_to_the_stamps(tmp_path):
     rec = read_record(path)
     assert rec.x0 is None and rec.omega_l is None and rec.r is None
     np.testing.assert_array_equal(rec.u, np.where(np.arange(100) < 50, 1.0, 4.0))
+
+
+@pytest.mark.parametrize("bag", SAMPLE_BAGS, ids=lambda p: p.name)
+def test_the_numpy_fast_path_reads_what_rosbags_decodes_message_by_message(bag):
+    from drill_rig import bag_io
+
+    b = open_bag(bag)
+    for topic, msgtype in b.topics.items():
+        if msgtype != "sensor_msgs/msg/JointState" or not b.counts[topic]:
+            continue
+        datas = [m[3] for m in b.messages([topic])]
+        first = b.decode(datas[0], msgtype)
+        fields = ["stamp", *[(seq, k) for seq in ("position", "velocity")
+                             for k in range(len(getattr(first, seq)))]]
+        fast = bag_io._columns(b.store, msgtype, datas, fields, topic)
+        slow = [[bag_io._field_value(b.decode(d, msgtype), f) for f in fields]
+                for d in datas[:: max(1, len(datas) // 500)]]
+        np.testing.assert_array_equal(fast[:: max(1, len(datas) // 500)], slow)
+
+
+def test_a_corrupt_message_is_a_bag_error_naming_the_topic(split_bag):
+    from drill_rig import bag_io
+
+    b = open_bag(split_bag[0])
+    datas = [m[3] for m in b.messages(["/joint_states"])][:10]
+    datas[5] = datas[5][:-9]
+    with pytest.raises(BagError, match="'/joint_states': message 5 is not a valid"):
+        bag_io._columns(b.store, "sensor_msgs/msg/JointState", datas, ["stamp"],
+                        "/joint_states")
