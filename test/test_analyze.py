@@ -100,7 +100,7 @@ def test_the_figures_are_written(upsweep, tmp_path):
 
 
 def test_a_truncated_bag_is_analysed_as_far_as_recovered_and_says_so(tmp_path, capsys):
-    src = need("torsional_upsweep")
+    src = need("torsional_3V")
     bad = tmp_path / "cut"
     bad.mkdir()
     for f in src.iterdir():
