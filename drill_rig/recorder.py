@@ -195,16 +195,11 @@ def parser() -> argparse.ArgumentParser:
     return p
 
 
-def _split_ros_args(argv: list[str]) -> tuple[list[str], list[str]]:
-    if "--ros-args" in argv:
-        i = argv.index("--ros-args")
-        return argv[:i], argv[i:]
-    return argv, []
-
-
 def main(argv=None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
-    own, ros_args = _split_ros_args(argv)
+    from drill_rig.params import split_ros_args
+
+    own, ros_args = split_ros_args(argv)
     args = parser().parse_args(own)
     split = args.split_duration
     if not (split == split and 0 < split < float("inf")):
