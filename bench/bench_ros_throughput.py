@@ -12,7 +12,9 @@ that was published). Then, per sensor topic, the samples the plant/filter publis
 between the first and the last recorded stamp (stamps are exact multiples of 1/rate) are
 compared with the samples in the bag: lost = published - recorded, plus duplicates.
 
-Printed: the achieved real-time factor (ratio of simulated to wall time, i.e. the ratio to
+Samples at the ends of the run (a topic's first/last recorded stamp short of the others':
+the plant was stopped while the recorder was behind) are shown apart from losses inside
+the run. Printed: the achieved real-time factor (ratio of simulated to wall time, i.e. the ratio to
 the real-time baseline), the sample rate through the chain (messages/s of wall time per
 topic) and the losses per topic. The target: >= 5x real time with zero lost samples.
 """
@@ -96,18 +98,25 @@ def run(factor: float, duration: float, rate: float, config: str, tmp: Path) -> 
         group.stop_all()
     st = stamps_of(bag / ns.strip("/"), ns)
     res = {"factor": factor, "wall": wall, "topics": {}}
-    span = 0.0
-    for topic, ts in st.items():
-        if ts.size < 2:
-            res["topics"][topic] = (0, 0, 0)
+    ks = {t: np.round(ts * rate).astype(np.int64) for t, ts in st.items() if ts.size >= 2}
+    if not ks:
+        return {**res, "sim": 0.0, "rtf": 0.0}
+    k_lo = min(k.min() for k in ks.values())
+    k_hi = max(k.max() for k in ks.values())
+    for topic in CHECKED:
+        k = ks.get(topic, np.zeros(0, np.int64))
+        unique = np.unique(k)
+        if unique.size == 0:
+            res["topics"][topic] = (0, 0, 0, 0)
             continue
-        k = np.round(ts * rate).astype(np.int64)
-        published = int(k.max() - k.min() + 1)
-        unique = np.unique(k).size
-        res["topics"][topic] = (published, published - unique, ts.size - unique)
-        span = max(span, (k.max() - k.min()) / rate)
-    res["sim"] = span
-    res["rtf"] = span / wall
+        published = int(unique[-1] - unique[0] + 1)
+        # (published in the topic's span, lost inside it, duplicates, samples at the end
+        # of the run that the plant published (other topics have them) but were not in
+        # the bag when the plant was stopped)
+        res["topics"][topic] = (published, published - unique.size, k.size - unique.size,
+                                int(k_hi - unique[-1]) + int(unique[0] - k_lo))
+    res["sim"] = (k_hi - k_lo) / rate
+    res["rtf"] = res["sim"] / wall
     return res
 
 
@@ -134,8 +143,9 @@ def main(argv=None) -> int:
             print(f"  {label:14s}: {r['sim']:7.1f} s simulated in {r['wall']:5.1f} s wall = "
                   f"{r['rtf']:5.2f}x real time, {r['rtf'] * args.rate:7.0f} samples/s per "
                   f"topic; lost {lost}, duplicated {dup}")
-            for topic, (pub, lo, du) in r["topics"].items():
-                print(f"      {topic:24s} published {pub:7d}  lost {lo:5d}  dup {du}")
+            for topic, (pub, lo, du, tail) in r["topics"].items():
+                print(f"      {topic:24s} published {pub:7d}  lost {lo:5d}  dup {du}  "
+                      f"not recorded at the ends {tail}")
             if lost == 0 and dup == 0 and r["sim"] > 0 and (best is None or r["rtf"] > best):
                 best = r["rtf"]
     if best is None:

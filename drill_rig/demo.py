@@ -53,8 +53,9 @@ DEMO_VOLTAGES = (0.1, 0.5, 1.0, 1.5, 2.0, 2.5, 3.0, 3.5, 3.75, 4.0, 4.5, 5.0)
 DEMO_SETTLE, DEMO_FIRST_SETTLE, DEMO_RECORD, DEMO_RECORD_LOW = 10.0, 30.0, 25.0, 50.0
 #: the up sweep's perturbation (figure 4.18): stop the lower disc for 0.5 s per step
 DEMO_PERTURBATION = "up=hold:0.5"
-#: sample rate of the demo's plants (Hz); the benchmarks measure 1 kHz
-DEMO_RATE = 200.0
+#: sample rate of the demo's plants (Hz): 50x the stick-slip frequency, Nyquist (50 Hz) above
+#: the filter's 31.8 Hz cut-off, a tenth of the 1 kHz messages (the benchmarks measure 1 kHz)
+DEMO_RATE = 100.0
 #: thesis values (section 4.3.1), used if the diagram cannot be computed
 THESIS_C, THESIS_E = 1.6865, 3.835
 

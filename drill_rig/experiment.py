@@ -718,6 +718,11 @@ def run_experiment(args, params: dict, plans, config_path, rig) -> int:
             print(f"{PROG}: {len(results)} finished steps written to {args.output}",
                   file=sys.stderr)
         return 1
+    if params["schedule"]:
+        print(f"{PROG}: schedule {params['schedule']} played in {wall:.0f} s wall"
+              + (f"; the record (applied_voltage, sensors, true state) is in {args.bag}"
+                 if args.bag else ""))
+        return 0
     for r in results:
         print(f"  {r.namespace:6s} {r.direction:4s} u = {r.voltage:5.2f} V  {r.cls:12s} "
               f"omega_l mean {r.omega_l_mean:7.3f}  max {r.omega_l_max_mean:7.3f}  "

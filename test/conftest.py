@@ -23,3 +23,29 @@ def torsional(torsional_params):
 @pytest.fixture(scope="session")
 def full(full_params):
     return make_model(full_params)
+
+
+@pytest.fixture
+def run_bounded():
+    """Run a command as its own process group; kill the group (by PID) and fail the test
+    if it runs past ``timeout`` s. Returns (returncode, combined output)."""
+    import os
+    import signal
+    import subprocess
+
+    def run(cmd, env, timeout):
+        proc = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE,
+                                stderr=subprocess.STDOUT, text=True, start_new_session=True)
+        try:
+            text, _ = proc.communicate(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            os.killpg(proc.pid, signal.SIGINT)
+            try:
+                text, _ = proc.communicate(timeout=30)
+            except subprocess.TimeoutExpired:
+                os.killpg(proc.pid, signal.SIGKILL)
+                text, _ = proc.communicate()
+            pytest.fail(f"{cmd[2:4]} did not finish in {timeout} s:\n{text[-3000:]}")
+        return proc.returncode, text
+
+    return run

@@ -5,7 +5,6 @@ stops every process it starts by PID.
 """
 
 import os
-import subprocess
 import sys
 import time
 
@@ -26,7 +25,7 @@ def domain(monkeypatch):
     return DOMAIN
 
 
-def test_sweep_on_the_plant_gives_stuck_stick_slip_and_steady_rotation(tmp_path):
+def test_sweep_on_the_plant_gives_stuck_stick_slip_and_steady_rotation(tmp_path, run_bounded):
     """Below u_Ep the discs stay stuck; at 1 V stick-slip with a period of about 6.7 s;
     at 5 V (above fold E) steady rotation near the 8.83 rad/s of section 4.3.1."""
     out = tmp_path / "exp.csv"
@@ -35,15 +34,8 @@ def test_sweep_on_the_plant_gives_stuck_stick_slip_and_steady_rotation(tmp_path)
            "--first-settle", "5", "--settle", "8", "--record", "22", "--record-low", "8",
            "--output", str(out), "--plot", str(tmp_path / "exp.png"),
            "--bag", str(tmp_path / "bag")]
-    proc = subprocess.Popen(cmd, env=ENV, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                            text=True, start_new_session=True)
-    try:
-        text, _ = proc.communicate(timeout=240)
-    except subprocess.TimeoutExpired:
-        os.killpg(proc.pid, 2)
-        text, _ = proc.communicate(timeout=30)
-        pytest.fail(f"experiment did not finish in 240 s:\n{text[-3000:]}")
-    assert proc.returncode == 0, text[-3000:]
+    rc, text = run_bounded(cmd, ENV, 240)
+    assert rc == 0, text[-3000:]
     rows = {r.voltage: r for r in read_results_csv(out)}
     assert rows[0.1].cls == "stuck"
     assert rows[1.0].cls == "limit_cycle", rows[1.0]
@@ -162,6 +154,39 @@ def test_parameters_are_checked_and_not_changed_mid_run(domain):
         result = node.set_parameters([Parameter("settle", value=5.0)])[0]
         assert not result.successful and "start a new experiment" in result.reason
         assert node.get_parameter("settle").value == 30.0
+        # malformed samples on joint_states_filtered are skipped and counted, not fatal
+        from sensor_msgs.msg import JointState
+
+        run = node.runs[0]
+        for names, velocity in ((["upper_disc", "lower_disc"], [0.0, float("nan")]),
+                                (["upper_disc"], [1.0]), (["upper_disc", "lower_disc"], [])):
+            run._on_joints(JointState(name=names, velocity=velocity))
+        assert run.n_bad == 3 and run.n_msgs == 0 and node.error is None
+        good = JointState(name=["upper_disc", "lower_disc"], velocity=[0.0, 1.0])
+        good.header.stamp.sec = 5
+        run._on_joints(good)
+        assert run.n_msgs == 1 and run.phase == "settle" and node.error is None
         node.destroy_node()
     finally:
         rclpy.shutdown(context=ctx)
+
+
+def test_a_schedule_is_played_into_the_plant_and_recorded(tmp_path, run_bounded):
+    """--schedule: the t,u steps reach the plant (applied_voltage in the bag) in order,
+    each held for about its duration of simulated time: an identification record."""
+    (tmp_path / "s.csv").write_text("t,u\n0,1.0\n2,2.5\n4,0.5\n6,0.5\n")
+    cmd = [sys.executable, "-m", "drill_rig.cli", "experiment", "--config", "torsional",
+           "--schedule", str(tmp_path / "s.csv"), "--sim-time", "--rate", "200",
+           "--bag", str(tmp_path / "bag")]
+    rc, text = run_bounded(cmd, ENV, 180)
+    assert rc == 0, text[-3000:]
+    from drill_rig.bag_io import open_bag
+
+    bag = open_bag(tmp_path / "bag" / "rig1")
+    u = [(t, m.data) for _, t, m in bag.decoded(["/rig1/applied_voltage"])]
+    values = [v for _, v in u]
+    # the applied voltage runs through the schedule's levels in order
+    levels = [values[0]] + [b for a, b in zip(values, values[1:]) if b != a]
+    assert [v for v in levels if v != 0.0][:3] == [1.0, 2.5, 0.5], levels[:10]
+    t = {v: [ti for ti, vi in u if vi == v] for v in (1.0, 2.5)}
+    assert (t[2.5][-1] - t[2.5][0]) / 1e9 == pytest.approx(2.0, abs=0.6)

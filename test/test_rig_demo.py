@@ -1,7 +1,6 @@
 """The main job (drill_rig.demo) in a short version: a few voltages, short windows."""
 
 import os
-import subprocess
 import sys
 
 import pytest
@@ -29,7 +28,7 @@ def test_bad_demo_arguments_fail_with_one_line(capsys):
     assert len(err) == 2 and all(e.startswith("drill-rig: error: demo:") for e in err)
 
 
-def test_short_demo_classes_match_the_model(tmp_path):
+def test_short_demo_classes_match_the_model(tmp_path, run_bounded):
     """Stuck at 0.1 V both ways; at 3 V stick-slip going up (with the hold) and steady
     rotation coming down from 5 V (coexistence); steady rotation at 5 V."""
     env = {**os.environ, "ROS_DOMAIN_ID": DOMAIN, "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
@@ -37,15 +36,8 @@ def test_short_demo_classes_match_the_model(tmp_path):
     cmd = [sys.executable, "-m", "drill_rig.demo", "--output", str(tmp_path),
            "--voltages", "0.1,3,5", "--first-settle", "8", "--settle", "8", "--record", "16",
            "--record-low", "6", "--no-diagram"]
-    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                            text=True, start_new_session=True)
-    try:
-        text, _ = proc.communicate(timeout=300)
-    except subprocess.TimeoutExpired:
-        os.killpg(proc.pid, 2)
-        text, _ = proc.communicate(timeout=30)
-        pytest.fail(f"the demo did not finish in 300 s:\n{text[-3000:]}")
-    assert proc.returncode == 0, text[-3000:]
+    rc, text = run_bounded(cmd, env, 300)
+    assert rc == 0, text[-3000:]
     got = {(r.direction, r.voltage): r.cls for r in read_results_csv(tmp_path / "torsional.csv")}
     assert got == {("up", 0.1): "stuck", ("up", 3.0): "limit_cycle", ("up", 5.0): "equilibrium",
                    ("down", 5.0): "equilibrium", ("down", 3.0): "equilibrium",
