@@ -13,7 +13,8 @@ A publisher process sends sensor_msgs/JointState (2 joints, interface.sensor_qos
 each started fresh per run. Printed per rate: messages published, received, lost, and
 whether the bag read back holds every message. The figure of merit is the highest rate
 each receiver takes without loss, and its ratio recorder / baseline (same machine, same
-run). Everything runs on ROS_DOMAIN_ID (+ 9) with local discovery.
+run). Everything runs on ROS_DOMAIN_ID (+ 9) with local discovery. The figures depend on
+how busy the machine is: run it on an otherwise idle one.
 """
 
 from __future__ import annotations
@@ -45,14 +46,19 @@ PUBLISHER = textwrap.dedent("""
     time.sleep(1.5)
     msg = JointState(); msg.name = list(interface.JOINTS)
     n = int(rate * seconds)
+    failed = 0
     t0 = time.perf_counter()
     for k in range(n):
         msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(k * 1000, 10**9)
         msg.position = [k * 1e-6, -k * 1e-6]
-        pub.publish(msg)
+        try:
+            pub.publish(msg)
+        except Exception:      # reliable writer full: the receiver is not keeping up
+            failed += 1
         while time.perf_counter() < t0 + (k + 1) / rate:
             pass
-    print(json.dumps({"published": n, "seconds": time.perf_counter() - t0}), flush=True)
+    print(json.dumps({"published": n - failed, "failed": failed,
+                      "seconds": time.perf_counter() - t0}), flush=True)
     time.sleep(1.0)
 """).replace("import sys,", "import json, sys,")
 
@@ -109,6 +115,7 @@ def run(kind: str, rate: float, seconds: float, domain_id: int, tmp: Path) -> di
     line = next(ln for ln in rx.output().splitlines() if ": counts " in ln)
     got = json.loads(line.split(": counts ", 1)[1])["/joint_states"]
     out = {"kind": kind, "rate": rate, "published": sent["published"],
+           "failed": sent["failed"],
            "achieved_rate": sent["published"] / sent["seconds"], "received": got,
            "lost": sent["published"] - got}
     if kind == "recorder":
@@ -133,10 +140,12 @@ def main() -> int:
             for kind in ("baseline", "recorder"):
                 r = run(kind, rate, args.seconds, args.domain, Path(tmp))
                 bag = f", {r['in_bag']} in the bag" if "in_bag" in r else ""
+                failed = f" ({r['failed']} publish calls refused)" if r["failed"] else ""
                 print(f"{kind:8s} {rate:8.0f} msg/s (achieved {r['achieved_rate']:8.0f}): "
-                      f"published {r['published']}, received {r['received']}, lost "
+                      f"published {r['published']}{failed}, received {r['received']}, lost "
                       f"{r['lost']}{bag}", flush=True)
-                if r["lost"] == 0 and r.get("in_bag", r["published"]) == r["published"]:
+                if r["lost"] == 0 and not r["failed"] and \
+                        r.get("in_bag", r["published"]) == r["published"]:
                     best[kind] = max(best[kind], r["achieved_rate"])
     print(f"lossless up to: baseline {best['baseline']:.0f} msg/s, recorder "
           f"{best['recorder']:.0f} msg/s (ratio recorder/baseline "

@@ -61,6 +61,9 @@ METADATA = "metadata.yaml"
 NS_PER_S = 1_000_000_000
 #: log times within this of the header stamps (median) are on the same (simulated) clock
 SAME_TIME_BASE_S = 0.1
+#: a voltage message is placed at the stamp of the joint_states received just before it,
+#: unless its log time says it came more than this much later (s)
+VOLTAGE_MATCH_S = 0.05
 
 
 class BagError(Exception):
@@ -714,8 +717,9 @@ def read_record(path, namespace: str = "") -> RigRecord:
     """The rig's record from a bag folder (see :class:`RigRecord`).
 
     Needs joint_states and applied_voltage or motor_voltage in ``namespace``; BagError
-    names the missing topics (and lists the ones present). Topics without a header
-    (the voltages) are put on the joint_states time base through the log time of
+    names the missing topics (and lists the ones present). The voltages have no header:
+    each is placed at the stamp of the joint_states message received just before it
+    (see VOLTAGE_MATCH_S), else via its log time mapped through the log times of
     joint_states, so the record is right whether the recorder ran on simulated or wall
     time.
     """
@@ -740,9 +744,16 @@ def read_record(path, namespace: str = "") -> RigRecord:
               name[interface.BRAKE_FORCE], name[interface.JOINT_STATES_FILTERED],
               name[interface.LATERAL_FILTERED]]
     raw: dict[str, tuple[list, list]] = {topic: ([], []) for topic in wanted}
+    # per voltage message, the joint_states message received just before it (-1: none)
+    after_js: dict[str, list[int]] = {topic: [] for topic in voltage_topics}
+    n_js = 0
     for topic, _, log_ns, data in bag.messages(wanted):
         raw[topic][0].append(log_ns)
         raw[topic][1].append(data)
+        if topic == js:
+            n_js += 1
+        elif topic in after_js:
+            after_js[topic].append(n_js - 1)
     store = bag.store
     cols: dict[str, list | np.ndarray] = {}
     logs, datas = raw[js]
@@ -800,12 +811,26 @@ def read_record(path, namespace: str = "") -> RigRecord:
         inside = np.clip(log_t, log_s[lo][0], log_s[lo][-1])
         return np.interp(inside, log_s[lo], t[lo]) + (log_t - inside)
 
+    stamps_received = arr[js][:, 0]      # in the order they were written
+
+    def voltage_times(topic: str, delay: float) -> np.ndarray:
+        """Stamp time of each voltage message: the stamp of the joint_states message
+        received just before it (the plant publishes applied_voltage right after the
+        joint_states of the same tick), plus ``delay``; from the log time where there is
+        none, or where that is more than VOLTAGE_MATCH_S later (a gap in joint_states).
+        The log time alone is as coarse as the /clock period under simulated time."""
+        by_log = on_stamp_time(arr[topic][:, 0])
+        idx = np.asarray(after_js[topic], dtype=int)
+        by_js = np.where(idx >= 0, stamps_received[np.clip(idx, 0, None)] + delay, by_log)
+        return np.where(by_log - by_js > VOLTAGE_MATCH_S, by_log, by_js)
+
     applied = name[interface.APPLIED_VOLTAGE]
     if arr[applied].size:
-        u = _hold(on_stamp_time(arr[applied][:, 0]), arr[applied][:, 1], t)
+        u = _hold(voltage_times(applied, 0.0), arr[applied][:, 1], t)
     elif arr[voltage_topics[1]].size:
-        mv = arr[voltage_topics[1]]
-        u = _hold(on_stamp_time(mv[:, 0]), mv[:, 1], t, before=0.0)
+        # a command received after the stamp-t tick is applied from the next tick on
+        mv = voltage_times(voltage_topics[1], 1e-9)
+        u = _hold(mv, arr[voltage_topics[1]][:, 1], t, before=0.0)
     else:
         raise BagError(f"bag {str(path)!r}: topics {voltage_topics} have no readable messages")
 
@@ -894,10 +919,10 @@ def write_record(path, record: RigRecord, namespace: str = "",
             if clock_period is not None and tk >= next_clock:
                 bag.write_msg(name[interface.CLOCK], ns, clock(store, tk))
                 next_clock = tk + clock_period
-            if k in change_set:
-                bag.write_msg(name[interface.APPLIED_VOLTAGE], ns, float64(store, u[k]))
             bag.write_msg(name[interface.JOINT_STATES], ns, joint_state(
                 store, tk, interface.JOINTS, (record.theta_u[k], record.theta_l[k])))
+            if k in change_set:     # after joint_states of the same tick, as the plant
+                bag.write_msg(name[interface.APPLIED_VOLTAGE], ns, float64(store, u[k]))
             if record.x0 is not None:
                 bag.write_msg(name[interface.LATERAL_DISPLACEMENT], ns,
                               vector3_stamped(store, tk, record.x0[k], record.y0[k]))

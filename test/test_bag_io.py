@@ -240,9 +240,10 @@ def test_an_existing_or_unwritable_bag_folder_is_refused_and_left_alone(tmp_path
         BagWriter(tmp_path / "x", split_duration=0.0)
 
 
-def test_voltage_on_wall_log_time_is_mapped_to_the_stamps(tmp_path):
+def test_the_voltage_is_placed_at_the_tick_it_was_published_with(tmp_path):
     """A recorder on wall time: the header stamps are simulation time, the log times are
-    not; the voltage (no header) is placed via the joint_states log time."""
+    not; the voltage (no header) goes to the stamp of the joint_states received before
+    it -- and via the log time where joint_states has a gap."""
     path = tmp_path / "wall"
     offset_ns = 1_700_000_000 * 10**9
     with BagWriter(path) as bag:
@@ -252,14 +253,29 @@ def test_voltage_on_wall_log_time_is_mapped_to_the_stamps(tmp_path):
         bag.add_topic("/applied_voltage", "std_msgs/msg/Float64")
         for k in range(100):
             t = k * 1e-2
-            if k in (0, 50):
-                bag.write_msg("/applied_voltage", offset_ns + k * 10**7,
-                              float64(bag.store, 1.0 if k == 0 else 4.0))
             bag.write_msg("/joint_states", offset_ns + k * 10**7,
                           joint_state(bag.store, t, ["upper_disc", "lower_disc"], [t, t]))
+            if k in (0, 50):      # after joint_states of the same tick, as the plant does
+                bag.write_msg("/applied_voltage", offset_ns + k * 10**7 + 3 * 10**5,
+                              float64(bag.store, 1.0 if k == 0 else 4.0))
     rec = read_record(path)
     assert rec.x0 is None and rec.omega_l is None and rec.r is None
     np.testing.assert_array_equal(rec.u, np.where(np.arange(100) < 50, 1.0, 4.0))
+
+    gap = tmp_path / "gap"         # joint_states lost from 0.3 s to 0.7 s; 4 V at 0.5 s
+    with BagWriter(gap) as bag:
+        bag.add_topic("/joint_states", "sensor_msgs/msg/JointState")
+        bag.add_topic("/applied_voltage", "std_msgs/msg/Float64")
+        for k in range(100):
+            t = k * 1e-2
+            if not 30 <= k < 70:
+                bag.write_msg("/joint_states", offset_ns + k * 10**7,
+                              joint_state(bag.store, t, ["upper_disc", "lower_disc"], [t, t]))
+            if k in (0, 50):
+                bag.write_msg("/applied_voltage", offset_ns + k * 10**7,
+                              float64(bag.store, 1.0 if k == 0 else 4.0))
+    rec = read_record(gap)
+    np.testing.assert_array_equal(rec.u, np.where(rec.t < 0.5, 1.0, 4.0))
 
 
 @pytest.mark.parametrize("bag", SAMPLE_BAGS, ids=lambda p: p.name)
