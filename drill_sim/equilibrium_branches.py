@@ -446,9 +446,22 @@ def parameter_branches(params: RigParameters, name: str, p_range: tuple[float, f
             gr = gradG(zz)
             new_t = np.array([-gr[1], gr[0]]) / np.linalg.norm(gr)
             tang = new_t if np.dot(new_t, tang) >= 0 else -new_t
+            if not -1e-12 <= zz[1] <= 1 + 1e-12:
+                if len(pts) == 1:
+                    return None              # this direction leaves the range at once
+                # stepped out of the range: end exactly on its edge (Newton in omega)
+                edge = 0.0 if zz[1] < 0 else 1.0
+                w = z[0] + (zz[0] - z[0]) * (edge - z[1]) / (zz[1] - z[1])
+                for _it in range(30):
+                    dw = -G([w, edge]) / gradG([w, edge])[0]
+                    w += dw
+                    if abs(dw) < 1e-13:
+                        break
+                pts.append(np.array([w, edge]))
+                break
             z = zz
             pts.append(z.copy())
-            if not -1e-12 <= z[1] <= 1 + 1e-12 or z[0] * np.sign(w0) <= 0:
+            if z[0] * np.sign(w0) <= 0:
                 break
         P = np.array(pts)
         return np.stack([P[:, 0] * w_scale, a + P[:, 1] * sp], axis=1)
@@ -461,11 +474,13 @@ def parameter_branches(params: RigParameters, name: str, p_range: tuple[float, f
     seen: list[np.ndarray] = []
     for w0, p0 in starts:
         if any(np.min(np.abs(tr[:, 0] - w0) / w_scale + np.abs(tr[:, 1] - p0)
-                      / max(span, 1e-12)) < 1e-6 for tr in seen):
+                      / max(span, 1e-12)) < 1e-6 for tr in seen):   # reached already
             continue
         pts = trace(w0, p0, 1.0)
-        if len(pts) < 3 or not (a - 1e-12 <= pts[1, 1] <= b + 1e-12):
+        if pts is None or len(pts) < 2:
             pts = trace(w0, p0, -1.0)
+        if pts is None:
+            continue
         seen.append(pts)
         pts = pts[(pts[:, 1] >= a - 1e-12) & (pts[:, 1] <= b + 1e-12)]
         if len(pts) < 2:

@@ -168,3 +168,15 @@ def test_cli_variants_and_map(tmp_path, capsys):
     assert all(x < y for x, y in zip(lower, nominal, strict=True))
     assert doc["map"]["name"] == "T_cl" and len(doc["map"]["hopf"]) >= 2 * 21
     assert png.stat().st_size > 20000
+
+
+def test_periodic_branch_in_another_parameter(torsional_params):
+    """--parameter T_cl at 1.69 V: the Hopf point C met in T_cl starts an unstable orbit
+    branch without stick, continued in T_cl (the same names as --set)."""
+    d = compute_diagram(torsional_params, "T_cl", (0.03, 0.06), u=1.69, simulate=False)
+    (H,) = d.hopf_points()
+    assert H.parameter == "T_cl" and H.subtype == "subcritical" and 0.03 < H.p < 0.0473
+    (p1,) = [b for b in d.branches if b.kind == "periodic"]
+    assert p1.parameter == "T_cl" and p1.points[-1].p == pytest.approx(0.06)
+    assert not any(pt.stable or pt.stick for pt in p1.points)
+    assert d.to_dict()["bifurcations"][0]["T_cl"] == pytest.approx(H.p)
