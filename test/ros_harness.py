@@ -20,7 +20,10 @@ PROBE_QUEUE_DEPTH = 50_000   # samples per topic the probe's reader may hold
 
 
 def domain_id(offset: int) -> int:
-    """The suite's ROS_DOMAIN_ID (scripts/test sets one) plus ``offset``, within 0..232."""
+    """The suite's ROS_DOMAIN_ID (scripts/test sets one) plus ``offset``, within 0..232.
+
+    The plant/filter/processes/bringup tests use offsets 30-34 (recorder 3, play 4,
+    experiment 17, rig demo 18), away from other modules' domains."""
     base = int(os.environ.get("ROS_DOMAIN_ID", DEFAULT_DOMAIN))
     return (base + offset) % 233
 
@@ -100,11 +103,12 @@ class Probe:
             self._decoded[topic].clear()
 
     def pub(self, topic: str, value: float) -> None:
+        """Publish a Float64 (the first time, after the plant has subscribed: a message
+        sent before discovery matched the two ends would be lost)."""
         from std_msgs.msg import Float64
 
         if topic not in self._pubs:
-            self._pubs[topic] = self.node.create_publisher(Float64, topic,
-                                                           interface.command_qos())
+            self.wait_for_subscriber(topic)
         self._pubs[topic].publish(Float64(data=float(value)))
 
     def wait_for_subscriber(self, topic: str, timeout: float = 20.0) -> None:

@@ -70,7 +70,7 @@ def test_up_runs_plant_filter_and_recorder_in_a_namespace_and_stops_them_on_sigi
         tmp_path):
     from sensor_msgs.msg import JointState
 
-    domain = domain_id(15)
+    domain = domain_id(34)
     bag = tmp_path / "run"
     up = Up(["--config", "torsional", "--sim-time", "--real-time-factor", "4",
              "--namespace", "rig2", "--rate", "250", "--bag", str(bag)], domain)
@@ -98,7 +98,7 @@ def test_up_runs_plant_filter_and_recorder_in_a_namespace_and_stops_them_on_sigi
 
 
 def test_up_exits_nonzero_when_a_child_dies():
-    up = Up(["--config", "torsional", "--sim-time", "--no-filter"], domain_id(15))
+    up = Up(["--config", "torsional", "--sim-time", "--no-filter"], domain_id(34))
     try:
         running = up.wait_for(r"plant \(pid (\d+)\)", WAIT)
         os.kill(int(running.group(1)), signal.SIGKILL)    # a child it started, by PID

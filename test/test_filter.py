@@ -123,7 +123,7 @@ def test_over_dds_in_sim_time_the_filtered_signals_are_drill_sims(tmp_path):
     from geometry_msgs.msg import Vector3Stamped
     from sensor_msgs.msg import JointState
 
-    domain = domain_id(13)
+    domain = domain_id(32)
     with ProcessGroup(domain_id=domain) as group:
         filt = group.start("filter", ros_args=["-p", "use_sim_time:=true"])
         filt.wait_ready(WAIT)
@@ -144,8 +144,10 @@ def test_over_dds_in_sim_time_the_filtered_signals_are_drill_sims(tmp_path):
                 probe.wait_sim_time(topic, 0.0, WAIT)
             probe.pub(interface.MOTOR_VOLTAGE, 3.7)
             probe.repeat = lambda: probe.pub(interface.MOTOR_VOLTAGE, 3.7)
-            probe.wait_sim_time(interface.JOINT_STATES_FILTERED, 6.0, WAIT)
-            probe.wait_sim_time(interface.LATERAL_FILTERED, 6.0, WAIT)
+            for topic in (interface.JOINT_STATES_FILTERED, interface.LATERAL_FILTERED,
+                          interface.TRUE_STATE, interface.JOINT_STATES,
+                          interface.LATERAL_DISPLACEMENT):
+                probe.wait_sim_time(topic, 6.0, WAIT)
             raw = {stamp_s(m): m.position for m in probe.msgs(interface.JOINT_STATES)}
             filtered = np.array([(stamp_s(m), *m.position, *m.velocity)
                                  for m in probe.msgs(interface.JOINT_STATES_FILTERED)])

@@ -46,7 +46,7 @@ def rig():
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64
 
-    domain = domain_id(11)
+    domain = domain_id(30)
     proc = _start_plant("torsional", domain)
     probe = Probe(domain)
     try:
@@ -90,8 +90,9 @@ def _true(probe: Probe, t_from: float = -1.0):
 def _start_of_motion(probe: Probe, t_reset: float) -> float:
     """Simulation time at which the voltage was applied: the last sample at rest."""
     def moving() -> bool:
-        last = probe.last(interface.TRUE_STATE)
-        return last is not None and last.velocity[0] != 0.0
+        last = probe.last(interface.TRUE_STATE)   # (messages sent before the reset may
+        return (last is not None and stamp_s(last) > t_reset   # still come in)
+                and last.velocity[0] != 0.0)
     probe.spin_until(moving, WAIT, "the upper disc to move")
     tr = _true(probe, t_reset)
     return tr[np.flatnonzero(tr[:, 3] != 0.0)[0], 0] - DT
@@ -153,12 +154,13 @@ def test_a_nan_or_infinite_command_is_rejected_and_the_plant_keeps_running(rig):
         probe.pub(interface.MOTOR_VOLTAGE, bad)
     proc.wait_for_output(r"motor_voltage = nan V rejected: not a finite number; keeping 2 V",
                          WAIT)
-    n_before = len(probe.received[interface.APPLIED_VOLTAGE])
-    t_now = probe.last_stamp(interface.TRUE_STATE)
-    probe.wait_sim_time(interface.TRUE_STATE, t_now + 0.5, WAIT)
+    # applied_voltage has no stamp: count on, half a second of samples after the warning
+    box = probe.received[interface.APPLIED_VOLTAGE]
+    n_before = len(box)
+    probe.spin_until(lambda: len(box) > n_before + RATE / 2, WAIT, "applied_voltage")
     assert proc.alive()
-    later = [m.data for m in probe.msgs(interface.APPLIED_VOLTAGE)[n_before:]]
-    assert later and set(later) == {2.0}
+    later = [m.data for m in probe.msgs(interface.APPLIED_VOLTAGE)[-int(RATE / 4):]]
+    assert set(later) == {2.0}
 
 
 def test_without_commands_the_voltage_falls_to_zero_after_the_timeout(rig):
@@ -210,21 +212,27 @@ def test_at_3_V_a_kick_and_a_hold_move_the_rig_between_its_two_attractors(rig):
     try:
         probe.spin_until(lambda: not stuck_now(), WAIT, "a slip phase")
         probe.spin_until(stuck_now, WAIT, "a stick phase of the lower disc")
+        mark = proc.mark()
         probe.pub(interface.KICK_LOWER, 5.0)
-        line = proc.wait_for_output(r"kick of 5 rad/s to the lower disc at t = ", WAIT)
+        line = proc.wait_for_output(r"kick of 5 rad/s to the lower disc at t = ", WAIT,
+                                    since=mark)
     finally:
         probe.set_parameters("plant", {"real_time_factor": PACE})
     t_kick = float(re.search(r"t = ([0-9.]+) s", line).group(1))
-    before = _true(probe, t_kick - 2 * DT)
-    assert before[0, 0] <= t_kick and before[0, 4] == 0.0, "the kick missed the stick phase"
+    at_kick = _true(probe, t_kick - DT / 2)[0]      # the sample just before the kick
+    assert at_kick[0] == pytest.approx(t_kick) and at_kick[4] == 0.0, \
+        "the kick missed the stick phase"
     probe.wait_sim_time(interface.TRUE_STATE, t_kick + 12.0, WAIT)
     steady = _true(probe, t_kick + 7.0)
     assert not _stick_slip(probe, t_kick + 7.0), "still stick-slip after the kick"
     assert np.mean(steady[:, 3]) == pytest.approx(omega_eq, rel=0.01)
     assert np.ptp(steady[:, 4]) < 0.25 * swing
 
+    mark = proc.mark()
     probe.pub(interface.HOLD_LOWER, 0.5)
-    t_hold = probe.last_stamp(interface.TRUE_STATE)
+    line = proc.wait_for_output(r"holding the lower disc for 0.5 s from t = ", WAIT,
+                                since=mark)
+    t_hold = float(re.search(r"t = ([0-9.]+) s", line).group(1))
     probe.wait_sim_time(interface.TRUE_STATE, t_hold + 10.0, WAIT)
     assert _stick_slip(probe, t_hold + 4.0), "no stick-slip after the hold"
     assert np.ptp(_true(probe, t_hold + 4.0)[:, 4]) > 0.8 * swing
@@ -293,7 +301,7 @@ def test_a_rig_parameter_changed_at_run_time_rebuilds_the_model_keeping_the_stat
 def full_rig():
     from sensor_msgs.msg import JointState
 
-    domain = domain_id(12)
+    domain = domain_id(31)
     proc = _start_plant("full", domain, ["--ros-args", "-p", "lateral_fixed:=true"])
     probe = Probe(domain)
     try:

@@ -41,7 +41,7 @@ def test_the_command_puts_namespace_and_ros_args_after_one_ros_args_flag():
 
 def test_a_node_starts_in_its_own_process_group_and_stops_cleanly_on_sigint():
     proc = start_node("plant", ["--config", "torsional", "--sim-time"],
-                      domain_id=domain_id(14))
+                      domain_id=domain_id(33))
     try:
         proc.wait_ready(WAIT)
         assert os.getpgid(proc.pid) == proc.pid != os.getpgid(0)
@@ -56,7 +56,7 @@ def test_a_node_starts_in_its_own_process_group_and_stops_cleanly_on_sigint():
 
 
 def test_a_node_that_fails_at_start_up_raises_with_its_error_line():
-    proc = start_node("plant", ["--config", "no_such_config"], domain_id=domain_id(14))
+    proc = start_node("plant", ["--config", "no_such_config"], domain_id=domain_id(33))
     try:
         with pytest.raises(ProcessError, match="exited with code 2") as err:
             proc.wait_ready(WAIT)
@@ -67,7 +67,7 @@ def test_a_node_that_fails_at_start_up_raises_with_its_error_line():
 
 
 def test_a_group_stops_in_reverse_start_order_and_reports_exit_codes():
-    with ProcessGroup(domain_id=domain_id(14)) as group:
+    with ProcessGroup(domain_id=domain_id(33)) as group:
         filt = group.start("filter")
         plant = group.start("plant", ["--config", "torsional", "--sim-time"])
         filt.wait_ready(WAIT)
