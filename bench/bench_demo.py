@@ -71,7 +71,7 @@ def main(argv=None) -> int:
         summary = (out / "summary.txt").read_text()
     base, sim = baseline(demo_args)
     matches = re.findall(r"classes matching the model: (\d+) of (\d+)", summary)
-    print(f"{' '.join(Path(c).name for c in cmd[:3])} ...: {wall:.0f} s wall "
+    print(f"{'./scripts/demo' if args.script else 'python -m drill_rig.demo'}: {wall:.0f} s wall "
           f"(load {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores)")
     print(f"  simulated per plant: {sim:.0f} s -> {sim / wall:.2f}x real time for the whole "
           f"process (start-up, two plants in parallel, diagram, plots included)")

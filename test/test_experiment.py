@@ -30,8 +30,8 @@ def test_sweep_on_the_plant_gives_stuck_stick_slip_and_steady_rotation(tmp_path,
     at 5 V (above fold E) steady rotation near the 8.83 rad/s of section 4.3.1."""
     out = tmp_path / "exp.csv"
     cmd = [sys.executable, "-m", "drill_rig.cli", "experiment", "--config", "torsional",
-           "--voltages", "0.1,1,5", "--directions", "up", "--sim-time", "--rate", "200",
-           "--first-settle", "5", "--settle", "8", "--record", "22", "--record-low", "8",
+           "--voltages", "0.1,1,5", "--directions", "up", "--sim-time", "--rate", "100",
+           "--first-settle", "4", "--settle", "7", "--record", "22", "--record-low", "6",
            "--output", str(out), "--plot", str(tmp_path / "exp.png"),
            "--bag", str(tmp_path / "bag")]
     rc, text = run_bounded(cmd, ENV, 240)

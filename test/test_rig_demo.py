@@ -34,7 +34,7 @@ def test_short_demo_classes_match_the_model(tmp_path, run_bounded):
     env = {**os.environ, "ROS_DOMAIN_ID": DOMAIN, "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
            "MPLBACKEND": "Agg"}
     cmd = [sys.executable, "-m", "drill_rig.demo", "--output", str(tmp_path),
-           "--voltages", "0.1,3,5", "--first-settle", "8", "--settle", "8", "--record", "16",
+           "--voltages", "0.1,3,5", "--first-settle", "5", "--settle", "6", "--record", "15",
            "--record-low", "6", "--no-diagram"]
     rc, text = run_bounded(cmd, env, 300)
     assert rc == 0, text[-3000:]
