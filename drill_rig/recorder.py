@@ -39,7 +39,8 @@ DEFAULT_SPLIT_DURATION_S = 60.0
 DISCOVERY_PERIOD_S = 0.5     # graph poll for topics of unknown type
 #: after a stop signal, keep writing queued messages until none came for DRAIN_QUIET_S s
 #: (at most DRAIN_MAX_S s; a second signal stops at once)
-DRAIN_QUIET_S = 0.3
+DRAIN_QUIET_S = 1.0
+DRAIN_QUIET_SPINS = 25
 DRAIN_MAX_S = 10.0
 #: the recorder's own queue depth per topic (QoS otherwise as interface.sensor_qos()):
 #: 10 s of a 1 kHz stream, so a split rollover (~0.1 s) or a busy core loses nothing
@@ -159,18 +160,22 @@ class Recorder:
 
 def drain(ex, recorder: Recorder, abort) -> int:
     """Write what is still queued after a stop signal: spin until nothing has arrived for
-    DRAIN_QUIET_S (at most DRAIN_MAX_S, or until ``abort()``). Messages written."""
+    DRAIN_QUIET_S and DRAIN_QUIET_SPINS empty spins (a starved process counts no wall
+    time as quiet that it did not spin through), at most DRAIN_MAX_S, or until
+    ``abort()``. Returns the number of messages written while draining."""
     start = sum(recorder.received.values())
-    last, quiet_since = start, time.monotonic()
+    last, quiet_since, empty = start, time.monotonic(), 0
     deadline = quiet_since + DRAIN_MAX_S
     while recorder.error is None and not abort() and time.monotonic() < deadline:
         ex.spin_once(timeout_sec=0.02)
         n = sum(recorder.received.values())
         now = time.monotonic()
         if n != last:
-            last, quiet_since = n, now
-        elif now - quiet_since >= DRAIN_QUIET_S:
-            break
+            last, quiet_since, empty = n, now, 0
+        else:
+            empty += 1
+            if now - quiet_since >= DRAIN_QUIET_S and empty >= DRAIN_QUIET_SPINS:
+                break
     return last - start
 
 
