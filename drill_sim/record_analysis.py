@@ -85,7 +85,7 @@ def segment_steps(t, u, min_step: float = MIN_STEP, record: float | None = None
                           f"{u.shape}")
     if not np.all(np.isfinite(u)):
         k = int(np.flatnonzero(~np.isfinite(u))[0])
-        raise RecordError(f"u[{k}] = {u[k]!r} at t = {t[k]!r} s: not finite")
+        raise RecordError(f"u[{k}] = {float(u[k])!r} at t = {float(t[k])!r} s: not finite")
     cuts = np.flatnonzero(np.abs(np.diff(u)) > VOLTAGE_TOL) + 1
     starts = np.r_[0, cuts]
     ends = np.r_[cuts, t.size] - 1
