@@ -145,8 +145,12 @@ class Recorder:
         found = dict(self.node.get_topic_names_and_types())
         for topic in list(self._pending):
             if topic in found and found[topic]:
-                self._subscribe(topic, found[topic][0])
                 self._pending.remove(topic)
+                try:
+                    self._subscribe(topic, found[topic][0])
+                except BagError as err:     # e.g. a type rosbags does not know: skip it
+                    self.node.get_logger().error(f"not recording {topic}: {err}")
+                    continue
                 self.node.get_logger().info(f"recording {topic} ({found[topic][0]})")
         if not self._pending and self._timer is not None:
             self._timer.cancel()
