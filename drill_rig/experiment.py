@@ -85,6 +85,7 @@ NODE_PARAMETERS = {
     "voltage_limit": (5.0, "reject voltages beyond +- this, V (the plant's amplifier)"),
     "stall_timeout": (15.0, "error if a plant's filtered stream stops this long, s (wall)"),
     "start_timeout": (60.0, "error if a plant is not publishing after this long, s (wall)"),
+    "output": ("", "node mode (ros2 run ... --ros-args): write the results CSV here"),
 }
 
 
@@ -458,7 +459,7 @@ def make_executor(context=None):
 
 
 def run_node(parameters: dict, context=None, alive=None, match_timeout: float | None = None,
-             progress=None, stop=None):
+             progress=None, stop=None, info: dict | None = None):
     """Run an ExperimentNode with ``parameters`` until it finishes or fails; returns
     (results, error). ``alive()``: optional check of the child processes, returning an
     error text when one died. rclpy must be initialised (``context``)."""
@@ -467,6 +468,8 @@ def run_node(parameters: dict, context=None, alive=None, match_timeout: float | 
     cls = _node_class()
     overrides = [Parameter(k, value=v) for k, v in parameters.items()]
     node = cls(parameter_overrides=overrides, context=context)
+    if info is not None:
+        info.update(node.p)
     executor = make_executor(context)
     executor.add_node(node)
     try:
@@ -592,11 +595,54 @@ def _load_config(args):
         raise SweepError(f"--config {args.config!r}: {exc}") from None
 
 
+def run_ros_node(ros_args: list[str]) -> int:
+    """Node mode: ``experiment --ros-args -p voltages:=[...] -p namespaces:=[/rig1] ...``
+    drives plants that are already running (as ``ros2 run drill_rig experiment`` would);
+    parameters from the command line, CSV to the ``output`` parameter."""
+    import rclpy
+    from rclpy.exceptions import ParameterException
+
+    context = rclpy.Context()
+    try:
+        rclpy.init(context=context, args=["experiment", "--ros-args", *ros_args])
+    except Exception as exc:  # noqa: BLE001 - rcl's argument errors, one line
+        return _fail(f"--ros-args: {exc}")
+    stopped: list[int] = []
+    old = {s: signal.signal(s, lambda n, f: stopped.append(n))
+           for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        info: dict = {}
+        results, error = run_node({}, context=context, stop=lambda: bool(stopped), info=info)
+    except KeyboardInterrupt:
+        return 130
+    except (ExperimentError, SweepError, InputError, ParameterException, TypeError) as exc:
+        return _fail(str(exc))
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
+        if context.ok():
+            rclpy.shutdown(context=context)
+    out = info.get("output", "")
+    if results and out:
+        write_results_csv(out, results)
+    if error:
+        print(f"drill-rig: error: {error}", file=sys.stderr)
+        return 1
+    print(f"{PROG}: {len(results)} steps" + (f" -> {out}" if out and results else ""))
+    return 0
+
+
 def main(argv=None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     if any(a in ("-h", "--help") for a in argv):
         build_parser().print_help()
         return 0
+    if "--ros-args" in argv:
+        i = argv.index("--ros-args")
+        if argv[:i]:
+            return _fail(f"{argv[:i]}: give either the command-line options or --ros-args "
+                         f"parameters (node mode), not both")
+        return run_ros_node(argv[i + 1:])
     try:
         args, params = parse_args(argv)
         rig = None
