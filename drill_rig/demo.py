@@ -17,10 +17,14 @@ Output, in one folder (default ``out/demo-<date>-<time>/``):
 * ``bag/<config>/<ns>/``: the MCAP bags of each plant (all topics, experiment events);
 * ``summary.txt``: each step's class against the model's, and the wall times.
 
-The model's expected class of a step comes from the bifurcation points: stuck below
-u_Ep (4.7); on the up sweep stick-slip up to the discontinuous fold E, steady rotation
-above; on the down sweep steady rotation down to Hopf C, stick-slip below. The same
-plan is also run on the noise-free model (``drill_sim.sweep.simulate_plan``).
+The model's expected class of a step comes from the bifurcation points of the computed
+diagram: stuck below u_Ep (4.7); on the up sweep stick-slip up to the discontinuous fold
+E, steady rotation above; on the down sweep steady rotation down to Hopf C, stick-slip
+below. The same plan is also run on the noise-free model
+(``drill_sim.sweep.simulate_plan``); without a diagram (``--no-diagram``, or a config not
+in ``--diagram-configs``: the full model's diagram takes over 20 minutes here) that
+simulated steady state is the model's class, and the overlay shows the model's
+equilibria and those simulated stick-slip states.
 """
 
 from __future__ import annotations
@@ -113,14 +117,19 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--perturb", default=DEMO_PERTURBATION)
     p.add_argument("--rate", type=float, default=DEMO_RATE, help="plant sample rate, Hz")
     p.add_argument("--no-diagram", action="store_true",
-                   help="skip the model's diagram (overlay the equilibrium branch only)")
+                   help="skip the model's diagram (overlay the equilibria and the simulated "
+                   "stick-slip states instead)")
+    p.add_argument("--diagram-configs", default="torsional",
+                   help="configs whose full diagram is computed (the full model's takes "
+                   "over 20 min here; the others get the fallback overlay)")
     p.add_argument("--no-bag", action="store_true", help="do not record bags")
     return p
 
 
-def _equilibrium_branches(params):
-    """Fallback overlay: the equilibrium branch from drill_sim.equilibria (stability from
-    Hopf C of the thesis when no diagram is available)."""
+def _fallback_branches(params, model_rows, th):
+    """Overlay without a computed diagram: the equilibrium branch from drill_sim.equilibria
+    (stable above Hopf C of ``th``) and the model's simulated stick-slip steady states of
+    the same plan (simulate_plan, up sweep) as a periodic branch."""
     import numpy as np
 
     from drill_sim.branches import Branch, BranchPoint
@@ -129,9 +138,14 @@ def _equilibrium_branches(params):
     pts = []
     for u in np.linspace(0.16, 5.0, 120):
         for eq in equilibria(params, float(u)):
-            pts.append(BranchPoint(float(u), eq.state(params), bool(u > THESIS_C),
+            pts.append(BranchPoint(float(u), eq.state(params), bool(u > th["C"]),
                                    eq.omega, eq.omega, eq.r, eq.r))
-    return [Branch("equilibrium", "u", pts, label="e", origin="analytic")]
+    cycles = sorted((r for r in model_rows if r.cls == "limit_cycle" and r.direction == "up"),
+                    key=lambda r: r.voltage)
+    per = [BranchPoint(r.voltage, np.zeros(0), True, r.omega_l_max_mean, r.omega_l_min_mean,
+                       period=r.period) for r in cycles]
+    return [Branch("equilibrium", "u", pts, label="e", origin="analytic"),
+            Branch("periodic", "u", per, label="p", origin="simulation")]
 
 
 def run_config(config: str, args, out: Path, diagram_future, log) -> dict:
@@ -184,22 +198,25 @@ def run_config(config: str, args, out: Path, diagram_future, log) -> dict:
         try:
             diagram = diagram_future.result(timeout=600)
         except Exception as exc:  # noqa: BLE001 - the overlay falls back, and says so
-            log(f"{config}: the model's diagram failed ({exc}); overlaying the equilibrium "
-                f"branch only")
+            log(f"{config}: the model's diagram failed ({exc}); overlaying the equilibria "
+                f"and the simulated stick-slip states instead")
     th = model_thresholds(params_rig, diagram)
     title = f"{config} configuration: experiment (points) and model (lines), figure 4.17"
     plot_path = out / f"{config}_diagram.png"
     if diagram is not None:
         plot_experiment(rows, plot_path, diagram=diagram)
     else:
-        plot_experiment(rows, plot_path, branches=_equilibrium_branches(params_rig),
-                        title=title + " - equilibrium branch only")
+        plot_experiment(rows, plot_path, branches=_fallback_branches(params_rig, model_rows, th),
+                        title=title + " (model: equilibria + simulated stick-slip)")
     plot_experiment(rows, out / f"{config}_experiment.png",
                     title=f"{config} configuration: experimental bifurcation diagram")
     checks = []
     for r in rows:
-        exp = expected_class(r.voltage, r.direction, th)
-        checks.append((r, exp, model_cls.get((r.direction, r.voltage))))
+        sim = model_cls.get((r.direction, r.voltage))
+        # with a diagram: the class its bifurcation points give; without one, the
+        # model's own steady state under the same protocol (simulate_plan)
+        exp = expected_class(r.voltage, r.direction, th) if diagram is not None else sim
+        checks.append((r, exp, sim))
     return {"config": config, "rows": rows, "checks": checks, "thresholds": th,
             "wall": wall, "run_wall": time.monotonic() - t_started, "csv": csv_path,
             "plot": plot_path, "bag": bag, "diagram": diagram is not None,
@@ -215,8 +232,10 @@ def _summary(results: list[dict], out: Path, wall: float) -> str:
         n_match = sum(1 for r, exp, _ in matched if exp is None or r.cls == exp)
         lines += [f"== {res['config']}: {len(res['rows'])} steps, {res['sim_time']:.0f} s "
                   f"simulated per plant in {res['wall']:.0f} s wall (start-up included)",
-                  f"   model thresholds ({th['source']}): u_Ep = {th['u_Ep']:.4f} V, "
-                  f"Hopf C = {th['C']:.4f} V, fold E = {th['E']:.4f} V",
+                  (f"   model thresholds (computed diagram): u_Ep = {th['u_Ep']:.4f} V, "
+                   f"Hopf C = {th['C']:.4f} V, fold E = {th['E']:.4f} V"
+                   if res["diagram"] else "   no diagram computed: the model's class is "
+                   "its simulated steady state under the same sweep (sim(plan))"),
                   f"   {'dir':4s} {'u [V]':>6s}  {'class':12s} {'model':12s} "
                   f"{'sim(plan)':12s} {'mean':>7s} {'max':>7s} {'min':>7s} {'T [s]':>6s}"]
         for r, exp, m in matched:
@@ -229,7 +248,8 @@ def _summary(results: list[dict], out: Path, wall: float) -> str:
         lines += [f"   classes matching the model: {n_match} of {len(matched)}",
                   f"   CSV:   {res['csv']}",
                   f"   plot:  {res['plot']}" + ("" if res["diagram"] else
-                                                 " (equilibrium branch only)"),
+                                                 " (no diagram: model equilibria and "
+                                                 "simulated stick-slip)"),
                   f"   plot:  {out / (res['config'] + '_experiment.png')}"]
         if res["bag"]:
             lines.append(f"   bags:  {res['bag']}/up, {res['bag']}/down")
@@ -265,7 +285,8 @@ def main(argv=None) -> int:
         # the diagram (about a minute per config here) is computed while the plants run
         pool = ProcessPoolExecutor(max_workers=1,
                                    mp_context=multiprocessing.get_context("spawn"))
-        futures = {c: pool.submit(_diagram, c) for c in configs}
+        wanted = args.diagram_configs.split(",")
+        futures = {c: pool.submit(_diagram, c) for c in configs if c in wanted}
     results = []
     try:
         for config in configs:
