@@ -27,17 +27,18 @@ def run_node(make: Callable[[], object], name: str, ros_args: list[str],
     ``executor``: "single" (rclpy's SingleThreadedExecutor) or "events"
     (rclpy.experimental.EventsExecutor, for high-rate subscribers; ros-notes.md).
     """
-    import rclpy
-    from rclpy.exceptions import ParameterException
-    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
-    from rclpy.signals import SignalHandlerOptions
-
     stop = []
 
     def on_signal(signum, frame):
         stop.append(signum)
 
+    # first of all: a signal during the (slow) rclpy import stops the node cleanly too
     previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    import rclpy
+    from rclpy.exceptions import ParameterException
+    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+    from rclpy.signals import SignalHandlerOptions
+
     rclpy.init(args=[name] + list(ros_args), signal_handler_options=SignalHandlerOptions.NO)
     wrapper = None
     try:
