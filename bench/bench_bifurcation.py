@@ -44,23 +44,30 @@ def child_env() -> dict:
     return env
 
 
-def timed(cmd: list[str]) -> tuple[float, float, subprocess.CompletedProcess]:
-    """Wall and CPU seconds of a child process, and its result."""
+def timed(cmd: list[str], timeout: float | None = None
+          ) -> tuple[float, float, subprocess.CompletedProcess]:
+    """Wall and CPU seconds of a child process, and its result (return code -9 and the
+    reason in stderr if it ran past ``timeout`` seconds and was stopped)."""
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
-    proc = subprocess.run(cmd, env=child_env(), capture_output=True, text=True, cwd=ROOT)
+    try:
+        proc = subprocess.run(cmd, env=child_env(), capture_output=True, text=True, cwd=ROOT,
+                              timeout=timeout)
+    except subprocess.TimeoutExpired as exc:
+        proc = subprocess.CompletedProcess(cmd, -9, exc.stdout or "",
+                                           f"stopped after {timeout:.0f} s wall (not finished)")
     wall = time.perf_counter() - t0
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
     cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
     return wall, cpu, proc
 
 
-def diagram_run(config: str, out_dir: Path) -> dict:
+def diagram_run(config: str, out_dir: Path, timeout: float | None = None) -> dict:
     a, b = RANGES[config]
     js = out_dir / f"{config}.json"
     cmd = [sys.executable, "-m", "drill_sim", "bifurcation", "--config", config, "--range",
            str(a), str(b), "--json", str(js), "--plot", str(out_dir / f"{config}.png")]
-    wall, cpu, proc = timed(cmd)
+    wall, cpu, proc = timed(cmd, timeout)
     found = {"wall": wall, "cpu": cpu, "rc": proc.returncode, "stdout": proc.stdout,
              "stderr": proc.stderr}
     if proc.returncode == 0:
@@ -85,7 +92,8 @@ def report(config: str, d: dict, base: dict) -> None:
     a, b = RANGES[config]
     print(f"== {config} model, u in [{a:g}, {b:g}] V ==")
     if d["rc"] != 0:
-        print(f"  diagram FAILED (exit {d['rc']}): {d['stderr'].strip()[-400:]}")
+        print(f"  diagram FAILED (exit {d['rc']}) after {d['wall']:.1f} s wall, "
+              f"{d['cpu']:.1f} s CPU: {d['stderr'].strip()[-400:]}")
     else:
         print(f"  diagram: {d['wall']:.1f} s wall, {d['cpu']:.1f} s CPU "
               f"(target < {TARGETS[config]:.0f} s wall: "
@@ -109,6 +117,9 @@ def report(config: str, d: dict, base: dict) -> None:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--skip-full", action="store_true", help="torsional model only")
+    ap.add_argument("--timeout", type=float, default=None,
+                    help="stop a diagram run after this many wall seconds (default: 3x its "
+                         "target)")
     ap.add_argument("--keep", default=None,
                     help="folder to keep the diagrams' JSON and PNG in (default: discarded)")
     ap.add_argument("--grid-step", type=float, default=0.1,
@@ -123,7 +134,7 @@ def main(argv=None) -> int:
         out_dir = Path(args.keep) if args.keep else Path(tmp)
         out_dir.mkdir(parents=True, exist_ok=True)
         for config in ("torsional",) + (() if args.skip_full else ("full",)):
-            d = diagram_run(config, out_dir)
+            d = diagram_run(config, out_dir, args.timeout or 3 * TARGETS[config])
             base = baseline_run(config, args.grid_step, args.settle)
             report(config, d, base)
     return 0
