@@ -52,9 +52,10 @@ from drill_sim.sweep import (
 #: (2-3.75: stick-slip going up, steady rotation going down), steady rotation (4-5)
 DEMO_VOLTAGES = (0.1, 0.5, 1.0, 1.5, 2.0, 2.5, 3.0, 3.5, 3.75, 4.0, 4.5, 5.0)
 #: windows of the demo (s of simulated time): shorter than the thesis's 50 s / 100 s to
-#: fit a few minutes, still 4-5 stick-slip periods per record (period 5-7 s above 1 V,
-#: 10.7 s at 0.5 V)
-DEMO_SETTLE, DEMO_FIRST_SETTLE, DEMO_RECORD, DEMO_RECORD_LOW = 10.0, 30.0, 25.0, 50.0
+#: fit a few minutes, still 4-6 stick-slip periods per record (period 4.7-6.7 s from 1 V
+#: up, 10.7 s at 0.5 V); with 25 s the 1 V step of the full model once held too few
+#: whole periods after its transient and was classed an equilibrium
+DEMO_SETTLE, DEMO_FIRST_SETTLE, DEMO_RECORD, DEMO_RECORD_LOW = 10.0, 30.0, 30.0, 50.0
 #: the up sweep's perturbation (figure 4.18): stop the lower disc for 0.5 s per step
 DEMO_PERTURBATION = "up=hold:0.5"
 #: sample rate of the demo's plants (Hz): 50x the stick-slip frequency, Nyquist (50 Hz) above
