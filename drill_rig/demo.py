@@ -202,13 +202,13 @@ def run_config(config: str, args, out: Path, diagram_future, log) -> dict:
             log(f"{config}: the model's diagram failed ({exc}); overlaying the equilibria "
                 f"and the simulated stick-slip states instead")
     th = model_thresholds(params_rig, diagram)
-    title = f"{config} configuration: experiment (points) and model (lines), figure 4.17"
+    title = f"{config}: experiment (points), model (lines), figure 4.17"
     plot_path = out / f"{config}_diagram.png"
     if diagram is not None:
         plot_experiment(rows, plot_path, diagram=diagram)
     else:
         plot_experiment(rows, plot_path, branches=_fallback_branches(params_rig, model_rows, th),
-                        title=title + " (model: equilibria + simulated stick-slip)")
+                        title=title + "\n(model: equilibria, simulated stick-slip)")
     plot_experiment(rows, out / f"{config}_experiment.png",
                     title=f"{config} configuration: experimental bifurcation diagram")
     checks = []
