@@ -139,15 +139,16 @@ def test_over_dds_in_sim_time_the_filtered_signals_are_drill_sims(tmp_path):
             probe.wait_for_subscriber(interface.MOTOR_VOLTAGE, WAIT)
             # the probe sees raw and filtered samples while the rig is still at rest,
             # so both start from the same (steady) filter state
-            for topic in (interface.JOINT_STATES, interface.JOINT_STATES_FILTERED,
-                          interface.LATERAL_DISPLACEMENT, interface.LATERAL_FILTERED):
+            streams = (interface.JOINT_STATES, interface.JOINT_STATES_FILTERED,
+                       interface.TRUE_STATE, interface.LATERAL_DISPLACEMENT,
+                       interface.LATERAL_FILTERED)
+            for topic in streams:
                 probe.wait_sim_time(topic, 0.0, WAIT)
+            t_all = max(stamp_s(probe.msgs(topic)[0]) for topic in streams)
             probe.pub(interface.MOTOR_VOLTAGE, 3.7)
             probe.repeat = lambda: probe.pub(interface.MOTOR_VOLTAGE, 3.7)
-            for topic in (interface.JOINT_STATES_FILTERED, interface.LATERAL_FILTERED,
-                          interface.TRUE_STATE, interface.JOINT_STATES,
-                          interface.LATERAL_DISPLACEMENT):
-                probe.wait_sim_time(topic, 6.0, WAIT)
+            for topic in streams:
+                probe.wait_sim_time(topic, t_all + 6.0, WAIT)
             raw = {stamp_s(m): m.position for m in probe.msgs(interface.JOINT_STATES)}
             filtered = np.array([(stamp_s(m), *m.position, *m.velocity)
                                  for m in probe.msgs(interface.JOINT_STATES_FILTERED)])
@@ -183,7 +184,9 @@ def test_over_dds_in_sim_time_the_filtered_signals_are_drill_sims(tmp_path):
     x0 = np.array([lvdt[tk][0] for tk in tl])
     y0 = np.array([lvdt[tk][1] for tk in tl])
     for col, signal in ((1, x0), (2, y0)):
+        # the filter's state where the probe came in is unknown; 0.5 s later (15 time
+        # constants of the 5 Hz low-pass) it no longer matters
         lp = LowPass(2 * math.pi * 5.0, 500.0)
-        lp.reset(lateral[0, col])         # the filter's state where the probe came in
-        assert np.allclose(lateral[1:, col], lp.process(signal)[1:], atol=2e-6)
+        lp.reset(lateral[0, col])
+        assert np.allclose(lateral[250:, col], lp.process(signal)[250:], atol=1e-9)
     assert np.allclose(lateral[:, 3], np.hypot(lateral[:, 1], lateral[:, 2]))

@@ -23,6 +23,7 @@ from drill_sim.equilibria import equilibrium  # noqa: E402
 RATE = 250.0           # Hz: fewer messages per simulated second, same physics
 DT = 1.0 / RATE
 PACE = 6.0             # x real time: what the Python probe takes in without loss
+KICK_PACE = 0.4        # x real time while the test waits to kick in a stick phase
 TIMEOUT = 5.0          # s of simulated time: the controller repeats far more often
 WAIT = 60.0            # s of wall time any one wait may take on a loaded machine
 
@@ -207,21 +208,27 @@ def test_at_3_V_a_kick_and_a_hold_move_the_rig_between_its_two_attractors(rig):
     def stuck_now() -> bool:
         last = probe.last(interface.TRUE_STATE)
         return last is not None and last.velocity[1] == 0.0
-    # at 1x real time the kick reaches the plant well inside the 0.7 s stick phase
-    assert probe.set_parameters("plant", {"real_time_factor": 1.0})[0].successful
+    # slowed down, the kick reaches the plant inside the 0.7 s stick phase even when a
+    # loaded machine delays it by a second; a kick that came too late is tried again
+    assert probe.set_parameters("plant", {"real_time_factor": KICK_PACE})[0].successful
     try:
-        probe.spin_until(lambda: not stuck_now(), WAIT, "a slip phase")
-        probe.spin_until(stuck_now, WAIT, "a stick phase of the lower disc")
-        mark = proc.mark()
-        probe.pub(interface.KICK_LOWER, 5.0)
-        line = proc.wait_for_output(r"kick of 5 rad/s to the lower disc at t = ", WAIT,
-                                    since=mark)
+        for _ in range(3):
+            probe.spin_until(lambda: not stuck_now(), WAIT, "a slip phase")
+            probe.spin_until(stuck_now, WAIT, "a stick phase of the lower disc")
+            mark = proc.mark()
+            probe.pub(interface.KICK_LOWER, 5.0)
+            line = proc.wait_for_output(r"kick of 5 rad/s to the lower disc at t = ", WAIT,
+                                        since=mark)
+            t_kick = float(re.search(r"t = ([0-9.]+) s", line).group(1))
+            probe.wait_sim_time(interface.TRUE_STATE, t_kick, WAIT)
+            at_kick = _true(probe, t_kick - DT / 2)[0]   # the sample just before the kick
+            assert at_kick[0] == pytest.approx(t_kick)
+            if at_kick[4] == 0.0:
+                break
+        else:
+            raise AssertionError("three kicks came after the stick phase")
     finally:
         probe.set_parameters("plant", {"real_time_factor": PACE})
-    t_kick = float(re.search(r"t = ([0-9.]+) s", line).group(1))
-    at_kick = _true(probe, t_kick - DT / 2)[0]      # the sample just before the kick
-    assert at_kick[0] == pytest.approx(t_kick) and at_kick[4] == 0.0, \
-        "the kick missed the stick phase"
     probe.wait_sim_time(interface.TRUE_STATE, t_kick + 12.0, WAIT)
     steady = _true(probe, t_kick + 7.0)
     assert not _stick_slip(probe, t_kick + 7.0), "still stick-slip after the kick"
