@@ -61,6 +61,10 @@ METADATA = "metadata.yaml"
 NS_PER_S = 1_000_000_000
 #: log times within this of the header stamps (median) are on the same (simulated) clock
 SAME_TIME_BASE_S = 0.1
+#: an MCAP Message record's head: opcode, length, channel id, sequence, log/publish time
+_MCAP_MESSAGE = struct.Struct("<BQHIQQ")
+#: rosbags' McapWriter closes a chunk once it holds more than this (bytes)
+_MCAP_CHUNK_SIZE = 2**20
 #: a voltage message is placed at the stamp of the joint_states received just before it,
 #: unless its log time says it came more than this much later (s)
 VOLTAGE_MATCH_S = 0.05
@@ -189,6 +193,7 @@ class BagWriter:
         self._writer = None
         self._conns: dict[str, object] = {}
         self._msgdefs: dict[str, tuple[str, str]] = {}
+        self._fast = False
         self._split_start: int | None = None
         self._index = 0
 
@@ -235,6 +240,13 @@ class BagWriter:
             writer.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
         writer.open()
         self._writer = writer
+        st = writer.storage
+        self._fast = (type(st).__name__ == "McapWriter"
+                      and writer.compression_mode != CompressionMode.MESSAGE
+                      and all(hasattr(st, a) for a in ("chunk", "channel_stats",
+                                                        "message_start_time", "close_chunk"))
+                      and all(hasattr(writer, a) for a in ("counts", "min_timestamp",
+                                                            "max_timestamp")))
         self._conns = {topic: self._add_connection(writer, topic) for topic in self.topics}
 
     def _close_split(self) -> None:
@@ -313,8 +325,43 @@ class BagWriter:
             conn = self._conns[topic]
         except KeyError:
             raise BagError(f"topic {topic!r} was not added to the bag") from None
-        self._writer.write(conn, max(t_ns, 0), data)
+        t_ns = max(t_ns, 0)
+        if self._fast:
+            self._fast_write(conn.id, t_ns, data)
+        else:
+            self._writer.write(conn, t_ns, data)
         self.counts[topic] += 1
+
+    def _fast_write(self, cid: int, t_ns: int, data) -> None:
+        """What rosbags' Writer.write + McapWriter.write do for one message (an MCAP
+        Message record into the pending chunk, its index entry, the statistics), without
+        their per-message overhead (a linear search of the connections, BytesIOs): the
+        recorder spends its time here. Used only with rosbags' own MCAP storage and no
+        per-message compression (checked in _open_split); the round-trip tests read the
+        result with rosbags and with the mcap library."""
+        w = self._writer
+        st = w.storage
+        chunk = st.chunk
+        bio = chunk.bio
+        if t_ns < st.message_start_time:
+            st.message_start_time = t_ns
+        if t_ns > st.message_end_time:
+            st.message_end_time = t_ns
+        st.channel_stats[cid] += 1
+        if t_ns < chunk.message_start_time:
+            chunk.message_start_time = t_ns
+        if t_ns > chunk.message_end_time:
+            chunk.message_end_time = t_ns
+        chunk.msgs[cid].append((t_ns, bio.tell()))
+        bio.write(_MCAP_MESSAGE.pack(0x05, 22 + len(data), cid, 0, t_ns, t_ns))
+        bio.write(data)
+        if bio.tell() > _MCAP_CHUNK_SIZE:
+            st.close_chunk()
+        w.counts[cid] += 1
+        if t_ns < w.min_timestamp:
+            w.min_timestamp = t_ns
+        if t_ns > w.max_timestamp:
+            w.max_timestamp = t_ns
 
     def write_msg(self, topic: str, t_ns: int, msg) -> None:
         """Serialize ``msg`` (a rosbags message of the topic's type) and write it."""
