@@ -78,11 +78,36 @@ class Template:
         self.fields = tuple(name for name, *_ in writer.slots)
         #: offsets of the alignment bytes (zero here; rclpy leaves them uninitialised)
         self.padding = tuple(writer.padding)
+        # decode_fixed: the bytes that are neither slots nor padding, and one struct
+        var = np.zeros(self.size, bool)
+        var[list(self.padding)] = True
+        fmt, pos = "<", 0
+        for _, nfmt, offset, shape in writer.slots:
+            n = int(np.prod(shape)) if shape else 1
+            size = np.dtype(nfmt).itemsize
+            var[offset:offset + size * n] = True
+            fmt += f"{offset - pos}x{n}{np.dtype(nfmt).char}"
+            pos = offset + size * n
+        self._struct = struct.Struct(fmt + f"{self.size - pos}x")
+        edges = np.flatnonzero(np.diff(np.concatenate(([True], var, [True])).astype(int)))
+        self._fixed = [(int(a), int(b), self.bytes[a:b]) for a, b in zip(edges[::2], edges[1::2])]
         self.dtype = np.dtype({
             "names": list(self.fields),
             "formats": [(fmt, shape) if shape else fmt for _, fmt, _, shape in writer.slots],
             "offsets": [offset for _, _, offset, _ in writer.slots],
             "itemsize": self.size})
+
+    def decode_fixed(self, data) -> tuple | None:
+        """The slot values (flat, in field order) of a little-endian message of exactly
+        this layout, or None if ``data`` has another (then use a ``decode_*``).
+
+        Bytes past the template's end are ignored (rclpy's buffers can be longer)."""
+        if len(data) < self.size:
+            return None
+        for a, b, seg in self._fixed:
+            if data[a:b] != seg:
+                return None
+        return self._struct.unpack_from(data)
 
     def encode(self, **values) -> list[bytes]:
         """One serialized message per row: ``sec``/``nanosec`` (N,), arrays (N, n) or (N,).

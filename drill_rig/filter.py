@@ -13,7 +13,10 @@ same in real time, in simulated time and on a played-back bag.
 
 Samples are buffered and filtered in chunks (at least every ``flush_period`` wall-clock
 seconds, or every ``max_batch`` samples): that is what lets a Python node keep up with
-several kHz of simulated time; the latency it adds is at most ``flush_period``.
+several kHz of simulated time; the latency it adds is at most ``flush_period``. The inputs
+arrive serialized (``raw=True``) and are read with :mod:`drill_rig.cdr` (a fixed-layout
+fast path for what the plant sends), and the outputs of a chunk are serialized at once from
+CDR templates: rclpy's per-message (de)serialisation was most of the node's time.
 
 The sample rate comes from the stamps (or the ``rate`` parameter): a duplicate or
 out-of-order stamp is skipped, a gap of whole samples restarts the filters, stamps that
@@ -29,7 +32,7 @@ import sys
 
 import numpy as np
 
-from drill_rig import interface
+from drill_rig import cdr, interface
 from drill_rig.params import (
     NodeParam,
     check_node_value,
@@ -67,8 +70,8 @@ FILTER_PARAMETERS = (
 _ROWS = {row.name: row for row in FILTER_PARAMETERS}
 
 
-def _seconds(stamp) -> float:
-    return stamp.sec + stamp.nanosec * 1e-9
+def _seconds(stamp: tuple[int, int]) -> float:
+    return stamp[0] + stamp[1] * 1e-9
 
 
 class Sampling:
@@ -123,7 +126,7 @@ class _Stream:
         self.name = name
         self.width = width
         self.sampling = Sampling(rate_hz)
-        self.stamps: list = []        # header stamps (messages) to publish with
+        self.stamps: list = []        # header stamps (sec, nanosec) to publish with
         self.index: list[int] = []
         self.values: list[tuple] = []
         self.breaks: list[int] = []   # positions in the buffer where filters restart
@@ -166,8 +169,10 @@ class _Stream:
         return len(self.stamps)
 
     def take(self):
-        """(stamps, index array, values (N, width), restart positions); buffer emptied."""
-        out = (self.stamps, np.asarray(self.index, dtype=float),
+        """(stamps (N, 2) sec/nanosec, index array, values (N, width), restart positions);
+        the buffer is emptied."""
+        out = (np.asarray(self.stamps, dtype=np.int64).reshape(-1, 2),
+               np.asarray(self.index, dtype=float),
                np.asarray(self.values, dtype=float).reshape(-1, self.width), self.breaks)
         self.stamps, self.index, self.values, self.breaks = [], [], [], []
         return out
@@ -207,9 +212,15 @@ class FilterNode:
 
         self.pub_joint = node.create_publisher(JointState, interface.JOINT_STATES_FILTERED, qos)
         self.pub_lateral = node.create_publisher(JointState, interface.LATERAL_FILTERED, qos)
-        node.create_subscription(JointState, interface.JOINT_STATES, self._on_joint, qos_in)
+        # serialized in and out (drill_rig.cdr): the layouts the plant sends, and ours
+        self._in_joint = cdr.joint_state_template(interface.JOINTS, 2)
+        self._in_lateral = cdr.vector3_stamped_template()
+        self._out_joint = cdr.joint_state_template(interface.JOINTS, 2, 2)
+        self._out_lateral = cdr.joint_state_template(interface.LATERAL_FILTERED_NAMES, 3)
+        node.create_subscription(JointState, interface.JOINT_STATES, self._on_joint_raw,
+                                 qos_in, raw=True)
         node.create_subscription(Vector3Stamped, interface.LATERAL_DISPLACEMENT,
-                                 self._on_lateral, qos_in)
+                                 self._on_lateral_raw, qos_in, raw=True)
         node.add_on_set_parameters_callback(self._on_set_parameters)
         self._timer = node.create_timer(self.settings["flush_period"], self.flush,
                                         clock=Clock(clock_type=ClockType.STEADY_TIME))
@@ -245,31 +256,71 @@ class FilterNode:
             self.log.warning(text + " (warned once)")
 
     # ------------------------------------------------------------------ inputs
+    def _on_joint_raw(self, data: bytes) -> None:
+        fixed = self._in_joint.decode_fixed(data)
+        if fixed is not None:                  # the plant's layout: names JOINTS
+            self.n_in += 1
+            self._add_joint(fixed[:2], fixed[2:])
+            return
+        try:
+            head, names, position, _, _ = cdr.decode_joint_state(data)
+        except (cdr.CdrError, UnicodeDecodeError) as exc:
+            self.n_in += 1
+            self._warn_once("cdr", f"joint_states message not readable ({exc}) skipped")
+            return
+        self._on_joint_fields((head.sec, head.nanosec), names, position)
+
     def _on_joint(self, msg) -> None:
+        """A sensor_msgs/JointState message object (the subscription takes raw bytes)."""
+        stamp = msg.header.stamp
+        self._on_joint_fields((stamp.sec, stamp.nanosec), msg.name, msg.position)
+
+    def _on_joint_fields(self, stamp: tuple[int, int], names, position) -> None:
         self.n_in += 1
         try:
-            iu = msg.name.index(interface.JOINTS[0])
-            il = msg.name.index(interface.JOINTS[1])
-            values = (msg.position[iu], msg.position[il])
+            names = list(names)
+            iu = names.index(interface.JOINTS[0])
+            il = names.index(interface.JOINTS[1])
+            values = (position[iu], position[il])
         except (ValueError, IndexError):
             self._warn_once("names", f"joint_states without positions of "
-                            f"{list(interface.JOINTS)} (names {list(msg.name)}, "
-                            f"{len(msg.position)} positions) skipped")
+                            f"{list(interface.JOINTS)} (names {names}, "
+                            f"{len(position)} positions) skipped")
             return
-        if not all(math.isfinite(v) for v in values):
+        self._add_joint(stamp, values)
+
+    def _add_joint(self, stamp: tuple[int, int], values: tuple[float, float]) -> None:
+        if not (math.isfinite(values[0]) and math.isfinite(values[1])):
             self._warn_once("nan", f"joint_states with non-finite angles {values} skipped")
             return
-        self.joint.add(msg.header.stamp, values, self.log.warning)
+        self.joint.add(stamp, values, self.log.warning)
         if len(self.joint) >= self.settings["max_batch"]:
             self.flush()
 
-    def _on_lateral(self, msg) -> None:
-        values = (msg.vector.x, msg.vector.y)
-        if not all(math.isfinite(v) for v in values):
-            self._warn_once("nan_lat", f"lateral_displacement with non-finite values "
-                            f"{values} skipped")
+    def _on_lateral_raw(self, data: bytes) -> None:
+        fixed = self._in_lateral.decode_fixed(data)
+        if fixed is not None:
+            self._on_lateral_fields(fixed[:2], fixed[2:4])
             return
-        self.lateral.add(msg.header.stamp, values, self.log.warning)
+        try:
+            head, xyz = cdr.decode_vector3_stamped(data)
+        except (cdr.CdrError, UnicodeDecodeError) as exc:
+            self._warn_once("cdr_lat", f"lateral_displacement message not readable ({exc}) "
+                            "skipped")
+            return
+        self._on_lateral_fields((head.sec, head.nanosec), xyz[:2])
+
+    def _on_lateral(self, msg) -> None:
+        """A geometry_msgs/Vector3Stamped message object."""
+        stamp = msg.header.stamp
+        self._on_lateral_fields((stamp.sec, stamp.nanosec), (msg.vector.x, msg.vector.y))
+
+    def _on_lateral_fields(self, stamp: tuple[int, int], values) -> None:
+        if not (math.isfinite(values[0]) and math.isfinite(values[1])):
+            self._warn_once("nan_lat", f"lateral_displacement with non-finite values "
+                            f"{tuple(values)} skipped")
+            return
+        self.lateral.add(stamp, tuple(values), self.log.warning)
         if len(self.lateral) >= self.settings["max_batch"]:
             self.flush()
 
@@ -299,13 +350,10 @@ class FilterNode:
                 if restart:
                     d.reset()
                 velocity[a:b, j] = d.process(t, values[a:b, j])
-        msg = self._JointState()
-        msg.name = list(interface.JOINTS)
-        for stamp, pos, vel in zip(stamps, values.tolist(), velocity.tolist()):
-            msg.header.stamp = stamp
-            msg.position = pos
-            msg.velocity = vel
-            self.pub_joint.publish(msg)
+        publish = self.pub_joint.publish
+        for data in self._out_joint.encode(sec=stamps[:, 0], nanosec=stamps[:, 1],
+                                           position=values, velocity=velocity):
+            publish(data)
         self.n_out += len(stamps)
 
     def _flush_lateral(self) -> None:
@@ -322,13 +370,11 @@ class FilterNode:
                 if restart:
                     lp.reset(values[a, j])
                 out[a:b, j] = lp.process(values[a:b, j])
-        r = np.hypot(out[:, 0], out[:, 1])
-        msg = self._JointState()
-        msg.name = list(interface.LATERAL_FILTERED_NAMES)
-        for stamp, (x0, y0), rr in zip(stamps, out.tolist(), r.tolist()):
-            msg.header.stamp = stamp
-            msg.position = [x0, y0, rr]
-            self.pub_lateral.publish(msg)
+        position = np.column_stack((out, np.hypot(out[:, 0], out[:, 1])))
+        publish = self.pub_lateral.publish
+        for data in self._out_lateral.encode(sec=stamps[:, 0], nanosec=stamps[:, 1],
+                                             position=position):
+            publish(data)
 
     # ------------------------------------------------------------------ parameters
     def _on_set_parameters(self, parameters):

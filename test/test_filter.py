@@ -55,7 +55,15 @@ def node():
     rclpy.init(args=["test_filter"])
     f = FilterNode()
     out = []
-    f.pub_joint.publish = lambda m: out.append((stamp_s(m), *m.velocity))
+
+    def keep(data: bytes) -> None:                # the node publishes serialized messages
+        from rclpy.serialization import deserialize_message
+        from sensor_msgs.msg import JointState
+
+        m = deserialize_message(data, JointState)
+        out.append((stamp_s(m), *m.velocity))
+
+    f.pub_joint.publish = keep
     try:
         yield f, out
     finally:
@@ -76,6 +84,45 @@ def test_in_chunks_the_node_gives_drill_sims_batch_velocities(node):
     assert np.allclose(got[:, 0], t)
     assert np.allclose(got[:, 1], velocity_from_angle(t, theta), atol=1e-9)
     assert np.allclose(got[:, 2], velocity_from_angle(t, 2 * theta), atol=1e-9)
+
+
+def test_serialized_inputs_of_any_layout_give_the_same_velocities_and_lvdt_values(node):
+    from rclpy.serialization import deserialize_message, serialize_message
+    from sensor_msgs.msg import JointState
+
+    from drill_rig import cdr
+
+    f, out = node
+    lateral = []
+    f.pub_lateral.publish = lambda data: lateral.append(
+        list(deserialize_message(data, JointState).position))
+    t = 2.0 + np.arange(400) * 1e-3
+    theta = 3.0 * t + 0.5 * np.sin(7.0 * t)
+    sec, nsec = cdr.stamps(t)
+    plants = cdr.joint_state_template(interface.JOINTS, 2).encode(
+        sec=sec, nanosec=nsec, position=np.column_stack((theta, 2 * theta)))
+    lvdt = cdr.vector3_stamped_template().encode(
+        sec=sec, nanosec=nsec, vector=np.column_stack((np.cos(t), np.sin(t), 0 * t)))
+    for k in range(t.size):
+        if k % 2:                                   # another layout: names swapped, frame
+            m = _joint(t[k], 2 * theta[k], theta[k], names=interface.JOINTS[::-1])
+            m.header.frame_id = "rig"
+            f._on_joint_raw(serialize_message(m))
+        else:
+            f._on_joint_raw(plants[k])
+        f._on_lateral_raw(lvdt[k])
+    f._on_joint_raw(b"\x00\x01\x00\x00\x01")       # truncated: skipped
+    f.flush()
+    got = np.array(out)
+    assert np.allclose(got[:, 0], t)
+    assert np.allclose(got[:, 1], velocity_from_angle(t, theta), atol=1e-9)
+    assert np.allclose(got[:, 2], velocity_from_angle(t, 2 * theta), atol=1e-9)
+    lat = np.array(lateral)
+    assert lat.shape == (t.size, 3)
+    lp = LowPass(2 * np.pi * 5.0, 1000.0)
+    lp.reset(np.cos(t[0]))                          # started at the first reading
+    assert np.allclose(lat[:, 0], lp.process(np.cos(t)), atol=1e-12)
+    assert np.allclose(lat[:, 2], np.hypot(lat[:, 0], lat[:, 1]))
 
 
 def test_duplicates_are_skipped_and_gaps_restart_the_filters_with_one_warning(node):
