@@ -47,7 +47,7 @@ from pathlib import Path
 
 import numpy as np
 
-from drill_rig import interface
+from drill_rig import cdr, interface
 from drill_rig.params import (
     NodeParam,
     check_node_value,
@@ -194,6 +194,13 @@ class PlantNode:
                           if self.sim_time else None)
         self._reliable = [self.pub_joint, self.pub_lateral, self.pub_brake, self.pub_true,
                           self.pub_applied]
+        # the sensor messages of a batch of ticks are serialized at once (drill_rig.cdr)
+        self._cdr_joint = cdr.joint_state_template(interface.JOINTS, 2)
+        self._cdr_lateral = cdr.vector3_stamped_template()
+        self._cdr_brake = cdr.wrench_stamped_template()
+        self._cdr_true = cdr.joint_state_template(interface.JOINTS + interface.LATERAL_JOINTS,
+                                                  4, 4)
+        self._cdr_applied = cdr.float64_template()
 
         node.create_subscription(Float64, interface.MOTOR_VOLTAGE, self._on_voltage,
                                  command_qos)
@@ -366,39 +373,32 @@ class PlantNode:
         else:
             x = y = xdot = ydot = np.zeros(tr.t.size)
         reading = self.sensors.read(tr.t, theta_u, theta_l, tr.T_flb, x, y)
-        js = self._JointState()
-        js.name = list(interface.JOINTS)
-        lat = self._Vector3Stamped()
-        wr = self._WrenchStamped()
-        true = self._JointState()
-        true.name = list(interface.JOINTS + interface.LATERAL_JOINTS)
-        applied = self._Float64()
-        omega_u, omega_l = tr["omega_u"], tr["omega_l"]
-        rows = zip(tr.t.tolist(), reading.theta_u.tolist(), reading.theta_l.tolist(),
-                   reading.x0.tolist(), reading.y0.tolist(), reading.brake_force.tolist(),
-                   tr.T_flb.tolist(), tr.u.tolist())
-        for k, (t, qu, ql, x0, y0, force, T_flb, u) in enumerate(rows):
-            stamp = _stamp(t)
-            js.header.stamp = stamp
-            js.position = [qu, ql]
-            self.pub_joint.publish(js)
-            lat.header.stamp = stamp
-            lat.vector.x, lat.vector.y = x0, y0
-            self.pub_lateral.publish(lat)
-            wr.header.stamp = stamp
-            wr.wrench.force.x, wr.wrench.torque.z = force, T_flb
-            self.pub_brake.publish(wr)
-            if self.publish_true:
-                true.header.stamp = stamp
-                true.position = [float(theta_u[k]), float(theta_l[k]), float(x[k]),
-                                 float(y[k])]
-                true.velocity = [float(omega_u[k]), float(omega_l[k]), float(xdot[k]),
-                                 float(ydot[k])]
-                self.pub_true.publish(true)
-            applied.data = u
-            self.pub_applied.publish(applied)
+        n = tr.t.size
+        zero = np.zeros(n)
+        sec, nanosec = cdr.stamps(tr.t)
+        js = self._cdr_joint.encode(sec=sec, nanosec=nanosec, position=np.column_stack(
+            (reading.theta_u, reading.theta_l)))
+        lat = self._cdr_lateral.encode(sec=sec, nanosec=nanosec, vector=np.column_stack(
+            (reading.x0, reading.y0, zero)))
+        wr = self._cdr_brake.encode(sec=sec, nanosec=nanosec, wrench=np.column_stack(
+            (reading.brake_force, zero, zero, zero, zero, tr.T_flb)))
+        true = (self._cdr_true.encode(
+            sec=sec, nanosec=nanosec,
+            position=np.column_stack((theta_u, theta_l, x, y)),
+            velocity=np.column_stack((tr["omega_u"], tr["omega_l"], xdot, ydot)))
+            if self.publish_true else None)
+        applied = self._cdr_applied.encode(data=tr.u)
+        # a volatile writer without readers delivers to nobody (a reader matched later
+        # does not get old samples): skip the publish calls, the costly part of a tick
+        streams = [(pub, data) for pub, data in ((self.pub_joint, js), (self.pub_lateral, lat),
+                                                 (self.pub_brake, wr), (self.pub_true, true),
+                                                 (self.pub_applied, applied))
+                   if data is not None and pub.get_subscription_count()]
+        for k, t in enumerate(tr.t.tolist()):
+            for pub, data in streams:
+                pub.publish(data[k])
             if self.pub_clock is not None and t >= self._clock_next - 1e-12:
-                self.pub_clock.publish(self._Clock(clock=stamp))
+                self.pub_clock.publish(self._Clock(clock=_stamp(t)))
                 self._clock_next = t + 1.0 / CLOCK_HZ
         self._last_stick = (bool(tr.stick_upper[-1]), bool(tr.stick_lower[-1]))
 
@@ -690,7 +690,10 @@ def main(argv=None) -> int:
         overrides["config"] = args.config
     if args.sim_time or any("sim_time:=true" in a.lower() for a in ros_args):
         use_fast_heartbeats()
-    return run_node(lambda: PlantNode(params, overrides), "drill_rig_plant", ros_args)
+    # the events executor: the pace subscription (one message per filtered sample) through
+    # the single-threaded executor held the plant at ~0.8x real time (bench/bench_plant.py)
+    return run_node(lambda: PlantNode(params, overrides), "drill_rig_plant", ros_args,
+                    executor="events")
 
 
 if __name__ == "__main__":  # pragma: no cover
