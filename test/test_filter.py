@@ -211,7 +211,10 @@ def test_over_dds_in_sim_time_the_filtered_signals_are_drill_sims(tmp_path):
     assert codes == {"filter": 0, "plant": 0}
 
     assert np.allclose(np.diff(filtered[:, 0]), 2e-3), f"filtered samples lost:\n{log}"
-    filtered = filtered[filtered[:, 0] >= min(raw)]
+    # reliable streams arrive in order and whole, but not in step with each other: the
+    # probe may hold a filtered sample whose input it has not been given yet (the probe
+    # takes five topics, the filter two): compare where both streams overlap
+    filtered = filtered[(filtered[:, 0] >= min(raw)) & (filtered[:, 0] <= max(raw))]
     t = filtered[:, 0]
     assert all(tk in raw for tk in t)
     angles = np.array([raw[tk] for tk in t])
@@ -226,7 +229,7 @@ def test_over_dds_in_sim_time_the_filtered_signals_are_drill_sims(tmp_path):
         # the 200 rad/s low-pass lags by about 1.4 / 200 s and smooths the counts
         lag = np.interp(t[late] - 0.007, t[have], speed)
         assert np.sqrt(np.mean((filtered[late, 3 + j] - lag) ** 2)) < 0.1
-    lateral = lateral[lateral[:, 0] >= min(lvdt)]
+    lateral = lateral[(lateral[:, 0] >= min(lvdt)) & (lateral[:, 0] <= max(lvdt))]
     tl = lateral[:, 0]
     x0 = np.array([lvdt[tk][0] for tk in tl])
     y0 = np.array([lvdt[tk][1] for tk in tl])
