@@ -123,3 +123,19 @@ def test_big_endian_messages_are_decoded_and_bad_ones_refused():
         cdr.decode_joint_state(b"\x07" + good[1:])
     with pytest.raises(cdr.CdrError, match="missing"):
         cdr.float64_template().encode()
+
+
+def test_rosbags_reads_the_templates_as_bag_analysis_does():
+    typesys = pytest.importorskip("rosbags.typesys")
+    store = typesys.get_typestore(typesys.Stores.ROS2_KILTED)
+    sec, nsec = cdr.stamps([1.5])
+    true = cdr.joint_state_template(interface.JOINTS + interface.LATERAL_JOINTS, 4, 4).encode(
+        sec=sec, nanosec=nsec, position=[[1.0, 2.0, 3.0, 4.0]], velocity=[[5.0, 6, 7, 8]])[0]
+    m = store.deserialize_cdr(true, "sensor_msgs/msg/JointState")
+    assert list(m.name) == list(interface.JOINTS + interface.LATERAL_JOINTS)
+    assert m.position.tolist() == [1.0, 2.0, 3.0, 4.0] and m.velocity.tolist() == [5, 6, 7, 8]
+    assert (m.header.stamp.sec, m.header.stamp.nanosec) == (1, 500_000_000)
+    wr = cdr.wrench_stamped_template().encode(sec=sec, nanosec=nsec,
+                                              wrench=[[9.0, 0, 0, 0, 0, -1.0]])[0]
+    w = store.deserialize_cdr(wr, "geometry_msgs/msg/WrenchStamped")
+    assert (w.wrench.force.x, w.wrench.torque.z) == (9.0, -1.0)
