@@ -21,7 +21,8 @@ stage, feeding each stage's result into the next:
             m_r weighed, J_C = J_A - e^2 m_r (3.23) with J_A from stage 2.
 
 The true parameters are tables 4.1 (stages 1-3, config/torsional.yaml) and 5.1 (stage 4,
-config/full.yaml). It prints recovered against true values with relative errors and
+config/full.yaml) with J_C from table 4.1's J_A by (3.23), so that all four records come
+from one rig (:func:`one_rig`). It prints recovered against true values with relative errors and
 standard errors, R^2 (3.22) of the fit and of the validation, and each stage's wall time
 with the time inside the simulations; with profiling on, the functions that dominate.
 The CSV records, fitted YAML files and fit plots go to --output-dir if given.
@@ -51,6 +52,7 @@ from drill_sim.estimation import (  # noqa: E402
     validate,
 )
 from drill_sim.estimation_stages import (  # noqa: E402
+    STAGE_RESULTS,
     carry_over,
     simulate_upper,
     stage_parameters,
@@ -74,6 +76,24 @@ def geometry_starts() -> dict:
     k_theta = G_s * (math.pi / 32 * d_s ** 4) / l_s
     J_A = rho_l * math.pi / 32 * d_l ** 4 * l_l + l_m ** 2 * dm
     return {"k_theta": k_theta, "J_A": J_A}
+
+
+def one_rig(table41, table51):
+    """Table 5.1 as the same rig that stages 1-3 measure with table 4.1.
+
+    The lateral stage takes J_A from the lower stage and keeps it by (3.23); table 5.1's
+    rounded J_C = 0.0412 gives J_C + m_r e^2 = 0.041437 kg m^2, 0.09 % above table 4.1's
+    J_A = 0.0414, and m_t is about 17 times as sensitive to J_A (it moved +1.5 % from that
+    alone), so the lateral record is made with J_C = J_A - m_r e^2 (3.23) from table 4.1
+    (0.041163, table 5.1's 0.0412 to its three digits). The parameters the stages carry
+    over must agree in both tables.
+    """
+    carried = [n for names in STAGE_RESULTS.values() for n in names if n != "J_A"]
+    differ = [n for n in carried if getattr(table41, n) != getattr(table51, n)]
+    if differ:
+        raise ValueError(f"tables 4.1 and 5.1 differ in the carried parameter(s) "
+                         f"{', '.join(differ)}: they are not one rig")
+    return table51.replace(J_C=table41.J_A - table51.m_r * table51.e ** 2)
 
 
 def record(params, excitation, duration, path: Path | None):
@@ -148,13 +168,14 @@ def main(argv=None) -> int:
     lower_start = {"k_theta": geo["k_theta"], "J_A": geo["J_A"], "T_sla": 0.02, "b_la": 0.008}
     friction_start = {"T_sl": 0.25, "T_cl": 0.06, "omega_sl": 1.2, "delta_sl": 1.6,
                       "b_l": 0.012}
-    lateral_template = table51.replace(e=0.0042, m_t=3.0, k_lat=2700.0, b_lat=20.0)
+    rig51 = one_rig(table41, table51)
+    lateral_template = rig51.replace(e=0.0042, m_t=3.0, k_lat=2700.0, b_lat=20.0)
 
     stages = [
         ("upper", table41.replace(k_theta=DISCONNECTED), table41),
         ("lower", stage_parameters("bearing", table41), table41),
         ("friction", table41, table41),
-        ("lateral", table51, table51),
+        ("lateral", rig51, rig51),
     ]
     print(f"records: {dur:g} s at {RATE_HZ:g} Hz, quasi-random seed = stage number, "
           f"validation seed 100 + stage; encoders quantised, LVDT noise "
