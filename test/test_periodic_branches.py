@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from scipy.optimize import brentq
 
-from drill_sim.equilibria import equilibrium
+from drill_sim.equilibria import equilibria, equilibrium
 from drill_sim.periodic_branches import (
     OrbitGuess,
     PeriodicSettings,
@@ -15,6 +15,7 @@ from drill_sim.periodic_branches import (
     orbit_from_hopf,
     orbit_from_simulation,
 )
+from drill_sim.stability import critical_pair_real_part, jacobian, pad_theta
 
 
 def _critical(params, model, u):
@@ -113,3 +114,37 @@ def test_unknown_parameter_is_refused(torsional_params):
     start = OrbitGuess(0.0775, np.zeros(4), 4.7, "simulation")
     with pytest.raises(ValueError, match="k_thta"):
         continue_periodic(torsional_params, start, parameter="k_thta", u=3.0)
+
+
+# ------------------------------------------------------------------------------------------
+# Full model (5.1), issue 3: the coupling-induced periodic branch p4 from Hopf point F
+# (figure 5.9(a)). ~25 s here; the rest of the branch (8.72-9.2 V, more period doublings,
+# folds) and the doubled branches are in bench/bench_full_periodic.py.
+def test_full_p4_from_supercritical_hopf_F_is_stable_up_to_a_period_doubling_near_8_745_V(
+        full_params, full):
+    def crit(u):
+        y = equilibria(full_params, u)[0].state(full_params)
+        return y, jacobian(full, y[None], u)[0]
+
+    u_F = brentq(lambda u: float(critical_pair_real_part(np.linalg.eigvals(crit(u)[1]))[0]),
+                 8.5, 8.75, xtol=1e-12)
+    assert u_F == pytest.approx(8.724239, abs=1e-5)
+    eq, J = crit(u_F)
+    w, V = np.linalg.eig(J)
+    k = int(np.argmax(np.where(np.abs(w.imag) > 1e-9, w.real, -np.inf)))
+    start = orbit_from_hopf(full_params, u_F, eq, pad_theta(full, V[:, k]), abs(w[k].imag),
+                            amplitude=0.01)
+    res = continue_periodic(full_params, start, p_range=(8.72, 8.748),
+                            settings=PeriodicSettings(max_points=60, double_period=False))
+    p4 = res.branches[0]
+    pd = [b for b in res.bifurcations if b.type == "period_doubling"]
+    assert len(pd) == 1
+    assert pd[0].p == pytest.approx(8.7450, abs=5e-4)
+    assert pd[0].data["multiplier"] == pytest.approx(-1.0, abs=1e-5)
+    # supercritical: the stable orbits exist above F only, without stick
+    assert all(pt.p > u_F - 1e-6 and not pt.stick for pt in p4.points)
+    assert all(pt.stable for pt in p4.points[1:] if pt.p < pd[0].p - 1e-4)
+    # beyond the doubling a real multiplier is below -1: p4 is unstable (p4' of fig. 5.9)
+    beyond = [pt for pt in p4.points if pt.p > pd[0].p + 1e-4]
+    assert beyond and all(not pt.stable and min(m.real for m in pt.multipliers) < -1.0
+                          for pt in beyond)

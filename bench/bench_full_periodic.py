@@ -1,0 +1,78 @@
+"""The full model's coupling-induced periodic branch p4 and its period doublings
+(thesis section 5.2, figures 5.6 and 5.9-5.12; issue 3).
+
+Locates the supercritical Hopf point F of the full configuration (table 5.1) near 8.72 V,
+starts the periodic branch p4 there (``orbit_from_hopf``) and continues it upward in u
+over ``--range`` (default 8.72-9.2 V) with ``continue_periodic``. Prints every branch
+(origin, number of points, p-range, why it ended), every located bifurcation (period
+doublings with the multiplier at -1 and the period), the multipliers at each located
+period-doubling point, the number of flow runs and the wall time.
+
+``--doublings N`` follows the period-doubled branches (``PeriodicSettings.double_period``)
+up to N levels deep (the cascade p4 -> p5 -> p6 of figure 5.9); 0 (default) stops at the
+first period doubling of each branch.
+
+Run: ``nice -n 19 .venv/bin/python bench/bench_full_periodic.py [--doublings 1]``.
+Always exits 0: it is a report, not a test.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+from bench_shooting import hopf_point, runs_counter
+
+from drill_sim import load_parameters
+from drill_sim.periodic_branches import PeriodicSettings, continue_periodic, orbit_from_hopf
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--range", nargs=2, type=float, default=(8.72, 9.2), metavar=("LO", "HI"),
+                    help="u range in V (default 8.72 9.2)")
+    ap.add_argument("--doublings", type=int, default=0,
+                    help="levels of period-doubled branches to follow (default 0)")
+    ap.add_argument("--max-points", type=int, default=150,
+                    help="points per branch segment (default 150)")
+    args = ap.parse_args()
+    params = load_parameters("full")
+    t0 = time.perf_counter()
+    u_F, eq, q, omega = hopf_point(params, 8.5, 8.75)
+    print(f"Hopf point F: u = {u_F:.9f} V, omega = {omega:.6f} rad/s "
+          f"(period {2 * np.pi / omega:.6f} s), {time.perf_counter() - t0:.2f} s")
+    settings = PeriodicSettings(max_points=args.max_points,
+                                double_period=args.doublings > 0,
+                                max_doublings=max(args.doublings, 0))
+    count = runs_counter()
+    t0 = time.perf_counter()
+    res = continue_periodic(params, orbit_from_hopf(params, u_F, eq, q, omega, amplitude=0.01),
+                            p_range=tuple(args.range), directions=(+1,), settings=settings)
+    wall = time.perf_counter() - t0
+    n_pts = sum(len(b.points) for b in res.branches)
+    print(f"periodic branches from F over u in [{args.range[0]}, {args.range[1]}] V: "
+          f"{len(res.branches)} branches, {n_pts} points, {count['n']} flow runs, "
+          f"{wall:.1f} s wall ({wall / max(n_pts, 1):.2f} s per point)")
+    for i, b in enumerate(res.branches):
+        stable = sum(pt.stable for pt in b.points)
+        print(f"  branch {i} ({b.origin}): {len(b.points)} points ({stable} stable), "
+              f"u = {b.points[0].p:.6f} .. {b.points[-1].p:.6f} V, period "
+              f"{b.points[0].period:.6f} .. {b.points[-1].period:.6f} s; end: {b.end}")
+    for bf in res.bifurcations:
+        extra = {k: round(float(v), 9) for k, v in bf.data.items()
+                 if k in ("period", "multiplier")}
+        print(f"  {bf.type:18s} u = {bf.p:.7f} V  (branch {bf.branch}) {extra}")
+        if bf.type == "period_doubling" and bf.branch is not None:
+            b = res.branches[bf.branch]
+            k = int(np.argmin([abs(pt.p - bf.p) for pt in b.points]))
+            mu = ", ".join(f"{m.real:+.5f}{m.imag:+.5f}j"
+                           for m in sorted(b.points[k].multipliers, key=lambda m: m.real))
+            print(f"      multipliers of the branch point nearest it (u = {b.points[k].p:.6f} "
+                  f"V): [{mu}]")
+    for m in res.messages:
+        print(f"  {m}")
+
+
+if __name__ == "__main__":
+    main()
