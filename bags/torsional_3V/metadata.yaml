@@ -3,15 +3,15 @@ rosbag2_bagfile_information:
   compression_mode: ''
   custom_data: null
   duration:
-    nanoseconds: 49605000000
+    nanoseconds: 44435000000
   files:
   - duration:
-      nanoseconds: 49605000000
-    message_count: 36683
+      nanoseconds: 44435000000
+    message_count: 35891
     path: torsional_3V_0.mcap
     starting_time:
       nanoseconds_since_epoch: 0
-  message_count: 36683
+  message_count: 35891
   relative_file_paths:
   - torsional_3V_0.mcap
   ros_distro: rosbags
@@ -19,7 +19,7 @@ rosbag2_bagfile_information:
     nanoseconds_since_epoch: 0
   storage_identifier: mcap
   topics_with_message_count:
-  - message_count: 179
+  - message_count: 202
     topic_metadata:
       name: /motor_voltage
       offered_qos_profiles: []
@@ -27,7 +27,7 @@ rosbag2_bagfile_information:
       type: std_msgs/msg/Float64
       type_description_hash: 
         RIHS01_705ba9c3d1a09df43737eb67095534de36fd426c0587779bda2bc51fe790182a
-  - message_count: 8664
+  - message_count: 7857
     topic_metadata:
       name: /applied_voltage
       offered_qos_profiles: []
@@ -35,7 +35,7 @@ rosbag2_bagfile_information:
       type: std_msgs/msg/Float64
       type_description_hash: 
         RIHS01_705ba9c3d1a09df43737eb67095534de36fd426c0587779bda2bc51fe790182a
-  - message_count: 8664
+  - message_count: 7858
     topic_metadata:
       name: /joint_states
       offered_qos_profiles: []
@@ -43,7 +43,7 @@ rosbag2_bagfile_information:
       type: sensor_msgs/msg/JointState
       type_description_hash: 
         RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e
-  - message_count: 8664
+  - message_count: 7857
     topic_metadata:
       name: /brake_force
       offered_qos_profiles: []
@@ -51,7 +51,7 @@ rosbag2_bagfile_information:
       type: geometry_msgs/msg/WrenchStamped
       type_description_hash: 
         RIHS01_8dc3deaf06b2ab281f9f9a742a8961c328ca7cec16e3fd6586d3a5c83fa78f77
-  - message_count: 6563
+  - message_count: 8168
     topic_metadata:
       name: /joint_states_filtered
       offered_qos_profiles: []
@@ -59,7 +59,7 @@ rosbag2_bagfile_information:
       type: sensor_msgs/msg/JointState
       type_description_hash: 
         RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e
-  - message_count: 3935
+  - message_count: 3929
     topic_metadata:
       name: /clock
       offered_qos_profiles: []
@@ -67,7 +67,7 @@ rosbag2_bagfile_information:
       type: rosgraph_msgs/msg/Clock
       type_description_hash: 
         RIHS01_692f7a66e93a3c83e71765d033b60349ba68023a8c689a79e48078bcb5c58564
-  - message_count: 14
+  - message_count: 20
     topic_metadata:
       name: /diagnostics
       offered_qos_profiles: []
