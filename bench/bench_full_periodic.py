@@ -65,7 +65,9 @@ def main():
         print(f"  {bf.type:18s} u = {bf.p:.7f} V  (branch {bf.branch}) {extra}")
         if bf.type == "period_doubling" and bf.branch is not None:
             b = res.branches[bf.branch]
-            k = int(np.argmin([abs(pt.p - bf.p) for pt in b.points]))
+            # nearest in u among the points of about its period (the branch folds back)
+            T = bf.data.get("period", np.nan)
+            k = int(np.argmin([abs(pt.p - bf.p) + abs(pt.period - T) / T for pt in b.points]))
             mu = ", ".join(f"{m.real:+.5f}{m.imag:+.5f}j"
                            for m in sorted(b.points[k].multipliers, key=lambda m: m.real))
             print(f"      multipliers of the branch point nearest it (u = {b.points[k].p:.6f} "
