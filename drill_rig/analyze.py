@@ -28,15 +28,11 @@ import warnings
 from pathlib import Path
 
 from drill_rig.bag_io import BagError, BagRecoveryWarning, read_events, read_record
+from drill_rig.cli import CommandParser
 
 
 def parser() -> argparse.ArgumentParser:
-    class _Parser(argparse.ArgumentParser):
-        def error(self, message):
-            print(f"drill-rig: error: analyze: {message}", file=sys.stderr)
-            raise SystemExit(2)
-
-    p = _Parser(prog="drill-rig analyze",
+    p = CommandParser(prog="drill-rig analyze",
                 description="Classification (stuck / equilibrium / limit cycle) and the "
                 "figures 4.17, 4.20, 5.5/5.8 from a recorded bag.")
     p.add_argument("bag", help="bag folder (as written by drill-rig recorder)")

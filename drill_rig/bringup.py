@@ -20,6 +20,7 @@ import signal
 import sys
 import time
 
+from drill_rig.cli import CommandParser
 from drill_rig.params import split_ros_args
 from drill_rig.processes import ProcessError, ProcessGroup
 from drill_sim.parameters import ParameterError, load_parameters
@@ -28,14 +29,10 @@ READY_TIMEOUT_S = 60.0     # a loaded 2-core machine may take this long to start
 POLL_S = 0.2
 
 
-class _Parser(argparse.ArgumentParser):
-    def error(self, message):
-        print(f"drill-rig: error: up: {message}", file=sys.stderr)
-        raise SystemExit(2)
 
 
 def parser() -> argparse.ArgumentParser:
-    p = _Parser(prog="drill-rig up", description="Start plant, filter (and with --bag the "
+    p = CommandParser(prog="drill-rig up", description="Start plant, filter (and with --bag the "
                 "recorder) as separate processes; Ctrl-C stops them all.")
     p.add_argument("--config", required=True, help="rig config: torsional, full or a YAML")
     p.add_argument("--bag", help="record into this new bag folder (drill-rig recorder)")

@@ -13,8 +13,18 @@ the same ``main`` through its own console script.
 
 from __future__ import annotations
 
+import argparse
 import importlib
 import sys
+
+
+class CommandParser(argparse.ArgumentParser):
+    """argparse for a ``drill-rig <sub>`` command: a usage error is one line
+    ``drill-rig: error: <sub>: ...`` and exit code 2, as every bad input here."""
+
+    def error(self, message):
+        print(f"drill-rig: error: {self.prog.split()[-1]}: {message}", file=sys.stderr)
+        raise SystemExit(2)
 
 #: subcommand -> (module, one-line help)
 SUBCOMMANDS = {

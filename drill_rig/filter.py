@@ -33,6 +33,7 @@ import sys
 import numpy as np
 
 from drill_rig import cdr, interface
+from drill_rig.cli import CommandParser
 from drill_rig.params import (
     NodeParam,
     check_node_value,
@@ -414,14 +415,10 @@ class FilterNode:
             pass
 
 
-class _Parser(argparse.ArgumentParser):
-    def error(self, message):
-        print(f"drill-rig: error: filter: {message}", file=sys.stderr)
-        raise SystemExit(2)
 
 
 def parser() -> argparse.ArgumentParser:
-    p = _Parser(prog="drill-rig filter", description="Velocities from the encoder angles "
+    p = CommandParser(prog="drill-rig filter", description="Velocities from the encoder angles "
                 "(differentiation + causal low-pass), LVDT low-pass and r.",
                 epilog="ROS options follow --ros-args: -p velocity_cutoff:=200.0, "
                 "-p lvdt_cutoff:=5.0, -p rate:=1000.0, -p use_sim_time:=true, "

@@ -48,6 +48,7 @@ from pathlib import Path
 import numpy as np
 
 from drill_rig import cdr, interface
+from drill_rig.cli import CommandParser
 from drill_rig.params import (
     NodeParam,
     check_node_value,
@@ -643,14 +644,10 @@ def _duration(seconds: float):
 
 
 # ---------------------------------------------------------------------- command line
-class _Parser(argparse.ArgumentParser):
-    def error(self, message):
-        print(f"drill-rig: error: {self.prog.split()[-1]}: {message}", file=sys.stderr)
-        raise SystemExit(2)
 
 
 def parser() -> argparse.ArgumentParser:
-    p = _Parser(prog="drill-rig plant", description="The simulated drill-string rig: "
+    p = CommandParser(prog="drill-rig plant", description="The simulated drill-string rig: "
                 "motor_voltage in, encoder/LVDT/brake-force topics out.",
                 epilog="ROS options follow --ros-args: -p NAME:=VALUE for any rig parameter "
                 "(T_sl, added_mass, lvdt_noise_std, ...) or node parameter (rate, "

@@ -35,6 +35,7 @@ from drill_rig.bag_io import (
     BagRecoveryWarning,
     open_bag,
 )
+from drill_rig.cli import CommandParser
 
 DEFAULT_CLOCK_HZ = 100.0
 DEFAULT_WAIT_S = 3.0
@@ -45,12 +46,7 @@ MAX_SLEEP_S = 0.1
 
 
 def parser() -> argparse.ArgumentParser:
-    class _Parser(argparse.ArgumentParser):
-        def error(self, message):
-            print(f"drill-rig: error: play: {message}", file=sys.stderr)
-            raise SystemExit(2)
-
-    p = _Parser(prog="drill-rig play", description="Republish a bag with /clock.")
+    p = CommandParser(prog="drill-rig play", description="Republish a bag with /clock.")
     p.add_argument("bag", help="bag folder")
     p.add_argument("--rate", type=float, default=1.0,
                    help="log-time seconds per wall second (default 1)")

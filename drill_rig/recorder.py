@@ -34,6 +34,7 @@ import time
 
 from drill_rig import interface
 from drill_rig.bag_io import TOPIC_TYPES, BagError, BagWriter, check_output_folder
+from drill_rig.cli import CommandParser
 
 DEFAULT_SPLIT_DURATION_S = 60.0
 DISCOVERY_PERIOD_S = 0.5     # graph poll for topics of unknown type
@@ -184,12 +185,7 @@ def drain(ex, recorder: Recorder, abort) -> int:
 
 
 def parser() -> argparse.ArgumentParser:
-    class _Parser(argparse.ArgumentParser):
-        def error(self, message):
-            print(f"drill-rig: error: recorder: {message}", file=sys.stderr)
-            raise SystemExit(2)
-
-    p = _Parser(prog="drill-rig recorder",
+    p = CommandParser(prog="drill-rig recorder",
                 description="Record the rig's topics into a rosbag2 bag (MCAP storage).")
     p.add_argument("--output", "-o", required=True,
                    help="new bag folder (must not exist; its parent must be writable)")
