@@ -37,6 +37,7 @@ from drill_rig.cli import CommandParser
 from drill_rig.params import (
     NodeParam,
     check_node_value,
+    command_line_values,
     declare_node_parameters,
     read_node_parameters,
     split_ros_args,
@@ -434,12 +435,9 @@ def main(argv=None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     own, ros_args = split_ros_args(argv)
     args = parser().parse_args(own)
-    overrides = {}
     try:
-        for key in ("rate", "velocity_cutoff", "lvdt_cutoff"):
-            value = getattr(args, key)
-            if value is not None:
-                overrides[key] = check_node_value(_ROWS[key], value, "command line")
+        overrides = command_line_values(args, _ROWS, ("rate", "velocity_cutoff",
+                                                      "lvdt_cutoff"))
     except ParameterError as exc:
         print(f"drill-rig: error: {exc}", file=sys.stderr)
         return 2

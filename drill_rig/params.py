@@ -197,6 +197,17 @@ def declare_node_parameters(node, rows: Sequence[NodeParam]) -> None:
         node.declare_parameter(row.name, row.default, d)
 
 
+def command_line_values(args, rows: dict, keys) -> dict:
+    """The node parameters given as ``--options`` (``args.<key>`` not None), validated by
+    :func:`check_node_value`; ParameterError naming the first bad one."""
+    values = {}
+    for key in keys:
+        value = getattr(args, key)
+        if value is not None:
+            values[key] = check_node_value(rows[key], value, "command line")
+    return values
+
+
 def check_node_value(row: NodeParam, value: Any, source: str) -> Any:
     """Validate one node parameter; ParameterError naming it and the value if bad."""
     where = f"{source}: parameter {row.name!r} = {value!r}"

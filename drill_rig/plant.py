@@ -52,6 +52,7 @@ from drill_rig.cli import CommandParser
 from drill_rig.params import (
     NodeParam,
     check_node_value,
+    command_line_values,
     declare_node_parameters,
     declare_rig_parameters,
     read_node_parameters,
@@ -667,22 +668,15 @@ def main(argv=None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     own, ros_args = split_ros_args(argv)
     args = parser().parse_args(own)
-    overrides = {}
-    if args.sim_time:
-        overrides["sim_time"] = True
-    for key in ("real_time_factor", "rate", "command_timeout"):
-        value = getattr(args, key)
-        if value is not None:
-            try:
-                overrides[key] = check_node_value(_NODE_ROWS[key], value, "command line")
-            except ParameterError as exc:
-                print(f"drill-rig: error: {exc}", file=sys.stderr)
-                return 2
     try:
+        overrides = command_line_values(args, _NODE_ROWS, ("real_time_factor", "rate",
+                                                           "command_timeout"))
         params = load_parameters(args.config) if args.config else RigParameters()
     except ParameterError as exc:
         print(f"drill-rig: error: {exc}", file=sys.stderr)
         return 2
+    if args.sim_time:
+        overrides["sim_time"] = True
     if args.config:
         overrides["config"] = args.config
     if args.sim_time or any("sim_time:=true" in a.lower() for a in ros_args):
