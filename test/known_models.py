@@ -91,3 +91,26 @@ class BeltOscillator(_Known):
         x, vr = y[1], y[3]
         dv = 0.0 if s_l == 0 else (-self.k * x - s_l * self.F_d) / self.m
         return (0.0, vr + self.v_b, 0.0, dv)
+
+
+class RepellingCycle(_Known):
+    """z' = i omega z + mu z (|z|^2 - 1) / (1 + |z|^4) with z = alpha + i (omega_l -
+    offset): the unit circle is an unstable limit cycle (period 2 pi / omega, radial
+    multiplier exp(2 pi mu / omega), e.g. 1.0e6 for mu = 2.2, omega = 1); inside it the
+    orbits spiral into the origin, outside they grow without blowing up."""
+
+    def __init__(self, mu: float, omega: float, offset: float = 10.0):
+        self.mu, self.omega, self.offset = mu, omega, offset
+        self.lower = _Interval(-1.0, 1.0)
+
+    def multiplier(self) -> float:
+        return math.exp(2 * math.pi * self.mu / self.omega)
+
+    def lower_holding_torque(self, y, u, s_u, fixed=True):
+        return 0.0
+
+    def rhs(self, y, u, s_u, s_l, fixed=True):
+        x, w = y[1], y[3] - self.offset
+        r2 = x * x + w * w
+        g = self.mu * (r2 - 1.0) / (1.0 + r2 * r2)
+        return (0.0, g * x - self.omega * w, 0.0, self.omega * x + g * w)
