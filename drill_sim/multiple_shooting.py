@@ -549,7 +549,7 @@ def find_periodic_orbit_multiple(model: RigModel, u: float, state, period: float
     if not np.all(np.isfinite(state)):
         bad = np.argwhere(~np.isfinite(state))[0]
         raise ShootingInputError(f"state is not finite: entry {model.state_names[bad[-1]]} = "
-                         f"{state[tuple(bad)]!r}")
+                         f"{float(state[tuple(bad)])!r}")
     if period is not None and not (math.isfinite(float(period)) and period > 0):
         raise ShootingInputError(f"period must be a positive number of seconds, got {period!r}")
     if section not in ("auto", "period", "stick_onset"):
