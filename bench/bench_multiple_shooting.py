@@ -11,7 +11,8 @@ segments:
 * the stable Hopf normal form (the analytic limit cycle);
 * the torsional rig's stick-slip orbit p2 at 3 V (stick-onset and period sections);
 * the torsional rig's unstable orbit p3 (from Hopf C) at 2.95 V, near its largest
-  multiplier, started from the continued branch point at 2.9 V.
+  multiplier, started from the continued branch point at 2.9 V;
+* the full model's stick-slip orbit at 3 V.
 
 Run: ``.venv/bin/python bench/bench_multiple_shooting.py [--skip-rig]``.
 """
@@ -128,6 +129,17 @@ def rig_p2():
           segments=4, section="period")
 
 
+def full_p2():
+    model = make_model(load_parameters("full"))
+    y = simulate(model, 60.0, 3.0, rtol=1e-8).simulator.y
+    print("full model (5.1) stick-slip orbit at 3 V, guess: 60 s simulated from rest")
+    solve("single (stick onset)", find_periodic_orbit, model, 3.0, y, 4.78)
+    solve("multiple N=3 stick onset", find_periodic_orbit_multiple, model, 3.0, y, 4.78,
+          segments=3, section="stick_onset")
+    solve("multiple N=3 period", find_periodic_orbit_multiple, model, 3.0, y, 4.78,
+          segments=3, section="period")
+
+
 def rig_p3():
     params = load_parameters("torsional")
     model = make_model(params)
@@ -156,6 +168,7 @@ def main():
     if not args.skip_rig:
         rig_p2()
         rig_p3()
+        full_p2()
 
 
 if __name__ == "__main__":

@@ -116,6 +116,19 @@ def test_stick_slip_orbit_p2_at_3_V_agrees_with_single_shooting(torsional, p2_si
         single.state, abs=1e-7)
 
 
+def test_full_model_stick_slip_orbit_at_3_V_agrees_with_single_shooting(full):
+    y = simulate(full, 60.0, 3.0, rtol=1e-8).simulator.y
+    single = find_periodic_orbit(full, 3.0, y, 4.78)
+    multi = find_periodic_orbit_multiple(full, 3.0, y, 4.78, segments=3,
+                                         section="stick_onset")
+    assert multi.period == pytest.approx(single.period, abs=1e-9)
+    assert multi.state == pytest.approx(single.state, abs=1e-8)
+    assert multi.profile.r_max == pytest.approx(single.profile.r_max, rel=1e-5)
+    a, b = np.sort(np.abs(multi.multipliers)), np.sort(np.abs(single.multipliers))
+    assert a[-1] == pytest.approx(1.0, abs=1e-9) and a == pytest.approx(b, abs=1e-4)
+    assert multi.stable and multi.consistent
+
+
 def test_unstable_orbit_p3_from_hopf_C_agrees_with_single_shooting(torsional_params,
                                                                    torsional):
     from drill_sim.equilibria import equilibria
