@@ -10,7 +10,10 @@ period-doubling point, the number of flow runs and the wall time.
 
 ``--doublings N`` follows the period-doubled branches (``PeriodicSettings.double_period``)
 up to N levels deep (the cascade p4 -> p5 -> p6 of figure 5.9); 0 (default) stops at the
-first period doubling of each branch.
+first period doubling of each branch. Each doubled branch is followed up to its own
+period doubling (``doubled_to_doubling``; ``--whole-doubled`` to the end of the range).
+With two or more doublings the cascade's PD values, their intervals and the ratios of
+successive intervals (Feigenbaum's delta is their limit, 4.6692...) are printed.
 
 Run: ``nice -n 19 .venv/bin/python bench/bench_full_periodic.py [--doublings 1]``.
 Always exits 0: it is a report, not a test.
@@ -36,6 +39,8 @@ def main():
                     help="levels of period-doubled branches to follow (default 0)")
     ap.add_argument("--max-points", type=int, default=150,
                     help="points per branch segment (default 150)")
+    ap.add_argument("--whole-doubled", action="store_true",
+                    help="follow each doubled branch to the end of the range")
     args = ap.parse_args()
     params = load_parameters("full")
     t0 = time.perf_counter()
@@ -44,7 +49,8 @@ def main():
           f"(period {2 * np.pi / omega:.6f} s), {time.perf_counter() - t0:.2f} s")
     settings = PeriodicSettings(max_points=args.max_points,
                                 double_period=args.doublings > 0,
-                                max_doublings=max(args.doublings, 0))
+                                max_doublings=max(args.doublings, 0),
+                                doubled_to_doubling=not args.whole_doubled)
     count = runs_counter()
     t0 = time.perf_counter()
     res = continue_periodic(params, orbit_from_hopf(params, u_F, eq, q, omega, amplitude=0.01),
@@ -74,6 +80,31 @@ def main():
                   f"V): [{mu}]")
     for m in res.messages:
         print(f"  {m}")
+    cascade(res)
+
+
+def cascade(res):
+    """The first period doubling of each level (p4, then each doubled branch from the
+    one before), their intervals and the ratios of successive intervals."""
+    levels = []
+    for i, b in enumerate(res.branches):
+        pds = sorted((bf.p, bf.data.get("period", np.nan)) for bf in res.bifurcations
+                     if bf.type == "period_doubling" and bf.branch == i)
+        if pds and (i == 0 or b.origin == "period_doubling"):
+            levels.append((pds[0][1], pds[0][0]))
+    if len(levels) < 2:
+        return
+    print("cascade (first period doubling of each level):")
+    for k, (T, p) in enumerate(levels):
+        print(f"  period-{2 ** k} orbit doubles at u = {p:.7f} V (its period there "
+              f"{T:.4f} s)")
+    d = np.diff([p for _, p in levels])
+    print("  intervals between successive doublings: "
+          + ", ".join(f"{x:.7f} V" for x in d))
+    if d.size >= 2:
+        print("  ratios of successive intervals: "
+              + ", ".join(f"{a / b:.3f}" for a, b in zip(d[:-1], d[1:], strict=True))
+              + "  (Feigenbaum's delta: 4.669)")
 
 
 if __name__ == "__main__":

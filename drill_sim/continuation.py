@@ -67,6 +67,8 @@ class ContinuationSettings:
     locate_tol: float = 1e-6    #: arclength accuracy of located test-function zeros
     max_angle: float = 0.5      #: rad: largest turn of the tangent accepted in one step
     refresh: float = 0.3        #: recompute J once when the residual falls slower than this
+    #: names of test functions whose first located zero ends the branch (stop "zero: NAME")
+    stop_at: tuple = ()
 
 
 @dataclass
@@ -283,6 +285,9 @@ def continue_branch(problem, X0: np.ndarray, *, scale=None, direction: float = 1
             return ContinuationResult(points, zeros, "range")
         points.append(new)
         _detect(problem, points, zeros, scale, settings)
+        hit = [z.name for z in zeros if z.name in settings.stop_at]
+        if hit:
+            return ContinuationResult(points, zeros, f"zero: {hit[0]}")
         ds_cap = min(settings.ds_max, 1.25 * ds_cap)
         iters = new.data.get("_iterations", 3)
         if iters <= settings.easy:
@@ -366,3 +371,71 @@ def _detect(problem, points, zeros, scale, settings):
         except (ConvergenceError, EvaluationError):
             pt = b
         zeros.append(LocatedZero(name, len(points) - 1, pt))
+
+
+class BranchSwitchError(RuntimeError):
+    """No point of the new branch was found next to a branch point; the message lists
+    the steps tried and what each gave."""
+
+
+def switch_branch(problem, X_bp: np.ndarray, t_old: np.ndarray, direction: np.ndarray, *,
+                  scale=None, steps=(1e-2, 3e-3, 3e-2, 1e-3, 1e-1, 3e-4),
+                  exclude=(), accept=None,
+                  settings: ContinuationSettings | None = None) -> ContinuationPoint:
+    """The first point of a branch that crosses a known branch at the branch point X_bp
+    (e.g. the doubled orbit at a period doubling; Keller's method, Allgower & Georg ch.
+    8, AUTO's switch at PD points).
+
+    ``t_old``: the old branch's unit tangent at X_bp, ``direction``: the new branch's
+    direction (the critical null vector, e.g. the eigenvector of the multiplier -1
+    extended by zeros), both in scaled unknowns X / scale. The new direction is made
+    orthogonal to ``t_old`` and to the vectors ``exclude`` (e.g. a phase shift along the
+    old orbit), t_new; then for each step h of ``steps`` Newton solves F(X) = 0 on the
+    hyperplane t_new . (X - X_bp) = h (scaled) from the predictor X_bp + h t_new. The
+    old branch meets that hyperplane only at a distance of order sqrt(h) from X_bp, so
+    the corrector falls back onto it only when h is too large or too small for the
+    nonlinearity: a converged point that ``accept(point)`` refuses (the caller's test
+    that it is not on the old branch; without ``accept``: a component along t_old
+    beyond 2 h) is dropped, and the next step is tried.
+
+    Returns the converged point with its tangent oriented along t_new (pass it to
+    :func:`continue_branch` as ``first``). Raises BranchSwitchError."""
+    settings = settings or ContinuationSettings()
+    X_bp = np.asarray(X_bp, float)
+    scale = np.ones(X_bp.size) if scale is None else np.asarray(scale, float)
+    basis = [np.asarray(t_old, float) / np.linalg.norm(t_old)]
+    for e in exclude:
+        e = np.asarray(e, float)
+        for b in basis:
+            e = e - (e @ b) * b
+        if np.linalg.norm(e) > 1e-12:
+            basis.append(e / np.linalg.norm(e))
+    t = np.asarray(direction, float)
+    for b in basis:
+        t = t - (t @ b) * b
+    if not np.linalg.norm(t) > 1e-12:
+        raise BranchSwitchError("the new direction lies along the old branch: no branch "
+                                "point to switch at")
+    t = t / np.linalg.norm(t)
+    base = X_bp / scale
+    tried = []
+    for h in steps:
+        X0 = (base + h * t) * scale
+        try:
+            X, F, info, it = newton(problem, X0, t, t @ base + h, scale, settings)
+        except (ConvergenceError, EvaluationError) as exc:
+            tried.append(f"h = {h:g}: {exc}")
+            continue
+        pt = _point(problem, X, F, info, None, t, scale)
+        pt.data["_iterations"] = it
+        along_old = abs(float(basis[0] @ (X / scale - base)))
+        if accept is None and along_old > 2 * h:
+            tried.append(f"h = {h:g}: fell back onto the old branch ({along_old:.3g} along "
+                         "it)")
+            continue
+        if accept is not None and not accept(pt):
+            tried.append(f"h = {h:g}: the point found is refused (old branch)")
+            continue
+        return pt
+    raise BranchSwitchError("no point of the new branch next to p = "
+                            f"{X_bp[-1]:.8g}: " + "; ".join(tried))

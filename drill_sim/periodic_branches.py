@@ -33,12 +33,14 @@ import numpy as np
 
 from .branches import Bifurcation, Branch, BranchPoint
 from .continuation import (
+    BranchSwitchError,
     ContinuationSettings,
     ConvergenceError,
     EvaluationError,
     continue_branch,
     newton,
     null_vector,
+    switch_branch,
 )
 from .models import make_model
 from .parameters import RigParameters
@@ -88,7 +90,10 @@ class PeriodicSettings:
     period_scale: float = 1.0      #: weight of the period (s)
     locate: bool = True            #: locate fold / PD / NS points by the secant method
     double_period: bool = True     #: switch onto doubled branches at PD points
-    max_doublings: int = 2
+    max_doublings: int = 2         #: depth of the cascade followed (doubled branches)
+    #: a doubled branch ends at its own period doubling (where the next level starts)
+    #: instead of going on, unstable, to the end of the range
+    doubled_to_doubling: bool = True
     hopf_end: float = 1e-4         #: rad/s: an orbit this small has shrunk onto a Hopf point
 
 
@@ -410,6 +415,8 @@ def _follow(sys, guess: OrbitGuess, direction, p_range, settings, out: PeriodicR
         X0 = prob.unknowns(state, seg_start.period, seg_start.p)
         cs = ContinuationSettings(ds=settings.ds, ds_max=settings.ds_max,
                                   ds_min=settings.ds_min, max_points=settings.max_points)
+        if depth > 0 and settings.doubled_to_doubling:
+            cs.stop_at = ("period_doubling",)
         tangent = None
         if tangent_full is not None:
             t = np.asarray(tangent_full, float)
@@ -534,39 +541,68 @@ def _record_zero(sys, prob, z, bi, out, settings, direction, p_range, depth):
 
 
 def _double(sys, prob, pt, T, out, settings, p_range, depth):
-    """Start the period-doubled branch at a located PD point: guess along the
-    eigenvector of the multiplier -1, on twice the period."""
+    """Switch onto the period-doubled branch at a located PD point and follow it.
+
+    The doubled orbit solves the fixed-period problem on 2T, where the old orbit (run
+    twice) is a solution too: the two branches cross at the PD point. Its first point is
+    found by :func:`drill_sim.continuation.switch_branch`: from x_pd + h v (v the
+    eigenvector of the multiplier -1 of the monodromy matrix, period 2T) on the
+    hyperplane through that predictor orthogonal to the old branch's tangent and to the
+    phase shift along the old orbit, so Newton cannot fall back onto the old branch; a
+    point that already closes after half its period (the old orbit) is refused and the
+    next step h tried."""
     if prob.stick:
-        M = prob.section_map_jacobian(pt.J)
-    else:
-        M = prob.monodromy(pt.J)
-    w, V = np.linalg.eig(M)
+        _follow_doubled_stick(sys, pt, out)
+        return
+    model = sys.model(pt.p)
+    n = prob.idx.size
+    w, V = np.linalg.eig(prob.monodromy(pt.J))
     k = int(np.argmin(np.abs(w + 1.0)))
     v = np.real(V[:, k])
-    model = sys.model(pt.p)
-    full = np.zeros(model.n)
-    full[prob.idx] = v
+    x_pd = np.array(pt.X[:-2], float)
     base = prob.state_of(pt.X)
-    amp = 1e-3 * max(1.0, float(np.linalg.norm(base[prob.idx] / model.state_scale()[prob.idx])))
-    guess = OrbitGuess(pt.p, base + amp * full / np.linalg.norm(v), 2 * T, "period_doubling",
-                       tangent=full, base=base, section="stick_onset" if prob.stick else "period")
-    if prob.stick:
-        guess.period = T
+    doubled = make_problem(model, sys, base, 2 * T, "period", sys.parameter)
+    doubled.p_name = sys.parameter
+    doubled.set_reference(x_pd, pt.p)
+    scale = _scale(doubled, model, settings, pt.p)
+    X2 = np.concatenate([x_pd, [2 * T, pt.p]])
+    t_old = np.array(pt.tangent, float)          # old branch, scaled (x, T, p)
+    t_old[n] *= 2.0                              # ... on twice the period
+    t_old /= np.linalg.norm(t_old)
+    direction = np.concatenate([v / scale[:n], [0.0, 0.0]])
+    phase = np.concatenate([doubled.f_ref * scale[:n], [0.0, 0.0]])   # f, scaled
+
+    def not_old(cand):
+        # the old orbit closes after half the period: |phi_{T2/2}(x) - x| ~ Newton's tol
+        x, T2, p = cand.X[:-2], float(cand.X[-2]), float(cand.X[-1])
+        half = sys(p).run(doubled.lift(x, p), 0.5 * T2)
+        gap = np.linalg.norm((half.y[prob.idx] - x) / scale[:n])
+        return gap > 1e-5 * max(1.0, float(np.linalg.norm(x / scale[:n])))
+
+    cs = ContinuationSettings(max_iter=10)
+    where = _where(sys, pt.p)
+    try:
+        first = switch_branch(doubled, X2, t_old, direction, scale=scale, exclude=(phase,),
+                              accept=not_old, settings=cs)
+    except BranchSwitchError as exc:
+        out.messages.append(f"switching onto the doubled branch at {where} failed: {exc}")
+        return
+    state1 = doubled.state_of(first.X)
+    guess = OrbitGuess(first.p, state1, float(first.X[-2]), "period_doubling",
+                       tangent=first.tangent * scale, base=base, section="period")
+    out.messages.append(f"period doubling at {where}: switched onto the doubled branch "
+                        f"(period {guess.period:.6g} s) at {_where(sys, first.p)}")
     n_before = len(out.branches)
     try:
-        if prob.stick:
-            _follow_doubled_stick(sys, guess, p_range, settings, out, depth)
-        else:
-            _follow(sys, guess, +1, p_range, settings, out, depth + 1)
+        _follow(sys, guess, +1, p_range, settings, out, depth + 1)
     except ShootingError as exc:
-        out.messages.append(f"switching onto the doubled branch at {_where(sys, pt.p)} "
-                            f"failed: {exc}")
+        out.messages.append(f"the doubled branch from {where} failed: {exc}")
     for b in out.branches[n_before:]:
         b.origin = "period_doubling"
 
 
-def _follow_doubled_stick(sys, guess, p_range, settings, out, depth):
-    out.messages.append(f"period doubling of a stick-slip orbit at {_where(sys, guess.p)}: "
+def _follow_doubled_stick(sys, pt, out):
+    out.messages.append(f"period doubling of a stick-slip orbit at {_where(sys, pt.p)}: "
                         "doubled branch on the stick-onset section with two returns is not "
                         "followed")
 

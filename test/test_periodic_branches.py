@@ -148,3 +148,32 @@ def test_full_p4_from_supercritical_hopf_F_is_stable_up_to_a_period_doubling_nea
     beyond = [pt for pt in p4.points if pt.p > pd[0].p + 1e-4]
     assert beyond and all(not pt.stable and min(m.real for m in pt.multipliers) < -1.0
                           for pt in beyond)
+
+
+# the period-2 orbit on p5 at 8.748782552757 V (bench/bench_full_periodic.py --doublings 1,
+# state in the model's order, period in s): just below p5's own period doubling
+P5_U = 8.748782552757095
+P5_PERIOD = 15.857513705483731
+P5_STATE = [0.0, -6.480076233962836, -0.017497924599227846, -0.021752758716287682,
+            15.288676589960193, 15.570670371014469, 0.004609524134161148,
+            -0.0024060332496628510]
+
+
+def test_full_p5_doubles_again_near_8_7489_V_onto_a_stable_period_4_branch(full_params):
+    """Figure 5.9(b): the period-2 branch p5 has its own period doubling (our model:
+    8.7489304 V); the switch lands on the period-4 orbit (twice p5's period, stable just
+    above the doubling), not back on p5."""
+    start = OrbitGuess(P5_U, np.array(P5_STATE), P5_PERIOD, "simulation", section="period")
+    res = continue_periodic(full_params, start, p_range=(8.7487, 8.7492), directions=(+1,),
+                            settings=PeriodicSettings(max_points=4, max_doublings=1))
+    pd = [b for b in res.bifurcations if b.type == "period_doubling"]
+    assert len(pd) == 1
+    assert pd[0].p == pytest.approx(8.7489304, abs=2e-6)
+    assert pd[0].data["multiplier"] == pytest.approx(-1.0, abs=1e-5)
+    assert pd[0].data["period"] == pytest.approx(15.8667, abs=1e-3)
+    p5, p6 = res.branches
+    assert p6.origin == "period_doubling" and len(p6.points) >= 2
+    assert all(pt.period == pytest.approx(2 * pd[0].data["period"], rel=2e-3)
+               for pt in p6.points)
+    assert all(pt.p > pd[0].p and pt.stable and not pt.stick for pt in p6.points)
+    assert [pt.stable for pt in p5.points if pt.p > pd[0].p + 1e-5] == [False]
