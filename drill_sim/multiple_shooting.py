@@ -64,7 +64,7 @@ from .shooting import (
 
 __all__ = ["MultiRun", "MultipleShootingOrbit", "MultipleShootingProblem", "ShootingError",
            "ShootingInputError", "find_periodic_orbit_multiple", "hopf_nodes",
-           "newton_condition", "node_times"]
+           "MULTIPLIER_THRESHOLD", "newton_condition", "node_times", "segments_for"]
 
 #: nodes keep at least this fraction of the period away from any event
 EVENT_MARGIN = 0.02
@@ -72,6 +72,23 @@ EVENT_MARGIN = 0.02
 
 class ShootingInputError(ShootingError, ValueError):
     """A bad argument (segment count, guess, period): a ShootingError and a ValueError."""
+
+
+#: multiple shooting pays off above this largest multiplier (single shooting has then lost
+#: about log10 of it in digits, and its finite-difference columns span that growth)
+MULTIPLIER_THRESHOLD = 1e3
+
+
+def segments_for(largest_multiplier: float, growth: float = 10.0,
+                 max_segments: int = 64) -> int:
+    """Segments N so that each one grows perturbations by at most ``growth``:
+    N = ceil(log(|mu_max|) / log(growth)), at least 2, at most ``max_segments``."""
+    g = abs(float(largest_multiplier))
+    if not math.isfinite(g):
+        return max_segments
+    if g <= growth:
+        return 2
+    return int(min(max_segments, max(2, math.ceil(math.log(g) / math.log(growth) - 1e-12))))
 
 
 def newton_condition(J) -> float:
@@ -184,15 +201,17 @@ class MultipleShootingProblem:
 
     # ------------------------------------------------------------ layout
     def setup(self, model: RigModel):
-        self.idx = free_indices(model, stick=False)
-        self.idx0 = free_indices(model, stick=True) if self.stick else self.idx
+        # idx: node 0's unknowns, as the single-shooting problems' idx (the section's
+        # coordinates for "stick_onset"); idx_slip: the other nodes' (slip states)
+        self.idx_slip = free_indices(model, stick=False)
+        self.idx = free_indices(model, stick=True) if self.stick else self.idx_slip
         self.template[model.THETA_U] = 0.0
         if self.stick:
             self.template[model.OMEGA_L] = 0.0
         self._omega_l = model.OMEGA_L
         self._full_scale = model.state_scale()
-        self._scale = self._full_scale[self.idx]
-        n0, n = self.idx0.size, self.idx.size
+        self._scale = self._full_scale[self.idx_slip]
+        n0, n = self.idx.size, self.idx_slip.size
         self.sizes = [n0] + [n] * (self.segments - 1)
         self.offsets = np.concatenate([[0], np.cumsum(self.sizes)]).astype(int)
         # residual rows: segment i's continuity gap (the size of node i + 1), in order
@@ -206,7 +225,7 @@ class MultipleShootingProblem:
 
     def node_index(self, i: int) -> np.ndarray:
         """Model-state indices of node i's unknowns."""
-        return self.idx0 if i == 0 else self.idx
+        return self.idx if i == 0 else self.idx_slip
 
     def nodes(self, X) -> list[np.ndarray]:
         return [X[self.offsets[i]:self.offsets[i + 1]] for i in range(self.segments)]
@@ -239,7 +258,7 @@ class MultipleShootingProblem:
         flow = self.flow_at(p)
         y0 = np.array(state, float)
         if self.stick:
-            run = flow.to_section(self.lift(y0[self.idx0], p), 1, self.t_max(), dense=True)
+            run = flow.to_section(self.lift(y0[self.idx], p), 1, self.t_max(), dense=True)
         else:
             run = flow.run(y0, period, dense=True)
         t = node_times(run, self.segments, start_stuck=self.stick)
@@ -272,7 +291,7 @@ class MultipleShootingProblem:
     # ------------------------------------------------------------ residual
     def set_reference(self, x, p):
         """Phase condition about node 0 at x (state-scaled normal, as PeriodProblem)."""
-        f = self.flow_at(p).field(self.lift(x, p))[self.idx] / self._scale
+        f = self.flow_at(p).field(self.lift(x, p))[self.idx_slip] / self._scale
         self.x_ref = np.array(x, float)
         self.f_ref = f / max(np.linalg.norm(f), 1e-300) / self._scale
 
@@ -406,7 +425,7 @@ class MultipleShootingProblem:
         M = self.monodromy(J)
         mu = np.linalg.eigvals(M)
         mu = mu[np.argsort(-np.abs(mu))]
-        idx = self.idx0
+        idx = self.idx
         f = self.flow_at(p).field(state)[idx]
         err = (math.nan if self.stick else
                float(np.linalg.norm(M @ f - f) / max(np.linalg.norm(f), 1e-300)))
@@ -439,6 +458,11 @@ class MultipleShootingProblem:
         return np.concatenate(parts + [np.asarray(tail, float)])
 
     # ------------------------------------------------------------ the orbit
+    def describe(self, X, J, info, iterations: int = 0) -> MultipleShootingOrbit:
+        """The orbit at a converged X (the counterpart of :func:`drill_sim.shooting.describe`,
+        which would measure the orbit on one run over the whole period)."""
+        return describe_multiple(self, X, J, info, None, iterations)
+
     def profile(self, X, info) -> OrbitProfile:
         """Extremes over the orbit from dense runs of each segment (a single run over the
         period would leave a strongly unstable orbit), and the minimal-period check:
@@ -451,7 +475,8 @@ class MultipleShootingProblem:
         profs = [orbit_profile(flow, self.lift(nodes[i], p, i), r.T)
                  for i, r in enumerate(info.runs)]
         y0 = self.lift(nodes[0], p, 0)
-        size = max(float(np.linalg.norm((self.lift(x, p, i)[self.idx] - y0[self.idx])
+        ids = self.idx_slip
+        size = max(float(np.linalg.norm((self.lift(x, p, i)[ids] - y0[ids])
                                         / self._scale)) for i, x in enumerate(nodes))
         size = size or 1.0
         sub = 1
@@ -459,7 +484,7 @@ class MultipleShootingProblem:
             tk = T / k
             i = int(np.searchsorted(starts, tk, side="right") - 1)
             y = flow.run(self.lift(nodes[i], p, i), tk - starts[i]).y
-            if np.linalg.norm((y[self.idx] - y0[self.idx]) / self._scale) < 1e-4 * size:
+            if np.linalg.norm((y[ids] - y0[ids]) / self._scale) < 1e-4 * size:
                 sub = k
                 break
         wmax = max(q.omega_l_max for q in profs)

@@ -17,12 +17,14 @@ from drill_sim.multiple_shooting import (
     find_periodic_orbit_multiple,
     hopf_nodes,
     newton_condition,
+    segments_for,
 )
 from drill_sim.shooting import (
     Flow,
     PeriodicOrbit,
     PeriodProblem,
     ShootingError,
+    describe,
     find_periodic_orbit,
 )
 from drill_sim.simulator import simulate
@@ -79,6 +81,7 @@ def test_strongly_unstable_cycle_single_shooting_fails_multiple_shooting_converg
     assert abs(orbit.nontrivial[0]) == pytest.approx(G, rel=1e-4)
     assert not orbit.stable and orbit.residual < 1e-9
     assert newton_condition(orbit.jacobian) < 100
+    assert segments_for(G) == 7                        # growth of at most 10 per segment
     # single shooting's own matrix even at the exact orbit: condition ~ G, a residual
     # of the run's error times G, and finite differences taken over an O(1) excursion
     flow = Flow(model, 0.0)
@@ -175,6 +178,12 @@ def test_multiple_shooting_problem_follows_the_continuation_protocol():
         assert prob.period_of(pt.X, pt.info) == pytest.approx(math.pi, rel=1e-8)
         mu = prob.multipliers(pt.J)[1]
         assert mu[0].real == pytest.approx(math.exp(-4 * math.pi * pt.p / omega), abs=1e-5)
+    # shooting.describe (what periodic_branches calls per point) reads it like its own
+    last = res.points[-1]
+    a, b = describe(prob, last.X, last.J, last.info), prob.describe(last.X, last.J, last.info)
+    assert a.period == b.period and a.multipliers == pytest.approx(b.multipliers)
+    assert a.profile.amplitude == pytest.approx(b.profile.amplitude, rel=1e-6)
+    assert b.profile.amplitude == pytest.approx(2 * math.sqrt(last.p), rel=1e-6)
 
 
 @pytest.mark.parametrize("segments", [1, 0, -3, 2.5, True, "4"])
@@ -221,3 +230,10 @@ def test_minimal_period_check_refuses_an_orbit_traversed_twice():
     with pytest.raises(ShootingError, match="closes after T/2: not a minimal period"):
         find_periodic_orbit_multiple(model, 0.0, ring(math.sqrt(0.3), 1, model.offset)[0],
                                      2 * math.pi, segments=3, section="period")
+
+
+def test_segment_count_keeps_the_growth_per_segment_below_the_given_factor():
+    assert segments_for(1e6) == 6 and segments_for(1.0075e6) == 7
+    assert segments_for(12.9) == 2 and segments_for(0.5) == 2
+    assert segments_for(1e8, growth=100.0) == 4
+    assert segments_for(math.inf) == 64 and segments_for(1e300, max_segments=16) == 16
