@@ -261,6 +261,11 @@ class MultipleShootingProblem:
             run = flow.to_section(self.lift(y0[self.idx], p), 1, self.t_max(), dense=True)
         else:
             run = flow.run(y0, period, dense=True)
+            if y0[self._omega_l] == 0.0 and run.events and run.events[0][1] == "slip_lower":
+                raise ShootingError(
+                    f"the start {np.round(y0, 6).tolist()} lies in a stick phase of the "
+                    "lower disc (omega_l = 0, stuck): a stuck node has no freedom in "
+                    "omega_l; start in a slip phase or use the stick_onset section")
         t = node_times(run, self.segments, start_stuck=self.stick)
         Y, _ = run.simulator.sample(t)
         ends = np.append(t[1:], run.T)

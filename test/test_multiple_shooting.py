@@ -117,6 +117,9 @@ def test_stick_slip_orbit_p2_at_3_V_agrees_with_single_shooting(torsional, p2_si
                                          section="stick_onset")
     assert onset.state[torsional.OMEGA_L] == 0.0 and onset.state == pytest.approx(
         single.state, abs=1e-7)
+    with pytest.raises(ShootingError, match="lies in a stick phase.*stick_onset section"):
+        find_periodic_orbit_multiple(torsional, 3.0, single.state, 4.75, segments=3,
+                                     section="period")
 
 
 def test_full_model_stick_slip_orbit_at_3_V_agrees_with_single_shooting(full):
