@@ -7,7 +7,7 @@ segments:
 
 * a strongly unstable smooth cycle (test/known_models.RepellingCycle, radial multiplier
   exp(2 pi mu / omega) = 1.0e6), from a guess 0.1 % off, and single shooting's Jacobian
-  at the exact orbit;
+  at the exact orbit; then the same cycle with multipliers 1e2 to 1e8 (N = segments_for);
 * the stable Hopf normal form (the analytic limit cycle);
 * the torsional rig's stick-slip orbit p2 at 3 V (stick-onset and period sections);
 * the torsional rig's unstable orbit p3 (from Hopf C) at 2.95 V, near its largest
@@ -39,6 +39,7 @@ from drill_sim import load_parameters, make_model, simulate  # noqa: E402
 from drill_sim.multiple_shooting import (  # noqa: E402
     find_periodic_orbit_multiple,
     newton_condition,
+    segments_for,
 )
 from drill_sim.periodic_branches import (  # noqa: E402
     PeriodicSettings,
@@ -107,6 +108,33 @@ def repelling():
           f"{np.linalg.norm(F):8.2e}  multipliers {mults(mu)}")
 
 
+def growth_sweep():
+    """The same cycle with growing instability: single shooting against multiple shooting
+    with segments_for(G) segments, from a guess 0.1 % off."""
+    print("unstable cycle, multiplier G from 1e2 to 1e8: single vs multiple (N = "
+          "segments_for(G)); relative error of the multiplier, |period error|")
+    for G in (1e2, 1e4, 1e6, 1e8):
+        model = RepellingCycle(math.log(G) / (2 * math.pi), 1.0)
+        n = segments_for(G)
+        row = []
+        for label, f, guess, kw in (
+                ("single", find_periodic_orbit, ring(1.001, 1, model.offset)[0], {}),
+                (f"N={n}", find_periodic_orbit_multiple, ring(1.001, n, model.offset),
+                 {"segments": n})):
+            t0 = time.perf_counter()
+            try:
+                o = f(model, 0.0, guess, 6.0, section="period", **kw)
+            except ShootingError:
+                row.append(f"{label:6s} FAILED ({time.perf_counter() - t0:.2f} s)"
+                           + " " * 44)
+                continue
+            err = abs(np.max(np.abs(o.multipliers)) / G - 1)
+            row.append(f"{label:6s} cond {newton_condition(o.jacobian):8.3g} res "
+                       f"{o.residual:7.1e} mult err {err:7.1e} dT "
+                       f"{abs(o.period - 2 * math.pi):7.1e}")
+        print(f"  G = {G:7.0e}: " + " | ".join(row))
+
+
 def hopf():
     mu, omega = 0.3, 2.0
     model = HopfNormalForm(mu, omega)
@@ -164,6 +192,7 @@ def main():
     ap.add_argument("--skip-rig", action="store_true", help="only the smooth test systems")
     args = ap.parse_args()
     repelling()
+    growth_sweep()
     hopf()
     if not args.skip_rig:
         rig_p2()
