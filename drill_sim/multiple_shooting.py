@@ -192,7 +192,8 @@ class MultipleShootingProblem:
         self.stick = section == "stick_onset"
         self.parameter = parameter
         self.fractions = None           # "period": s_i, sum 1
-        self.durations = None           # "stick_onset": dt_0 .. dt_{N-2} (s)
+        #: "stick_onset": dt_0 (s after the end of the stick phase), dt_1 .. dt_{N-2} (s)
+        self.durations = None
         self.signature = None           # accepted per-segment event sequences
         self.x_ref = self.f_ref = None
         self.consistent = True
@@ -242,7 +243,9 @@ class MultipleShootingProblem:
         return float(info.T) if self.stick else float(X[-2])
 
     def segment_time(self, i: int, T: float) -> float | None:
-        """Duration of segment i (s); None for the last stick-onset segment (by event)."""
+        """Duration of segment i (s) for "period"; for "stick_onset" the fixed time after
+        the stick phase (segment 0) or the segment's duration, None for the last segment
+        (it ends at the next stick onset)."""
         if self.stick:
             return None if i == self.segments - 1 else float(self.durations[i])
         return float(self.fractions[i] * T)
@@ -270,7 +273,13 @@ class MultipleShootingProblem:
         Y, _ = run.simulator.sample(t)
         ends = np.append(t[1:], run.T)
         if self.stick:
+            slip = [te for te, kind in run.events if kind == "slip_lower"]
+            if not slip or slip[0] >= t[1]:
+                raise ShootingError(f"the stick phase from the stick onset does not end "
+                                    f"before node 1 ({t[1]:.6g} s; events "
+                                    f"{list(run.signature)})")
             self.durations = np.diff(t)
+            self.durations[0] = t[1] - slip[0]
             self.period = float(run.T)
         else:
             self.fractions = (ends - t) / run.T
@@ -301,11 +310,20 @@ class MultipleShootingProblem:
         self.f_ref = f / max(np.linalg.norm(f), 1e-300) / self._scale
 
     def _segment(self, flow, i, x, T, p) -> Run:
+        """Run segment i from node state x. "stick_onset": segment 0 runs through the
+        stick phase to its end (an event, so node 1 stays in slip however long the stick
+        phase becomes along a branch) and dt_0 beyond; the last one to the next onset."""
         dt = self.segment_time(i, T)
+        y0 = self.lift(x, p, i)
         try:
             if dt is None:
-                return flow.to_section(self.lift(x, p, i), 1, self.t_max())
-            return flow.run(self.lift(x, p, i), dt)
+                return flow.to_section(y0, 1, self.t_max())
+            if self.stick and i == 0:
+                stuck = flow.to_section(y0, 1, self.t_max(), kind="slip_lower")
+                slip = flow.run(stuck.y, dt)
+                ev = stuck.events + tuple((t + stuck.T, k) for t, k in slip.events)
+                return Run(y0, slip.y, stuck.T + slip.T, ev, slip.simulator)
+            return flow.run(y0, dt)
         except EvaluationError as exc:
             raise EvaluationError(f"segment {i} of {self.segments}: {exc}") from exc
 
