@@ -61,6 +61,7 @@ from .shooting import (
     free_indices,
     orbit_profile,
 )
+from .simulator import SimulationError
 
 __all__ = ["MultiRun", "MultipleShootingOrbit", "MultipleShootingProblem", "ShootingError",
            "ShootingInputError", "find_periodic_orbit_multiple", "hopf_nodes",
@@ -319,13 +320,30 @@ class MultipleShootingProblem:
             if dt is None:
                 return flow.to_section(y0, 1, self.t_max())
             if self.stick and i == 0:
-                stuck = flow.to_section(y0, 1, self.t_max(), kind="slip_lower")
-                slip = flow.run(stuck.y, dt)
-                ev = stuck.events + tuple((t + stuck.T, k) for t, k in slip.events)
-                return Run(y0, slip.y, stuck.T + slip.T, ev, slip.simulator)
+                return self._through_stick(flow, y0, dt)
             return flow.run(y0, dt)
         except EvaluationError as exc:
             raise EvaluationError(f"segment {i} of {self.segments}: {exc}") from exc
+
+    def _through_stick(self, flow, y0, dt: float) -> Run:
+        """From a stick onset to the end of the stick phase and dt (s) beyond, in one
+        simulator (a restart at the slip onset would have to re-decide stick or slip
+        exactly at the threshold, which makes the map discontinuous)."""
+        flow.n_runs += 1
+        sim = flow.simulator(y0)
+        sim.stop_events = frozenset({"slip_lower"})
+        try:
+            if sim.advance(self.t_max(), flow.voltage) is None:
+                raise EvaluationError(
+                    f"the stick phase from {np.round(y0, 6).tolist()} does not end within "
+                    f"{self.t_max():.4g} s at u = {flow.u!r} V")
+            sim.stop_events = frozenset()
+            sim.advance(sim.t + dt, flow.voltage)
+        except SimulationError as exc:
+            raise EvaluationError(f"simulation failed at u = {flow.u!r} V: {exc}") from exc
+        ev = tuple((e.t, e.kind) for e in sim.events
+                   if e.kind.startswith(("stick_", "slip_", "reverse_")))
+        return Run(np.asarray(y0, float), sim.y.copy(), sim.t, ev, sim)
 
     def _gap(self, i, run, nodes) -> np.ndarray:
         j = (i + 1) % self.segments
