@@ -182,15 +182,144 @@ def _covered(new: Branch, kept: list[Branch], span: float, tol: float = 2e-3) ->
     return out
 
 
-def _periodic_part(params, parameter, p_range, u, hopf_starts, eq_branches, settings,
-                   simulate, messages, strict=False, starts=()):
+@dataclass
+class PeriodicJob:
+    """One start of periodic branches: a Hopf point or a simulated orbit.
+
+    ``kind`` "hopf" (``hopf``: (state, q, omega, period, omega_eq) of the Hopf point at
+    ``p``) or "simulation" (the orbit the simulator settles on from rest at ``p``)."""
+
+    kind: str
+    p: float
+    text: str
+    hopf: tuple | None = None
+
+
+@dataclass
+class JobResult:
+    """What one job gave: the continuation result, or why it stopped before (``skipped``:
+    the start lies on a branch of an earlier job; ``error``: shooting failed), the guess
+    of a simulation start, and the job's wall and CPU seconds and flow runs."""
+
+    result: object = None
+    guess: object = None
+    skipped: str = ""
+    error: str = ""
+    no_start: str = ""
+    seconds: float = 0.0
+    cpu: float = 0.0
+    runs: int = 0
+
+
+def _job_precheck(job: PeriodicJob, guess, kept: list[Branch], span: float) -> str:
+    """Why ``job`` need not run given the branches ``kept`` so far ('' if it must)."""
+    if job.kind == "hopf":
+        state, q, omega, period, omega_eq = job.hopf
+        ev = _HopfAt(job.p, period, omega_eq)
+        if _reached(kept, ev, span) is not None:
+            return (f"the periodic branch born at the {job.text} was reached from another "
+                    "start already: not started again")
+        return ""
+    if guess is not None and _guess_on(kept, guess, span):
+        return f"the orbit simulated at {job.text} lies on a branch already found"
+    return ""
+
+
+@dataclass
+class _HopfAt:
+    """The parts of a Hopf event :func:`_reached` looks at."""
+
+    p: float
+    period: float
+    omega_eq: float
+
+    @property
+    def hopf(self):
+        return self
+
+
+def run_periodic_job(params, parameter, p_range, u, settings, job: PeriodicJob,
+                     kept: list[Branch]) -> JobResult:
+    """Run one start (in this process or a worker): skipped if the branches ``kept`` of
+    the jobs before it already cover it (a prefix of what the serial run would know, so
+    a skip here is a skip there too)."""
+    import time
+
     from .periodic_branches import (
-        PeriodicSettings,
         ShootingError,
         continue_periodic,
         orbit_from_hopf,
         orbit_from_simulation,
     )
+    from .shooting import Flow
+
+    t0, c0, n0 = time.perf_counter(), time.process_time(), Flow.total_runs()
+    out = JobResult()
+    span = p_range[1] - p_range[0]
+    out.skipped = _job_precheck(job, None, kept, span)
+    if not out.skipped:
+        try:
+            if job.kind == "hopf":
+                state, q, omega, _, _ = job.hopf
+                guess = orbit_from_hopf(params, job.p, state, q, omega, parameter=parameter,
+                                        u=u)
+            else:
+                try:
+                    guess = out.guess = orbit_from_simulation(params, job.p,
+                                                              parameter=parameter, u=u)
+                except ShootingError as exc:
+                    out.no_start = str(exc)
+                    guess = None
+                if guess is not None:
+                    out.skipped = _job_precheck(job, guess, kept, span)
+            if guess is not None and not out.skipped:
+                out.result = continue_periodic(params, guess, parameter=parameter,
+                                               p_range=p_range, u=u, settings=settings)
+        except ShootingError as exc:
+            out.error = str(exc)
+    out.seconds = time.perf_counter() - t0
+    out.cpu = time.process_time() - c0
+    out.runs = Flow.total_runs() - n0
+    return out
+
+
+def _run_jobs(run, jobs: list[PeriodicJob], merge, workers: int) -> None:
+    """Run ``run(job, kept_prefix)`` for every job and ``merge(i, result)`` them in job
+    order, so the diagram does not depend on which job finishes first.
+
+    ``workers`` > 1: a process pool; each job is given the branches merged so far (the
+    jobs before it that are done), and its result is checked again at its merge against
+    all jobs before it (``merge`` does that). With one worker the jobs run here, one
+    after the other, each knowing all jobs before it."""
+    if workers <= 1 or len(jobs) <= 1:
+        for i, job in enumerate(jobs):
+            merge(i, run(job, merge.kept()))
+        return
+    import concurrent.futures as cf
+    import multiprocessing as mp
+
+    results: dict[int, JobResult] = {}
+    pending: dict = {}
+    nxt = merged = 0
+    with cf.ProcessPoolExecutor(max_workers=workers,
+                                mp_context=mp.get_context("fork")) as pool:
+        while merged < len(jobs):
+            while nxt < len(jobs) and len(pending) < workers:
+                pending[pool.submit(run, jobs[nxt], merge.kept())] = nxt
+                nxt += 1
+            done, _ = cf.wait(pending, return_when=cf.FIRST_COMPLETED)
+            for f in done:
+                results[pending.pop(f)] = f.result()
+            while merged in results:
+                merge(merged, results.pop(merged))
+                merged += 1
+
+
+def _periodic_part(params, parameter, p_range, u, hopf_starts, eq_branches, settings,
+                   simulate, messages, strict=False, starts=(), workers=1, timings=None):
+    import functools
+
+    from .periodic_branches import PeriodicSettings
 
     # three segments follow B -> D -> E -> C of figure 4.9; more would retrace them
     settings = settings or PeriodicSettings(max_points=400, max_segments=3)
@@ -239,41 +368,42 @@ def _periodic_part(params, parameter, p_range, u, hopf_starts, eq_branches, sett
             raise DiagramError(msg) from None
         messages.append(msg)
 
+    jobs = []
     for event, hopf_bif in hopf_starts:
         text = f"Hopf point {hopf_bif.label or ''} at {where(event.p)}".replace("  ", " ")
-        already = _reached(kept, event, span)
-        if already is not None:
-            messages.append(f"the periodic branch born at the {text} was reached from "
-                            "another start already: not started again")
-            continue
-        try:
-            guess = orbit_from_hopf(params, event.p, event.state, event.hopf.q,
-                                    event.hopf.omega, parameter=parameter, u=u)
-            res = continue_periodic(params, guess, parameter=parameter, p_range=p_range,
-                                    u=u, settings=settings)
-        except ShootingError as exc:
-            failed(text, exc)
-            continue
-        absorb(res, f"the {text}")
+        jobs.append(PeriodicJob("hopf", event.p, text,
+                                (event.state, event.hopf.q, event.hopf.omega,
+                                 event.hopf.period, event.omega_eq)))
     sim_at = list(starts) + (_simulation_starts(eq_branches, p_range) if simulate else [])
-    if sim_at:
-        for p_sim in sim_at:
-            try:
-                guess = orbit_from_simulation(params, p_sim, parameter=parameter, u=u)
-            except ShootingError as exc:
-                messages.append(f"no periodic start from a simulation at {where(p_sim)}: {exc}")
-                continue
-            if _guess_on(kept, guess, span):
-                messages.append(f"the orbit simulated at {where(p_sim)} lies on a branch "
-                                "already found")
-                continue
-            try:
-                res = continue_periodic(params, guess, parameter=parameter, p_range=p_range,
-                                        u=u, settings=settings)
-            except ShootingError as exc:
-                failed(f"orbit simulated at {where(p_sim)}", exc)
-                continue
-            absorb(res, f"the orbit simulated at {where(p_sim)}")
+    jobs += [PeriodicJob("simulation", p_sim, where(p_sim)) for p_sim in sim_at]
+
+    def merge(i, r: JobResult):
+        job = jobs[i]
+        label = f"the {job.text}" if job.kind == "hopf" else \
+            f"the orbit simulated at {job.text}"
+        n_before = len(kept)
+        skipped = r.skipped or _job_precheck(job, r.guess, kept, span)
+        if job.kind == "simulation" and r.no_start:
+            messages.append(f"no periodic start from a simulation at {job.text}: "
+                            f"{r.no_start}")
+        elif skipped:
+            messages.append(skipped)
+        elif r.error:
+            failed(job.text if job.kind == "hopf" else f"orbit simulated at {job.text}",
+                   r.error)
+        elif r.result is not None:
+            absorb(r.result, label)
+        if timings is not None:
+            timings.append({"start": label, "seconds": round(r.seconds, 3),
+                            "cpu": round(r.cpu, 3), "runs": r.runs,
+                            "branches": len(kept) - n_before,
+                            "points": sum(len(b.points) for b in kept[n_before:]),
+                            "outcome": ("skipped" if skipped else "failed" if r.error
+                                        else "no start" if r.no_start else "computed")})
+
+    merge.kept = lambda: list(kept)
+    run = functools.partial(run_periodic_job, params, parameter, p_range, u, settings)
+    _run_jobs(run, jobs, merge, workers)
     return kept, bifs
 
 
@@ -454,7 +584,7 @@ def compute_diagram(params: RigParameters, parameter: str = "u",
                     p_range: tuple[float, float] = (0.0, 5.0), *, u: float | None = None,
                     periodic: bool = True, simulate: bool = True, settings=None,
                     n_samples: int = 800, strict: bool = False,
-                    starts: tuple[float, ...] = ()) -> Diagram:
+                    starts: tuple[float, ...] = (), workers: int = 1) -> Diagram:
     """The bifurcation diagram over ``parameter`` in ``p_range`` (module doc).
 
     ``parameter``: "u" (motor voltage, V) or a :class:`RigParameters` name (``u`` then
@@ -466,6 +596,11 @@ def compute_diagram(params: RigParameters, parameter: str = "u",
     for an unknown parameter, a bad range or a range without any equilibrium; failures
     of single periodic starts are reported in ``messages`` (``strict=True``: raised as
     :class:`DiagramError`, naming the start and where shooting failed).
+
+    ``workers`` > 1 computes the periodic starts (Hopf points, simulated orbits) in a
+    pool of that many processes; the result is the same as with one (merged in start
+    order, see :func:`_run_jobs`). Each start's wall and CPU time, flow runs, branches
+    and outcome are in ``settings["jobs"]``.
     """
     try:
         a, b = (float(v) for v in p_range)
@@ -507,13 +642,16 @@ def compute_diagram(params: RigParameters, parameter: str = "u",
             br.label = f"e{i + 2 + len(ev)}"
     _label(bifs, hopf_before)
     n_eq = len(branches)
+    timings: list[dict] = []
+    if not (isinstance(workers, int) and workers >= 1):
+        raise DiagramError(f"workers {workers!r}: need a whole number >= 1")
     if periodic:
         for v in starts:
             if not a <= float(v) <= b:
                 raise DiagramError(f"start {v!r} lies outside the range [{a:g}, {b:g}]")
         per, pbifs = _periodic_part(params, parameter, (a, b), u, hopf_starts, branches,
                                     settings, simulate, messages, strict,
-                                    tuple(float(v) for v in starts))
+                                    tuple(float(v) for v in starts), workers, timings)
         for i, br in enumerate(per):
             br.label = f"p{i + 1}"
         for bf in pbifs:
@@ -530,7 +668,8 @@ def compute_diagram(params: RigParameters, parameter: str = "u",
                         "is that of the model (4.1)/(5.1), not reachable on the rig")
     mk = markers(params).to_dict()
     return Diagram(parameter, (a, b), params.model, u, branches, bifs, mk, messages,
-                   {"periodic": periodic, "simulate": simulate, "n_samples": n_samples})
+                   {"periodic": periodic, "simulate": simulate, "n_samples": n_samples,
+                    "workers": workers, "jobs": timings})
 
 
 # ------------------------------------------------------------------ CLI
@@ -571,6 +710,10 @@ def summary(diagram: Diagram) -> list[str]:
     keys = [k for k in ("u_Ep", "u_En", "d_min", "u_s1", "u_s2", "u_g1", "u_g2", "omega_c",
                         "r_c", "u_cc") if m.get(k) is not None]
     lines.append("  markers: " + ", ".join(f"{k} = {m[k]:.6g}" for k in keys))
+    for job in diagram.settings.get("jobs", []):
+        lines.append(f"  start {job['start']}: {job['outcome']}, {job['branches']} branches, "
+                     f"{job['points']} points, {job['runs']} flow runs, "
+                     f"{job['seconds']:.1f} s wall, {job['cpu']:.1f} s CPU")
     return lines
 
 
@@ -600,8 +743,11 @@ def run_cli(args, params: RigParameters) -> int:
     try:
         strict = bool(getattr(args, "strict", False))
         starts = tuple(_float(v, "--start-at") for v in getattr(args, "start_at", None) or [])
+        workers = getattr(args, "workers", 1)
+        if not (isinstance(workers, int) and workers >= 1):
+            raise DiagramError(f"--workers {workers!r}: need a whole number >= 1")
         diagram = compute_diagram(params, parameter, (a, b), u=u, periodic=periodic,
-                                  strict=strict, starts=starts)
+                                  strict=strict, starts=starts, workers=workers)
         variant_diagrams = []
         for ov in variants:
             merged = params.as_dict()

@@ -153,6 +153,9 @@ def build_parser() -> argparse.ArgumentParser:
                           "--parameter range (figure 5.15)")
     bif.add_argument("--equilibria-only", action="store_true",
                      help="equilibrium branches, Hopf points and markers only (no shooting)")
+    bif.add_argument("--workers", type=int, default=1,
+                     help="processes computing the periodic branches' starts in parallel "
+                          "(default 1; the diagram is the same for any number)")
     bif.add_argument("--strict", action="store_true",
                      help="fail (exit 2) if a periodic branch cannot be computed, instead "
                           "of a warning")

@@ -80,6 +80,13 @@ class Run:
 class Flow:
     """The event-aware flow of ``model`` at the constant voltage ``u`` (V)."""
 
+    _all_runs = 0        #: runs of every Flow in this process (see :meth:`total_runs`)
+
+    @classmethod
+    def total_runs(cls) -> int:
+        """Flow runs (run / to_section calls) of all flows in this process so far."""
+        return cls._all_runs
+
     def __init__(self, model: RigModel, u: float, rtol: float = SHOOTING_RTOL,
                  method: str = "DOP853", max_step: float = 1.0):
         self.model = model
@@ -102,6 +109,7 @@ class Flow:
     def run(self, y0, T: float, dense: bool = False) -> Run:
         """Flow over the fixed time T (s)."""
         self.n_runs += 1
+        Flow._all_runs += 1
         sim = self.simulator(y0, dense)
         try:
             sim.advance(float(T), self.voltage)
@@ -115,6 +123,7 @@ class Flow:
 
         Raises EvaluationError if it does not happen within t_max seconds."""
         self.n_runs += 1
+        Flow._all_runs += 1
         sim = self.simulator(y0, dense)
         sim.stop_events = frozenset({kind})
         count = 0

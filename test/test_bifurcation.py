@@ -180,3 +180,20 @@ def test_periodic_branch_in_another_parameter(torsional_params):
     assert p1.parameter == "T_cl" and p1.points[-1].p == pytest.approx(0.06)
     assert not any(pt.stable or pt.stick for pt in p1.points)
     assert d.to_dict()["bifurcations"][0]["T_cl"] == pytest.approx(H.p)
+
+
+def test_two_worker_processes_give_the_same_diagram_and_time_each_start(torsional_params):
+    """The periodic starts (here Hopf point C and the orbit simulated in e3's unstable
+    window) run in a process pool and are merged in start order: the diagram is the
+    serial one; each start's time, flow runs and outcome are recorded."""
+    serial = compute_diagram(torsional_params, "u", (1.6, 1.8))
+    pooled = compute_diagram(torsional_params, "u", (1.6, 1.8), workers=2)
+    a, b = serial.to_dict(), pooled.to_dict()
+    for key in ("branches", "bifurcations", "messages"):
+        assert a[key] == b[key]
+    jobs = pooled.settings["jobs"]
+    assert [j["outcome"] for j in jobs] == ["computed", "computed"]
+    assert all(j["seconds"] > 0 and j["runs"] > 10 for j in jobs)
+    assert sum(j["branches"] for j in jobs) == 2
+    with pytest.raises(DiagramError, match="workers 0"):
+        compute_diagram(torsional_params, "u", (1.6, 1.8), workers=0)
