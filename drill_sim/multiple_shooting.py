@@ -22,10 +22,12 @@ under continuation, is always last):
   event (a stuck state has no freedom in omega_l: its continuity row would be zero),
   and then kept fixed.
 * **section "stick_onset"** (stick-slip orbits): node 0 is the stick onset on the n - 2
-  section coordinates (omega_l = 0 and theta_u dropped, as in StickOnsetProblem),
-  nodes 1..N-1 are slip states at fixed times dt_i after it, and the last segment runs
-  to the next stick onset (the segment time is the event's, not an unknown).
-  X = (z_0, x_1, ..., x_{N-1}, p); the period is the sum of the segment times.
+  section coordinates (omega_l = 0 and theta_u dropped, as in StickOnsetProblem);
+  segment 0 runs through the stick phase to its end (an event) and a fixed dt_0 beyond,
+  so node 1 stays in slip however long the stick phase becomes along a branch; nodes
+  2..N-1 follow at fixed times dt_i, and the last segment runs to the next stick onset
+  (event times, not unknowns). X = (z_0, x_1, ..., x_{N-1}, p); the period is the sum
+  of the segment times.
 
 The Jacobian is block-bordered: segment i contributes D_i = d phi / d x_i (forward
 differences of the event-aware flow, each segment independently, the perturbed runs
@@ -34,6 +36,13 @@ T and d phi / d p. Newton solves the whole bordered matrix (not a condensed one:
 condensing it to one block multiplies the D_i back into the single-shooting matrix).
 The monodromy matrix is the product D_{N-1} ... D_0 (the Jacobian of the section map
 for "stick_onset"); its eigenvalues are the Floquet multipliers.
+
+Where it pays off: only for strongly unstable orbits (largest multiplier above about
+``MULTIPLIER_THRESHOLD``; ``segments_for`` picks N). For stable and mildly unstable
+orbits single shooting is as accurate and about half the cost, and its Newton matrix is
+often better conditioned (the -I blocks); the torsional rig's branches reach a largest
+multiplier of about 13 (p3 near 2.9 V), so single shooting suffices there
+(bench/bench_multiple_shooting.py prints both).
 
 :func:`find_periodic_orbit_multiple` mirrors :func:`drill_sim.shooting.find_periodic_orbit`
 and returns a :class:`MultipleShootingOrbit`, a :class:`~drill_sim.shooting.PeriodicOrbit`
@@ -497,6 +506,23 @@ class MultipleShootingProblem:
         parts = [self._full_scale[self.node_index(i)] for i in range(self.segments)]
         tail = [p_scale] if self.stick else [period_scale, p_scale]
         return np.concatenate(parts + [np.asarray(tail, float)])
+
+    def embed(self, v, state: bool = False) -> np.ndarray:
+        """A vector in the layout of the single-shooting problem of the same section
+        ((x, T, p) or (z, p): e.g. a branch tangent handed over at a grazing switch) in
+        this problem's layout: node 0 gets x, the other nodes 0, T and p are copied.
+        ``state``: v is a direction in the model's full state (T and p components 0)."""
+        v = np.asarray(v, float)
+        tail = 1 if self.stick else 2
+        if state:
+            v = np.concatenate([v[self.idx], np.zeros(tail)])
+        if v.size != self.idx.size + tail:
+            raise ValueError(f"vector of length {v.size}: expected {self.idx.size + tail} "
+                             f"(single-shooting layout) or {self.template.size} (a state)")
+        out = np.zeros(self.n_states + tail)
+        out[:self.sizes[0]] = v[:self.idx.size]
+        out[self.n_states:] = v[self.idx.size:]
+        return out
 
     # ------------------------------------------------------------ the orbit
     def describe(self, X, J, info, iterations: int = 0) -> MultipleShootingOrbit:

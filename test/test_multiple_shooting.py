@@ -171,6 +171,9 @@ def test_multiple_shooting_problem_follows_the_continuation_protocol():
                                    segments=3).setup(model)
     X0 = prob.unknowns(None, math.pi, mu0, states=ring(math.sqrt(mu0), 3, model.offset))
     assert X0.size == 3 * 2 + 2
+    # a single-shooting vector (x, T, p) lands on node 0, T and p
+    assert prob.embed([1.0, 2.0, 3.0, 4.0]) == pytest.approx([1, 2, 0, 0, 0, 0, 3, 4])
+    assert prob.embed([0.0, 5.0, 0.0, 6.0], state=True) == pytest.approx([5, 6, 0, 0, 0, 0, 0, 0])
     res = continue_branch(prob, X0, p_range=(0.3, 0.5), scale=prob.unknown_scale(),
                           settings=ContinuationSettings(ds=0.05, ds_max=0.1, max_points=8))
     assert len(res.points) >= 3 and res.points[-1].p > 0.35
