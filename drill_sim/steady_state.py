@@ -147,8 +147,24 @@ def _check_inputs(t, omega_l, r) -> tuple[np.ndarray, np.ndarray, np.ndarray | N
     return t, omega_l, r
 
 
+#: an oscillation whose peak-to-peak over the last third of the record is below this
+#: fraction of that over the first third is a transient dying out, not a limit cycle
+DECAY_RATIO = 0.5
+
+
+def _decaying(omega_l: np.ndarray, ratio: float) -> bool:
+    """True if the oscillation dies out over the record: ptp(last third) < ratio *
+    ptp(first third). A limit cycle keeps its amplitude (stick-slip: 0 to its maximum
+    in every period); a spiral into a stable equilibrium (complex eigenvalues with
+    negative real part, e.g. just above fold E) loses a fixed fraction per period."""
+    third = omega_l.size // 3
+    if third < 2:
+        return False
+    return bool(np.ptp(omega_l[-third:]) < ratio * np.ptp(omega_l[:third]))
+
+
 def classify(t, omega_l, r=None, stuck_speed: float = 1e-3, rel_amplitude: float = 0.05,
-             abs_amplitude: float = 0.05) -> SteadyState:
+             abs_amplitude: float = 0.05, decay_ratio: float = DECAY_RATIO) -> SteadyState:
     """Classify a steady-state recording of the lower-disc speed (sections 4.3.1, 5.3.1).
 
     Parameters
@@ -162,6 +178,10 @@ def classify(t, omega_l, r=None, stuck_speed: float = 1e-3, rel_amplitude: float
         its peak-to-peak exceeds max(abs_amplitude [rad/s], rel_amplitude * |mean|).
         Smaller fluctuations (sensor noise, position-dependent friction ripple) are
         treated as an equilibrium.
+    decay_ratio : an oscillation whose peak-to-peak over the last third of the record is
+        below ``decay_ratio`` times that over the first third is dying out (a transient
+        spiralling into a stable equilibrium, which a settle window too short for a
+        weakly damped focus leaves in the record): ``"equilibrium"``. 0 turns this off.
 
     Returns
     -------
@@ -175,7 +195,8 @@ def classify(t, omega_l, r=None, stuck_speed: float = 1e-3, rel_amplitude: float
       ``max_mean``/``min_mean`` are the means of the local maxima/minima that are
       significant (prominence at least half the peak-to-peak), so noise ripples are not
       counted; a stick phase (a flat run at 0) counts as one minimum. ``mean`` is the
-      time average over the whole periods between the first and last passage.
+      time average over the whole periods between the first and last passage. An
+      oscillation that dies out over the record (``decay_ratio``) is no limit cycle.
     * ``"equilibrium"`` otherwise: ``mean`` is the time average of omega_l over the
       record and max_mean = min_mean = mean; period nan, n_cycles 0. A record with a
       large but non-periodic excursion (fewer than two periods) also lands here.
@@ -186,9 +207,12 @@ def classify(t, omega_l, r=None, stuck_speed: float = 1e-3, rel_amplitude: float
     otherwise both equal r_mean.
     """
     t, omega_l, r = _check_inputs(t, omega_l, r)
+    if not 0.0 <= decay_ratio <= 1.0:
+        raise ValueError(f"decay_ratio = {decay_ratio!r}: must be in [0, 1]")
     for name, value, strict in (("stuck_speed", stuck_speed, True),
                                 ("rel_amplitude", rel_amplitude, False),
-                                ("abs_amplitude", abs_amplitude, False)):
+                                ("abs_amplitude", abs_amplitude, False),
+                                ("decay_ratio", decay_ratio, False)):
         if not np.isfinite(value) or value < 0 or (strict and value == 0):
             raise ValueError(f"{name} = {value!r}: must be finite and "
                              f"{'> 0' if strict else '>= 0'}")
@@ -214,7 +238,7 @@ def classify(t, omega_l, r=None, stuck_speed: float = 1e-3, rel_amplitude: float
         return summary("stuck")
     mean = _time_mean(t, omega_l)
     threshold = max(abs_amplitude, rel_amplitude * abs(mean))
-    if np.ptp(omega_l) > threshold:
+    if np.ptp(omega_l) > threshold and not _decaying(omega_l, decay_ratio):
         tc = _upward_crossings(t, omega_l)
         n_cycles = tc.size - 1
         if n_cycles >= 2:

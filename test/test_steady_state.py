@@ -71,6 +71,30 @@ def test_fewer_than_two_cycles_is_not_a_limit_cycle():
     assert s.cls == "equilibrium"
 
 
+def test_a_spiral_into_the_equilibrium_just_above_E_is_no_limit_cycle():
+    """At 4.0 V (above fold E = 3.835 V) the equilibrium is a focus with eigenvalues
+    -0.142 +- 1.368i /s: an oscillation left by the step loses about half its amplitude
+    per 4.6 s period. Many periods of it are still in a 30 s record, but it dies out."""
+    t = np.arange(0, 30.0, 1e-2)
+    w = 6.95 + 5.0 * np.exp(-0.142 * t) * np.cos(1.368 * t)
+    s = classify(t, w)
+    assert s.cls == "equilibrium"
+    assert s.mean == pytest.approx(6.95, abs=0.2)
+    # just above the fold the run lingers near the vanished stick-slip orbit for a few
+    # periods before it spirals in: whole periods in the record, but dying out
+    ghost = np.where(t < 12.0, stick_slip(t, period=4.6, stick=1.5, peak=14.0),
+                     6.95 + 4.0 * np.exp(-0.142 * (t - 12.0)) * np.cos(1.368 * (t - 12.0)))
+    assert classify(t, ghost).cls == "equilibrium"
+    assert classify(t, ghost, decay_ratio=0.0).cls == "limit_cycle"   # the test turned off
+
+
+def test_a_limit_cycle_reached_from_a_larger_transient_is_still_a_limit_cycle():
+    w = stick_slip(T) * (1.0 + 0.5 * np.exp(-T / 5.0))     # settles onto the cycle
+    assert classify(T, w).cls == "limit_cycle"
+    growing = 6.0 + 2.0 * (1 - np.exp(-T / 5.0)) * np.sin(2 * np.pi * T / 1.7)
+    assert classify(T, growing).cls == "limit_cycle"
+
+
 def test_r_statistics_are_nan_without_r():
     s = classify(T, np.full_like(T, 3.0))
     assert np.isnan(s.r_mean) and np.isnan(s.r_max_mean) and np.isnan(s.r_min_mean)
@@ -99,3 +123,5 @@ def test_bad_r_and_bad_thresholds_raise():
         classify(np.arange(4.0), np.zeros(4), r=np.zeros(3))
     with pytest.raises(ValueError, match="stuck_speed"):
         classify(np.arange(4.0), np.zeros(4), stuck_speed=0.0)
+    with pytest.raises(ValueError, match="decay_ratio = 1.5"):
+        classify(np.arange(4.0), np.zeros(4), decay_ratio=1.5)
