@@ -69,6 +69,15 @@ def stamps_of(bag_dir: Path, ns: str) -> dict[str, np.ndarray]:
     return out
 
 
+def cpu_seconds(pid: int) -> float:
+    """User + system CPU time (s) of process ``pid`` so far, all threads (/proc/PID/stat)."""
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    except OSError:
+        return float("nan")
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
 def run(factor: float, duration: float, rate: float, config: str, tmp: Path) -> dict:
     import rclpy
 
@@ -84,10 +93,13 @@ def run(factor: float, duration: float, rate: float, config: str, tmp: Path) -> 
     stop = threading.Event()
     driver = threading.Thread(target=drive, args=(ns, 1.0, stop, ctx), daemon=True)
     driver.start()
+    procs = {p.name: p for p in group.processes}
     try:
         t0 = time.monotonic()
+        cpu0 = {name: cpu_seconds(p.pid) for name, p in procs.items()}
         time.sleep(duration)
-        plant = [p for p in group.processes if p.name == "plant"][0]
+        cpu1 = {name: cpu_seconds(p.pid) for name, p in procs.items()}
+        plant = procs["plant"]
         plant.stop()
         wall = time.monotonic() - t0
         time.sleep(1.0)             # let the filter and recorder take what is in flight
@@ -97,7 +109,8 @@ def run(factor: float, duration: float, rate: float, config: str, tmp: Path) -> 
         rclpy.shutdown(context=ctx)
         group.stop_all()
     st = stamps_of(bag / ns.strip("/"), ns)
-    res = {"factor": factor, "wall": wall, "topics": {}}
+    res = {"factor": factor, "wall": wall, "topics": {},
+           "cpu": {name: cpu1[name] - cpu0[name] for name in procs}}
     ks = {t: np.round(ts * rate).astype(np.int64) for t, ts in st.items() if ts.size >= 2}
     if not ks:
         return {**res, "sim": 0.0, "rtf": 0.0}
@@ -146,6 +159,13 @@ def main(argv=None) -> int:
             for topic, (pub, lo, du, tail) in r["topics"].items():
                 print(f"      {topic:24s} published {pub:7d}  lost {lo:5d}  dup {du}  "
                       f"not recorded at the ends {tail}")
+            # CPU over the timed window, per 1000 samples (1000 ticks: one message on each
+            # of the plant's and the filter's topics)
+            samples = r["sim"] * args.rate
+            cpu = "  ".join(f"{name} {c:5.2f} s ({c / r['wall']:4.2f} core, "
+                            f"{1000 * c / samples if samples else float('nan'):5.3f} s/1000)"
+                            for name, c in r["cpu"].items())
+            print(f"      CPU: {cpu}")
             if lost == 0 and dup == 0 and r["sim"] > 0 and (best is None or r["rtf"] > best):
                 best = r["rtf"]
     if best is None:

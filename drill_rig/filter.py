@@ -11,12 +11,14 @@ the LVDT readings x0, y0 of ``lateral_displacement`` are low-passed at ``lvdt_cu
 (2nd-order Butterworth). Outputs carry the stamps of their inputs, so the node works the
 same in real time, in simulated time and on a played-back bag.
 
-Samples are buffered and filtered in chunks (at least every ``flush_period`` wall-clock
-seconds, or every ``max_batch`` samples): that is what lets a Python node keep up with
-several kHz of simulated time; the latency it adds is at most ``flush_period``. The inputs
-arrive serialized (``raw=True``) and are read with :mod:`drill_rig.cdr` (a fixed-layout
-fast path for what the plant sends), and the outputs of a chunk are serialized at once from
-CDR templates: rclpy's per-message (de)serialisation was most of the node's time.
+Samples are taken and filtered in chunks: every ``flush_period`` wall-clock seconds the
+node takes what its input readers have queued (:class:`drill_rig.raw_reader.RawReader`,
+no executor callback per message), filtering every ``max_batch`` samples: that is what
+lets a Python node keep up with several kHz of simulated time; the latency it adds is
+about ``flush_period``. The inputs arrive serialized and are read with
+:mod:`drill_rig.cdr` (a fixed-layout fast path for what the plant sends), and the outputs
+of a chunk are serialized at once from CDR templates: rclpy's per-message
+(de)serialisation was most of the node's time.
 
 The sample rate comes from the stamps (or the ``rate`` parameter): a duplicate or
 out-of-order stamp is skipped, a gap of whole samples restarts the filters, stamps that
@@ -43,6 +45,7 @@ from drill_rig.params import (
     split_ros_args,
     unknown_overrides,
 )
+from drill_rig.raw_reader import RawReader
 from drill_rig.runner import run_node
 from drill_sim.parameters import PARAMETER_NAMES, ParameterError
 from drill_sim.sensors import VELOCITY_CUTOFF_RAD_S
@@ -219,12 +222,15 @@ class FilterNode:
         self._in_lateral = cdr.vector3_stamped_template()
         self._out_joint = cdr.joint_state_template(interface.JOINTS, 2, 2)
         self._out_lateral = cdr.joint_state_template(interface.LATERAL_FILTERED_NAMES, 3)
-        node.create_subscription(JointState, interface.JOINT_STATES, self._on_joint_raw,
-                                 qos_in, raw=True)
-        node.create_subscription(Vector3Stamped, interface.LATERAL_DISPLACEMENT,
-                                 self._on_lateral_raw, qos_in, raw=True)
+        # the inputs are polled every flush_period (drill_rig.raw_reader), not dispatched
+        # one executor callback per message: at several kHz that dispatch was a third of
+        # the node's CPU
+        self._inputs = ((RawReader(node, JointState, interface.JOINT_STATES, qos_in),
+                         self._on_joint_raw),
+                        (RawReader(node, Vector3Stamped, interface.LATERAL_DISPLACEMENT,
+                                   qos_in), self._on_lateral_raw))
         node.add_on_set_parameters_callback(self._on_set_parameters)
-        self._timer = node.create_timer(self.settings["flush_period"], self.flush,
+        self._timer = node.create_timer(self.settings["flush_period"], self.poll,
                                         clock=Clock(clock_type=ClockType.STEADY_TIME))
         self._warned: set[str] = set()
         self.n_in = 0
@@ -326,6 +332,16 @@ class FilterNode:
         if len(self.lateral) >= self.settings["max_batch"]:
             self.flush()
 
+    def poll(self) -> int:
+        """Take the queued input messages, filter and publish them; the number taken."""
+        n = 0
+        for reader, on_message in self._inputs:
+            for _, data in reader.take():
+                on_message(data)
+                n += 1
+        self.flush()
+        return n
+
     # ------------------------------------------------------------------ filtering
     def flush(self) -> None:
         if len(self.joint):
@@ -404,14 +420,14 @@ class FilterNode:
             from rclpy.clock import Clock, ClockType
 
             self.node.destroy_timer(self._timer)
-            self._timer = self.node.create_timer(new["flush_period"], self.flush,
+            self._timer = self.node.create_timer(new["flush_period"], self.poll,
                                                  clock=Clock(clock_type=ClockType.STEADY_TIME))
         return SetParametersResult(successful=True)
 
     def close(self) -> None:
-        """Filter and publish what is still buffered."""
+        """Filter and publish what is still queued or buffered."""
         try:
-            self.flush()
+            self.poll()
         except Exception:  # noqa: BLE001 - shutting down
             pass
 

@@ -62,6 +62,7 @@ from drill_rig.params import (
     split_ros_args,
     unknown_overrides,
 )
+from drill_rig.raw_reader import RawReader
 from drill_rig.runner import run_node
 from drill_sim.inputs import FixLateral, Hold, InputError, Kick, ReleaseLateral, Voltage
 from drill_sim.models import make_model
@@ -218,8 +219,11 @@ class PlantNode:
         self._pace_wait_since: float | None = None
         self._pace_sub = None
         if self.sim_time and own["pace_topic"]:
-            self._pace_sub = node.create_subscription(JointState, own["pace_topic"],
-                                                      self._on_pace, sensor_qos, raw=True)
+            # only the newest stamp matters: a depth-1 reader polled once per batch of
+            # ticks (drill_rig.raw_reader), not an executor callback per filtered sample
+            pace_qos = interface.sensor_qos()
+            pace_qos.depth = 1
+            self._pace_sub = RawReader(node, JointState, own["pace_topic"], pace_qos)
 
         self._wall_anchor = time.monotonic()
         self._sim_anchor = 0.0
@@ -299,9 +303,12 @@ class PlantNode:
 
     def _pace_blocked(self) -> bool:
         """True while the paced subscriber is more than max_ahead behind (bounded wait)."""
-        if self._pace_sub is None or self._pace_sub.get_publisher_count() == 0:
+        if self._pace_sub is None or self._pace_sub.publisher_count() == 0:
             self._pace_wait_since = None
             return False
+        latest = self._pace_sub.take_latest()
+        if latest is not None:
+            self._on_pace(latest)
         seen = self._paced_stamp if self._paced_stamp is not None else 0.0
         if self.t - seen <= self.max_ahead:
             self._pace_wait_since = None
@@ -310,7 +317,7 @@ class PlantNode:
         if self._pace_wait_since is None:
             self._pace_wait_since = now
         elif now - self._pace_wait_since > PACE_STALL_S:
-            self.log.warning(f"{self._pace_sub.topic_name} has not followed for "
+            self.log.warning(f"{self._pace_sub.topic} has not followed for "
                              f"{PACE_STALL_S:g} s (last stamp {seen:.3f} s, plant at "
                              f"{self.t:.3f} s): going on without it",
                              throttle_duration_sec=10.0)

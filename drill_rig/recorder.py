@@ -27,6 +27,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import json
+import operator
 import signal
 import struct
 import sys
@@ -35,6 +36,7 @@ import time
 from drill_rig import interface
 from drill_rig.bag_io import TOPIC_TYPES, BagError, BagWriter, check_output_folder
 from drill_rig.cli import CommandParser
+from drill_rig.raw_reader import RawReader
 
 DEFAULT_SPLIT_DURATION_S = 60.0
 DISCOVERY_PERIOD_S = 0.5     # graph poll for topics of unknown type
@@ -46,6 +48,13 @@ DRAIN_MAX_S = 10.0
 #: the recorder's own queue depth per topic (QoS otherwise as interface.sensor_qos()):
 #: 10 s of a 1 kHz stream, so a split rollover (~0.1 s) or a busy core loses nothing
 RECORDER_QUEUE_DEPTH = 10_000
+#: a poll takes at most this many messages per topic (bounds one pass of the loop)
+POLL_LIMIT = 2000
+#: wait for the node's own events (parameters, timers) when a poll found nothing, s
+IDLE_WAIT_S = 0.002
+#: sim time: a header stamp this far from the last /clock is not simulated time
+SIM_STAMP_WINDOW_NS = 10 * 1_000_000_000
+_RECEPTION_ORDER = operator.itemgetter(0, 1)
 _CLOCK = struct.Struct("<iI")     # little-endian CDR (encapsulation 0x0001)
 _CLOCK_BE = struct.Struct(">iI")  # big-endian CDR (0x0000)
 
@@ -76,21 +85,51 @@ def clock_ns(data: bytes) -> int:
     return sec * 1_000_000_000 + nanosec
 
 
+def stamped_type(store, msgtype: str) -> bool:
+    """True if a ``msgtype`` message starts with a time (a std_msgs/Header, or a
+    builtin_interfaces/Time as rosgraph_msgs/Clock does): its serialized stamp sits at
+    bytes 4-12, right after the CDR encapsulation header."""
+    try:
+        first = store.fielddefs[msgtype][1][0][1]
+    except (KeyError, IndexError):
+        return False
+    return first[1] in ("std_msgs/msg/Header", "builtin_interfaces/msg/Time")
+
+
 class Recorder:
-    """The recorder node: raw subscriptions into a BagWriter, counts per topic."""
+    """The recorder node: raw readers into a BagWriter, counts per topic.
+
+    The data readers are rcl subscriptions of ``node`` that no executor dispatches:
+    :meth:`poll` takes what every reader has queued (``take_message`` in a loop: about a
+    third of the CPU of one executor callback per message, which is what held the
+    recorder at ~3.8x real time behind a 1 kHz plant) and writes the batch in the order
+    it was received (the DDS reception timestamps), so the bag keeps the order the
+    messages arrived in across topics (read_record places each voltage after the
+    joint_states received before it). The node itself (parameters, the discovery timer)
+    is spun by the caller's executor between polls.
+
+    Log time: the reception time (wall clock, ns), or under ``use_sim_time`` simulated
+    time: a stamped message's own header stamp (exact; ``/clock`` its clock value), an
+    unstamped one (a voltage, an experiment event) the latest stamp received before it,
+    which for the plant's applied_voltage is the stamp of the tick it belongs to. A stamp
+    that is unset (0) or more than SIM_STAMP_WINDOW_S away from the last ``/clock`` (a
+    wall-clock stamp from another node) is not used; such a message gets the latest.
+    """
 
     def __init__(self, node, writer: BagWriter, topics: list[str]) -> None:
         self.node = node
         self.writer = writer
-        # log time: wall clock, or the last /clock under use_sim_time (what node.now()
-        # gives, read from the raw /clock message instead of a 5 us now() per message)
         self.sim_time = bool(node.get_parameter("use_sim_time").value)
-        self._sim_ns = 0
+        self._latest_ns = 0          # sim time: latest usable stamp (log time of unstamped)
+        self._clock_ns: int | None = None
         self.qos = interface.sensor_qos()
         self.qos.depth = RECORDER_QUEUE_DEPTH
         self.received: dict[str, int] = {}
         self.error: Exception | None = None
-        self._subs = {}
+        self._readers: dict[str, RawReader] = {}
+        # per reader: (take, topic, kind), kind 0 unstamped,
+        # 1 stamped, 2 /clock, 3 /clock followed for the log time but not recorded
+        self._takes: list[tuple] = []
         self._pending: list[str] = []
         resolved = [node.resolve_topic_name(name) for name in topics]
         if self.sim_time and interface.CLOCK not in resolved:
@@ -105,42 +144,73 @@ class Recorder:
         self._timer = (node.create_timer(DISCOVERY_PERIOD_S, self._discover)
                        if self._pending else None)
 
+    def _reader(self, topic: str, msgtype: str, qos, kind: int) -> None:
+        reader = RawReader(self.node, message_class(msgtype), topic, qos)
+        self._readers[topic] = reader
+        self._takes.append((reader.take, topic, kind))
+
     def _subscribe(self, topic: str, msgtype: str) -> None:
         self.writer.add_topic(topic, msgtype)
         self.received[topic] = 0
-        write, wall_ns = self.writer.write, time.time_ns
-        is_clock = topic == interface.CLOCK
-
-        def callback(data: bytes, topic=topic) -> None:
-            if self.error is not None:
-                return
-            try:
-                if self.sim_time:
-                    if is_clock:
-                        self._sim_ns = clock_ns(data)
-                    t_ns = self._sim_ns
-                else:
-                    t_ns = wall_ns()
-                write(topic, t_ns, data)
-                self.received[topic] += 1
-            except Exception as err:  # noqa: BLE001 -- disk full etc.: stop and close
-                self.error = err
-                self.node.get_logger().error(f"writing {topic!r} failed: {err}; stopping")
-
+        kind = (2 if topic == interface.CLOCK else
+                1 if stamped_type(self.writer.store, msgtype) else 0)
         qos = self.qos
         if topic.rsplit("/", 1)[-1] == EXPERIMENT_EVENT and hasattr(interface, "event_qos"):
             qos = interface.event_qos()      # transient local: events sent before we joined
-        self._subs[topic] = self.node.create_subscription(
-            message_class(msgtype), topic, callback, qos, raw=True)
+        self._reader(topic, msgtype, qos, kind)
 
     def _subscribe_clock_only(self) -> None:
         """Follow /clock for the log time without recording it."""
-        def on_clock(data: bytes) -> None:
-            self._sim_ns = clock_ns(data)
+        self._reader(interface.CLOCK, TOPIC_TYPES[interface.CLOCK], self.qos, 3)
 
-        self._subs[interface.CLOCK] = self.node.create_subscription(
-            message_class(TOPIC_TYPES[interface.CLOCK]), interface.CLOCK, on_clock, self.qos,
-            raw=True)
+    def poll(self, limit: int = POLL_LIMIT) -> int:
+        """Take up to ``limit`` queued messages per topic, write them in reception order;
+        the number written (0: nothing was queued, or writing failed: see ``error``)."""
+        if self.error is not None:
+            return 0
+        batch = []
+        append = batch.append
+        for i, (take, _, _) in enumerate(self._takes):
+            for recv_ns, data in take(limit):
+                append((recv_ns, i, data))
+        if not batch:
+            return 0
+        if len(batch) > 1:
+            batch.sort(key=_RECEPTION_ORDER)
+        write, takes, received = self.writer.write, self._takes, self.received
+        sim = self.sim_time
+        n = 0
+        for recv_ns, i, data in batch:
+            _, topic, kind = takes[i]
+            try:
+                if sim:
+                    t_ns = self._sim_log_time(kind, data)
+                    if kind == 3:
+                        continue
+                else:
+                    t_ns = recv_ns
+                write(topic, t_ns, data)
+            except Exception as err:  # noqa: BLE001 -- disk full etc.: stop and close
+                self.error = err
+                self.node.get_logger().error(f"writing {topic!r} failed: {err}; stopping")
+                return n
+            received[topic] += 1
+            n += 1
+        return n
+
+    def _sim_log_time(self, kind: int, data: bytes) -> int:
+        """Log time (ns, simulated) of one message; see the class docstring."""
+        if kind == 0 or len(data) < 12:
+            return self._latest_ns
+        stamp = clock_ns(data)
+        if kind >= 2:
+            self._clock_ns = stamp
+        elif (stamp == 0 or (self._clock_ns is not None
+                             and abs(stamp - self._clock_ns) > SIM_STAMP_WINDOW_NS)):
+            return self._latest_ns
+        if stamp > self._latest_ns:
+            self._latest_ns = stamp
+        return stamp
 
     def _discover(self) -> None:
         found = dict(self.node.get_topic_names_and_types())
@@ -157,31 +227,41 @@ class Recorder:
             self._timer.cancel()
 
     def stop(self) -> None:
-        """Stop receiving (destroy the subscriptions)."""
-        for sub in self._subs.values():
-            self.node.destroy_subscription(sub)
-        self._subs.clear()
+        """Stop receiving (destroy the readers)."""
+        for reader in self._readers.values():
+            reader.destroy()
+        self._readers.clear()
+        self._takes.clear()
+
+
+def spin(ex, recorder: Recorder, until) -> None:
+    """Poll the recorder and spin the node's executor until ``until()`` is true."""
+    while not until():
+        if recorder.poll():
+            ex.spin_once(timeout_sec=0.0)
+        else:
+            ex.spin_once(timeout_sec=IDLE_WAIT_S)
 
 
 def drain(ex, recorder: Recorder, abort) -> int:
-    """Write what is still queued after a stop signal: spin until nothing has arrived for
-    DRAIN_QUIET_S and DRAIN_QUIET_SPINS empty spins (a starved process counts no wall
+    """Write what is still queued after a stop signal: poll until nothing has arrived for
+    DRAIN_QUIET_S and DRAIN_QUIET_SPINS empty polls (a starved process counts no wall
     time as quiet that it did not spin through), at most DRAIN_MAX_S, or until
     ``abort()``. Returns the number of messages written while draining."""
-    start = sum(recorder.received.values())
-    last, quiet_since, empty = start, time.monotonic(), 0
+    written, quiet_since, empty = 0, time.monotonic(), 0
     deadline = quiet_since + DRAIN_MAX_S
     while recorder.error is None and not abort() and time.monotonic() < deadline:
-        ex.spin_once(timeout_sec=0.02)
-        n = sum(recorder.received.values())
+        n = recorder.poll()
         now = time.monotonic()
-        if n != last:
-            last, quiet_since, empty = n, now, 0
+        if n:
+            written, quiet_since, empty = written + n, now, 0
+            ex.spin_once(timeout_sec=0.0)
         else:
             empty += 1
             if now - quiet_since >= DRAIN_QUIET_S and empty >= DRAIN_QUIET_SPINS:
                 break
-    return last - start
+            ex.spin_once(timeout_sec=0.02)
+    return written
 
 
 def parser() -> argparse.ArgumentParser:
@@ -255,8 +335,8 @@ def main(argv=None) -> int:
         ex = EventsExecutor()
         ex.add_node(node)
         try:
-            while rclpy.ok() and recorder.error is None and not signals:
-                ex.spin_once(timeout_sec=0.2)
+            spin(ex, recorder, lambda: not rclpy.ok() or recorder.error is not None
+                 or bool(signals))
             drain(ex, recorder, lambda: len(signals) > 1)
         except (KeyboardInterrupt, ExternalShutdownException):
             pass

@@ -1,0 +1,67 @@
+"""Serialized messages taken straight from an rcl subscription, in batches, no executor.
+
+An executor calls one Python callback per message; at several kHz per topic (a 1 kHz
+plant at 5x real time, recorded on seven topics) that dispatch is a large part of a
+node's CPU. A :class:`RawReader` is an rcl subscription of a node that no executor
+dispatches (it is not in ``node.subscriptions``, but it is in the ROS graph under the
+node's name, with its QoS); the node polls it when it suits it: :meth:`RawReader.take`
+returns what is queued as ``(received_ns, cdr_bytes)`` pairs (received_ns: the DDS
+reception time, wall clock, ns), :meth:`RawReader.take_latest` the newest message only.
+
+    reader = RawReader(node, JointState, "joint_states", qos)
+    for received_ns, data in reader.take():
+        ...
+    reader.destroy()
+
+Measured here (bench/bench_ros_throughput.py prints the CPU per process): the recorder's
+main thread spent ~20 us per message through EventsExecutor callbacks, ~10 us polling
+(most of the rest is the rmw take itself, ~7 us, the same through rclpy or ctypes).
+"""
+
+from __future__ import annotations
+
+
+class RawReader:
+    """A serialized-message reader on ``topic`` of ``node``; see the module docstring.
+
+    ``msg_class``: the rclpy message class; ``qos``: an rclpy QoSProfile (a KEEP_LAST
+    depth of 1 makes DDS keep only the newest sample, for :meth:`take_latest`).
+    """
+
+    def __init__(self, node, msg_class, topic: str, qos) -> None:
+        from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+        from rclpy.type_support import check_is_valid_msg_type
+
+        check_is_valid_msg_type(msg_class)          # loads the type support
+        self.msg_class = msg_class
+        with node.handle:
+            self.handle = _rclpy.Subscription(node.handle, msg_class, topic,
+                                              qos.get_c_qos_profile(), None)
+        self.topic = self.handle.get_topic_name()
+
+    def publisher_count(self) -> int:
+        """Publishers matched on the topic."""
+        return self.handle.get_publisher_count()
+
+    def take(self, limit: int = 10_000) -> list[tuple[int, bytes]]:
+        """Up to ``limit`` queued messages as (received_ns, cdr_bytes), oldest first."""
+        out: list[tuple[int, bytes]] = []
+        append = out.append
+        take, cls = self.handle.take_message, self.msg_class
+        for _ in range(limit):
+            got = take(cls, True)
+            if got is None:
+                break
+            append((got[1]["received_timestamp"], got[0]))
+        return out
+
+    def take_latest(self) -> bytes | None:
+        """The newest queued message (older queued ones are dropped), or None."""
+        got = self.take()
+        return got[-1][1] if got else None
+
+    def destroy(self) -> None:
+        """Destroy the subscription (the reader is unusable afterwards)."""
+        if self.handle is not None:
+            self.handle.destroy_when_not_in_use()
+            self.handle = None
