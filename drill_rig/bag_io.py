@@ -29,8 +29,10 @@ import heapq
 import shutil
 import struct
 import warnings
+from collections import defaultdict
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
+from io import BytesIO
 from pathlib import Path
 
 import numpy as np
@@ -192,6 +194,7 @@ class BagWriter:
         self.closed_splits: list[dict] = []
         self._writer = None
         self._conns: dict[str, object] = {}
+        self._ids: dict[str, int] = {}
         self._msgdefs: dict[str, tuple[str, str]] = {}
         self._fast = False
         self._split_start: int | None = None
@@ -219,6 +222,7 @@ class BagWriter:
                                       self.store.hash_rihs01(msgtype))
         if self._writer is not None:
             self._conns[topic] = self._add_connection(self._writer, topic)
+            self._ids[topic] = self._conns[topic].id
 
     def _add_connection(self, writer, topic: str):
         msgtype = self.topics[topic]
@@ -243,11 +247,19 @@ class BagWriter:
         st = writer.storage
         self._fast = (type(st).__name__ == "McapWriter"
                       and writer.compression_mode != CompressionMode.MESSAGE
-                      and all(hasattr(st, a) for a in ("chunk", "channel_stats",
-                                                        "message_start_time", "close_chunk"))
+                      and all(hasattr(st, a) for a in (
+                          "chunk", "channel_stats", "message_start_time", "message_end_time",
+                          "bio", "chunks", "compressor", "compression"))
+                      and all(hasattr(st.chunk, a) for a in (
+                          "bio", "msgs", "message_start_time", "message_end_time"))
                       and all(hasattr(writer, a) for a in ("counts", "min_timestamp",
                                                             "max_timestamp")))
         self._conns = {topic: self._add_connection(writer, topic) for topic in self.topics}
+        self._ids = {topic: conn.id for topic, conn in self._conns.items()}
+        # the pending chunk's message index: channel id, log time, offset per message
+        self._cids: list[int] = []
+        self._times: list[int] = []
+        self._offsets: list[int] = []
 
     def _close_split(self) -> None:
         from ruamel.yaml import YAML
@@ -255,6 +267,8 @@ class BagWriter:
         writer, self._writer = self._writer, None
         if writer is None:
             return
+        if self._fast and writer.storage.chunk.bio.tell():
+            self._close_chunk(writer)
         writer.close()
         split_dir = writer.path
         mcap = split_dir / f"{split_dir.name}.mcap"
@@ -312,56 +326,119 @@ class BagWriter:
 
     def write(self, topic: str, t_ns: int, data) -> None:
         """Write serialized CDR ``data`` on ``topic`` at log time ``t_ns`` (ns)."""
-        t_ns = int(t_ns)
+        self.write_batch(((topic, t_ns, data),))
+
+    def write_batch(self, messages) -> None:
+        """Write ``(topic, t_ns, data)`` messages in this order (as :meth:`write` each).
+
+        With rosbags' MCAP storage (and no per-message compression) the records of the
+        batch are laid out here, joined and written at once, and the chunk's message
+        index is built with numpy when the chunk closes (:meth:`_close_chunk`): rosbags'
+        own path costs several BytesIO writes per message and two per index entry. The
+        records are the same as rosbags writes; the tests read them with rosbags and with
+        the mcap library."""
         if self._writer is None:
             self._open_split()
-        if self._split_start is None:
-            self._split_start = t_ns
-        elif self.split_ns is not None and t_ns - self._split_start >= self.split_ns:
-            self._close_split()
-            self._open_split()
-            self._split_start = t_ns
-        try:
-            conn = self._conns[topic]
-        except KeyError:
-            raise BagError(f"topic {topic!r} was not added to the bag") from None
-        t_ns = max(t_ns, 0)
-        if self._fast:
-            self._fast_write(conn.id, t_ns, data)
-        else:
-            self._writer.write(conn, t_ns, data)
-        self.counts[topic] += 1
+        split_ns, pack = self.split_ns, _MCAP_MESSAGE.pack
+        parts: list = []
+        counts = self.counts
+        for topic, t_ns, data in messages:
+            t_ns = int(t_ns)
+            if self._split_start is None:
+                self._split_start = t_ns
+            elif split_ns is not None and t_ns - self._split_start >= split_ns:
+                self._flush(parts)
+                parts = []
+                self._close_split()
+                self._open_split()
+                self._split_start = t_ns
+            try:
+                cid = self._ids[topic]
+            except KeyError:
+                self._flush(parts)
+                raise BagError(f"topic {topic!r} was not added to the bag") from None
+            if t_ns < 0:
+                t_ns = 0
+            if self._fast:
+                parts.append(pack(0x05, 22 + len(data), cid, 0, t_ns, t_ns))
+                parts.append(data)
+                self._cids.append(cid)
+                self._times.append(t_ns)
+            else:
+                self._writer.write(self._conns[topic], t_ns, data)
+            counts[topic] += 1
+        self._flush(parts)
 
-    def _fast_write(self, cid: int, t_ns: int, data) -> None:
-        """What rosbags' Writer.write + McapWriter.write do for one message (an MCAP
-        Message record into the pending chunk, its index entry, the statistics), without
-        their per-message overhead (a linear search of the connections, BytesIOs): the
-        recorder spends its time here. Used only with rosbags' own MCAP storage and no
-        per-message compression (checked in _open_split); the round-trip tests read the
-        result with rosbags and with the mcap library."""
-        w = self._writer
-        st = w.storage
-        chunk = st.chunk
-        bio = chunk.bio
-        if t_ns < st.message_start_time:
-            st.message_start_time = t_ns
-        if t_ns > st.message_end_time:
-            st.message_end_time = t_ns
-        st.channel_stats[cid] += 1
-        if t_ns < chunk.message_start_time:
-            chunk.message_start_time = t_ns
-        if t_ns > chunk.message_end_time:
-            chunk.message_end_time = t_ns
-        chunk.msgs[cid].append((t_ns, bio.tell()))
-        bio.write(_MCAP_MESSAGE.pack(0x05, 22 + len(data), cid, 0, t_ns, t_ns))
-        bio.write(data)
+    def _flush(self, parts: list) -> None:
+        """Append the records ``parts`` (header, data, header, data, ...) to the pending
+        chunk, note their offsets, close the chunk once it holds _MCAP_CHUNK_SIZE bytes."""
+        if not parts:
+            return
+        writer = self._writer
+        bio = writer.storage.chunk.bio
+        pos = bio.tell()
+        offsets = self._offsets
+        for k in range(0, len(parts), 2):
+            offsets.append(pos)
+            pos += 31 + len(parts[k + 1])     # a Message record: 31 bytes + data
+        bio.write(b"".join(parts))
         if bio.tell() > _MCAP_CHUNK_SIZE:
-            st.close_chunk()
-        w.counts[cid] += 1
-        if t_ns < w.min_timestamp:
-            w.min_timestamp = t_ns
-        if t_ns > w.max_timestamp:
-            w.max_timestamp = t_ns
+            self._close_chunk(writer)
+
+    def _close_chunk(self, writer) -> None:
+        """Close the pending MCAP chunk of ``writer`` as rosbags' McapWriter.close_chunk
+        does (Chunk record, one Message Index record per channel, the Chunk Index kept
+        for the summary), with the message index of this writer's batches, and update the
+        statistics rosbags writes on close (per channel counts, start and end times)."""
+        st = writer.storage
+        chunk = st.chunk
+        cids = np.asarray(self._cids, dtype=np.int64)
+        times = np.asarray(self._times, dtype=np.int64)
+        offsets = np.asarray(self._offsets, dtype=np.int64)
+        self._cids, self._times, self._offsets = [], [], []
+        if times.size:
+            start, end = int(times.min()), int(times.max())
+            st.message_start_time = min(st.message_start_time, start)
+            st.message_end_time = max(st.message_end_time, end)
+            writer.min_timestamp = min(writer.min_timestamp, start)
+            writer.max_timestamp = max(writer.max_timestamp, end)
+        else:
+            start, end = chunk.message_start_time, chunk.message_end_time
+        raw = chunk.bio.getvalue()
+        compressed = st.compressor(raw)
+        comp = st.compression.encode()
+        body = (struct.pack("<QQQI", start, end, len(raw), 0)
+                + struct.pack("<I", len(comp)) + comp + struct.pack("<Q", len(compressed)))
+        out = st.bio
+        chunk_start = out.tell()
+        out.write(struct.pack("<BQ", 0x06, len(body) + len(compressed)))
+        out.write(body)
+        out.write(compressed)
+        chunk_end = out.tell()
+        index_offsets = []
+        _, first = np.unique(cids, return_index=True)
+        for cid in cids[np.sort(first)].tolist():     # channels in order of appearance
+            mine = cids == cid
+            pairs = np.empty((int(mine.sum()), 2), dtype="<u8")
+            pairs[:, 0] = times[mine]
+            pairs[:, 1] = offsets[mine]
+            index_offsets.append((cid, out.tell()))
+            data = pairs.tobytes()
+            out.write(struct.pack("<BQHI", 0x07, 6 + len(data), cid, len(data)))
+            out.write(data)
+            n = int(mine.sum())
+            st.channel_stats[cid] += n
+            writer.counts[cid] += n
+        rec = BytesIO()
+        rec.write(struct.pack("<QQQQI", start, end, chunk_start, chunk_end - chunk_start,
+                              10 * len(index_offsets)))
+        for cid, offset in index_offsets:
+            rec.write(struct.pack("<HQ", cid, offset))
+        rec.write(struct.pack("<Q", out.tell() - chunk_end))
+        rec.write(struct.pack("<I", len(comp)) + comp)
+        rec.write(struct.pack("<QQ", len(compressed), len(raw)))
+        st.chunks.append(rec)
+        st.chunk = type(chunk)(2**63 - 1, 0, BytesIO(), defaultdict(list))
 
     def write_msg(self, topic: str, t_ns: int, msg) -> None:
         """Serialize ``msg`` (a rosbags message of the topic's type) and write it."""

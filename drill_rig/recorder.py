@@ -177,26 +177,27 @@ class Recorder:
             return 0
         if len(batch) > 1:
             batch.sort(key=_RECEPTION_ORDER)
-        write, takes, received = self.writer.write, self._takes, self.received
-        sim = self.sim_time
-        n = 0
+        takes, sim = self._takes, self.sim_time
+        out = []
         for recv_ns, i, data in batch:
             _, topic, kind = takes[i]
-            try:
-                if sim:
-                    t_ns = self._sim_log_time(kind, data)
-                    if kind == 3:
-                        continue
-                else:
-                    t_ns = recv_ns
-                write(topic, t_ns, data)
-            except Exception as err:  # noqa: BLE001 -- disk full etc.: stop and close
-                self.error = err
-                self.node.get_logger().error(f"writing {topic!r} failed: {err}; stopping")
-                return n
+            if sim:
+                t_ns = self._sim_log_time(kind, data)
+                if kind == 3:
+                    continue
+            else:
+                t_ns = recv_ns
+            out.append((topic, t_ns, data))
+        try:
+            self.writer.write_batch(out)
+        except Exception as err:  # noqa: BLE001 -- disk full etc.: stop and close
+            self.error = err
+            self.node.get_logger().error(f"writing the bag failed: {err}; stopping")
+            return 0
+        received = self.received
+        for topic, _, _ in out:
             received[topic] += 1
-            n += 1
-        return n
+        return len(out)
 
     def _sim_log_time(self, kind: int, data: bytes) -> int:
         """Log time (ns, simulated) of one message; see the class docstring."""
