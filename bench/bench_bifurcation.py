@@ -1,6 +1,7 @@
 """Speed of the bifurcation diagram, as whole processes of ``drill-sim bifurcation``.
 
-    .venv/bin/python bench/bench_bifurcation.py [--skip-full] [--grid-step 0.1] [--keep DIR]
+    nice -n 19 .venv/bin/python bench/bench_bifurcation.py [--skip-full] [--workers 2]
+        [--compare-serial] [--grid-step 0.1] [--keep DIR]
 
 1. **Torsional, 0-5 V** (target < 60 s): ``python -m drill_sim bifurcation --config
    torsional --range 0 5 --json ...`` with all branches (equilibria, Hopf points, the
@@ -14,9 +15,16 @@
    branch, stable or not, with its bifurcation points located to 1e-6 V. The ratio
    baseline / diagram of the wall times is printed.
 
-Wall time (time.perf_counter around subprocess.run) and the children's CPU time
-(resource.getrusage) are both printed: on a loaded machine the wall time can be several
-times the CPU time. Always exits 0: it is a report, not a test.
+4. **Serial against parallel**: the diagrams run with ``--workers N`` (default 2: the
+   periodic starts, i.e. Hopf points and simulated orbits, in a process pool); the
+   torsional one is also run with one worker in the same run (``--compare-serial``: the
+   full one too), and the two JSON files are checked to hold the same diagram.
+
+Printed per diagram: wall time (time.perf_counter around subprocess.run), the children's
+CPU time (resource.getrusage; on a loaded machine the wall time can be several times the
+CPU time), the load average before and after, every branch, every bifurcation with its u,
+the depth to which period-doubling cascades were followed, and each periodic start's wall
+and CPU time, flow runs and points. Always exits 0: it is a report, not a test.
 """
 
 from __future__ import annotations
@@ -62,21 +70,32 @@ def timed(cmd: list[str], timeout: float | None = None
     return wall, cpu, proc
 
 
-def diagram_run(config: str, out_dir: Path, timeout: float | None = None) -> dict:
+def diagram_run(config: str, out_dir: Path, timeout: float | None = None,
+                workers: int = 1) -> dict:
     a, b = RANGES[config]
-    js = out_dir / f"{config}.json"
+    js = out_dir / f"{config}-w{workers}.json"
     cmd = [sys.executable, "-m", "drill_sim", "bifurcation", "--config", config, "--range",
-           str(a), str(b), "--json", str(js), "--plot", str(out_dir / f"{config}.png")]
+           str(a), str(b), "--workers", str(workers), "--json", str(js), "--plot",
+           str(out_dir / f"{config}-w{workers}.png")]
+    load0 = os.getloadavg()[0]
     wall, cpu, proc = timed(cmd, timeout)
     found = {"wall": wall, "cpu": cpu, "rc": proc.returncode, "stdout": proc.stdout,
-             "stderr": proc.stderr}
+             "stderr": proc.stderr, "workers": workers, "load": (load0, os.getloadavg()[0])}
     if proc.returncode == 0:
         doc = json.loads(js.read_text())
-        found["branches"] = [(br["kind"], br["label"], len(br["points"])) for br in
-                             doc["branches"]]
+        found["doc"] = doc
+        found["branches"] = [(br["kind"], br["label"], len(br["points"]), br.get("origin"))
+                             for br in doc["branches"]]
         found["bifurcations"] = [(bf["label"], bf["type"], bf.get("subtype"), bf["u"])
                                  for bf in doc["bifurcations"]]
+        found["jobs"] = doc["settings"].get("jobs", [])
+        found["depth"] = doc["settings"].get("max_doublings")
     return found
+
+
+def same_diagram(d1: dict, d2: dict) -> bool:
+    """Whether two runs' JSON hold the same branches, bifurcations and messages."""
+    return all(d1["doc"][k] == d2["doc"][k] for k in ("branches", "bifurcations", "messages"))
 
 
 def baseline_run(config: str, step: float, settle: float) -> dict:
@@ -88,20 +107,41 @@ def baseline_run(config: str, step: float, settle: float) -> dict:
             "stderr": proc.stderr}
 
 
-def report(config: str, d: dict, base: dict) -> None:
+def report(config: str, d: dict, base: dict, serial: dict | None = None) -> None:
     a, b = RANGES[config]
     print(f"== {config} model, u in [{a:g}, {b:g}] V ==")
     if d["rc"] != 0:
-        print(f"  diagram FAILED (exit {d['rc']}) after {d['wall']:.1f} s wall, "
-              f"{d['cpu']:.1f} s CPU: {d['stderr'].strip()[-400:]}")
+        print(f"  diagram ({d['workers']} workers) FAILED (exit {d['rc']}) after "
+              f"{d['wall']:.1f} s wall, {d['cpu']:.1f} s CPU: {d['stderr'].strip()[-400:]}")
     else:
-        print(f"  diagram: {d['wall']:.1f} s wall, {d['cpu']:.1f} s CPU "
+        print(f"  diagram ({d['workers']} workers): {d['wall']:.1f} s wall, {d['cpu']:.1f} s "
+              f"CPU, load average {d['load'][0]:.1f} before / {d['load'][1]:.1f} after "
               f"(target < {TARGETS[config]:.0f} s wall: "
               f"{'PASS' if d['wall'] < TARGETS[config] else 'FAIL'})")
-        for kind, label, n in d["branches"]:
-            print(f"    branch {label:>4} {kind:<11} {n:5d} points")
+        for kind, label, n, origin in d["branches"]:
+            print(f"    branch {label:>4} {kind:<11} {n:5d} points"
+                  + (f"  (from {origin})" if kind == "periodic" else ""))
         for label, kind, sub, u in sorted(d["bifurcations"], key=lambda x: x[3]):
             print(f"    {label or '-':>5} {kind}{' ' + sub if sub else ''} at u = {u:.7g} V")
+        print(f"    period-doubling cascades followed {d['depth']} levels deep (to period "
+              f"{2 ** (d['depth'] or 0)})")
+        print("    periodic starts (each a job of the pool):")
+        for j in d["jobs"]:
+            print(f"      {j['start']}: {j['outcome']}, {j['branches']} branches, "
+                  f"{j['points']} points, {j['runs']} flow runs, {j['seconds']:.1f} s wall, "
+                  f"{j['cpu']:.1f} s CPU")
+    if serial is not None:
+        if serial["rc"] != 0:
+            print(f"  serial diagram (1 worker) FAILED (exit {serial['rc']}) after "
+                  f"{serial['wall']:.1f} s wall: {serial['stderr'].strip()[-300:]}")
+        else:
+            print(f"  serial diagram (1 worker): {serial['wall']:.1f} s wall, "
+                  f"{serial['cpu']:.1f} s CPU, load {serial['load'][0]:.1f} / "
+                  f"{serial['load'][1]:.1f}")
+            if d["rc"] == 0:
+                print(f"  ratio serial / {d['workers']} workers (wall): "
+                      f"{serial['wall'] / d['wall']:.2f}; same diagram: "
+                      f"{'yes' if same_diagram(serial, d) else 'NO'}")
     if base["rc"] != 0:
         print(f"  baseline FAILED: {base['stderr'].strip()[-400:]}")
     else:
@@ -126,6 +166,10 @@ def main(argv=None) -> int:
                     help="voltage step of the brute-force baseline, V (default 0.1)")
     ap.add_argument("--settle", type=float, default=150.0,
                     help="simulated time per baseline voltage, s (default 150)")
+    ap.add_argument("--workers", type=int, default=2,
+                    help="processes for the periodic starts (default 2)")
+    ap.add_argument("--compare-serial", action="store_true",
+                    help="run the full diagram with one worker too (the torsional one always)")
     args = ap.parse_args(argv)
     load = os.getloadavg()
     print(f"load average {load[0]:.2f} {load[1]:.2f} {load[2]:.2f} on {os.cpu_count()} "
@@ -134,9 +178,13 @@ def main(argv=None) -> int:
         out_dir = Path(args.keep) if args.keep else Path(tmp)
         out_dir.mkdir(parents=True, exist_ok=True)
         for config in ("torsional",) + (() if args.skip_full else ("full",)):
-            d = diagram_run(config, out_dir, args.timeout or 3 * TARGETS[config])
+            timeout = args.timeout or 3 * TARGETS[config]
+            d = diagram_run(config, out_dir, timeout, args.workers)
+            serial = None
+            if args.workers > 1 and (config == "torsional" or args.compare_serial):
+                serial = diagram_run(config, out_dir, timeout, 1)
             base = baseline_run(config, args.grid_step, args.settle)
-            report(config, d, base)
+            report(config, d, base, serial)
     return 0
 
 

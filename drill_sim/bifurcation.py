@@ -182,6 +182,16 @@ def _covered(new: Branch, kept: list[Branch], span: float, tol: float = 2e-3) ->
     return out
 
 
+def default_periodic_settings():
+    """The diagram's continuation settings: 400 points per segment, three segments (B ->
+    D -> E -> C of figure 4.9), the period-doubling cascade followed two levels deep
+    (period 4), each doubled branch up to its own doubling."""
+    from .periodic_branches import PeriodicSettings
+
+    return PeriodicSettings(max_points=400, max_segments=3, max_doublings=2,
+                            doubled_to_doubling=True)
+
+
 @dataclass
 class PeriodicJob:
     """One start of periodic branches: a Hopf point or a simulated orbit.
@@ -289,8 +299,12 @@ def _run_jobs(run, jobs: list[PeriodicJob], merge, workers: int) -> None:
 
     ``workers`` > 1: a process pool; each job is given the branches merged so far (the
     jobs before it that are done), and its result is checked again at its merge against
-    all jobs before it (``merge`` does that). With one worker the jobs run here, one
-    after the other, each knowing all jobs before it."""
+    all jobs before it (``merge`` does that), so the diagram is the serial one whatever
+    the order the jobs start in. They start with the Hopf points of the highest
+    parameter value (the coupling-induced branches of the full model with their folds
+    and cascades are the longest jobs; starting them first balances the pool), then the
+    simulated orbits. With one worker the jobs run here, one after the other, each
+    knowing all jobs before it."""
     if workers <= 1 or len(jobs) <= 1:
         for i, job in enumerate(jobs):
             merge(i, run(job, merge.kept()))
@@ -300,12 +314,15 @@ def _run_jobs(run, jobs: list[PeriodicJob], merge, workers: int) -> None:
 
     results: dict[int, JobResult] = {}
     pending: dict = {}
+    order = sorted(range(len(jobs)), key=lambda i: (jobs[i].kind != "hopf", -jobs[i].p))
     nxt = merged = 0
     with cf.ProcessPoolExecutor(max_workers=workers,
                                 mp_context=mp.get_context("fork")) as pool:
         while merged < len(jobs):
             while nxt < len(jobs) and len(pending) < workers:
-                pending[pool.submit(run, jobs[nxt], merge.kept())] = nxt
+                i = order[nxt]
+                # the merged jobs all come before job i (it is not merged yet)
+                pending[pool.submit(run, jobs[i], merge.kept())] = i
                 nxt += 1
             done, _ = cf.wait(pending, return_when=cf.FIRST_COMPLETED)
             for f in done:
@@ -319,10 +336,8 @@ def _periodic_part(params, parameter, p_range, u, hopf_starts, eq_branches, sett
                    simulate, messages, strict=False, starts=(), workers=1, timings=None):
     import functools
 
-    from .periodic_branches import PeriodicSettings
-
     # three segments follow B -> D -> E -> C of figure 4.9; more would retrace them
-    settings = settings or PeriodicSettings(max_points=400, max_segments=3)
+    settings = settings or default_periodic_settings()
     span = p_range[1] - p_range[0]
     kept: list[Branch] = []
     bifs: list[Bifurcation] = []
@@ -643,6 +658,8 @@ def compute_diagram(params: RigParameters, parameter: str = "u",
     _label(bifs, hopf_before)
     n_eq = len(branches)
     timings: list[dict] = []
+    settings = settings or default_periodic_settings()
+    depth = settings.max_doublings if periodic and settings.double_period else 0
     if not (isinstance(workers, int) and workers >= 1):
         raise DiagramError(f"workers {workers!r}: need a whole number >= 1")
     if periodic:
@@ -669,7 +686,7 @@ def compute_diagram(params: RigParameters, parameter: str = "u",
     mk = markers(params).to_dict()
     return Diagram(parameter, (a, b), params.model, u, branches, bifs, mk, messages,
                    {"periodic": periodic, "simulate": simulate, "n_samples": n_samples,
-                    "workers": workers, "jobs": timings})
+                    "workers": workers, "jobs": timings, "max_doublings": depth})
 
 
 # ------------------------------------------------------------------ CLI
@@ -710,6 +727,10 @@ def summary(diagram: Diagram) -> list[str]:
     keys = [k for k in ("u_Ep", "u_En", "d_min", "u_s1", "u_s2", "u_g1", "u_g2", "omega_c",
                         "r_c", "u_cc") if m.get(k) is not None]
     lines.append("  markers: " + ", ".join(f"{k} = {m[k]:.6g}" for k in keys))
+    if diagram.settings.get("periodic"):
+        depth = diagram.settings.get("max_doublings", 0)
+        lines.append(f"  period-doubling cascades followed {depth} levels deep (up to period "
+                     f"{2 ** depth} orbits; deeper doublings located, not switched onto)")
     for job in diagram.settings.get("jobs", []):
         lines.append(f"  start {job['start']}: {job['outcome']}, {job['branches']} branches, "
                      f"{job['points']} points, {job['runs']} flow runs, "

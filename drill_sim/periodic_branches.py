@@ -315,7 +315,8 @@ class _Wrapped:
         reason = self.p.admissible(X, info, data)
         if reason is None and not self.stick:
             # an orbit without stick that shrinks onto its equilibrium: a Hopf point
-            amp = data["amplitude"] = _amplitude(self.p, X, info)
+            prof = data["profile"] = _profile_of(self.p, X, info)
+            amp = data["amplitude"] = prof.amplitude
             if self.hopf_amplitude is None:
                 self.hopf_amplitude = min(1e-3, 0.5 * amp)
             elif amp < self.hopf_amplitude:
@@ -325,15 +326,16 @@ class _Wrapped:
         return reason
 
 
-def _amplitude(problem, X, info) -> float:
-    """max - min of omega_l over the orbit (a dense run of one period)."""
+def _profile_of(problem, X, info):
+    """The orbit's profile (one dense run of a period): its omega_l amplitude decides
+    whether it has shrunk onto a Hopf point, and the branch point reuses it."""
     flow = problem.flow_at(float(X[-1]))
     return orbit_profile(flow, problem.state_of(X), problem.period_of(X, info),
-                         samples=401).amplitude
+                         idx=problem.idx)
 
 
 def _branch_point(problem, pt) -> tuple[BranchPoint, PeriodicOrbit]:
-    orbit = describe(problem, pt.X, pt.J, pt.info)
+    orbit = describe(problem, pt.X, pt.J, pt.info, profile=pt.data.get("profile"))
     prof = orbit.profile
     bp = BranchPoint(p=orbit.p, state=orbit.state, stable=orbit.stable,
                      omega_l_max=prof.omega_l_max, omega_l_min=prof.omega_l_min,

@@ -448,13 +448,15 @@ def make_problem(model: RigModel, flow_at, state, period: float, section: str,
     raise ValueError(f"unknown section {section!r} (choose 'stick_onset' or 'period')")
 
 
-def describe(problem, X, J, info, iterations: int = 0) -> PeriodicOrbit:
-    """The PeriodicOrbit at a converged point X of ``problem``."""
+def describe(problem, X, J, info, iterations: int = 0,
+             profile: OrbitProfile | None = None) -> PeriodicOrbit:
+    """The PeriodicOrbit at a converged point X of ``problem`` (``profile``: the orbit's
+    :func:`orbit_profile` if already computed)."""
     p = float(X[-1])
     flow = problem.flow_at(p)
     state = problem.state_of(X)
     T = problem.period_of(X, info)
-    prof = orbit_profile(flow, state, T, idx=problem.idx)
+    prof = profile if profile is not None else orbit_profile(flow, state, T, idx=problem.idx)
     mu, nontriv = problem.multipliers(J)
     F = problem.evaluate(X)[0] if info is None else None
     res = float(np.linalg.norm(F)) if F is not None else math.nan
