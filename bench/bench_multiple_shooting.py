@@ -146,26 +146,16 @@ def hopf():
           section="period")
 
 
-def rig_p2():
-    model = make_model(load_parameters("torsional"))
+def stick_slip(config: str, title: str, period: float, n: int):
+    """The 3 V stick-slip orbit of ``config``: single shooting, then N segments on both
+    sections; the guess is 60 s simulated from rest."""
+    model = make_model(load_parameters(config))
     y = simulate(model, 60.0, 3.0, rtol=1e-8).simulator.y
-    print("torsional p2 at 3 V (stick-slip), guess: 60 s simulated from rest")
-    solve("single (stick onset)", find_periodic_orbit, model, 3.0, y, 4.75)
-    solve("multiple N=4 stick onset", find_periodic_orbit_multiple, model, 3.0, y, 4.75,
-          segments=4, section="stick_onset")
-    solve("multiple N=4 period", find_periodic_orbit_multiple, model, 3.0, y, 4.75,
-          segments=4, section="period")
-
-
-def full_p2():
-    model = make_model(load_parameters("full"))
-    y = simulate(model, 60.0, 3.0, rtol=1e-8).simulator.y
-    print("full model (5.1) stick-slip orbit at 3 V, guess: 60 s simulated from rest")
-    solve("single (stick onset)", find_periodic_orbit, model, 3.0, y, 4.78)
-    solve("multiple N=3 stick onset", find_periodic_orbit_multiple, model, 3.0, y, 4.78,
-          segments=3, section="stick_onset")
-    solve("multiple N=3 period", find_periodic_orbit_multiple, model, 3.0, y, 4.78,
-          segments=3, section="period")
+    print(f"{title} at 3 V (stick-slip), guess: 60 s simulated from rest")
+    solve("single (stick onset)", find_periodic_orbit, model, 3.0, y, period)
+    for section in ("stick_onset", "period"):
+        solve(f"multiple N={n} {section}", find_periodic_orbit_multiple, model, 3.0, y,
+              period, segments=n, section=section)
 
 
 def rig_p3():
@@ -195,9 +185,9 @@ def main():
     growth_sweep()
     hopf()
     if not args.skip_rig:
-        rig_p2()
+        stick_slip("torsional", "torsional p2", 4.75, 4)
         rig_p3()
-        full_p2()
+        stick_slip("full", "full model (5.1) orbit", 4.78, 3)
 
 
 if __name__ == "__main__":
