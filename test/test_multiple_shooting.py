@@ -122,6 +122,22 @@ def test_stick_slip_orbit_p2_at_3_V_agrees_with_single_shooting(torsional, p2_si
                                      section="period")
 
 
+def test_long_stick_phase_at_0_27_V_keeps_the_zero_multipliers(torsional):
+    """At 0.27 V the stick phase lasts ~16 of the ~21 s period and ends with the holding
+    torque creeping up to T_sl: segment 0 must run through its end in one simulator
+    (a restart exactly at the slip onset re-decides stick at the threshold, which showed
+    up as a jump in the segment map and a spurious multiplier of 2e5)."""
+    y = simulate(torsional, 150.0, 0.27, rtol=1e-8).simulator.y
+    single = find_periodic_orbit(torsional, 0.27, y, None)
+    multi = find_periodic_orbit_multiple(torsional, 0.27, single.state, single.period,
+                                         segments=3, section="stick_onset")
+    assert multi.period == pytest.approx(single.period, abs=1e-8)
+    assert multi.profile.stick_duration > 0.75 * multi.period
+    mu = np.sort(np.abs(multi.multipliers))
+    assert mu[-1] == 1.0 and mu[:-1].max() < 1e-5
+    assert np.abs(multi.segment_jacobians[0]).max() < 1e-3   # the stick phase forgets z
+
+
 def test_full_model_stick_slip_orbit_at_3_V_agrees_with_single_shooting(full):
     y = simulate(full, 60.0, 3.0, rtol=1e-8).simulator.y
     single = find_periodic_orbit(full, 3.0, y, 4.78)
