@@ -134,7 +134,8 @@ def make(sample: Sample, out: Path, domain_id: int) -> Path:
         # voltage to 0 V mid-step (the schedule is still re-sent every 0.2 s)
         plant = group.start("plant", ["--config", sample.config, "--sim-time", "--rate",
                                       repr(sample.rate), "--real-time-factor",
-                                      repr(sample.rtf), "--command-timeout", "0"])
+                                      repr(sample.rtf), "--command-timeout", "0"],
+                            ros_args=["-p", "wait_for_subscribers:=joint_states:2"])
         plant.wait_ready(30)
         t_start, t_end = command_schedule(sample, domain_id,
                                           timeout=60 + 5 * sample.duration / sample.rtf)

@@ -22,7 +22,7 @@ import time
 
 from drill_rig.cli import CommandParser
 from drill_rig.params import split_ros_args
-from drill_rig.processes import ProcessError, ProcessGroup
+from drill_rig.processes import ProcessError, ProcessGroup, subscriber_gate
 from drill_sim.parameters import ParameterError, load_parameters
 
 READY_TIMEOUT_S = 60.0     # a loaded 2-core machine may take this long to start rclpy
@@ -105,6 +105,9 @@ def main(argv=None) -> int:
                 group.start("filter", namespace=ns, ros_args=sim_ros).wait_ready(
                     READY_TIMEOUT_S)
             plant_ros = plant_ros_args[1:] if plant_ros_args else []
+            gate = subscriber_gate(bool(args.bag), not args.no_filter)
+            if args.sim_time and gate:
+                plant_ros = ["-p", f"wait_for_subscribers:={gate}", *plant_ros]
             group.start("plant", plant_args, namespace=ns, ros_args=plant_ros).wait_ready(
                 READY_TIMEOUT_S)
         except ProcessError as exc:

@@ -164,7 +164,8 @@ def run_config(config: str, args, out: Path, diagram_future, log) -> dict:
                        settle=args.settle, first_settle=args.first_settle,
                        record=args.record, record_low=args.record_low,
                        perturbation=args.perturb, namespaces=["/up", "/down"],
-                       voltage_limit=float(params_rig.voltage_limit))
+                       voltage_limit=float(params_rig.voltage_limit),
+                       command_subscribers=1 if args.no_bag else 2)
     checked = _check_config(node_params)
     plan = plan_sweep(checked["voltages"], checked["directions"], settle=args.settle,
                       record=args.record, record_low=args.record_low,

@@ -67,6 +67,8 @@ PROG = "drill-rig experiment"
 #: (1 s at 1 kHz) ahead of the samples this node has processed
 RESEND = 0.25
 RESEND_WALL = 0.05
+#: plant time between two experiment_progress stamps, s (the plant's max_ahead is 0.5 s)
+PROGRESS_PERIOD = 0.05
 
 #: the node's parameters: name -> (default, description)
 NODE_PARAMETERS = {
@@ -85,6 +87,9 @@ NODE_PARAMETERS = {
     "voltage_limit": (5.0, "reject voltages beyond +- this, V (the plant's amplifier)"),
     "stall_timeout": (15.0, "error if a plant's filtered stream stops this long, s (wall)"),
     "start_timeout": (60.0, "error if a plant is not publishing after this long, s (wall)"),
+    "command_subscribers": (1, "before the first command, wait (start_timeout) until each "
+                            "plant's motor_voltage has this many subscribers: 1 = the "
+                            "plant, 2 = the plant and a recorder"),
     "output": ("", "node mode (ros2 run ... --ros-args): write the results CSV here"),
 }
 
@@ -124,6 +129,11 @@ class _PlantRun:
         self.pub_kick = node.create_publisher(Float64, name(itf.KICK_LOWER), qos_c)
         self.pub_event = node.create_publisher(String, name(itf.EXPERIMENT_EVENT),
                                                itf.event_qos())
+        # the plant (unpaced sim time) stays within max_ahead of what we have processed
+        self.pub_progress = node.create_publisher(JointState, name(itf.EXPERIMENT_PROGRESS),
+                                                  qos_s)
+        self._progress = JointState()
+        self.t_progress = -math.inf
         self.true_state = node.p["signal"] == "true"
         if self.true_state:
             self.topic = name(itf.TRUE_STATE)
@@ -185,6 +195,10 @@ class _PlantRun:
         self._advance(t, w)
         if self.phase != "done" and t - self.t_sent >= RESEND:
             self._publish(self.pub_u, self.u_now)   # the plant's command_timeout heartbeat
+        if t - self.t_progress >= PROGRESS_PERIOD:
+            self.t_progress = t
+            self._progress.header.stamp = msg.header.stamp
+            self.pub_progress.publish(self._progress)
 
     def _on_true(self, msg) -> None:
         """joint_states_true: omega_l, and r = hypot(x, y) of the lateral joints."""
@@ -248,7 +262,8 @@ class _PlantRun:
             self._advance_schedule(t)
             return
         if self.phase == "wait":
-            self._start_step(t)
+            if self.commands_matched():
+                self._start_step(t)
             return
         step = self.plan.steps[self.k]
         if self.phase == "settle" and t - self.t_phase >= step.settle:
@@ -288,6 +303,8 @@ class _PlantRun:
     def _advance_schedule(self, t: float) -> None:
         s = self.schedule
         if self.phase == "wait":
+            if not self.commands_matched():
+                return
             self.phase, self.t_phase = "settle", t   # schedule time 0 = this sample
             self.event("schedule_start", t, n_rows=int(s.t.size), t_end=float(s.t[-1]))
         tau = t - self.t_phase
@@ -300,15 +317,28 @@ class _PlantRun:
             self.phase = "done"
             self.event("done", t, schedule_end=True)
 
+    def commands_matched(self) -> bool:
+        """True once motor_voltage has command_subscribers subscribers (the plant, and with
+        2 its recorder): the first command is then neither published into the void nor
+        missing from the bag. Until then the run waits, processing (and reporting the
+        progress of) the samples that arrive."""
+        return self.pub_u.get_subscription_count() >= self.node.p["command_subscribers"]
+
     # ---------------------------------------------------------------- watchdog
     def check(self, now: float, start_timeout: float, stall_timeout: float) -> str | None:
         if self.phase == "done":
             return None
-        if self.n_msgs == 0:
-            if now - self.wall_start > start_timeout:
+        if self.n_msgs == 0 or self.phase == "wait":
+            if now - self.wall_start <= start_timeout:
+                return None
+            if self.n_msgs == 0:
                 return (f"plant {self.ns}: no message on {self.topic} within "
                         f"{start_timeout:g} s (is the plant and its filter running in this "
                         f"ROS domain?)")
+            have = self.pub_u.get_subscription_count()
+            return (f"plant {self.ns}: motor_voltage has {have} of "
+                    f"{self.node.p['command_subscribers']} subscribers (plant, recorder) "
+                    f"after {start_timeout:g} s")
         elif now - self.wall_last > stall_timeout:
             return (f"plant {self.ns}: {self.topic} stopped for {now - self.wall_last:.0f} s "
                     f"at plant time {self.t_last:.1f} s (plant or filter died?)")
@@ -337,6 +367,9 @@ def _check_config(p: dict) -> dict:
                 or v < 0 or (name.endswith("timeout") and v == 0):
             raise SweepError(f"parameter {name!r} = {v!r}: must be a finite number "
                              f"{'> 0' if name.endswith('timeout') else '>= 0'}")
+    n = p["command_subscribers"]
+    if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+        raise SweepError(f"parameter 'command_subscribers' = {n!r}: must be an integer >= 1")
     if p["signal"] not in ("filtered", "true"):
         raise SweepError(f"parameter 'signal' = {p['signal']!r}: must be filtered or true")
     namespaces = [str(n) for n in p["namespaces"]]
@@ -425,18 +458,6 @@ def _node_class():
                     self.fail(msg)
                     return
 
-        def wait_for_commands_matched(self, timeout: float) -> None:
-            """Wait (bounded) until every plant subscribes to its motor_voltage, so the
-            first command is not published into the void."""
-            deadline = time.monotonic() + timeout
-            while time.monotonic() < deadline:
-                if all(r.pub_u.get_subscription_count() > 0 for r in self.runs):
-                    return
-                time.sleep(0.05)
-            missing = [r.ns for r in self.runs if r.pub_u.get_subscription_count() == 0]
-            raise ExperimentError(f"no plant subscribes to motor_voltage in {missing} "
-                                  f"after {timeout:g} s")
-
         @property
         def results(self) -> list[StepResult]:
             rows = [res for run in self.runs for res in run.results]
@@ -458,7 +479,22 @@ def make_executor(context=None):
         return SingleThreadedExecutor(context=context)
 
 
-def run_node(parameters: dict, context=None, alive=None, match_timeout: float | None = None,
+FLUSH_TIMEOUT_S = 5.0   # wall s to wait for the last commands and events to be acknowledged
+
+
+def flush_publishers(node) -> None:
+    """Wait (bounded) until the subscribers (plant, recorder) acknowledged the last
+    commands and events, e.g. "done", before the node is destroyed: a sample that is still
+    in flight when its writer goes away is lost for them."""
+    from rclpy.duration import Duration
+
+    for run in node.runs:
+        for pub in (run.pub_u, run.pub_event):
+            if pub.get_subscription_count():
+                pub.wait_for_all_acked(Duration(seconds=FLUSH_TIMEOUT_S))
+
+
+def run_node(parameters: dict, context=None, alive=None,
              progress=None, stop=None, info: dict | None = None):
     """Run an ExperimentNode with ``parameters`` until it finishes or fails; returns
     (results, error). ``alive()``: optional check of the child processes, returning an
@@ -473,8 +509,6 @@ def run_node(parameters: dict, context=None, alive=None, match_timeout: float | 
     executor = make_executor(context)
     executor.add_node(node)
     try:
-        node.wait_for_commands_matched(node.p["start_timeout"] if match_timeout is None
-                                       else match_timeout)
         next_check = time.monotonic()
         while not node.finished:
             if stop is not None and stop():
@@ -492,6 +526,7 @@ def run_node(parameters: dict, context=None, alive=None, match_timeout: float | 
                         node.fail(dead)
                 if progress is not None:
                     progress(node)
+        flush_publishers(node)
         return node.results, node.error
     finally:
         executor.remove_node(node)
@@ -582,7 +617,8 @@ def parse_args(argv) -> tuple[argparse.Namespace, dict]:
               "first_settle": args.first_settle, "record": args.record or 0.0,
               "record_low": args.record_low or 0.0,
               "perturbation": args.perturb, "namespaces": namespaces,
-              "schedule": args.schedule or "", "stall_timeout": args.stall_timeout}
+              "schedule": args.schedule or "", "stall_timeout": args.stall_timeout,
+              "command_subscribers": 2 if args.bag is not None and args.attach is None else 1}
     return args, params
 
 
@@ -669,7 +705,7 @@ def start_plants(config: str, namespaces, sim_time: bool, bag: str | None = None
     ``<ns>/clock`` (for its plant, filter and recorder), so the plants' clocks do not mix.
     Returns the ProcessGroup (the caller stops it); on a start-up failure everything
     started so far is stopped and ProcessError raised."""
-    from .processes import ProcessGroup
+    from .processes import ProcessGroup, subscriber_gate
 
     group = ProcessGroup(echo=echo, domain_id=domain_id)
     if bag is not None:
@@ -686,8 +722,10 @@ def start_plants(config: str, namespaces, sim_time: bool, bag: str | None = None
             plant = ["--config", str(config)] + (["--sim-time"] if sim_time else [])
             if rate is not None:
                 plant += ["--rate", repr(float(rate))]
+            gate = (["-p", f"wait_for_subscribers:={subscriber_gate(bag is not None)}"]
+                    if sim_time else [])
             group.start("plant", plant, namespace=ns,
-                        ros_args=clock + list(plant_ros_args)).wait_ready(READY_TIMEOUT_S)
+                        ros_args=clock + gate + list(plant_ros_args)).wait_ready(READY_TIMEOUT_S)
     except BaseException:
         group.stop_all()
         raise

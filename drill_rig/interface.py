@@ -49,6 +49,10 @@ LATERAL_FILTERED = "lateral_filtered"
 #: "step_end" with the CSV row, "lead_in", "done", "error"; fields namespace, step,
 #: voltage, direction, t = plant time in s), so a bag can be cut into steps
 EXPERIMENT_EVENT = "experiment_event"
+#: sensor_msgs/JointState, header only: the plant time (stamp) of the last sample the
+#: experiment has processed. In unpaced simulated time the plant paces on it (as on the
+#: filter's output), so commands reach the plant at the plant time they were meant for
+EXPERIMENT_PROGRESS = "experiment_progress"
 
 # --- absolute topics ----------------------------------------------------------------
 CLOCK = "/clock"            # rosgraph_msgs/Clock (simulated-time mode)

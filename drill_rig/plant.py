@@ -75,6 +75,8 @@ from drill_sim.parameters import (
 from drill_sim.sensors import SensorConfig, Sensors
 from drill_sim.simulator import Segment, SimulationError, Simulator, Trajectory
 
+START_WAIT_S = 60.0   # sim-time mode: longest wall wait for wait_for_subscribers
+
 PLANT_PARAMETERS = (
     NodeParam("rate", 1000.0, "sample rate of the sensor topics (simulated time), Hz",
               minimum=0.0, exclusive_minimum=True, maximum=20000.0),
@@ -86,26 +88,62 @@ PLANT_PARAMETERS = (
     NodeParam("real_time_factor", 0.0, "simulated-time mode: simulated seconds per wall "
               "second; 0 = as fast as the reliable subscribers acknowledge", minimum=0.0),
     NodeParam("publish_true_state", True, "also publish joint_states_true (exact state)"),
-    NodeParam("pace_topic", interface.JOINT_STATES_FILTERED, "sim-time mode, factor 0: a "
-              "stamped topic derived from ours (the filter's output); the plant stays at most "
-              "max_ahead seconds ahead of its last stamp while it has a publisher ('' = off)",
-              read_only=True),
+    NodeParam("pace_topic", ",".join((interface.JOINT_STATES_FILTERED,
+                                      interface.EXPERIMENT_PROGRESS)),
+              "sim-time mode, factor 0: stamped topics (comma-separated) of the nodes that "
+              "follow us (the filter's output, the experiment's progress); the plant stays "
+              "at most max_ahead seconds ahead of the last stamp of each once it has one "
+              "('' = off)", read_only=True),
     NodeParam("max_ahead", 0.5, "sim-time mode, factor 0: how far (simulated s) the plant "
               "may run ahead of pace_topic", minimum=0.0, exclusive_minimum=True),
     NodeParam("config", "", "rig config (torsional|full|FILE); setting it at run time "
               "loads every rig parameter of that file"),
+    NodeParam("wait_for_subscribers", "", "sim-time mode: 'TOPIC[:N],...' of our sensor "
+              "topics; the clock stays at 0 until each has at least N (default 1) matched "
+              f"subscribers (a recorder, the filter), at most {START_WAIT_S:g} s ('' = start "
+              "at once)",
+              read_only=True),
 )
 _NODE_ROWS = {row.name: row for row in PLANT_PARAMETERS}
 
 BATCH_WALL_S = 0.02        # a timer callback works at most this long before yielding
 WRITER_QUEUE_DEPTH = 10_000  # samples each sensor writer keeps for slow readers
-ACK_BATCH = 200            # sim-time mode, factor 0: ticks published between ack waits
+ACK_BATCH = 200            # sim-time mode, factor 0: ticks per batch (pace checked between)
+#: sim-time mode, factor 0: ticks published between waits for the acknowledgements (far
+#: below WRITER_QUEUE_DEPTH; a wait per batch stalled the plant ~15 % of the time at 5x)
+ACK_EVERY = 1000
 ACK_TIMEOUT_S = 2.0        # sim-time mode, factor 0: longest wait for the subscribers
 CLOCK_HZ = 100.0           # /clock messages per simulated second in sim-time mode
 DIAGNOSTICS_PERIOD_S = 1.0  # wall clock
+PACE_FIRST_S = 10.0        # wall s a new pace_topic publisher may take for its first stamp
 PACE_STALL_S = 2.0         # wall s without progress of pace_topic before going on alone
 _STAMP_LE, _STAMP_BE = struct.Struct("<iI"), struct.Struct(">iI")
 MAX_LAG_S = 0.5            # real-time mode: further behind than this, drop the lag
+
+
+def parse_subscriber_gate(text: str, publishers: dict) -> dict:
+    """'joint_states:2,applied_voltage' -> {topic: (publisher, N)} (N defaults to 1);
+    ParameterError naming an unknown topic or a bad count."""
+    gate = {}
+    for item in (part.strip() for part in text.split(",")):
+        if not item:
+            continue
+        name, _, count = item.partition(":")
+        name = name.strip()
+        if name not in publishers:
+            raise ParameterError(f"plant parameters: parameter 'wait_for_subscribers' = "
+                                 f"{text!r}: {name!r} is not a plant topic (one of "
+                                 f"{', '.join(publishers)})")
+        try:
+            n = int(count) if count.strip() else 1
+        except ValueError:
+            n = -1
+        if n < 1:
+            raise ParameterError(f"plant parameters: parameter 'wait_for_subscribers' = "
+                                 f"{text!r}: count {count!r} of {name!r} must be an "
+                                 "integer >= 1")
+        gate[name] = (publishers[name], n)
+    return gate
 
 
 def _stamp(t: float):
@@ -215,19 +253,31 @@ class PlantNode:
         # back-pressure in unpaced sim time: DDS acknowledges a sample when it reaches
         # the reader's queue, not when the node has processed it, so a slow subscriber
         # would lose samples; the filter's output stamps say how far it has got
-        self._paced_stamp: float | None = None
-        self._pace_wait_since: float | None = None
-        self._pace_sub = None
-        if self.sim_time and own["pace_topic"]:
+        self._pace_subs: list = []
+        self._paced: list[list | None] = []     # per pace topic, see _pace_blocked
+        if self.sim_time:
             # only the newest stamp matters: a depth-1 reader polled once per batch of
             # ticks (drill_rig.raw_reader), not an executor callback per filtered sample
             pace_qos = interface.sensor_qos()
             pace_qos.depth = 1
-            self._pace_sub = RawReader(node, JointState, own["pace_topic"], pace_qos)
+            for topic in (t.strip() for t in own["pace_topic"].split(",")):
+                if topic:
+                    self._pace_subs.append(RawReader(node, JointState, topic, pace_qos))
+                    self._paced.append(None)
+
+        by_topic = {interface.JOINT_STATES: self.pub_joint,
+                    interface.LATERAL_DISPLACEMENT: self.pub_lateral,
+                    interface.BRAKE_FORCE: self.pub_brake, interface.TRUE_STATE: self.pub_true,
+                    interface.APPLIED_VOLTAGE: self.pub_applied}
+        self._gate = parse_subscriber_gate(own["wait_for_subscribers"], by_topic)
+        self._gate_since = time.monotonic()
+        if not self.sim_time:
+            self._gate = {}
 
         self._wall_anchor = time.monotonic()
         self._sim_anchor = 0.0
         self._clock_next = 0.0
+        self._unacked = 0                  # ticks published since the last ack wait
         self._make_timer()
         node.create_timer(DIAGNOSTICS_PERIOD_S, self._publish_diagnostics)
         mode = (f"simulated time at {self.real_time_factor:g}x" if self.sim_time
@@ -264,7 +314,26 @@ class PlantNode:
         self._wall_anchor = time.monotonic()
         self._sim_anchor = self.t
 
+    def _gate_closed(self) -> bool:
+        """Sim time: True while a wait_for_subscribers topic lacks subscribers (bounded)."""
+        missing = {name: (pub.get_subscription_count(), n)
+                   for name, (pub, n) in self._gate.items() if pub.get_subscription_count() < n}
+        waited = time.monotonic() - self._gate_since
+        if missing and waited < START_WAIT_S:
+            return True
+        if missing:
+            self.log.warning("starting without all subscribers after "
+                             f"{START_WAIT_S:g} s: " + ", ".join(
+                                 f"{k} has {have} of {n}" for k, (have, n) in missing.items()))
+        else:
+            self.log.info(f"plant: subscribers matched after {waited:.2f} s; clock starts")
+        self._gate = {}
+        self._reanchor()
+        return False
+
     def _on_timer(self) -> None:
+        if self._gate and self._gate_closed():
+            return
         if self._pending_config is not None:
             self._apply_config(self._pending_config)
         start = time.monotonic()
@@ -288,41 +357,52 @@ class PlantNode:
                 n = max(1, min(ACK_BATCH, int(self.rate * 0.2)))
                 while time.monotonic() - start < BATCH_WALL_S and not self._pace_blocked():
                     self._run_ticks(n)
-                    for pub in self._reliable:
-                        if pub.get_subscription_count():
-                            pub.wait_for_all_acked(_duration(ACK_TIMEOUT_S))
+                    self._unacked += n
+                    if self._unacked >= ACK_EVERY:
+                        self._unacked = 0
+                        for pub in self._reliable:
+                            if pub.get_subscription_count():
+                                pub.wait_for_all_acked(_duration(ACK_TIMEOUT_S))
         except SimulationError as exc:
             self.log.error(f"simulation failed: {exc}; resetting to rest")
             self._reset_state()
 
-    def _on_pace(self, data: bytes) -> None:
+    @staticmethod
+    def _stamp_of(data: bytes) -> float:
         # serialized std_msgs/Header first: CDR encapsulation (4 bytes), int32 sec,
         # uint32 nanosec, in the byte order the encapsulation names
         sec, nanosec = (_STAMP_LE if data[1] == 1 else _STAMP_BE).unpack_from(data, 4)
-        self._paced_stamp = sec + nanosec * 1e-9
+        return sec + nanosec * 1e-9
 
     def _pace_blocked(self) -> bool:
-        """True while the paced subscriber is more than max_ahead behind (bounded wait)."""
-        if self._pace_sub is None or self._pace_sub.publisher_count() == 0:
-            self._pace_wait_since = None
-            return False
-        latest = self._pace_sub.take_latest()
-        if latest is not None:
-            self._on_pace(latest)
-        seen = self._paced_stamp if self._paced_stamp is not None else 0.0
-        if self.t - seen <= self.max_ahead:
-            self._pace_wait_since = None
-            return False
+        """True while a following node (a pace topic with a publisher) is more than
+        max_ahead behind: behind its last stamp, or, before its first stamp, behind the
+        plant time at which it appeared. A follower that makes no progress for
+        PACE_STALL_S (PACE_FIRST_S for its first stamp) of wall time is left behind,
+        with a warning, until it moves again."""
         now = time.monotonic()
-        if self._pace_wait_since is None:
-            self._pace_wait_since = now
-        elif now - self._pace_wait_since > PACE_STALL_S:
-            self.log.warning(f"{self._pace_sub.topic} has not followed for "
-                             f"{PACE_STALL_S:g} s (last stamp {seen:.3f} s, plant at "
-                             f"{self.t:.3f} s): going on without it",
+        for i, reader in enumerate(self._pace_subs):
+            if reader.publisher_count() == 0:
+                self._paced[i] = None          # gone; a new one starts afresh
+                continue
+            state = self._paced[i]
+            if state is None:                  # [last stamp or None, wall of progress, origin]
+                state = self._paced[i] = [None, now, self.t]
+            latest = reader.take_latest()
+            if latest is not None:
+                stamp = self._stamp_of(latest)
+                if stamp != state[0]:
+                    state[0], state[1] = stamp, now
+            ref = state[0] if state[0] is not None else state[2]
+            if self.t - ref <= self.max_ahead:
+                continue
+            limit = PACE_STALL_S if state[0] is not None else PACE_FIRST_S
+            if now - state[1] <= limit:
+                return True
+            self.log.warning(f"{reader.topic} has not followed for {limit:g} s (at "
+                             f"{ref:.3f} s, plant at {self.t:.3f} s): going on without it",
                              throttle_duration_sec=10.0)
-            return False
-        return True
+        return False
 
     # ------------------------------------------------------------------ ticks
     def _voltage_now(self, t: float) -> None:

@@ -48,6 +48,8 @@ import time
 from collections.abc import Mapping, Sequence
 from typing import TextIO
 
+from drill_rig import interface as itf
+
 #: start-up lines each node logs once its publishers, subscriptions and services exist
 READY_PATTERNS = {
     "plant": r"\bplant: model \w+",
@@ -273,5 +275,17 @@ class ProcessGroup:
         self.stop_all()
 
 
+def subscriber_gate(recording: bool, filtering: bool = True) -> str:
+    """The plant's wait_for_subscribers for the processes we start beside it: the filter
+    on the encoder and LVDT topics, and a recorder on every sensor topic, so that
+    simulated time starts only when DDS discovery has matched them (a sample published
+    before that is lost for them; discovery can take seconds on a busy host)."""
+    raw = int(filtering) + int(recording)
+    gate = {itf.JOINT_STATES: raw, itf.LATERAL_DISPLACEMENT: raw}
+    if recording:
+        gate.update({itf.BRAKE_FORCE: 1, itf.TRUE_STATE: 1, itf.APPLIED_VOLTAGE: 1})
+    return ",".join(f"{k}:{n}" for k, n in gate.items() if n)
+
+
 __all__ = ["NodeProcess", "ProcessGroup", "ProcessError", "start_node", "node_env",
-           "node_command", "READY_PATTERNS"]
+           "subscriber_gate", "node_command", "READY_PATTERNS"]

@@ -4,10 +4,12 @@ Each test runs in its own ROS domain (scripts/test's ROS_DOMAIN_ID + an offset) 
 stops every process it starts by PID.
 """
 
+import json
 import os
 import sys
 import time
 
+import numpy as np
 import pytest
 
 from drill_rig.experiment import main, parse_args
@@ -150,6 +152,8 @@ def test_parameters_are_checked_and_not_changed_mid_run(domain):
             cls(parameter_overrides=[Parameter("voltages", value=[1.0, 6.0])], context=ctx)
         with pytest.raises(SweepError, match="namespaces"):
             cls(parameter_overrides=[Parameter("namespaces", value=["rig1"])], context=ctx)
+        with pytest.raises(SweepError, match="'command_subscribers' = 0"):
+            cls(parameter_overrides=[Parameter("command_subscribers", value=0)], context=ctx)
         node = cls(parameter_overrides=[Parameter("voltages", value=[1.0])], context=ctx)
         result = node.set_parameters([Parameter("settle", value=5.0)])[0]
         assert not result.successful and "start a new experiment" in result.reason
@@ -180,13 +184,28 @@ def test_a_schedule_is_played_into_the_plant_and_recorded(tmp_path, run_bounded)
            "--bag", str(tmp_path / "bag")]
     rc, text = run_bounded(cmd, ENV, 180)
     assert rc == 0, text[-3000:]
-    from drill_rig.bag_io import open_bag
+    from drill_rig.bag_io import open_bag, read_record
 
     bag = open_bag(tmp_path / "bag" / "rig1")
-    u = [(t, m.data) for _, t, m in bag.decoded(["/rig1/applied_voltage"])]
-    values = [v for _, v in u]
-    # the applied voltage runs through the schedule's levels in order
-    levels = [values[0]] + [b for a, b in zip(values, values[1:]) if b != a]
-    assert [v for v in levels if v != 0.0][:3] == [1.0, 2.5, 0.5], levels[:10]
-    t = {v: [ti for ti, vi in u if vi == v] for v in (1.0, 2.5)}
-    assert (t[2.5][-1] - t[2.5][0]) / 1e9 == pytest.approx(2.0, abs=0.6)
+    # the record as identification reads it: applied voltage on the plant's time stamps
+    rec = read_record(tmp_path / "bag" / "rig1", "/rig1")
+    change = np.flatnonzero(np.diff(rec.u) != 0) + 1
+    levels = [(float(rec.t[0]), float(rec.u[0]))] + [(float(rec.t[k]), float(rec.u[k]))
+                                                     for k in change]
+    # the applied voltage runs through the schedule's levels in order...
+    steps = [(t, v) for t, v in levels if v != 0.0]
+    assert [v for _, v in steps][:3] == [1.0, 2.5, 0.5], levels[:10]
+    # ...each for about its time: the plant paces on the experiment's progress, so a
+    # command reaches it within max_ahead (0.5 s) of the plant time it was sent for
+    assert steps[2][0] - steps[1][0] == pytest.approx(2.0, abs=0.6), levels[:10]
+    assert steps[1][0] - steps[0][0] == pytest.approx(2.0, abs=0.6), levels[:10]
+    # the plant waited for the recorder (wait_for_subscribers), the experiment for the
+    # plant and the recorder (command_subscribers): the bag has the run from t = 0 on,
+    # and the commands and events that drove it
+    first_stamp = next(m for _, _, m in bag.decoded(["/rig1/joint_states"])).header.stamp
+    assert first_stamp.sec == 0 and first_stamp.nanosec <= 5_000_000
+    commands = [m.data for _, _, m in bag.decoded(["/rig1/motor_voltage"])]
+    assert [c for c in commands if c != 0.0][:1] == [1.0]
+    events = [json.loads(m.data)["event"] for _, _, m in
+              bag.decoded(["/rig1/experiment_event"])]
+    assert events[0] == "schedule_start" and events[-1] == "done"

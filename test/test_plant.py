@@ -343,3 +343,48 @@ def test_releasing_the_lateral_constraints_at_3_7_V_makes_the_torsional_vibratio
     assert np.ptp(late[:, 4]) < 0.15 * swing_fixed
     released = [m for m in probe.msgs(interface.TRUE_STATE) if stamp_s(m) > t_release + 1]
     assert max(math.hypot(*m.position[2:4]) for m in released) > 1e-4   # it whirls
+
+
+def test_wait_for_subscribers_names_an_unknown_topic_or_a_bad_count():
+    from drill_rig.plant import parse_subscriber_gate
+    from drill_sim.parameters import ParameterError
+
+    pubs = {interface.JOINT_STATES: "pub_j", interface.APPLIED_VOLTAGE: "pub_u"}
+    assert parse_subscriber_gate("", pubs) == {}
+    assert parse_subscriber_gate(" joint_states:2 , applied_voltage", pubs) == {
+        interface.JOINT_STATES: ("pub_j", 2), interface.APPLIED_VOLTAGE: ("pub_u", 1)}
+    with pytest.raises(ParameterError, match="'motor_voltage' is not a plant topic"):
+        parse_subscriber_gate("motor_voltage:1", pubs)
+    for bad in ("joint_states:0", "joint_states:two", "joint_states:-1"):
+        with pytest.raises(ParameterError, match="must be an integer >= 1"):
+            parse_subscriber_gate(bad, pubs)
+
+
+def test_in_simulated_time_the_clock_waits_for_the_named_subscribers():
+    """wait_for_subscribers: nothing is published (and simulated time does not move) until
+    joint_states and applied_voltage have a subscriber each, so a recorder that DDS
+    discovers seconds late still gets the run from t = 0."""
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float64
+
+    domain = domain_id(35)
+    proc = start_node("plant", ["--config", "torsional", "--sim-time", "--rate", str(RATE),
+                                "--ros-args", "-p",
+                                "wait_for_subscribers:=joint_states,applied_voltage:1"],
+                      domain_id=domain)
+    probe = Probe(domain)
+    try:
+        proc.wait_ready(WAIT)
+        probe.sub(interface.JOINT_STATES, JointState)
+        probe.wait_for_subscriber(interface.MOTOR_VOLTAGE, WAIT)   # discovery is done
+        probe.spin_for(2.0)
+        assert probe.msgs(interface.JOINT_STATES) == []
+        probe.sub(interface.APPLIED_VOLTAGE, Float64)
+        probe.spin_until(lambda: len(probe.received[interface.APPLIED_VOLTAGE]) > 10, WAIT,
+                         "applied_voltage after subscribing")
+        first = stamp_s(probe.msgs(interface.JOINT_STATES)[0])
+        assert first == pytest.approx(DT, abs=0.5 * DT)
+        assert "subscribers matched after" in proc.output()
+    finally:
+        probe.close()
+        proc.stop()
