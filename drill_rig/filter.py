@@ -336,7 +336,7 @@ class FilterNode:
         """Take the queued input messages, filter and publish them; the number taken."""
         n = 0
         for reader, on_message in self._inputs:
-            for _, data in reader.take():
+            for *_, data in reader.take():
                 on_message(data)
                 n += 1
         self.flush()

@@ -5,11 +5,12 @@ plant at 5x real time, recorded on seven topics) that dispatch is a large part o
 node's CPU. A :class:`RawReader` is an rcl subscription of a node that no executor
 dispatches (it is not in ``node.subscriptions``, but it is in the ROS graph under the
 node's name, with its QoS); the node polls it when it suits it: :meth:`RawReader.take`
-returns what is queued as ``(received_ns, cdr_bytes)`` pairs (received_ns: the DDS
-reception time, wall clock, ns), :meth:`RawReader.take_latest` the newest message only.
+returns what is queued as ``(source_ns, received_ns, cdr_bytes)`` (the publisher's
+timestamp of the publish call and the DDS reception time, both wall clock, ns),
+:meth:`RawReader.take_latest` the newest message only.
 
     reader = RawReader(node, JointState, "joint_states", qos)
-    for received_ns, data in reader.take():
+    for source_ns, received_ns, data in reader.take():
         ...
     reader.destroy()
 
@@ -43,22 +44,24 @@ class RawReader:
         """Publishers matched on the topic."""
         return self.handle.get_publisher_count()
 
-    def take(self, limit: int = 10_000) -> list[tuple[int, bytes]]:
-        """Up to ``limit`` queued messages as (received_ns, cdr_bytes), oldest first."""
-        out: list[tuple[int, bytes]] = []
+    def take(self, limit: int = 10_000) -> list[tuple[int, int, bytes]]:
+        """Up to ``limit`` queued messages as (source_ns, received_ns, cdr_bytes), oldest
+        first."""
+        out: list[tuple[int, int, bytes]] = []
         append = out.append
         take, cls = self.handle.take_message, self.msg_class
         for _ in range(limit):
             got = take(cls, True)
             if got is None:
                 break
-            append((got[1]["received_timestamp"], got[0]))
+            info = got[1]
+            append((info["source_timestamp"], info["received_timestamp"], got[0]))
         return out
 
     def take_latest(self) -> bytes | None:
         """The newest queued message (older queued ones are dropped), or None."""
         got = self.take()
-        return got[-1][1] if got else None
+        return got[-1][2] if got else None
 
     def destroy(self) -> None:
         """Destroy the subscription (the reader is unusable afterwards)."""

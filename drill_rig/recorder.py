@@ -3,12 +3,15 @@
     drill-rig recorder --output DIR [--namespace NS] [--split-duration S]
                        [--topics a,b,...] [--compress] [--sim-time] [--ros-args ...]
 
-Subscribes with ``raw=True`` and writes the serialized messages straight into
-:class:`drill_rig.bag_io.BagWriter` (no deserialization), at log time = the node's clock
-(simulated time under ``use_sim_time``; the header stamps inside the messages are the
-plant's simulation time either way). The bag folder is split every ``--split-duration``
-seconds of log time into closed, indexed splits, so a killed recorder loses at most the
-split it was writing (and even that is mostly recovered by ``bag_io.open_bag``).
+Reads the serialized messages with :class:`drill_rig.raw_reader.RawReader` (polled, no
+executor callback per message) and writes each poll's batch straight into
+:class:`drill_rig.bag_io.BagWriter` (no deserialization), in reception order, at log time
+= the reception time (wall clock), or under ``use_sim_time`` the simulated time of
+reception from the messages' own stamps (see :class:`Recorder`; the header stamps inside
+the messages are the plant's simulation time either way). The bag folder is split every
+``--split-duration`` seconds of log time into closed, indexed splits, so a killed recorder
+loses at most the split it was writing (and even that is mostly recovered by
+``bag_io.open_bag``).
 SIGINT/SIGTERM close the bag cleanly, after writing what was already queued (until
 nothing arrived for DRAIN_QUIET_S; a second signal closes at once). On exit it prints
 the number of messages received per topic (one JSON line ``recorder: counts {...}``),
@@ -19,12 +22,14 @@ Topics: by default ``interface.RECORDED_TOPICS`` relative to the node's namespac
 given with ``--topics`` are subscribed when they appear in the graph, with the type
 their publishers offer. QoS: ``interface.sensor_qos()`` (reliable KEEP_LAST, matching
 the rig's reliable publishers) with a deeper queue of RECORDER_QUEUE_DEPTH, so that the
-pause of a split rollover loses nothing.
+pause of a split rollover loses nothing. The node's parameters and timers are spun by an
+EventsExecutor between polls.
 """
 
 from __future__ import annotations
 
 import argparse
+import bisect
 import importlib
 import json
 import operator
@@ -52,9 +57,15 @@ RECORDER_QUEUE_DEPTH = 10_000
 POLL_LIMIT = 2000
 #: wait for the node's own events (parameters, timers) when a poll found nothing, s
 IDLE_WAIT_S = 0.002
+#: sim time: publication times kept for messages that DDS delivers late (at least)
+SIM_HISTORY = 50_000
+#: sim time: a message waits at most this long (wall s) for the stamped streams to pass
+#: it; a stamped stream that delivered nothing for SIM_FLOWING_S (wall s) is idle
+SIM_HOLD_S = 0.05
+SIM_FLOWING_S = 0.05
 #: sim time: a header stamp this far from the last /clock is not simulated time
 SIM_STAMP_WINDOW_NS = 10 * 1_000_000_000
-_RECEPTION_ORDER = operator.itemgetter(0, 1)
+_PUBLICATION_ORDER = operator.itemgetter(0, 1)
 _CLOCK = struct.Struct("<iI")     # little-endian CDR (encapsulation 0x0001)
 _CLOCK_BE = struct.Struct(">iI")  # big-endian CDR (0x0000)
 
@@ -100,28 +111,37 @@ class Recorder:
     """The recorder node: raw readers into a BagWriter, counts per topic.
 
     The data readers are rcl subscriptions of ``node`` that no executor dispatches:
-    :meth:`poll` takes what every reader has queued (``take_message`` in a loop: about a
-    third of the CPU of one executor callback per message, which is what held the
-    recorder at ~3.8x real time behind a 1 kHz plant) and writes the batch in the order
-    it was received (the DDS reception timestamps), so the bag keeps the order the
-    messages arrived in across topics (read_record places each voltage after the
-    joint_states received before it). The node itself (parameters, the discovery timer)
-    is spun by the caller's executor between polls.
+    :meth:`poll` takes what every reader has queued (half the CPU of one executor callback
+    per message, which is what held the recorder at ~3.8x real time behind a 1 kHz
+    plant) and writes the batch in the order it was published (the publishers' source
+    timestamps: one host, one clock; a sample that DDS had to send again keeps its
+    place), so across topics the bag has the plant's order of a tick (read_record places
+    each voltage after the joint_states written before it). The node itself (parameters,
+    the discovery timer) is spun by the caller's executor between polls.
 
-    Log time: the reception time (wall clock, ns), or under ``use_sim_time`` simulated
-    time: a stamped message's own header stamp (exact; ``/clock`` its clock value), an
-    unstamped one (a voltage, an experiment event) the latest stamp received before it,
-    which for the plant's applied_voltage is the stamp of the tick it belongs to. A stamp
-    that is unset (0) or more than SIM_STAMP_WINDOW_S away from the last ``/clock`` (a
-    wall-clock stamp from another node) is not used; such a message gets the latest.
+    Log time: the reception time (wall clock, ns), or under ``use_sim_time`` the
+    simulated time of publication, exact instead of the 10 ms steps of ``/clock``: the
+    largest stamp published up to the message (by the publishers' source timestamps),
+    counting its own header stamp (``/clock``: its clock value). So the plant's messages
+    get their own stamps, its applied_voltage the stamp of the tick it belongs to, the
+    filter's outputs the plant time at which they were published (their stamps stay in
+    the messages), and log times never decrease on a topic. A stamp that is unset (0) or
+    more than SIM_STAMP_WINDOW_NS away from the last ``/clock`` (a wall-clock stamp from
+    another node) does not count.
     """
 
     def __init__(self, node, writer: BagWriter, topics: list[str]) -> None:
         self.node = node
         self.writer = writer
         self.sim_time = bool(node.get_parameter("use_sim_time").value)
-        self._latest_ns = 0          # sim time: latest usable stamp (log time of unstamped)
+        # sim time: publication times (ns, wall) of the stamped messages written and the
+        # largest usable stamp published up to each (the log time of what follows)
+        self._hist_src: list[int] = []
+        self._hist_top: list[int] = []
         self._clock_ns: int | None = None
+        # sim time: per stamped reader, (source ns of its last message, wall s it came)
+        self._last_source: dict[int, tuple[int, float]] = {}
+        self._held: list[tuple] = []     # unstamped messages waiting for the stamped
         self.qos = interface.sensor_qos()
         self.qos.depth = RECORDER_QUEUE_DEPTH
         self.received: dict[str, int] = {}
@@ -163,26 +183,49 @@ class Recorder:
         """Follow /clock for the log time without recording it."""
         self._reader(interface.CLOCK, TOPIC_TYPES[interface.CLOCK], self.qos, 3)
 
-    def poll(self, limit: int = POLL_LIMIT) -> int:
-        """Take up to ``limit`` queued messages per topic, write them in reception order;
-        the number written (0: nothing was queued, or writing failed: see ``error``)."""
+    def poll(self, limit: int = POLL_LIMIT, hold: bool = True) -> int:
+        """Take up to ``limit`` queued messages per topic, write them in publication order;
+        the number written (0: nothing was queued, or writing failed: see ``error``).
+
+        Under sim time a message waits (at most SIM_HOLD_S of wall time, a poll or two)
+        until every stamped stream that is flowing has delivered a message published
+        after it: DDS delivers each writer's samples in order, but not one writer's
+        before another's, and a log time is the largest stamp published before. So the
+        bag is written in publication order with log times that never decrease.
+        ``hold=False`` writes the waiting ones too (before closing)."""
         if self.error is not None:
             return 0
         batch = []
         append = batch.append
-        for i, (take, _, _) in enumerate(self._takes):
-            for recv_ns, data in take(limit):
-                append((recv_ns, i, data))
+        now = time.monotonic()
+        last = self._last_source
+        for i, (take, _, kind) in enumerate(self._takes):
+            got = take(limit)
+            for source_ns, recv_ns, data in got:
+                append((source_ns, i, recv_ns, data, now))
+            if got and kind:
+                last[i] = (got[-1][0], now)
+        if self._held:
+            batch += self._held
+            self._held = []
         if not batch:
             return 0
         if len(batch) > 1:
-            batch.sort(key=_RECEPTION_ORDER)
+            batch.sort(key=_PUBLICATION_ORDER)
         takes, sim = self._takes, self.sim_time
+        if sim:
+            flowing = [src for src, seen in last.values() if now - seen < SIM_FLOWING_S]
+            watermark = min(flowing) if flowing else None
         out = []
-        for recv_ns, i, data in batch:
+        for k, message in enumerate(batch):
+            source_ns, i, recv_ns, data, since = message
             _, topic, kind = takes[i]
             if sim:
-                t_ns = self._sim_log_time(kind, data)
+                if (hold and watermark is not None and source_ns > watermark
+                        and now - since < SIM_HOLD_S):
+                    self._held = batch[k:]          # this one and all published after it
+                    break
+                t_ns = self._sim_log_time(kind, source_ns, data)
                 if kind == 3:
                     continue
             else:
@@ -199,19 +242,33 @@ class Recorder:
             received[topic] += 1
         return len(out)
 
-    def _sim_log_time(self, kind: int, data: bytes) -> int:
-        """Log time (ns, simulated) of one message; see the class docstring."""
+    def _sim_log_time(self, kind: int, source_ns: int, data: bytes) -> int:
+        """Log time (ns, simulated) of one message published at wall time ``source_ns``:
+        the largest usable stamp published before it, or its own (see the class
+        docstring), from the history of (publication time, largest stamp up to it)."""
+        src, top = self._hist_src, self._hist_top
+        j = len(src)
+        if j and source_ns < src[-1]:                  # delivered late
+            j = bisect.bisect_right(src, source_ns)
+        before = top[j - 1] if j else 0
         if kind == 0 or len(data) < 12:
-            return self._latest_ns
+            return before
         stamp = clock_ns(data)
         if kind >= 2:
             self._clock_ns = stamp
         elif (stamp == 0 or (self._clock_ns is not None
                              and abs(stamp - self._clock_ns) > SIM_STAMP_WINDOW_NS)):
-            return self._latest_ns
-        if stamp > self._latest_ns:
-            self._latest_ns = stamp
-        return stamp
+            return before
+        t_ns = stamp if stamp > before else before
+        if j == len(src):
+            if j >= 2 * SIM_HISTORY:
+                del src[:SIM_HISTORY], top[:SIM_HISTORY]
+            src.append(source_ns)
+            top.append(t_ns)
+        else:
+            src.insert(j, source_ns)
+            top.insert(j, t_ns)
+        return t_ns
 
     def _discover(self) -> None:
         found = dict(self.node.get_topic_names_and_types())
@@ -350,6 +407,8 @@ def main(argv=None) -> int:
         code = 2
     finally:
         if recorder is not None:
+            if recorder.error is None:
+                recorder.poll(hold=False)       # what still waits for its log time
             recorder.stop()
         if writer is not None:
             t0 = time.perf_counter()

@@ -305,3 +305,70 @@ def test_a_corrupt_message_is_a_bag_error_naming_the_topic(split_bag):
     with pytest.raises(BagError, match="'/joint_states': message 5 is not a valid"):
         bag_io._columns(b.store, "sensor_msgs/msg/JointState", datas, ["stamp"],
                         "/joint_states")
+
+
+def test_batches_out_of_log_time_order_over_many_chunks_keep_every_index_right(tmp_path):
+    """BagWriter.write_batch lays out the MCAP records itself: the chunk, message-index,
+    chunk-index and statistics records must be what readers seek with. Several 1 MiB
+    chunks, log times out of order across topics (a recorder on simulated time writes the
+    filter's outputs at their own, older stamps), a topic added in the middle of a split:
+    rosbags and the mcap library's indexed reader give every message, in log-time order,
+    and the summary counts them per channel."""
+    from mcap.reader import make_reader as mcap_reader
+
+    from drill_rig import cdr, interface
+
+    n = 12000
+    t_ns = np.arange(n, dtype=np.int64) * 1_000_000
+    sec, nanosec = cdr.stamps(t_ns * 1e-9)
+    js = cdr.joint_state_template(interface.JOINTS, 2, 2).encode(
+        sec=sec, nanosec=nanosec, position=np.column_stack((t_ns, -t_ns)) * 1e-9,
+        velocity=np.ones((n, 2)))
+    volt = cdr.float64_template().encode(data=np.arange(n) * 0.5)
+    path = tmp_path / "b"
+    written = []
+    with BagWriter(path, split_duration=7.0) as bag:
+        bag.add_topic("/joint_states", "sensor_msgs/msg/JointState")
+        bag.add_topic("/joint_states_filtered", "sensor_msgs/msg/JointState")
+        for start in range(0, n, 250):
+            if start == 3000:                        # mid-chunk of the first split
+                bag.add_topic("/applied_voltage", "std_msgs/msg/Float64")
+            batch = []
+            for k in range(start, start + 250):
+                batch.append(("/joint_states", t_ns[k], js[k]))
+                if k >= 20:                          # the filtered stream lags 20 ticks
+                    batch.append(("/joint_states_filtered", t_ns[k - 20], js[k - 20]))
+                if start >= 3000:
+                    batch.append(("/applied_voltage", t_ns[k], volt[k]))
+            bag.write_batch(batch)
+            written += batch
+    splits = sorted(path.glob("b_*.mcap"))
+    assert len(splits) == 2
+    want = sorted((topic, int(t), bytes(d)) for topic, t, d in written)
+    for split in splits:                      # each split in log-time order
+        with AnyReader([split]) as reader:
+            times = [t for _, t, _ in reader.messages()]
+        assert times == sorted(times)
+    with AnyReader([path]) as reader:
+        got = [(c.topic, t, bytes(d)) for c, t, d in reader.messages()]
+    assert sorted(got) == want
+    from_mcap = []
+    for split in splits:
+        with split.open("rb") as fh:
+            reader = mcap_reader(fh)
+            summary = reader.get_summary()
+            assert len(summary.chunk_indexes) >= 2
+            stats = summary.statistics
+            topics = {c.id: c.topic for c in summary.channels.values()}
+            msgs = list(reader.iter_messages(log_time_order=True))
+            times = [m.log_time for _, _, m in msgs]
+            assert times == sorted(times)
+            assert stats.message_count == len(msgs)
+            assert stats.message_start_time == times[0]
+            assert stats.message_end_time == times[-1]
+            for cid, count in stats.channel_message_counts.items():
+                assert count == sum(1 for _, c, _ in msgs if c.id == cid), topics[cid]
+            from_mcap += [(c.topic, m.log_time, bytes(m.data)) for _, c, m in msgs]
+    assert sorted(from_mcap) == want
+    assert open_bag(path).counts == {"/joint_states": n, "/joint_states_filtered": n - 20,
+                                     "/applied_voltage": n - 3000}

@@ -187,3 +187,75 @@ def test_an_existing_or_unwritable_output_folder_is_a_one_line_error(tmp_path, d
                          domain_id)
     assert proc.returncode == 2 and "--split-duration nan" in proc.stderr
     assert not (tmp_path / "new").exists()
+
+
+def test_in_simulated_time_log_times_are_the_stamps_and_each_voltage_gets_its_tick(
+        ros, domain_id, tmp_path):
+    """--sim-time: the log time is the simulated time of publication from the messages'
+    own stamps, not the 10 ms steps of /clock: joint_states at exactly its stamp, the
+    applied_voltage published after it at the same tick, the filtered stream (20 ticks
+    behind) when it was published; so read_record gives every tick its own voltage."""
+    from rosgraph_msgs.msg import Clock
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float64
+
+    from drill_rig import cdr
+
+    _, _, node = ros
+    qos = interface.sensor_qos()
+    ns = "/simrec"
+    pubs = {name: node.create_publisher(cls, f"{ns}/{name}", qos) for name, cls in (
+        (interface.JOINT_STATES, JointState), (interface.APPLIED_VOLTAGE, Float64),
+        (interface.JOINT_STATES_FILTERED, JointState))}
+    clock = node.create_publisher(Clock, interface.CLOCK, 10)
+    n, lag = 1500, 20
+    t = (np.arange(n) + 1) * 1e-3
+    sec, nanosec = cdr.stamps(t)
+    js = cdr.joint_state_template(interface.JOINTS, 2).encode(
+        sec=sec, nanosec=nanosec, position=np.column_stack((t, -t)))
+    filtered = cdr.joint_state_template(interface.JOINTS, 2, 2).encode(
+        sec=sec, nanosec=nanosec, position=np.column_stack((t, -t)), velocity=np.ones((n, 2)))
+    volts = cdr.float64_template().encode(data=np.arange(n) * 1e-3)
+    bag = tmp_path / "sim"
+    rec = start_node("recorder", ["--output", bag, "--namespace", ns.strip("/"),
+                                  "--sim-time", "--split-duration", "0.7"],
+                     domain_id=domain_id, ready=READY)
+    try:
+        rec.wait_ready(timeout=30)
+        deadline = time.monotonic() + 15
+        while any(p.get_subscription_count() == 0 for p in pubs.values()):
+            assert time.monotonic() < deadline, "recorder did not subscribe in time"
+            time.sleep(0.05)
+        time.sleep(0.5)
+        t0 = time.perf_counter()
+        for k in range(n):
+            if k % 10 == 0:
+                clock.publish(Clock(clock=Clock().clock.__class__(sec=int(sec[k]),
+                                                                  nanosec=int(nanosec[k]))))
+            pubs[interface.JOINT_STATES].publish(js[k])
+            pubs[interface.APPLIED_VOLTAGE].publish(volts[k])
+            if k >= lag:
+                pubs[interface.JOINT_STATES_FILTERED].publish(filtered[k - lag])
+            while time.perf_counter() < t0 + (k + 1) / 1000.0:
+                pass
+        rec.send(signal.SIGINT)
+        rec.popen.wait(timeout=20)
+    finally:
+        code = rec.stop()
+    assert code == 0, rec.output()
+    log = {}
+    order = []
+    for split in sorted(bag.glob("sim_*.mcap")):
+        with AnyReader([split]) as reader:
+            for conn, log_ns, data in reader.messages():
+                log.setdefault(conn.topic, []).append((log_ns, bytes(data)))
+                order.append(log_ns)
+    assert order == sorted(order) and len(order) == 2 * n + (n - lag) + n // 10
+    js_log = [(lt, d) for lt, d in log[f"{ns}/{interface.JOINT_STATES}"]]
+    assert [lt for lt, _ in js_log] == [int(round(x * 1e9)) for x in t]
+    assert [lt for lt, _ in log[f"{ns}/{interface.APPLIED_VOLTAGE}"]] == [lt for lt, _ in js_log]
+    f_log = np.array([lt for lt, _ in log[f"{ns}/{interface.JOINT_STATES_FILTERED}"]])
+    np.testing.assert_array_equal(f_log, np.round(t[lag:] * 1e9))   # published at k + lag
+    r = read_record(bag, namespace=ns.strip("/"))
+    np.testing.assert_allclose(r.t, t, atol=1e-9)
+    np.testing.assert_array_equal(r.u, np.arange(n) * 1e-3)
