@@ -33,6 +33,7 @@ import argparse
 import json
 import os
 import resource
+import signal
 import subprocess
 import sys
 import tempfile
@@ -58,12 +59,18 @@ def timed(cmd: list[str], timeout: float | None = None
     reason in stderr if it ran past ``timeout`` seconds and was stopped)."""
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
+    # own process group: a diagram's pool workers are stopped with it on a timeout
+    child = subprocess.Popen(cmd, env=child_env(), stdout=subprocess.PIPE,
+                             stderr=subprocess.PIPE, text=True, cwd=ROOT,
+                             start_new_session=True)
     try:
-        proc = subprocess.run(cmd, env=child_env(), capture_output=True, text=True, cwd=ROOT,
-                              timeout=timeout)
-    except subprocess.TimeoutExpired as exc:
-        proc = subprocess.CompletedProcess(cmd, -9, exc.stdout or "",
-                                           f"stopped after {timeout:.0f} s wall (not finished)")
+        out, err = child.communicate(timeout=timeout)
+        proc = subprocess.CompletedProcess(cmd, child.returncode, out, err)
+    except subprocess.TimeoutExpired:
+        os.killpg(child.pid, signal.SIGKILL)
+        out, err = child.communicate()
+        proc = subprocess.CompletedProcess(
+            cmd, -9, out or "", f"{err or ''}stopped after {timeout:.0f} s wall (not finished)")
     wall = time.perf_counter() - t0
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
     cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
@@ -112,7 +119,10 @@ def report(config: str, d: dict, base: dict, serial: dict | None = None) -> None
     print(f"== {config} model, u in [{a:g}, {b:g}] V ==")
     if d["rc"] != 0:
         print(f"  diagram ({d['workers']} workers) FAILED (exit {d['rc']}) after "
-              f"{d['wall']:.1f} s wall, {d['cpu']:.1f} s CPU: {d['stderr'].strip()[-400:]}")
+              f"{d['wall']:.1f} s wall, {d['cpu']:.1f} s CPU, load average "
+              f"{d['load'][0]:.1f} before / {d['load'][1]:.1f} after; what it reached:")
+        for line in d["stderr"].strip().splitlines()[-20:]:
+            print(f"    {line}")
     else:
         print(f"  diagram ({d['workers']} workers): {d['wall']:.1f} s wall, {d['cpu']:.1f} s "
               f"CPU, load average {d['load'][0]:.1f} before / {d['load'][1]:.1f} after "

@@ -293,7 +293,7 @@ def run_periodic_job(params, parameter, p_range, u, settings, job: PeriodicJob,
     return out
 
 
-def _run_jobs(run, jobs: list[PeriodicJob], merge, workers: int) -> None:
+def _run_jobs(run, jobs: list[PeriodicJob], merge, workers: int, progress=None) -> None:
     """Run ``run(job, kept_prefix)`` for every job and ``merge(i, result)`` them in job
     order, so the diagram does not depend on which job finishes first.
 
@@ -304,10 +304,13 @@ def _run_jobs(run, jobs: list[PeriodicJob], merge, workers: int) -> None:
     parameter value (the coupling-induced branches of the full model with their folds
     and cascades are the longest jobs; starting them first balances the pool), then the
     simulated orbits. With one worker the jobs run here, one after the other, each
-    knowing all jobs before it."""
+    knowing all jobs before it. ``progress(job, result)`` is called as each job ends."""
+    progress = progress or (lambda job, result: None)
     if workers <= 1 or len(jobs) <= 1:
         for i, job in enumerate(jobs):
-            merge(i, run(job, merge.kept()))
+            r = run(job, merge.kept())
+            progress(job, r)
+            merge(i, r)
         return
     import concurrent.futures as cf
     import multiprocessing as mp
@@ -326,14 +329,17 @@ def _run_jobs(run, jobs: list[PeriodicJob], merge, workers: int) -> None:
                 nxt += 1
             done, _ = cf.wait(pending, return_when=cf.FIRST_COMPLETED)
             for f in done:
-                results[pending.pop(f)] = f.result()
+                i = pending.pop(f)
+                results[i] = f.result()
+                progress(jobs[i], results[i])
             while merged in results:
                 merge(merged, results.pop(merged))
                 merged += 1
 
 
 def _periodic_part(params, parameter, p_range, u, hopf_starts, eq_branches, settings,
-                   simulate, messages, strict=False, starts=(), workers=1, timings=None):
+                   simulate, messages, strict=False, starts=(), workers=1, timings=None,
+                   progress=None):
     import functools
 
     # three segments follow B -> D -> E -> C of figure 4.9; more would retrace them
@@ -418,7 +424,7 @@ def _periodic_part(params, parameter, p_range, u, hopf_starts, eq_branches, sett
 
     merge.kept = lambda: list(kept)
     run = functools.partial(run_periodic_job, params, parameter, p_range, u, settings)
-    _run_jobs(run, jobs, merge, workers)
+    _run_jobs(run, jobs, merge, workers, progress)
     return kept, bifs
 
 
@@ -599,7 +605,8 @@ def compute_diagram(params: RigParameters, parameter: str = "u",
                     p_range: tuple[float, float] = (0.0, 5.0), *, u: float | None = None,
                     periodic: bool = True, simulate: bool = True, settings=None,
                     n_samples: int = 800, strict: bool = False,
-                    starts: tuple[float, ...] = (), workers: int = 1) -> Diagram:
+                    starts: tuple[float, ...] = (), workers: int = 1,
+                    progress=None) -> Diagram:
     """The bifurcation diagram over ``parameter`` in ``p_range`` (module doc).
 
     ``parameter``: "u" (motor voltage, V) or a :class:`RigParameters` name (``u`` then
@@ -615,7 +622,8 @@ def compute_diagram(params: RigParameters, parameter: str = "u",
     ``workers`` > 1 computes the periodic starts (Hopf points, simulated orbits) in a
     pool of that many processes; the result is the same as with one (merged in start
     order, see :func:`_run_jobs`). Each start's wall and CPU time, flow runs, branches
-    and outcome are in ``settings["jobs"]``.
+    and outcome are in ``settings["jobs"]``; ``progress(job, result)`` (a
+    :class:`PeriodicJob` and its :class:`JobResult`) is called as each start ends.
     """
     try:
         a, b = (float(v) for v in p_range)
@@ -668,7 +676,8 @@ def compute_diagram(params: RigParameters, parameter: str = "u",
                 raise DiagramError(f"start {v!r} lies outside the range [{a:g}, {b:g}]")
         per, pbifs = _periodic_part(params, parameter, (a, b), u, hopf_starts, branches,
                                     settings, simulate, messages, strict,
-                                    tuple(float(v) for v in starts), workers, timings)
+                                    tuple(float(v) for v in starts), workers, timings,
+                                    progress)
         for i, br in enumerate(per):
             br.label = f"p{i + 1}"
         for bf in pbifs:
@@ -738,6 +747,16 @@ def summary(diagram: Diagram) -> list[str]:
     return lines
 
 
+def _print_progress(job: PeriodicJob, r: JobResult) -> None:
+    """One stderr line per finished periodic start (long diagrams show how far they got)."""
+    what = ("skipped" if r.skipped else "failed" if r.error else "no start" if r.no_start
+            else f"{len(r.result.branches)} segments, "
+                 f"{sum(len(b.points) for b in r.result.branches)} points")
+    text = job.text if job.kind == "hopf" else f"orbit simulated at {job.text}"
+    print(f"drill-sim: periodic start from the {text}: {what}, {r.runs} flow runs, "
+          f"{r.seconds:.1f} s wall, {r.cpu:.1f} s CPU", file=sys.stderr, flush=True)
+
+
 def run_cli(args, params: RigParameters) -> int:
     """``drill-sim bifurcation``: compute, print a summary, write JSON and the plot."""
     from .periodic_branches import ShootingError
@@ -768,7 +787,8 @@ def run_cli(args, params: RigParameters) -> int:
         if not (isinstance(workers, int) and workers >= 1):
             raise DiagramError(f"--workers {workers!r}: need a whole number >= 1")
         diagram = compute_diagram(params, parameter, (a, b), u=u, periodic=periodic,
-                                  strict=strict, starts=starts, workers=workers)
+                                  strict=strict, starts=starts, workers=workers,
+                                  progress=_print_progress)
         variant_diagrams = []
         for ov in variants:
             merged = params.as_dict()
