@@ -121,7 +121,8 @@ def report(config: str, d: dict, base: dict, serial: dict | None = None) -> None
         print(f"  diagram ({d['workers']} workers) FAILED (exit {d['rc']}) after "
               f"{d['wall']:.1f} s wall, {d['cpu']:.1f} s CPU, load average "
               f"{d['load'][0]:.1f} before / {d['load'][1]:.1f} after; what it reached:")
-        for line in d["stderr"].strip().splitlines()[-20:]:
+        for line in (d["stdout"].strip().splitlines()[-20:]
+                     + d["stderr"].strip().splitlines()[-5:]):
             print(f"    {line}")
     else:
         print(f"  diagram ({d['workers']} workers): {d['wall']:.1f} s wall, {d['cpu']:.1f} s "

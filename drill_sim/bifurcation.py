@@ -748,13 +748,14 @@ def summary(diagram: Diagram) -> list[str]:
 
 
 def _print_progress(job: PeriodicJob, r: JobResult) -> None:
-    """One stderr line per finished periodic start (long diagrams show how far they got)."""
+    """One line per finished periodic start on stdout (a long diagram shows how far it
+    got; stderr stays for the one-line errors)."""
     what = ("skipped" if r.skipped else "failed" if r.error else "no start" if r.no_start
             else f"{len(r.result.branches)} segments, "
                  f"{sum(len(b.points) for b in r.result.branches)} points")
     text = job.text if job.kind == "hopf" else f"orbit simulated at {job.text}"
-    print(f"drill-sim: periodic start from the {text}: {what}, {r.runs} flow runs, "
-          f"{r.seconds:.1f} s wall, {r.cpu:.1f} s CPU", file=sys.stderr, flush=True)
+    print(f"periodic start from the {text}: {what}, {r.runs} flow runs, "
+          f"{r.seconds:.1f} s wall, {r.cpu:.1f} s CPU", flush=True)
 
 
 def run_cli(args, params: RigParameters) -> int:
