@@ -258,7 +258,6 @@ def run_periodic_job(params, parameter, p_range, u, settings, job: PeriodicJob,
     from .periodic_branches import (
         ShootingError,
         continue_periodic,
-        orbit_from_hopf,
         orbit_from_simulation,
     )
     from .shooting import Flow
@@ -270,9 +269,8 @@ def run_periodic_job(params, parameter, p_range, u, settings, job: PeriodicJob,
     if not out.skipped:
         try:
             if job.kind == "hopf":
-                state, q, omega, _, _ = job.hopf
-                guess = orbit_from_hopf(params, job.p, state, q, omega, parameter=parameter,
-                                        u=u)
+                out.result = _from_hopf(params, parameter, p_range, u, settings, job)
+                guess = None
             else:
                 try:
                     guess = out.guess = orbit_from_simulation(params, job.p,
@@ -291,6 +289,27 @@ def run_periodic_job(params, parameter, p_range, u, settings, job: PeriodicJob,
     out.cpu = time.process_time() - c0
     out.runs = Flow.total_runs() - n0
     return out
+
+
+def _from_hopf(params, parameter, p_range, u, settings, job: PeriodicJob):
+    """The periodic branch born at a Hopf point, started at the default amplitude of
+    :func:`~drill_sim.periodic_branches.orbit_from_hopf` and, if shooting does not
+    converge there (the full model's F: 2 % of omega_l is too far from the small
+    orbits), at 1/10 and 1/100 of it."""
+    from .periodic_branches import ShootingError, continue_periodic, orbit_from_hopf
+
+    state, q, omega, _, omega_eq = job.hopf
+    a0 = max(0.02 * abs(omega_eq), 1e-3)
+    for k, amplitude in enumerate((None, 0.1 * a0, 0.01 * a0)):
+        guess = orbit_from_hopf(params, job.p, state, q, omega, parameter=parameter, u=u,
+                                amplitude=amplitude)
+        try:
+            return continue_periodic(params, guess, parameter=parameter, p_range=p_range,
+                                     u=u, settings=settings)
+        except ShootingError:
+            if k == 2:
+                raise
+    return None
 
 
 def _run_jobs(run, jobs: list[PeriodicJob], merge, workers: int, progress=None) -> None:
