@@ -118,6 +118,7 @@ DIAGNOSTICS_PERIOD_S = 1.0  # wall clock
 PACE_FIRST_S = 10.0        # wall s a new pace_topic publisher may take for its first stamp
 PACE_STALL_S = 2.0         # wall s without progress of pace_topic before going on alone
 _STAMP_LE, _STAMP_BE = struct.Struct("<iI"), struct.Struct(">iI")
+_CLOCK_CDR = struct.Struct("<4siI")   # rosgraph_msgs/Clock: encapsulation, sec, nanosec
 MAX_LAG_S = 0.5            # real-time mode: further behind than this, drop the lag
 
 
@@ -479,15 +480,18 @@ class PlantNode:
         applied = self._cdr_applied.encode(data=tr.u)
         # a volatile writer without readers delivers to nobody (a reader matched later
         # does not get old samples): skip the publish calls, the costly part of a tick
-        streams = [(pub, data) for pub, data in ((self.pub_joint, js), (self.pub_lateral, lat),
-                                                 (self.pub_brake, wr), (self.pub_true, true),
-                                                 (self.pub_applied, applied))
+        # (the rcl publishers' publish_raw: rclpy's Publisher.publish wrapper and the
+        # Clock message objects cost several us per message at 5-7 messages per tick)
+        streams = [(pub.handle.publish_raw, data) for pub, data in (
+            (self.pub_joint, js), (self.pub_lateral, lat), (self.pub_brake, wr),
+            (self.pub_true, true), (self.pub_applied, applied))
                    if data is not None and pub.get_subscription_count()]
         for k, t in enumerate(tr.t.tolist()):
-            for pub, data in streams:
-                pub.publish(data[k])
+            for publish_raw, data in streams:
+                publish_raw(data[k])
             if self.pub_clock is not None and t >= self._clock_next - 1e-12:
-                self.pub_clock.publish(self._Clock(clock=_stamp(t)))
+                self.pub_clock.handle.publish_raw(_CLOCK_CDR.pack(
+                    cdr.ENCAPSULATION_LE, int(sec[k]), int(nanosec[k])))
                 self._clock_next = t + 1.0 / CLOCK_HZ
         self._last_stick = (bool(tr.stick_upper[-1]), bool(tr.stick_lower[-1]))
 
