@@ -243,8 +243,7 @@ class _PlantRun:
     def _start_step(self, t: float) -> None:
         self.k += 1
         if self.k >= len(self.plan.steps):
-            self.phase = "done"
-            self.event("done", t, n_steps=len(self.results))
+            self._finish(t, n_steps=len(self.results))
             return
         step = self.plan.steps[self.k]
         self._publish(self.pub_u, step.voltage)
@@ -314,8 +313,13 @@ class _PlantRun:
             self._sched_i = i
         if tau >= s.t[-1]:
             self._publish(self.pub_u, 0.0)
-            self.phase = "done"
-            self.event("done", t, schedule_end=True)
+            self._finish(t, schedule_end=True)
+
+    def _finish(self, t: float, **data) -> None:
+        """The run is over: the "done" event, and the plant no longer paces on us."""
+        self.phase = "done"
+        self.event("done", t, **data)
+        self.node.destroy_publisher(self.pub_progress)
 
     def commands_matched(self) -> bool:
         """True once motor_voltage has command_subscribers subscribers (the plant, and with

@@ -244,8 +244,13 @@ class PlantNode:
                                                   4, 4)
         self._cdr_applied = cdr.float64_template()
 
-        node.create_subscription(Float64, interface.MOTOR_VOLTAGE, self._on_voltage,
-                                 command_qos)
+        # polled between batches of ticks (not an executor callback): a timer callback
+        # may run up to BATCH_WALL_S, far more than command_timeout of simulated time in
+        # unpaced sim time, and a command must act at the tick it arrived for
+        self._cmd_reader = RawReader(node, Float64, interface.MOTOR_VOLTAGE, command_qos)
+        from rclpy.serialization import deserialize_message
+
+        self._deserialize = deserialize_message
         node.create_subscription(Float64, interface.HOLD_LOWER, self._on_hold, command_qos)
         node.create_subscription(Float64, interface.KICK_LOWER, self._on_kick, command_qos)
         node.create_service(Trigger, interface.RESET, self._on_reset)
@@ -340,6 +345,7 @@ class PlantNode:
         start = time.monotonic()
         pace = self._pace()
         try:
+            self._poll_commands()
             if pace > 0:
                 target = self._sim_anchor + (start - self._wall_anchor) * pace
                 due = int(math.floor((target - self.t) * self.rate + 1e-9))
@@ -352,11 +358,13 @@ class PlantNode:
                     due = 1
                 while due > 0 and time.monotonic() - start < BATCH_WALL_S:
                     n = min(due, max(1, int(self.rate * 0.01)))
+                    self._poll_commands()
                     self._run_ticks(n)
                     due -= n
             else:
                 n = max(1, min(ACK_BATCH, int(self.rate * 0.2)))
                 while time.monotonic() - start < BATCH_WALL_S and not self._pace_blocked():
+                    self._poll_commands()
                     self._run_ticks(n)
                     self._unacked += n
                     if self._unacked >= ACK_EVERY:
@@ -496,6 +504,11 @@ class PlantNode:
         self._last_stick = (bool(tr.stick_upper[-1]), bool(tr.stick_lower[-1]))
 
     # ------------------------------------------------------------------ commands
+    def _poll_commands(self) -> None:
+        """Apply the motor_voltage commands that arrived, in order."""
+        for *_, data in self._cmd_reader.take():
+            self._on_voltage(self._deserialize(data, self._Float64))
+
     def _on_voltage(self, msg) -> None:
         u = msg.data
         if not isinstance(u, float) or not math.isfinite(u):

@@ -127,9 +127,10 @@ def test_a_plant_that_dies_ends_the_run_with_an_error_naming_it(domain):
             assert killed and time.monotonic() - t0 < 60
             assert error is not None and "/dying" in error and "stopped" in error, error
             assert rows == []
-            with pytest.raises(Exception, match="/nobody"):
-                run_node({"voltages": [1.0], "directions": ["up"], "namespaces": ["/nobody"],
-                          "start_timeout": 2.0}, context=ctx)
+            rows, error = run_node({"voltages": [1.0], "directions": ["up"],
+                                    "namespaces": ["/nobody"], "start_timeout": 2.0},
+                                   context=ctx)
+            assert rows == [] and "plant /nobody: no message" in error, error
         finally:
             rclpy.shutdown(context=ctx)
     finally:
@@ -169,7 +170,8 @@ def test_parameters_are_checked_and_not_changed_mid_run(domain):
         good = JointState(name=["upper_disc", "lower_disc"], velocity=[0.0, 1.0])
         good.header.stamp.sec = 5
         run._on_joints(good)
-        assert run.n_msgs == 1 and run.phase == "settle" and node.error is None
+        # no plant subscribes to motor_voltage here: the run waits before its first command
+        assert run.n_msgs == 1 and run.phase == "wait" and node.error is None
         node.destroy_node()
     finally:
         rclpy.shutdown(context=ctx)
