@@ -12,7 +12,11 @@ Along a branch (each *signature*, i.e. event sequence, separately):
 * **fold**: turning point in p (the tangent's p-component changes sign; a multiplier
   passes +1), located by the secant method;
 * **period doubling**: det(M + I) changes sign (a real multiplier passes -1); the doubled
-  branch is started along the critical eigenvector on twice the period;
+  branch is started on twice the period from x_pd + h v (v the eigenvector of the
+  multiplier -1), on the hyperplane orthogonal to the old branch
+  (:func:`drill_sim.continuation.switch_branch`), and followed up to its own period
+  doubling, where the next level starts (``max_doublings`` levels: the cascade
+  p4 -> p5 -> p6 ... of figure 5.9);
 * **Neimark-Sacker**: a complex pair of multipliers crosses the unit circle
   (the bialternate product prod_{i<j} (lambda_i lambda_j - 1) of the nontrivial
   multipliers changes sign, and the located pair is complex with modulus 1);
