@@ -40,12 +40,14 @@ def baseline(demo_args) -> tuple[float, float]:
     plan = plan_sweep(parse_voltages(a.voltages), ("up", "down"), settle=a.settle,
                       record=a.record, record_low=a.record_low, first_settle=a.first_settle,
                       perturbation=parse_perturbations(a.perturb))
-    model = make_model(load_parameters("torsional"))
-    t0 = time.perf_counter()
     plans = split_plan(plan, 2)
-    for p in plans:
-        simulate_plan(model, p, rate=a.rate)
-    return time.perf_counter() - t0, max(p.duration for p in plans)
+    t0 = time.perf_counter()
+    configs = [c for c in a.configs.split(",") if c]
+    for config in configs:
+        model = make_model(load_parameters(config))
+        for p in plans:
+            simulate_plan(model, p, rate=a.rate)
+    return time.perf_counter() - t0, len(configs) * max(p.duration for p in plans)
 
 
 def main(argv=None) -> int:
@@ -73,8 +75,9 @@ def main(argv=None) -> int:
     matches = re.findall(r"classes matching the model: (\d+) of (\d+)", summary)
     print(f"{'./scripts/demo' if args.script else 'python -m drill_rig.demo'}: {wall:.0f} s wall "
           f"(load {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores)")
-    print(f"  simulated per plant: {sim:.0f} s -> {sim / wall:.2f}x real time for the whole "
-          f"process (start-up, two plants in parallel, diagram, plots included)")
+    print(f"  simulated per plant, over the configurations run one after the other: "
+          f"{sim:.0f} s -> {sim / wall:.2f}x real time for the whole process (start-up, two "
+          f"plants in parallel, diagram, plots included)")
     print(f"  baseline, the same plan on drill_sim alone (no ROS): {base:.1f} s "
           f"-> the node suite takes {wall / base:.0f}x as long")
     for got, total in matches:

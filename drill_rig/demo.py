@@ -1,6 +1,6 @@
 """The main job (``./scripts/demo``): the bifurcation experiment of figure 4.17 on the node suite.
 
-In simulated time, for the torsional configuration (and with ``--full`` the full one):
+In simulated time, for the torsional configuration and then the full one (``--configs``):
 plant, filter and recorder run as separate processes in two namespaces; the up sweep runs
 on ``/up`` and the down sweep on ``/down`` at the same time (each keeps its own history,
 so the up sweep follows the stick-slip branch and the down sweep the equilibrium branch).
@@ -50,6 +50,8 @@ from drill_sim.sweep import (
 
 #: voltages of the demo (V): stuck (0.1), stick-slip only (0.5-1.5), coexistence
 #: (2-3.75: stick-slip going up, steady rotation going down), steady rotation (4-5)
+#: configurations of the demo, in order: table 4.1 (model 4.1), then table 5.1 (5.1)
+DEMO_CONFIGS = ("torsional", "full")
 DEMO_VOLTAGES = (0.1, 0.5, 1.0, 1.5, 2.0, 2.5, 3.0, 3.5, 3.75, 4.0, 4.5, 5.0)
 #: windows of the demo (s of simulated time): shorter than the thesis's 50 s / 100 s to
 #: fit a few minutes, still 4-6 stick-slip periods per record (period 4.7-6.7 s from 1 V
@@ -108,8 +110,9 @@ def _parser() -> argparse.ArgumentParser:
     p = P(prog="drill-rig demo", description="The bifurcation experiment of figure 4.17 on "
           "the node suite in simulated time, with the model's branches overlaid.")
     p.add_argument("--output", help="output folder (default out/demo-<date>-<time>)")
-    p.add_argument("--full", action="store_true", help="also the full configuration (5.1)")
-    p.add_argument("--configs", help="comma-separated configs instead (torsional,full)")
+    p.add_argument("--configs", default=",".join(DEMO_CONFIGS),
+                   help="comma-separated configurations, run one after the other (default "
+                   f"{','.join(DEMO_CONFIGS)}; torsional alone takes about half the time)")
     p.add_argument("--voltages", default=",".join(f"{v:g}" for v in DEMO_VOLTAGES))
     p.add_argument("--settle", type=float, default=DEMO_SETTLE)
     p.add_argument("--first-settle", type=float, default=DEMO_FIRST_SETTLE)
@@ -265,8 +268,9 @@ def main(argv=None) -> int:
     t_start = time.monotonic()
     try:
         args = _parser().parse_args(argv)
-        configs = (args.configs.split(",") if args.configs
-                   else ["torsional"] + (["full"] if args.full else []))
+        configs = [c.strip() for c in args.configs.split(",") if c.strip()]
+        if not configs:
+            raise SweepError(f"--configs {args.configs!r}: no configuration given")
         parse_voltages(args.voltages)
         parse_perturbations(args.perturb)
         if not (math.isfinite(args.rate) and args.rate > 0):

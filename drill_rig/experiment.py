@@ -193,7 +193,9 @@ class _PlantRun:
             self.omega.t.append(t)
             self.omega.x.append(w)
         self._advance(t, w)
-        if self.phase != "done" and t - self.t_sent >= RESEND:
+        if self.phase == "done":
+            return
+        if t - self.t_sent >= RESEND:
             self._publish(self.pub_u, self.u_now)   # the plant's command_timeout heartbeat
         if t - self.t_progress >= PROGRESS_PERIOD:
             self.t_progress = t
