@@ -14,9 +14,12 @@ compared with the samples in the bag: lost = published - recorded, plus duplicat
 
 Samples at the ends of the run (a topic's first/last recorded stamp short of the others':
 the plant was stopped while the recorder was behind) are shown apart from losses inside
-the run. Printed: the achieved real-time factor (ratio of simulated to wall time, i.e. the ratio to
-the real-time baseline), the sample rate through the chain (messages/s of wall time per
-topic) and the losses per topic. The target: >= 5x real time with zero lost samples.
+the run, per end. Printed: the achieved real-time factor (ratio of simulated to wall
+time, i.e. the ratio to the real-time baseline), the sample rate through the chain
+(messages/s of wall time per topic), the losses per topic, whether the bag holds every
+sample, and the CPU time of each process over the timed window (cores, and s per 1000
+samples, i.e. per 1000 ticks of the plant: CPU is what limits three processes on two
+cores). The target: >= 5x real time with zero lost samples and every sample in the bag.
 """
 
 from __future__ import annotations
@@ -120,14 +123,14 @@ def run(factor: float, duration: float, rate: float, config: str, tmp: Path) -> 
         k = ks.get(topic, np.zeros(0, np.int64))
         unique = np.unique(k)
         if unique.size == 0:
-            res["topics"][topic] = (0, 0, 0, 0)
+            res["topics"][topic] = (0, 0, 0, 0, 0)
             continue
         published = int(unique[-1] - unique[0] + 1)
         # (published in the topic's span, lost inside it, duplicates, samples at the end
         # of the run that the plant published (other topics have them) but were not in
         # the bag when the plant was stopped)
         res["topics"][topic] = (published, published - unique.size, k.size - unique.size,
-                                int(k_hi - unique[-1]) + int(unique[0] - k_lo))
+                                int(unique[0] - k_lo), int(k_hi - unique[-1]))
     res["sim"] = (k_hi - k_lo) / rate
     res["rtf"] = res["sim"] / wall
     return res
@@ -156,9 +159,11 @@ def main(argv=None) -> int:
             print(f"  {label:14s}: {r['sim']:7.1f} s simulated in {r['wall']:5.1f} s wall = "
                   f"{r['rtf']:5.2f}x real time, {r['rtf'] * args.rate:7.0f} samples/s per "
                   f"topic; lost {lost}, duplicated {dup}")
-            for topic, (pub, lo, du, tail) in r["topics"].items():
+            short = 0
+            for topic, (pub, lo, du, head, tail) in r["topics"].items():
                 print(f"      {topic:24s} published {pub:7d}  lost {lo:5d}  dup {du}  "
-                      f"not recorded at the ends {tail}")
+                      f"not in the bag at the start {head}, at the end {tail}")
+                short += head + tail
             # CPU over the timed window, per 1000 samples (1000 ticks: one message on each
             # of the plant's and the filter's topics)
             samples = r["sim"] * args.rate
@@ -166,13 +171,16 @@ def main(argv=None) -> int:
                             f"{1000 * c / samples if samples else float('nan'):5.3f} s/1000)"
                             for name, c in r["cpu"].items())
             print(f"      CPU: {cpu}")
-            if lost == 0 and dup == 0 and r["sim"] > 0 and (best is None or r["rtf"] > best):
+            whole = "every sample" if short == 0 else f"{short} samples short at the ends"
+            print(f"      the bag holds {whole} of {r['sim']:.1f} s")
+            if (lost == 0 and dup == 0 and short == 0 and r["sim"] > 0
+                    and (best is None or r["rtf"] > best)):
                 best = r["rtf"]
     if best is None:
-        print("no factor ran without losses")
+        print("no factor ran without losses and with every sample in the bag")
         return 1
-    print(f"highest real-time factor with zero lost samples: {best:.2f}x "
-          f"(target >= 5x: {'met' if best >= 5 else 'NOT met'})")
+    print(f"highest real-time factor with zero lost samples and every sample in the bag: "
+          f"{best:.2f}x (target >= 5x: {'met' if best >= 5 else 'NOT met'})")
     return 0
 
 

@@ -57,6 +57,7 @@ RESTART_BACKWARDS_S = 1.0  # stamps this far back start a new stream
 #: filtered, so a filter descheduled on a busy machine needs room (10 s of 1 kHz)
 INPUT_QUEUE_DEPTH = 10_000
 GRID_TOLERANCE = 0.25      # of a sample interval: further off the grid is a new stream
+CLOSE_ACK_TIMEOUT_S = 2.0  # on shutdown, longest wait for the subscribers' acknowledgements
 
 FILTER_PARAMETERS = (
     NodeParam("rate", 0.0, "sample rate of the inputs, Hz (0 = from the stamps)",
@@ -425,9 +426,16 @@ class FilterNode:
         return SetParametersResult(successful=True)
 
     def close(self) -> None:
-        """Filter and publish what is still queued or buffered."""
+        """Filter and publish what is still queued or buffered, and wait (at most
+        CLOSE_ACK_TIMEOUT_S) until the subscribers have it: a sample still in flight when
+        the node is destroyed never reaches a recorder."""
+        from rclpy.duration import Duration
+
         try:
             self.poll()
+            for pub in (self.pub_joint, self.pub_lateral):
+                if pub.get_subscription_count():
+                    pub.wait_for_all_acked(Duration(nanoseconds=int(CLOSE_ACK_TIMEOUT_S * 1e9)))
         except Exception:  # noqa: BLE001 - shutting down
             pass
 
