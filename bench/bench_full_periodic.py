@@ -39,6 +39,12 @@ def main():
                     help="levels of period-doubled branches to follow (default 0)")
     ap.add_argument("--max-points", type=int, default=150,
                     help="points per branch segment (default 150)")
+    ap.add_argument("--easy", type=int, default=PeriodicSettings.easy,
+                    help="corrector iterations after which the step grows (default "
+                         f"{PeriodicSettings.easy}; the diagram uses 5)")
+    ap.add_argument("--max-iter", type=int, default=PeriodicSettings.max_iter,
+                    help="corrector iterations per attempt (default "
+                         f"{PeriodicSettings.max_iter}; the diagram uses 8)")
     ap.add_argument("--whole-doubled", action="store_true",
                     help="follow each doubled branch to the end of the range")
     args = ap.parse_args()
@@ -50,7 +56,8 @@ def main():
     settings = PeriodicSettings(max_points=args.max_points,
                                 double_period=args.doublings > 0,
                                 max_doublings=max(args.doublings, 0),
-                                doubled_to_doubling=not args.whole_doubled)
+                                doubled_to_doubling=not args.whole_doubled,
+                                easy=args.easy, max_iter=args.max_iter)
     count = runs_counter()
     t0 = time.perf_counter()
     res = continue_periodic(params, orbit_from_hopf(params, u_F, eq, q, omega, amplitude=0.01),

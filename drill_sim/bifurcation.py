@@ -182,14 +182,23 @@ def _covered(new: Branch, kept: list[Branch], span: float, tol: float = 2e-3) ->
     return out
 
 
-def default_periodic_settings():
+def default_periodic_settings(model: str = "torsional"):
     """The diagram's continuation settings: 400 points per segment, three segments (B ->
     D -> E -> C of figure 4.9), the period-doubling cascade followed two levels deep
-    (period 4), each doubled branch up to its own doubling."""
+    (period 4), each doubled branch up to its own doubling.
+
+    For the full model the step grows after up to 5 corrector iterations (of at most
+    8): on its p4 that covers the same arc in 64 points instead of 120, with the same
+    bifurcation points to 1e-9 V (``bench/bench_full_periodic.py --range 8.72 12
+    --max-points 120`` with and without ``--easy 5 --max-iter 8``). The torsional
+    diagram keeps 4 of 7: with the longer steps its p2 has so few points that the
+    orbit simulated at 0.93 V is no longer recognised as lying on it (period
+    interpolated along the branch, 1 %) and is continued again as a branch of its own."""
     from .periodic_branches import PeriodicSettings
 
+    longer = {"easy": 5, "max_iter": 8} if model == "full" else {}
     return PeriodicSettings(max_points=400, max_segments=3, max_doublings=2,
-                            doubled_to_doubling=True)
+                            doubled_to_doubling=True, **longer)
 
 
 @dataclass
@@ -362,7 +371,7 @@ def _periodic_part(params, parameter, p_range, u, hopf_starts, eq_branches, sett
     import functools
 
     # three segments follow B -> D -> E -> C of figure 4.9; more would retrace them
-    settings = settings or default_periodic_settings()
+    settings = settings or default_periodic_settings(params.model)
     span = p_range[1] - p_range[0]
     kept: list[Branch] = []
     bifs: list[Bifurcation] = []
@@ -685,7 +694,7 @@ def compute_diagram(params: RigParameters, parameter: str = "u",
     _label(bifs, hopf_before)
     n_eq = len(branches)
     timings: list[dict] = []
-    settings = settings or default_periodic_settings()
+    settings = settings or default_periodic_settings(params.model)
     depth = settings.max_doublings if periodic and settings.double_period else 0
     if not (isinstance(workers, int) and workers >= 1):
         raise DiagramError(f"workers {workers!r}: need a whole number >= 1")

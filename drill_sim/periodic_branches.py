@@ -99,6 +99,8 @@ class PeriodicSettings:
     #: instead of going on, unstable, to the end of the range
     doubled_to_doubling: bool = True
     hopf_end: float = 1e-4         #: rad/s: an orbit this small has shrunk onto a Hopf point
+    easy: int = 4                  #: corrector iterations after which the step grows
+    max_iter: int = 7              #: corrector iterations per attempt
 
 
 @dataclass
@@ -420,7 +422,8 @@ def _follow(sys, guess: OrbitGuess, direction, p_range, settings, out: PeriodicR
         scale = _scale(prob, model, settings, seg_start.p)
         X0 = prob.unknowns(state, seg_start.period, seg_start.p)
         cs = ContinuationSettings(ds=settings.ds, ds_max=settings.ds_max,
-                                  ds_min=settings.ds_min, max_points=settings.max_points)
+                                  ds_min=settings.ds_min, max_points=settings.max_points,
+                                  easy=settings.easy, max_iter=settings.max_iter)
         if depth > 0 and settings.doubled_to_doubling:
             cs.stop_at = ("period_doubling",)
         tangent = None
