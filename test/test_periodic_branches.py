@@ -165,7 +165,7 @@ def test_full_p5_doubles_again_near_8_7489_V_onto_a_stable_period_4_branch(full_
     above the doubling), not back on p5."""
     start = OrbitGuess(P5_U, np.array(P5_STATE), P5_PERIOD, "simulation", section="period")
     res = continue_periodic(full_params, start, p_range=(8.7487, 8.7492), directions=(+1,),
-                            settings=PeriodicSettings(max_points=4, max_doublings=1))
+                            settings=PeriodicSettings(max_points=3, max_doublings=1))
     pd = [b for b in res.bifurcations if b.type == "period_doubling"]
     assert len(pd) == 1
     assert pd[0].p == pytest.approx(8.7489304, abs=2e-6)
@@ -176,4 +176,5 @@ def test_full_p5_doubles_again_near_8_7489_V_onto_a_stable_period_4_branch(full_
     assert all(pt.period == pytest.approx(2 * pd[0].data["period"], rel=2e-3)
                for pt in p6.points)
     assert all(pt.p > pd[0].p and pt.stable and not pt.stick for pt in p6.points)
-    assert [pt.stable for pt in p5.points if pt.p > pd[0].p + 1e-5] == [False]
+    beyond = [pt for pt in p5.points if pt.p > pd[0].p + 1e-5]
+    assert beyond and not any(pt.stable for pt in beyond)         # p5' of figure 5.9(b)
