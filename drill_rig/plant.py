@@ -244,15 +244,15 @@ class PlantNode:
                                                   4, 4)
         self._cdr_applied = cdr.float64_template()
 
-        # polled between batches of ticks (not an executor callback): a timer callback
-        # may run up to BATCH_WALL_S, far more than command_timeout of simulated time in
-        # unpaced sim time, and a command must act at the tick it arrived for
+        # commands are polled between batches of ticks (not executor callbacks): a timer
+        # callback may run up to BATCH_WALL_S, far more than command_timeout of simulated
+        # time in unpaced sim time, and a command must act at the tick it arrived for
         self._cmd_reader = RawReader(node, Float64, interface.MOTOR_VOLTAGE, command_qos)
         from rclpy.serialization import deserialize_message
 
         self._deserialize = deserialize_message
-        node.create_subscription(Float64, interface.HOLD_LOWER, self._on_hold, command_qos)
-        node.create_subscription(Float64, interface.KICK_LOWER, self._on_kick, command_qos)
+        self._hold_reader = RawReader(node, Float64, interface.HOLD_LOWER, command_qos)
+        self._kick_reader = RawReader(node, Float64, interface.KICK_LOWER, command_qos)
         node.create_service(Trigger, interface.RESET, self._on_reset)
         node.create_service(SetBool, interface.SET_LATERAL_FIXED, self._on_set_lateral)
         node.add_on_set_parameters_callback(self._on_set_parameters)
@@ -505,9 +505,13 @@ class PlantNode:
 
     # ------------------------------------------------------------------ commands
     def _poll_commands(self) -> None:
-        """Apply the motor_voltage commands that arrived, in order."""
-        for *_, data in self._cmd_reader.take():
-            self._on_voltage(self._deserialize(data, self._Float64))
+        """Apply the motor_voltage, hold_lower and kick_lower commands that arrived, each
+        topic in order."""
+        for reader, apply in ((self._cmd_reader, self._on_voltage),
+                              (self._hold_reader, self._on_hold),
+                              (self._kick_reader, self._on_kick)):
+            for *_, data in reader.take():
+                apply(self._deserialize(data, self._Float64))
 
     def _on_voltage(self, msg) -> None:
         u = msg.data

@@ -376,15 +376,18 @@ def test_in_simulated_time_the_clock_waits_for_the_named_subscribers():
     try:
         proc.wait_ready(WAIT)
         probe.sub(interface.JOINT_STATES, JointState)
-        probe.wait_for_subscriber(interface.MOTOR_VOLTAGE, WAIT)   # discovery is done
+        probe.wait_for_subscriber(interface.MOTOR_VOLTAGE, WAIT)
+        probe.spin_until(lambda: probe.node.count_publishers(interface.JOINT_STATES) > 0,
+                         WAIT, "the plant's joint_states publisher")   # discovery is done
         probe.spin_for(2.0)
         assert probe.msgs(interface.JOINT_STATES) == []
         probe.sub(interface.APPLIED_VOLTAGE, Float64)
-        probe.spin_until(lambda: len(probe.received[interface.APPLIED_VOLTAGE]) > 10, WAIT,
-                         "applied_voltage after subscribing")
+        probe.spin_until(lambda: len(probe.received[interface.APPLIED_VOLTAGE]) > 10
+                         and len(probe.received[interface.JOINT_STATES]) > 10, WAIT,
+                         "applied_voltage and joint_states after subscribing")
         first = stamp_s(probe.msgs(interface.JOINT_STATES)[0])
         assert first == pytest.approx(DT, abs=0.5 * DT)
-        assert "subscribers matched after" in proc.output()
+        proc.wait_for_output("subscribers matched after", WAIT)
     finally:
         probe.close()
         proc.stop()
