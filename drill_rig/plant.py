@@ -113,6 +113,7 @@ ACK_BATCH = 200            # sim-time mode, factor 0: ticks per batch (pace chec
 #: below WRITER_QUEUE_DEPTH; a wait per batch stalled the plant ~15 % of the time at 5x)
 ACK_EVERY = 1000
 ACK_TIMEOUT_S = 2.0        # sim-time mode, factor 0: longest wait for the subscribers
+CLOSE_ACK_TIMEOUT_S = 3.0  # on shutdown: longest wait until the subscribers have it all
 CLOCK_HZ = 100.0           # /clock messages per simulated second in sim-time mode
 DIAGNOSTICS_PERIOD_S = 1.0  # wall clock
 PACE_FIRST_S = 10.0        # wall s a new pace_topic publisher may take for its first stamp
@@ -502,6 +503,17 @@ class PlantNode:
                     cdr.ENCAPSULATION_LE, int(sec[k]), int(nanosec[k])))
                 self._clock_next = t + 1.0 / CLOCK_HZ
         self._last_stick = (bool(tr.stick_upper[-1]), bool(tr.stick_lower[-1]))
+
+    def close(self) -> None:
+        """On shutdown (drill_rig.runner): wait, at most CLOSE_ACK_TIMEOUT_S in all, until
+        every subscriber has received what was published. A sample that a reader has not
+        received when the writer goes is lost, and a recorder that a busy machine has
+        starved may be seconds behind when the plant is stopped first."""
+        deadline = time.monotonic() + CLOSE_ACK_TIMEOUT_S
+        for pub in self._reliable:
+            left = deadline - time.monotonic()
+            if left > 0 and pub.get_subscription_count():
+                pub.wait_for_all_acked(_duration(left))
 
     # ------------------------------------------------------------------ commands
     def _poll_commands(self) -> None:
