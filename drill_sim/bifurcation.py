@@ -188,9 +188,10 @@ def default_periodic_settings(model: str = "torsional"):
     (period 4), each doubled branch up to its own doubling.
 
     For the full model the step grows after up to 5 corrector iterations (of at most
-    8): on its p4 that covers the same arc in 64 points instead of 120, with the same
-    bifurcation points to 1e-9 V (``bench/bench_full_periodic.py --range 8.72 12
-    --max-points 120`` with and without ``--easy 5 --max-iter 8``). The torsional
+    8): 120 points of its p4 then reach 9.104 V instead of 8.931 V (past the same
+    folds and period doublings, located to 1e-7 V; ``bench/bench_full_periodic.py
+    --range 8.72 12 --max-points 120`` with and without ``--easy 5 --max-iter 8``:
+    2931 flow runs instead of 2354 for the longer arc). The torsional
     diagram keeps 4 of 7: with the longer steps its p2 has so few points that the
     orbit simulated at 0.93 V is no longer recognised as lying on it (period
     interpolated along the branch, 1 %) and is continued again as a branch of its own."""
