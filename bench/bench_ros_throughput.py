@@ -81,6 +81,27 @@ def cpu_seconds(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
+def thread_cpu(pid: int) -> dict[str, float]:
+    """CPU time (s) per thread name of process ``pid`` (threads of one name summed):
+    'python' is the interpreter's thread, 'dds.*' are Fast DDS's (receive, events)."""
+    out: dict[str, float] = {}
+    try:
+        tasks = list(Path(f"/proc/{pid}/task").iterdir())
+    except OSError:
+        return out
+    for task in tasks:
+        try:
+            text = (task / "stat").read_text()
+        except OSError:
+            continue
+        name = text[text.index("(") + 1:text.rindex(")")]
+        name = name.split(".")[0] + "." + name.split(".")[1] if name.startswith("dds.") else name
+        fields = text.rsplit(")", 1)[1].split()
+        out[name] = out.get(name, 0.0) + (int(fields[11]) + int(fields[12])) / os.sysconf(
+            "SC_CLK_TCK")
+    return out
+
+
 def run(factor: float, duration: float, rate: float, config: str, tmp: Path) -> dict:
     import rclpy
 
@@ -100,8 +121,10 @@ def run(factor: float, duration: float, rate: float, config: str, tmp: Path) -> 
     try:
         t0 = time.monotonic()
         cpu0 = {name: cpu_seconds(p.pid) for name, p in procs.items()}
+        th0 = {name: thread_cpu(p.pid) for name, p in procs.items()}
         time.sleep(duration)
         cpu1 = {name: cpu_seconds(p.pid) for name, p in procs.items()}
+        th1 = {name: thread_cpu(p.pid) for name, p in procs.items()}
         plant = procs["plant"]
         plant.stop()
         wall = time.monotonic() - t0
@@ -113,7 +136,9 @@ def run(factor: float, duration: float, rate: float, config: str, tmp: Path) -> 
         group.stop_all()
     st = stamps_of(bag / ns.strip("/"), ns)
     res = {"factor": factor, "wall": wall, "topics": {},
-           "cpu": {name: cpu1[name] - cpu0[name] for name in procs}}
+           "cpu": {name: cpu1[name] - cpu0[name] for name in procs},
+           "threads": {name: {t: c - th0[name].get(t, 0.0) for t, c in th1[name].items()}
+                       for name in procs}}
     ks = {t: np.round(ts * rate).astype(np.int64) for t, ts in st.items() if ts.size >= 2}
     if not ks:
         return {**res, "sim": 0.0, "rtf": 0.0}
@@ -143,6 +168,8 @@ def main(argv=None) -> int:
     ap.add_argument("--duration", type=float, default=20.0, help="wall seconds per factor")
     ap.add_argument("--rate", type=float, default=1000.0, help="sample rate, Hz")
     ap.add_argument("--config", default="torsional")
+    ap.add_argument("--threads", action="store_true",
+                    help="also print each process's CPU per sample by thread")
     args = ap.parse_args(argv)
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     factors = [float(f) for f in args.factors.split(",")]
@@ -171,6 +198,12 @@ def main(argv=None) -> int:
                             f"{1000 * c / samples if samples else float('nan'):5.3f} s/1000)"
                             for name, c in r["cpu"].items())
             print(f"      CPU: {cpu}")
+            if args.threads:
+                for name, per in r["threads"].items():
+                    print(f"        {name:8s} " + ", ".join(
+                        f"{t} {1e6 * c / samples if samples else float('nan'):.0f} us"
+                        for t, c in sorted(per.items(), key=lambda x: -x[1]) if c >= 0.01)
+                          + " per sample")
             whole = "every sample" if short == 0 else f"{short} samples short at the ends"
             print(f"      the bag holds {whole} of {r['sim']:.1f} s")
             if (lost == 0 and dup == 0 and short == 0 and r["sim"] > 0
