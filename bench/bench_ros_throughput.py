@@ -111,7 +111,7 @@ def run(factor: float, duration: float, rate: float, config: str, tmp: Path) -> 
     bag = tmp / f"rtf{factor:g}"
     ros_args = ["-p", f"real_time_factor:={float(factor)}"]
     group = start_plants(config, [ns], sim_time=True, bag=str(bag), rate=rate,
-                         plant_ros_args=ros_args)
+                         plant_ros_args=ros_args, experiment=False)
     ctx = rclpy.Context()
     rclpy.init(context=ctx)
     stop = threading.Event()

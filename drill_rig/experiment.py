@@ -63,12 +63,17 @@ from . import interface as itf
 PROG = "drill-rig experiment"
 #: the voltage is re-sent every RESEND s of plant time and every RESEND_WALL s of wall
 #: time: the plant falls back to 0 V after its command_timeout (1 s of plant time by
-#: default) without a command, and a free-running plant can be up to a queue depth
-#: (1 s at 1 kHz) ahead of the samples this node has processed
-RESEND = 0.25
+#: default) without a command. Unpaced, the plant runs up to max_ahead (0.5 s) past our
+#: progress stamp, in batches of 0.2 s, and may read a progress stamp before the commands
+#: sent ahead of it: RESEND + 0.5 + 0.2 must stay well below the 1 s timeout
+RESEND = 0.1
 RESEND_WALL = 0.05
 #: plant time between two experiment_progress stamps, s (the plant's max_ahead is 0.5 s)
 PROGRESS_PERIOD = 0.05
+#: before the first command: wall s to wait for the plant to pace on our progress, then
+#: wall s to work off what was queued before it did (see _PlantRun.commands_matched)
+PROGRESS_MATCH_S = 5.0
+LIVE_S = 1.0
 
 #: the node's parameters: name -> (default, description)
 NODE_PARAMETERS = {
@@ -134,6 +139,8 @@ class _PlantRun:
                                                   qos_s)
         self._progress = JointState()
         self.t_progress = -math.inf
+        self.wall_matched: float | None = None   # see commands_matched
+        self.wall_live: float | None = None
         self.true_state = node.p["signal"] == "true"
         if self.true_state:
             self.topic = name(itf.TRUE_STATE)
@@ -324,30 +331,43 @@ class _PlantRun:
         self.node.destroy_publisher(self.pub_progress)
 
     def commands_matched(self) -> bool:
-        """True once motor_voltage has command_subscribers subscribers (the plant, and with
-        2 its recorder): the first command is then neither published into the void nor
-        missing from the bag. Until then the run waits, processing (and reporting the
-        progress of) the samples that arrive."""
-        return self.pub_u.get_subscription_count() >= self.node.p["command_subscribers"]
+        """True once the run may send its first command: motor_voltage has
+        command_subscribers subscribers (the plant, and with 2 its recorder), so the
+        command is neither published into the void nor missing from the bag; the plant
+        paces on our progress (or PROGRESS_MATCH_S passed: a real-time plant does not);
+        and then LIVE_S of wall time passed, in which the samples queued before the plant
+        paced on us are worked off. Until then the run waits, processing (and reporting
+        the progress of) the samples that arrive."""
+        now = time.monotonic()
+        if self.pub_u.get_subscription_count() < self.node.p["command_subscribers"]:
+            return False
+        if self.wall_matched is None:
+            self.wall_matched = now
+        if (self.pub_progress.get_subscription_count() == 0
+                and now - self.wall_matched < PROGRESS_MATCH_S):
+            return False
+        if self.wall_live is None:
+            self.wall_live = now
+        return now - self.wall_live >= LIVE_S
 
     # ---------------------------------------------------------------- watchdog
     def check(self, now: float, start_timeout: float, stall_timeout: float) -> str | None:
         if self.phase == "done":
             return None
-        if self.n_msgs == 0 or self.phase == "wait":
-            if now - self.wall_start <= start_timeout:
-                return None
-            if self.n_msgs == 0:
+        if self.n_msgs == 0:
+            if now - self.wall_start > start_timeout:
                 return (f"plant {self.ns}: no message on {self.topic} within "
                         f"{start_timeout:g} s (is the plant and its filter running in this "
                         f"ROS domain?)")
+            return None
+        if now - self.wall_last > stall_timeout:
+            return (f"plant {self.ns}: {self.topic} stopped for {now - self.wall_last:.0f} s "
+                    f"at plant time {self.t_last:.1f} s (plant or filter died?)")
+        if self.phase == "wait" and now - self.wall_start > start_timeout:
             have = self.pub_u.get_subscription_count()
             return (f"plant {self.ns}: motor_voltage has {have} of "
                     f"{self.node.p['command_subscribers']} subscribers (plant, recorder) "
                     f"after {start_timeout:g} s")
-        elif now - self.wall_last > stall_timeout:
-            return (f"plant {self.ns}: {self.topic} stopped for {now - self.wall_last:.0f} s "
-                    f"at plant time {self.t_last:.1f} s (plant or filter died?)")
         return None
 
     @property
@@ -704,11 +724,13 @@ READY_TIMEOUT_S = 60.0   # a loaded 2-core machine may take this long to start r
 
 def start_plants(config: str, namespaces, sim_time: bool, bag: str | None = None,
                  rate: float | None = None, echo=None, domain_id: int | None = None,
-                 plant_ros_args=()):
+                 plant_ros_args=(), experiment: bool = True):
     """Start recorder (with ``bag``: one bag per plant, ``bag/<ns>``), filter and plant
     in each namespace as child processes (drill_rig.processes), waiting for each to be
     ready. With several plants in simulated time each plant's ``/clock`` is remapped to
     ``<ns>/clock`` (for its plant, filter and recorder), so the plants' clocks do not mix.
+    In simulated time each plant starts its clock once its filter, recorder and (with
+    ``experiment``, for run_node in this process) the experiment are matched.
     Returns the ProcessGroup (the caller stops it); on a start-up failure everything
     started so far is stopped and ProcessError raised."""
     from .processes import ProcessGroup, subscriber_gate
@@ -728,7 +750,8 @@ def start_plants(config: str, namespaces, sim_time: bool, bag: str | None = None
             plant = ["--config", str(config)] + (["--sim-time"] if sim_time else [])
             if rate is not None:
                 plant += ["--rate", repr(float(rate))]
-            gate = (["-p", f"wait_for_subscribers:={subscriber_gate(bag is not None)}"]
+            gate = (["-p", "wait_for_subscribers:="
+                     f"{subscriber_gate(bag is not None, experiment=experiment)}"]
                     if sim_time else [])
             group.start("plant", plant, namespace=ns,
                         ros_args=clock + gate + list(plant_ros_args)).wait_ready(READY_TIMEOUT_S)

@@ -99,9 +99,9 @@ PLANT_PARAMETERS = (
     NodeParam("config", "", "rig config (torsional|full|FILE); setting it at run time "
               "loads every rig parameter of that file"),
     NodeParam("wait_for_subscribers", "", "sim-time mode: 'TOPIC[:N],...' of our sensor "
-              "topics; the clock stays at 0 until each has at least N (default 1) matched "
-              f"subscribers (a recorder, the filter), at most {START_WAIT_S:g} s ('' = start "
-              "at once)",
+              "topics (or pace topics); the clock stays at 0 until each has at least N "
+              "(default 1) matched subscribers (a recorder, the filter), or publishers (the "
+              f"experiment's progress), at most {START_WAIT_S:g} s ('' = start at once)",
               read_only=True),
 )
 _NODE_ROWS = {row.name: row for row in PLANT_PARAMETERS}
@@ -116,7 +116,6 @@ ACK_TIMEOUT_S = 2.0        # sim-time mode, factor 0: longest wait for the subsc
 CLOSE_ACK_TIMEOUT_S = 3.0  # on shutdown: longest wait until the subscribers have it all
 CLOCK_HZ = 100.0           # /clock messages per simulated second in sim-time mode
 DIAGNOSTICS_PERIOD_S = 1.0  # wall clock
-PACE_FIRST_S = 10.0        # wall s a new pace_topic publisher may take for its first stamp
 PACE_STALL_S = 2.0         # wall s without progress of pace_topic before going on alone
 _STAMP_LE, _STAMP_BE = struct.Struct("<iI"), struct.Struct(">iI")
 _CLOCK_CDR = struct.Struct("<4siI")   # rosgraph_msgs/Clock: encapsulation, sec, nanosec
@@ -124,7 +123,9 @@ MAX_LAG_S = 0.5            # real-time mode: further behind than this, drop the 
 
 
 def parse_subscriber_gate(text: str, publishers: dict) -> dict:
-    """'joint_states:2,applied_voltage' -> {topic: (publisher, N)} (N defaults to 1);
+    """'joint_states:2,applied_voltage' -> {topic: (peers, N)} (N defaults to 1), with
+    ``peers`` the entry of ``publishers`` (a callable giving the matched peers of that
+    topic: subscribers of our publishers, publishers of our pace readers);
     ParameterError naming an unknown topic or a bad count."""
     gate = {}
     for item in (part.strip() for part in text.split(",")):
@@ -272,11 +273,15 @@ class PlantNode:
                     self._pace_subs.append(RawReader(node, JointState, topic, pace_qos))
                     self._paced.append(None)
 
-        by_topic = {interface.JOINT_STATES: self.pub_joint,
-                    interface.LATERAL_DISPLACEMENT: self.pub_lateral,
-                    interface.BRAKE_FORCE: self.pub_brake, interface.TRUE_STATE: self.pub_true,
-                    interface.APPLIED_VOLTAGE: self.pub_applied}
-        self._gate = parse_subscriber_gate(own["wait_for_subscribers"], by_topic)
+        # the gate's topics: subscribers of our sensor topics, publishers of the pace topics
+        peers = {name: pub.get_subscription_count for name, pub in (
+            (interface.JOINT_STATES, self.pub_joint),
+            (interface.LATERAL_DISPLACEMENT, self.pub_lateral),
+            (interface.BRAKE_FORCE, self.pub_brake), (interface.TRUE_STATE, self.pub_true),
+            (interface.APPLIED_VOLTAGE, self.pub_applied))}
+        for name, reader in zip(own["pace_topic"].split(","), self._pace_subs):
+            peers[name.strip()] = reader.publisher_count
+        self._gate = parse_subscriber_gate(own["wait_for_subscribers"], peers)
         self._gate_since = time.monotonic()
         if not self.sim_time:
             self._gate = {}
@@ -323,8 +328,7 @@ class PlantNode:
 
     def _gate_closed(self) -> bool:
         """Sim time: True while a wait_for_subscribers topic lacks subscribers (bounded)."""
-        missing = {name: (pub.get_subscription_count(), n)
-                   for name, (pub, n) in self._gate.items() if pub.get_subscription_count() < n}
+        missing = {name: (count(), n) for name, (count, n) in self._gate.items() if count() < n}
         waited = time.monotonic() - self._gate_since
         if missing and waited < START_WAIT_S:
             return True
@@ -385,33 +389,29 @@ class PlantNode:
         return sec + nanosec * 1e-9
 
     def _pace_blocked(self) -> bool:
-        """True while a following node (a pace topic with a publisher) is more than
-        max_ahead behind: behind its last stamp, or, before its first stamp, behind the
-        plant time at which it appeared. A follower that makes no progress for
-        PACE_STALL_S (PACE_FIRST_S for its first stamp) of wall time is left behind,
-        with a warning, until it moves again."""
+        """True while a following node (a pace topic with a publisher that has sent a
+        stamp) is more than max_ahead behind its last stamp. A follower counts from its
+        first stamp on (one whose own subscriptions are still in discovery has nothing to
+        report, and waiting for it would wait for ever), and one that makes no progress
+        for PACE_STALL_S of wall time is left behind, with a warning, until it moves."""
         now = time.monotonic()
         for i, reader in enumerate(self._pace_subs):
             if reader.publisher_count() == 0:
                 self._paced[i] = None          # gone; a new one starts afresh
                 continue
-            state = self._paced[i]
-            if state is None:                  # [last stamp or None, wall of progress, origin]
-                state = self._paced[i] = [None, now, self.t]
             latest = reader.take_latest()
+            state = self._paced[i]             # [last stamp, wall time it changed]
             if latest is not None:
                 stamp = self._stamp_of(latest)
-                if stamp != state[0]:
-                    state[0], state[1] = stamp, now
-            ref = state[0] if state[0] is not None else state[2]
-            if self.t - ref <= self.max_ahead:
+                if state is None or stamp != state[0]:
+                    state = self._paced[i] = [stamp, now]
+            if state is None or self.t - state[0] <= self.max_ahead:
                 continue
-            limit = PACE_STALL_S if state[0] is not None else PACE_FIRST_S
-            if now - state[1] <= limit:
+            if now - state[1] <= PACE_STALL_S:
                 return True
-            self.log.warning(f"{reader.topic} has not followed for {limit:g} s (at "
-                             f"{ref:.3f} s, plant at {self.t:.3f} s): going on without it",
-                             throttle_duration_sec=10.0)
+            self.log.warning(f"{reader.topic} has not followed for {PACE_STALL_S:g} s (at "
+                             f"{state[0]:.3f} s, plant at {self.t:.3f} s): going on without "
+                             "it", throttle_duration_sec=10.0)
         return False
 
     # ------------------------------------------------------------------ ticks

@@ -275,15 +275,20 @@ class ProcessGroup:
         self.stop_all()
 
 
-def subscriber_gate(recording: bool, filtering: bool = True) -> str:
+def subscriber_gate(recording: bool, filtering: bool = True,
+                    experiment: bool = False) -> str:
     """The plant's wait_for_subscribers for the processes we start beside it: the filter
-    on the encoder and LVDT topics, and a recorder on every sensor topic, so that
-    simulated time starts only when DDS discovery has matched them (a sample published
-    before that is lost for them; discovery can take seconds on a busy host)."""
+    on the encoder and LVDT topics, a recorder on every sensor topic, and an experiment's
+    progress publisher (the plant paces on it), so that simulated time starts only when
+    DDS discovery has matched them (a sample published before that is lost for them,
+    and an experiment that joins late finds the plant far ahead; discovery can take
+    seconds on a busy host)."""
     raw = int(filtering) + int(recording)
     gate = {itf.JOINT_STATES: raw, itf.LATERAL_DISPLACEMENT: raw}
     if recording:
         gate.update({itf.BRAKE_FORCE: 1, itf.TRUE_STATE: 1, itf.APPLIED_VOLTAGE: 1})
+    if experiment:
+        gate[itf.EXPERIMENT_PROGRESS] = 1
     return ",".join(f"{k}:{n}" for k, n in gate.items() if n)
 
 

@@ -172,8 +172,11 @@ class Recorder:
     def _subscribe(self, topic: str, msgtype: str) -> None:
         self.writer.add_topic(topic, msgtype)
         self.received[topic] = 0
+        # /diagnostics is shared by every plant of the domain: with several sim-time plants
+        # (own clocks) its stamps are another plant's time, so they never set a log time
         kind = (2 if topic == interface.CLOCK else
-                1 if stamped_type(self.writer.store, msgtype) else 0)
+                1 if (stamped_type(self.writer.store, msgtype)
+                      and topic != interface.DIAGNOSTICS) else 0)
         qos = self.qos
         if topic.rsplit("/", 1)[-1] == EXPERIMENT_EVENT and hasattr(interface, "event_qos"):
             qos = interface.event_qos()      # transient local: events sent before we joined

@@ -46,3 +46,16 @@ def test_short_demo_classes_match_the_model(tmp_path, run_bounded):
     assert "classes matching the model: 6 of 6" in summary
     assert (tmp_path / "torsional_diagram.png").stat().st_size > 10_000
     assert (tmp_path / "bag" / "torsional" / "up" / "metadata.yaml").exists()
+    # each plant's bag places its voltages on its own plant time (the two plants' clocks
+    # differ; /diagnostics, shared by both, must not lend one plant's time to the other)
+    import numpy as np
+
+    from drill_rig.bag_io import read_events, read_record
+
+    for ns in ("up", "down"):
+        bag = tmp_path / "bag" / "torsional" / ns
+        rec = read_record(bag, f"/{ns}")
+        for ev in read_events(bag, f"/{ns}"):
+            if ev["event"] == "record_start":
+                k = int(np.searchsorted(rec.t, ev["t"]))
+                assert rec.u[k] == ev["voltage"], (ns, ev, rec.t[k], rec.u[k])
