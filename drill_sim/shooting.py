@@ -468,14 +468,46 @@ def describe(problem, X, J, info, iterations: int = 0,
 def find_periodic_orbit(model: RigModel, u: float, state, period: float | None = None, *,
                         section: str = "auto", returns: int = 1, rtol: float = SHOOTING_RTOL,
                         max_iter: int = 12, tol: float = 1e-9,
-                        check_minimal: bool = True) -> PeriodicOrbit:
+                        check_minimal: bool = True, segments: int | str = 1) -> PeriodicOrbit:
     """Refine a guess (``state``, ``period``) of a periodic orbit at voltage ``u`` (V).
 
     ``section``: "stick_onset" (the guess must be a stick onset of the lower disc, or any
     state from which the flow reaches one), "period" (fixed-period shooting with phase
     condition; needs ``period``) or "auto" (stick onset if the lower disc sticks within
-    two guessed periods from ``state``). Raises ShootingError with the voltage, the
-    iteration, the residual and what failed."""
+    two guessed periods from ``state``). ``segments``: 1 = single shooting; N >= 2 =
+    multiple shooting with N segments (:mod:`drill_sim.multiple_shooting`); "auto" =
+    single shooting, and multiple shooting where it is ill-conditioned: where it does not
+    converge (with 4 segments, the nodes taken from a run of the guess), or where the
+    orbit's largest multiplier G exceeds MULTIPLIER_THRESHOLD (re-solved with
+    segments_for(G) segments, for an accurate monodromy). Raises
+    ShootingError with the voltage, the iteration, the residual and what failed."""
+    if segments != 1:
+        from drill_sim import multiple_shooting as ms
+
+        kw = dict(section=section, rtol=rtol, max_iter=max_iter, tol=tol,
+                  check_minimal=check_minimal)
+        if segments != "auto":
+            return ms.find_periodic_orbit_multiple(model, u, state, period,
+                                                   segments=segments, **kw)
+        try:
+            orbit = find_periodic_orbit(model, u, state, period, section=section,
+                                        returns=returns, rtol=rtol, max_iter=max_iter,
+                                        tol=tol, check_minimal=check_minimal)
+        except ShootingError as single:
+            try:
+                return ms.find_periodic_orbit_multiple(model, u, state, period, segments=4,
+                                                       **kw)
+            except ShootingError as multiple:
+                raise ShootingError(f"{single}; multiple shooting (4 segments) did not help "
+                                    f"either: {multiple}") from multiple
+        G = float(np.max(np.abs(orbit.multipliers))) if orbit.multipliers.size else 0.0
+        if G <= ms.MULTIPLIER_THRESHOLD:
+            return orbit
+        try:
+            return ms.find_periodic_orbit_multiple(model, u, orbit.state, orbit.period,
+                                                   segments=ms.segments_for(G), **kw)
+        except ShootingError:
+            return orbit
     state = np.asarray(state, float)
     flow = Flow(model, u, rtol=rtol)
 

@@ -259,3 +259,30 @@ def test_segment_count_keeps_the_growth_per_segment_below_the_given_factor():
     assert segments_for(12.9) == 2 and segments_for(0.5) == 2
     assert segments_for(1e8, growth=100.0) == 4
     assert segments_for(math.inf) == 64 and segments_for(1e300, max_segments=16) == 16
+
+
+def test_segments_auto_uses_multiple_shooting_only_where_single_shooting_is_ill_conditioned():
+    """find_periodic_orbit(segments="auto"): a well-conditioned orbit stays with single
+    shooting; a cycle with multiplier 535 that single shooting cannot solve from a guess
+    0.1 % off is solved by the multiple-shooting fallback."""
+    from drill_sim.multiple_shooting import MultipleShootingOrbit
+
+    stable = HopfNormalForm(0.3, 2.0)
+    orbit = find_periodic_orbit(stable, 0.0, ring(0.8, 1, stable.offset)[0], 3.0,
+                                section="period", segments="auto")
+    assert not isinstance(orbit, MultipleShootingOrbit)
+    assert orbit.period == pytest.approx(math.pi, rel=1e-9)
+
+    model = RepellingCycle(1.0, 1.0)
+    G = model.multiplier()
+    assert G == pytest.approx(535.49, rel=1e-4)
+    guess = ring(1.001, 1, model.offset)[0]
+    with pytest.raises(ShootingError, match="did not converge"):
+        find_periodic_orbit(model, 0.0, guess, 6.0, section="period")
+    orbit = find_periodic_orbit(model, 0.0, guess, 6.0, section="period", segments="auto")
+    assert isinstance(orbit, MultipleShootingOrbit) and orbit.segments == 4
+    assert orbit.period == pytest.approx(2 * math.pi, abs=1e-7)
+    assert np.max(np.abs(orbit.multipliers)) == pytest.approx(G, rel=1e-3)
+    with pytest.raises(ShootingError, match="did not help"):
+        find_periodic_orbit(RepellingCycle(2.2, 1.0), 0.0, guess, 6.0, section="period",
+                            segments="auto")
