@@ -187,17 +187,20 @@ def default_periodic_settings(model: str = "torsional"):
     D -> E -> C of figure 4.9), the period-doubling cascade followed two levels deep
     (period 4), each doubled branch up to its own doubling.
 
-    For the full model the step grows after up to 5 corrector iterations (of at most
-    8): 120 points of its p4 then reach 9.104 V instead of 8.931 V (past the same
-    folds and period doublings, located to 1e-7 V; ``bench/bench_full_periodic.py
-    --range 8.72 12 --max-points 120`` with and without ``--easy 5 --max-iter 8``:
-    2931 flow runs instead of 2354 for the longer arc). The torsional
+    For the full model the cascade is followed from the first period doubling of each
+    branch only (p4 folds back and forth through four PDs between 8.74 and 8.84 V; the
+    later ones are located and listed, not switched onto), and the step grows after up
+    to 5 corrector iterations (of at most 8): 120 points of its p4 then reach 9.104 V
+    instead of 8.931 V (past the same folds and period doublings, located to 1e-7 V;
+    ``bench/bench_full_periodic.py --range 8.72 12 --max-points 120`` with and without
+    ``--easy 5 --max-iter 8``: 2931 flow runs instead of 2354 for the longer arc). The torsional
     diagram keeps 4 of 7: with the longer steps its p2 has so few points that the
     orbit simulated at 0.93 V is no longer recognised as lying on it (period
     interpolated along the branch, 1 %) and is continued again as a branch of its own."""
     from .periodic_branches import PeriodicSettings
 
-    longer = {"easy": 5, "max_iter": 8} if model == "full" else {}
+    longer = ({"easy": 5, "max_iter": 8, "doublings_per_branch": 1} if model == "full"
+              else {})
     return PeriodicSettings(max_points=400, max_segments=3, max_doublings=2,
                             doubled_to_doubling=True, **longer)
 

@@ -95,6 +95,9 @@ class PeriodicSettings:
     locate: bool = True            #: locate fold / PD / NS points by the secant method
     double_period: bool = True     #: switch onto doubled branches at PD points
     max_doublings: int = 2         #: depth of the cascade followed (doubled branches)
+    #: period doublings per branch at which to switch (None: every one; the others are
+    #: still located and listed): 1 follows the cascade from each branch's first PD
+    doublings_per_branch: int | None = None
     #: a doubled branch ends at its own period doubling (where the next level starts)
     #: instead of going on, unstable, to the end of the range
     doubled_to_doubling: bool = True
@@ -111,6 +114,7 @@ class PeriodicResult:
     branches: list[Branch] = field(default_factory=list)
     bifurcations: list[Bifurcation] = field(default_factory=list)
     messages: list[str] = field(default_factory=list)
+    switched: dict = field(default_factory=dict)   #: branch index -> PD switches done
 
 
 # ---------------------------------------------------------------------- the system
@@ -535,8 +539,16 @@ def _record_zero(sys, prob, z, bi, out, settings, direction, p_range, depth):
         out.bifurcations.append(Bifurcation(
             "period_doubling", pt.p, branch=bi, parameter=sys.parameter, state=state,
             data={"period": T, "multiplier": float(nontriv[k].real)}))
-        if settings.double_period and depth < settings.max_doublings:
+        done = out.switched.get(bi, 0)
+        if (settings.double_period and depth < settings.max_doublings
+                and (settings.doublings_per_branch is None
+                     or done < settings.doublings_per_branch)):
+            out.switched[bi] = done + 1
             _double(sys, prob, pt, T, out, settings, p_range, depth)
+        elif settings.double_period and depth < settings.max_doublings:
+            out.messages.append(f"period doubling at {_where(sys, pt.p)}: located, not "
+                                f"switched (doublings_per_branch = "
+                                f"{settings.doublings_per_branch})")
     elif z.name == "neimark_sacker":
         cplx = nontriv[np.abs(nontriv.imag) > 1e-9]
         k = int(np.argmin(np.abs(np.abs(cplx) - 1.0))) if cplx.size else None
