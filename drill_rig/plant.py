@@ -117,7 +117,6 @@ CLOSE_ACK_TIMEOUT_S = 3.0  # on shutdown: longest wait until the subscribers hav
 CLOCK_HZ = 100.0           # /clock messages per simulated second in sim-time mode
 DIAGNOSTICS_PERIOD_S = 1.0  # wall clock
 PACE_STALL_S = 2.0         # wall s without progress of pace_topic before going on alone
-_STAMP_LE, _STAMP_BE = struct.Struct("<iI"), struct.Struct(">iI")
 _CLOCK_CDR = struct.Struct("<4siI")   # rosgraph_msgs/Clock: encapsulation, sec, nanosec
 MAX_LAG_S = 0.5            # real-time mode: further behind than this, drop the lag
 
@@ -381,13 +380,6 @@ class PlantNode:
             self.log.error(f"simulation failed: {exc}; resetting to rest")
             self._reset_state()
 
-    @staticmethod
-    def _stamp_of(data: bytes) -> float:
-        # serialized std_msgs/Header first: CDR encapsulation (4 bytes), int32 sec,
-        # uint32 nanosec, in the byte order the encapsulation names
-        sec, nanosec = (_STAMP_LE if data[1] == 1 else _STAMP_BE).unpack_from(data, 4)
-        return sec + nanosec * 1e-9
-
     def _pace_blocked(self) -> bool:
         """True while a following node (a pace topic with a publisher that has sent a
         stamp) is more than max_ahead behind its last stamp. A follower counts from its
@@ -402,7 +394,8 @@ class PlantNode:
             latest = reader.take_latest()
             state = self._paced[i]             # [last stamp, wall time it changed]
             if latest is not None:
-                stamp = self._stamp_of(latest)
+                sec, nanosec = cdr.read_stamp(latest)
+                stamp = sec + nanosec * 1e-9
                 if state is None or stamp != state[0]:
                     state = self._paced[i] = [stamp, now]
             if state is None or self.t - state[0] <= self.max_ahead:

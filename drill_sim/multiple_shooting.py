@@ -67,6 +67,7 @@ from .shooting import (
     PeriodicOrbit,
     Run,
     ShootingError,
+    check_converged,
     free_indices,
     orbit_profile,
 )
@@ -706,12 +707,4 @@ def find_periodic_orbit_multiple(model: RigModel, u: float, state, period: float
                             f"{period}") from exc
     J = prob.jacobian(X, F, info)
     orbit = describe_multiple(prob, X, J, info, F, it)
-    if check_minimal and orbit.profile.sub_period > 1:
-        raise ShootingError(f"multiple shooting at {where} converged to an orbit of period "
-                            f"{orbit.period:.6g} s that already closes after T/"
-                            f"{orbit.profile.sub_period}: not a minimal period")
-    if section == "period" and orbit.profile.amplitude < 1e-6:
-        raise ShootingError(f"multiple shooting at {where} converged to an equilibrium "
-                            f"(omega_l amplitude {orbit.profile.amplitude:.3g} rad/s), not "
-                            "a periodic orbit")
-    return orbit
+    return check_converged(orbit, section, where, check_minimal, "multiple shooting")

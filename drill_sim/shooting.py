@@ -546,12 +546,20 @@ def find_periodic_orbit(model: RigModel, u: float, state, period: float | None =
     J = prob.jacobian(X, F, info)
     orbit = describe(prob, X, J, info, it)
     orbit.residual = float(np.linalg.norm(F))
+    return check_converged(orbit, section, where, check_minimal, "shooting")
+
+
+def check_converged(orbit: PeriodicOrbit, section: str, where: str, check_minimal: bool,
+                    method: str) -> PeriodicOrbit:
+    """The checks after Newton converged (single or multiple shooting): a minimal period
+    (section 2.2.2) and, on the period section, an orbit rather than an equilibrium;
+    ShootingError naming ``method`` and ``where`` otherwise."""
     if check_minimal and orbit.profile.sub_period > 1:
-        raise ShootingError(f"shooting at {where} converged to an orbit of period "
+        raise ShootingError(f"{method} at {where} converged to an orbit of period "
                             f"{orbit.period:.6g} s that already closes after T/"
                             f"{orbit.profile.sub_period}: not a minimal period")
     if section == "period" and orbit.profile.amplitude < 1e-6:
-        raise ShootingError(f"shooting at {where} converged to an equilibrium "
+        raise ShootingError(f"{method} at {where} converged to an equilibrium "
                             f"(omega_l amplitude {orbit.profile.amplitude:.3g} rad/s), "
                             "not a periodic orbit")
     return orbit
