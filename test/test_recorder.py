@@ -223,7 +223,7 @@ def test_in_simulated_time_log_times_are_the_stamps_and_each_voltage_gets_its_ti
     try:
         rec.wait_ready(timeout=30)
         deadline = time.monotonic() + 15
-        while any(p.get_subscription_count() == 0 for p in pubs.values()):
+        while any(p.get_subscription_count() == 0 for p in (*pubs.values(), clock)):
             assert time.monotonic() < deadline, "recorder did not subscribe in time"
             time.sleep(0.05)
         time.sleep(0.5)
