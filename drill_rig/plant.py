@@ -12,7 +12,10 @@ second rig), stamped with the simulation time:
 * ``lateral_displacement``: LVDT readings x0, y0 in the fixed frame with noise (m);
 * ``brake_force``: force.x = brake-sensor force (N), torque.z = T_flb (N m);
 * ``joint_states_true``: the simulator's exact state (angles, speeds, lateral x, y);
-* ``applied_voltage``: the voltage the amplifier applies (after saturation / timeout).
+* ``applied_voltage``: the voltage the amplifier applies (after saturation / timeout),
+  published at the tick it changes, at least every APPLIED_KEEPALIVE_S of simulated time
+  while it does not, and at once when a new subscriber has matched (a zero-order hold
+  of it is the applied voltage of every tick; ``bag_io.read_record`` reads it so).
 
 Commands: ``motor_voltage`` (saturated at ``voltage_limit``, NaN/inf rejected with a
 warning, falls to 0 V after ``command_timeout`` seconds of simulated time without a
@@ -115,6 +118,10 @@ ACK_EVERY = 1000
 ACK_TIMEOUT_S = 2.0        # sim-time mode, factor 0: longest wait for the subscribers
 CLOSE_ACK_TIMEOUT_S = 3.0  # on shutdown: longest wait until the subscribers have it all
 CLOCK_HZ = 100.0           # /clock messages per simulated second in sim-time mode
+#: applied_voltage is published when it changes and at least this often (simulated s):
+#: one message per tick was a seventh of the messages of a tick for a value that is
+#: constant for seconds (bench/bench_ros_throughput.py)
+APPLIED_KEEPALIVE_S = 0.1
 DIAGNOSTICS_PERIOD_S = 1.0  # wall clock
 PACE_STALL_S = 2.0         # wall s without progress of pace_topic before going on alone
 _CLOCK_CDR = struct.Struct("<4siI")   # rosgraph_msgs/Clock: encapsulation, sec, nanosec
@@ -289,6 +296,8 @@ class PlantNode:
         self._sim_anchor = 0.0
         self._clock_next = 0.0
         self._unacked = 0                  # ticks published since the last ack wait
+        self._applied_last: tuple[float, float] | None = None  # (t, u) last published
+        self._applied_subs = 0             # subscribers of applied_voltage at that time
         self._make_timer()
         node.create_timer(DIAGNOSTICS_PERIOD_S, self._publish_diagnostics)
         mode = (f"simulated time at {self.real_time_factor:g}x" if self.sim_time
@@ -479,23 +488,48 @@ class PlantNode:
             position=np.column_stack((theta_u, theta_l, x, y)),
             velocity=np.column_stack((tr["omega_u"], tr["omega_l"], xdot, ydot)))
             if self.publish_true else None)
-        applied = self._cdr_applied.encode(data=tr.u)
+        ticks = self._applied_ticks(tr.t, tr.u)
+        applied = (dict(zip(ticks, self._cdr_applied.encode(data=tr.u[ticks])))
+                   if ticks else {})
         # a volatile writer without readers delivers to nobody (a reader matched later
         # does not get old samples): skip the publish calls, the costly part of a tick
         # (the rcl publishers' publish_raw: rclpy's Publisher.publish wrapper and the
         # Clock message objects cost several us per message at 5-7 messages per tick)
         streams = [(pub.handle.publish_raw, data) for pub, data in (
             (self.pub_joint, js), (self.pub_lateral, lat), (self.pub_brake, wr),
-            (self.pub_true, true), (self.pub_applied, applied))
+            (self.pub_true, true))
                    if data is not None and pub.get_subscription_count()]
+        publish_applied = self.pub_applied.handle.publish_raw
         for k, t in enumerate(tr.t.tolist()):
             for publish_raw, data in streams:
                 publish_raw(data[k])
+            if k in applied:                  # after the sensors of its tick, as before
+                publish_applied(applied[k])
             if self.pub_clock is not None and t >= self._clock_next - 1e-12:
                 self.pub_clock.handle.publish_raw(_CLOCK_CDR.pack(
                     cdr.ENCAPSULATION_LE, int(sec[k]), int(nanosec[k])))
                 self._clock_next = t + 1.0 / CLOCK_HZ
         self._last_stick = (bool(tr.stick_upper[-1]), bool(tr.stick_lower[-1]))
+
+    def _applied_ticks(self, t: np.ndarray, u: np.ndarray) -> list[int]:
+        """Indices of the ticks (times ``t`` s, applied voltages ``u`` V) at which
+        applied_voltage is published: where u changes, APPLIED_KEEPALIVE_S after the last
+        one, and the first tick after a new subscriber matched; [] without subscribers."""
+        n_sub = self.pub_applied.get_subscription_count()
+        if n_sub > self._applied_subs:
+            self._applied_last = None          # a new subscriber: publish at once
+        self._applied_subs = n_sub
+        if not n_sub:
+            return []
+        out = []
+        last = self._applied_last
+        every = APPLIED_KEEPALIVE_S - 1e-9
+        for k, (tk, uk) in enumerate(zip(t.tolist(), u.tolist())):
+            if last is None or uk != last[1] or tk - last[0] >= every:
+                out.append(k)
+                last = (tk, uk)
+        self._applied_last = last
+        return out
 
     def close(self) -> None:
         """On shutdown (drill_rig.runner): wait, at most CLOSE_ACK_TIMEOUT_S in all, until

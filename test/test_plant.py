@@ -155,13 +155,66 @@ def test_a_nan_or_infinite_command_is_rejected_and_the_plant_keeps_running(rig):
         probe.pub(interface.MOTOR_VOLTAGE, bad)
     proc.wait_for_output(r"motor_voltage = nan V rejected: not a finite number; keeping 2 V",
                          WAIT)
-    # applied_voltage has no stamp: count on, half a second of samples after the warning
-    box = probe.received[interface.APPLIED_VOLTAGE]
-    n_before = len(box)
-    probe.spin_until(lambda: len(box) > n_before + RATE / 2, WAIT, "applied_voltage")
+    # applied_voltage (no stamp; sent at a change and every 0.1 s of plant time): what
+    # comes in over the next half second of plant time after the warning is 2 V
+    n_before = len(probe.received[interface.APPLIED_VOLTAGE])
+    probe.wait_sim_time(interface.TRUE_STATE, probe.last_stamp(interface.TRUE_STATE) + 0.5,
+                        WAIT)
+    probe.spin_for(0.2)
     assert proc.alive()
-    later = [m.data for m in probe.msgs(interface.APPLIED_VOLTAGE)[-int(RATE / 4):]]
-    assert set(later) == {2.0}
+    later = [m.data for m in probe.msgs(interface.APPLIED_VOLTAGE)[n_before:]]
+    assert len(later) >= 3 and set(later) == {2.0}, later
+
+
+def test_applied_voltage_comes_at_a_change_every_0_1_s_and_at_once_to_a_late_subscriber(rig):
+    """applied_voltage is not sent every tick: at a change, then every
+    APPLIED_KEEPALIVE_S (0.1 s) of plant time, so over 2 s about 20 messages instead of
+    500; a subscriber that joins late gets the voltage without waiting for a change."""
+    from std_msgs.msg import Float64
+
+    from drill_rig.plant import APPLIED_KEEPALIVE_S
+
+    _, probe = rig
+    _reset(probe)
+    _command(probe, 2.0)
+    applied = interface.APPLIED_VOLTAGE
+    probe.spin_until(lambda: 2.0 in [m.data for m in probe.msgs(applied)], WAIT, "2 V")
+    t0 = probe.last_stamp(interface.TRUE_STATE)
+    n0 = len(probe.received[applied])
+    probe.wait_sim_time(interface.TRUE_STATE, t0 + 2.0, WAIT)
+    got = [m.data for m in probe.msgs(applied)[n0:]]
+    expected = (probe.last_stamp(interface.TRUE_STATE) - t0) / APPLIED_KEEPALIVE_S
+    assert expected - 3 <= len(got) <= expected + 4, len(got)
+    assert set(got) == {2.0}
+    late = Probe(domain_id(30), name="test_probe_late")
+    try:
+        late.sub(applied, Float64)
+        late.spin_until(lambda: late.received[applied], WAIT, "applied_voltage (late)")
+        assert late.msgs(applied)[0].data == 2.0
+    finally:
+        late.close()
+
+
+def test_applied_voltage_ticks_are_the_changes_the_keep_alives_and_a_new_subscriber():
+    """PlantNode._applied_ticks on 1 kHz ticks: the first tick, every change, every
+    0.1 s after the last one sent, none without subscribers, and the next tick again
+    when a subscriber has joined."""
+    from types import SimpleNamespace
+
+    from drill_rig.plant import PlantNode
+
+    subs = [1]
+    fake = SimpleNamespace(pub_applied=SimpleNamespace(get_subscription_count=lambda: subs[0]),
+                           _applied_last=None, _applied_subs=0)
+    t = np.arange(1, 301) / 1000.0
+    u = np.where(t < 0.1505, 1.0, 2.5)
+    assert PlantNode._applied_ticks(fake, t, u) == [0, 100, 150, 250]
+    t2 = t + 0.3
+    assert PlantNode._applied_ticks(fake, t2, np.full(300, 2.5)) == [50, 150, 250]
+    subs[0] = 0
+    assert PlantNode._applied_ticks(fake, t2 + 0.3, np.full(300, 2.5)) == []
+    subs[0] = 2
+    assert PlantNode._applied_ticks(fake, t2 + 0.6, np.full(300, 2.5))[:1] == [0]
 
 
 def test_without_commands_the_voltage_falls_to_zero_after_the_timeout(rig):
