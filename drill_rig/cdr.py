@@ -109,6 +109,36 @@ class Template:
                 return None
         return self._struct.unpack_from(data)
 
+    def decode_block(self, datas) -> np.ndarray | None:
+        """The messages ``datas`` (a sequence of ``bytes``) as one structured array (the
+        template's fields, :attr:`dtype`), or None unless every one is a little-endian
+        message of exactly this layout, all of one length (the batch form of
+        :meth:`decode_fixed`; a filter takes hundreds of samples per poll)."""
+        n = len(datas)
+        if not n:
+            return None
+        length = len(datas[0])
+        if length < self.size:
+            return None
+        buf = b"".join(datas)
+        if len(buf) != n * length:
+            return None
+        raw = np.frombuffer(buf, np.uint8).reshape(n, length)
+        for a, b, seg in self._fixed:
+            if not np.array_equal(raw[:, a:b], np.broadcast_to(
+                    np.frombuffer(seg, np.uint8), (n, b - a))):
+                return None
+        dtype = self.dtype if length == self.size else self._strided(length)
+        return np.frombuffer(buf, dtype=dtype)
+
+    def _strided(self, itemsize: int) -> np.dtype:
+        """:attr:`dtype` with records ``itemsize`` bytes apart (padded messages)."""
+        fields = self.dtype.fields
+        return np.dtype({"names": list(self.fields),
+                         "formats": [fields[f][0] for f in self.fields],
+                         "offsets": [fields[f][1] for f in self.fields],
+                         "itemsize": itemsize})
+
     def encode(self, **values) -> list[bytes]:
         """One serialized message per row: ``sec``/``nanosec`` (N,), arrays (N, n) or (N,).
 

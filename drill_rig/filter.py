@@ -118,6 +118,20 @@ class Sampling:
         self.index = n
         return ("gap" if gap else "ok"), n
 
+    def place_block(self, t: np.ndarray) -> np.ndarray | None:
+        """Grid indices of the stamps ``t`` (s) if every one is the next sample of the
+        grid (what :meth:`place` would call "ok" one by one), else None and nothing
+        changed (then place them one by one)."""
+        if self.fs is None or self.t0 is None or self.index is None or not t.size:
+            return None
+        k = (t - self.t0) * self.fs
+        n = np.rint(k)
+        expected = np.arange(self.index + 1, self.index + 1 + t.size)
+        if not (np.array_equal(n, expected) and np.all(np.abs(k - n) <= GRID_TOLERANCE)):
+            return None
+        self.index = int(expected[-1])
+        return expected
+
     def _start(self, t: float) -> tuple[str, int | None]:
         """A new stream starts at ``t``."""
         self.restart()
@@ -171,6 +185,17 @@ class _Stream:
         self.index.append(idx)
         self.values.append(values)
 
+    def add_block(self, stamps: np.ndarray, values: np.ndarray) -> bool:
+        """Add samples (stamps (N, 2) sec/nanosec, values (N, width)) that continue the
+        grid without a gap, in one go; False (nothing added) if they do not."""
+        idx = self.sampling.place_block(stamps[:, 0] + stamps[:, 1] * 1e-9)
+        if idx is None:
+            return False
+        self.stamps.extend(stamps.tolist())
+        self.index.extend(idx.tolist())
+        self.values.extend(values.tolist())
+        return True
+
     def __len__(self) -> int:
         return len(self.stamps)
 
@@ -218,6 +243,9 @@ class FilterNode:
 
         self.pub_joint = node.create_publisher(JointState, interface.JOINT_STATES_FILTERED, qos)
         self.pub_lateral = node.create_publisher(JointState, interface.LATERAL_FILTERED, qos)
+        # serialized bytes straight to the rcl publishers (no rclpy Publisher.publish)
+        self._publish_joint = self.pub_joint.handle.publish_raw
+        self._publish_lateral = self.pub_lateral.handle.publish_raw
         # serialized in and out (drill_rig.cdr): the layouts the plant sends, and ours
         self._in_joint = cdr.joint_state_template(interface.JOINTS, 2)
         self._in_lateral = cdr.vector3_stamped_template()
@@ -226,10 +254,12 @@ class FilterNode:
         # the inputs are polled every flush_period (drill_rig.raw_reader), not dispatched
         # one executor callback per message: at several kHz that dispatch was a third of
         # the node's CPU
+        # one poll's messages of the plant's layout go through numpy at once
+        # (_joint_block, _lateral_block); others, gaps and new streams one by one
         self._inputs = ((RawReader(node, JointState, interface.JOINT_STATES, qos_in),
-                         self._on_joint_raw),
+                         self._on_joint_raw, self._joint_block),
                         (RawReader(node, Vector3Stamped, interface.LATERAL_DISPLACEMENT,
-                                   qos_in), self._on_lateral_raw))
+                                   qos_in), self._on_lateral_raw, self._lateral_block))
         node.add_on_set_parameters_callback(self._on_set_parameters)
         self._timer = node.create_timer(self.settings["flush_period"], self.poll,
                                         clock=Clock(clock_type=ClockType.STEADY_TIME))
@@ -333,13 +363,41 @@ class FilterNode:
         if len(self.lateral) >= self.settings["max_batch"]:
             self.flush()
 
+    def _joint_block(self, datas: list[bytes]) -> bool:
+        """joint_states messages of the plant's layout, finite, continuing the grid:
+        added at once (True), else nothing is added (False)."""
+        rows = self._in_joint.decode_block(datas)
+        if rows is None:
+            return False
+        position = rows["position"]
+        if not np.isfinite(position).all():
+            return False
+        stamps = np.column_stack((rows["sec"], rows["nanosec"])).astype(np.int64)
+        if not self.joint.add_block(stamps, position):
+            return False
+        self.n_in += len(datas)
+        return True
+
+    def _lateral_block(self, datas: list[bytes]) -> bool:
+        """lateral_displacement messages as :meth:`_joint_block`."""
+        rows = self._in_lateral.decode_block(datas)
+        if rows is None:
+            return False
+        xy = rows["vector"][:, :2]
+        if not np.isfinite(xy).all():
+            return False
+        stamps = np.column_stack((rows["sec"], rows["nanosec"])).astype(np.int64)
+        return self.lateral.add_block(stamps, xy)
+
     def poll(self) -> int:
         """Take the queued input messages, filter and publish them; the number taken."""
         n = 0
-        for reader, on_message in self._inputs:
-            for *_, data in reader.take():
-                on_message(data)
-                n += 1
+        for reader, on_message, on_block in self._inputs:
+            datas = [data for *_, data in reader.take()]
+            n += len(datas)
+            if datas and not on_block(datas):
+                for data in datas:
+                    on_message(data)
         self.flush()
         return n
 
@@ -369,7 +427,7 @@ class FilterNode:
                 if restart:
                     d.reset()
                 velocity[a:b, j] = d.process(t, values[a:b, j])
-        publish = self.pub_joint.publish
+        publish = self._publish_joint
         for data in self._out_joint.encode(sec=stamps[:, 0], nanosec=stamps[:, 1],
                                            position=values, velocity=velocity):
             publish(data)
@@ -390,7 +448,7 @@ class FilterNode:
                     lp.reset(values[a, j])
                 out[a:b, j] = lp.process(values[a:b, j])
         position = np.column_stack((out, np.hypot(out[:, 0], out[:, 1])))
-        publish = self.pub_lateral.publish
+        publish = self._publish_lateral
         for data in self._out_lateral.encode(sec=stamps[:, 0], nanosec=stamps[:, 1],
                                              position=position):
             publish(data)

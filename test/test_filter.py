@@ -63,7 +63,7 @@ def node():
         m = deserialize_message(data, JointState)
         out.append((stamp_s(m), *m.velocity))
 
-    f.pub_joint.publish = keep
+    f._publish_joint = keep
     try:
         yield f, out
     finally:
@@ -87,22 +87,13 @@ def test_in_chunks_the_node_gives_drill_sims_batch_velocities(node):
 
 
 def test_serialized_inputs_of_any_layout_give_the_same_velocities_and_lvdt_values(node):
-    from rclpy.serialization import deserialize_message, serialize_message
-    from sensor_msgs.msg import JointState
-
-    from drill_rig import cdr
+    from rclpy.serialization import serialize_message
 
     f, out = node
-    lateral = []
-    f.pub_lateral.publish = lambda data: lateral.append(
-        list(deserialize_message(data, JointState).position))
+    lateral = _keep_lateral(f)
     t = 2.0 + np.arange(400) * 1e-3
     theta = 3.0 * t + 0.5 * np.sin(7.0 * t)
-    sec, nsec = cdr.stamps(t)
-    plants = cdr.joint_state_template(interface.JOINTS, 2).encode(
-        sec=sec, nanosec=nsec, position=np.column_stack((theta, 2 * theta)))
-    lvdt = cdr.vector3_stamped_template().encode(
-        sec=sec, nanosec=nsec, vector=np.column_stack((np.cos(t), np.sin(t), 0 * t)))
+    plants, lvdt = _plant_messages(t, theta)
     for k in range(t.size):
         if k % 2:                                   # another layout: names swapped, frame
             m = _joint(t[k], 2 * theta[k], theta[k], names=interface.JOINTS[::-1])
@@ -123,6 +114,63 @@ def test_serialized_inputs_of_any_layout_give_the_same_velocities_and_lvdt_value
     lp.reset(np.cos(t[0]))                          # started at the first reading
     assert np.allclose(lat[:, 0], lp.process(np.cos(t)), atol=1e-12)
     assert np.allclose(lat[:, 2], np.hypot(lat[:, 0], lat[:, 1]))
+
+
+def _keep_lateral(f) -> list:
+    """The positions (x0, y0, r) the node publishes on lateral_filtered, kept."""
+    from rclpy.serialization import deserialize_message
+    from sensor_msgs.msg import JointState
+
+    lateral: list = []
+    f._publish_lateral = lambda data: lateral.append(
+        list(deserialize_message(data, JointState).position))
+    return lateral
+
+
+def _plant_messages(t, theta):
+    """joint_states (angles theta, 2 theta) and lateral_displacement (cos t, sin t) at
+    stamps t, serialized as the plant sends them."""
+    from drill_rig import cdr
+
+    sec, nsec = cdr.stamps(t)
+    js = cdr.joint_state_template(interface.JOINTS, 2).encode(
+        sec=sec, nanosec=nsec, position=np.column_stack((theta, 2 * theta)))
+    lvdt = cdr.vector3_stamped_template().encode(
+        sec=sec, nanosec=nsec, vector=np.column_stack((np.cos(t), np.sin(t), 0 * t)))
+    return js, lvdt
+
+
+def test_a_polls_batch_of_the_plants_messages_is_filtered_as_one_by_one(node):
+    """_joint_block/_lateral_block (numpy over a whole poll) give what the messages
+    one by one give; a batch with a gap, a foreign layout or a NaN is refused whole (and
+    then taken one by one, which restarts the filters or skips)."""
+    f, out = node
+    lateral = _keep_lateral(f)
+    t = 1.0 + np.arange(900) * 1e-3
+    theta = 3.0 * t + 0.5 * np.sin(7.0 * t)
+    js, lvdt = _plant_messages(t, theta)
+    for k in (0, 1):                              # the rate from the first two stamps
+        f._on_joint_raw(js[k])
+        f._on_lateral_raw(lvdt[k])
+    assert f._joint_block(js[2:400]) and f._lateral_block(lvdt[2:400])
+    assert not f._joint_block(js[401:500])        # sample 400 missing: refused whole
+    assert not f._joint_block(js[400:450] + [_nan_joint(t[450])])
+    assert f._joint_block(js[400:900]) and f._lateral_block(lvdt[400:900])
+    assert f.n_in == 900
+    f.flush()
+    got = np.array(out)
+    assert np.allclose(got[:, 0], t)
+    assert np.allclose(got[:, 1], velocity_from_angle(t, theta), atol=1e-9)
+    assert np.allclose(got[:, 2], velocity_from_angle(t, 2 * theta), atol=1e-9)
+    lp = LowPass(2 * np.pi * 5.0, 1000.0)
+    lp.reset(np.cos(t[0]))
+    assert np.allclose(np.array(lateral)[:, 0], lp.process(np.cos(t)), atol=1e-12)
+
+
+def _nan_joint(t: float) -> bytes:
+    from rclpy.serialization import serialize_message
+
+    return serialize_message(_joint(t, math.nan, 0.0))
 
 
 def test_duplicates_are_skipped_and_gaps_restart_the_filters_with_one_warning(node):
