@@ -29,7 +29,9 @@ API:
   as start_node; ``.dead()`` lists children that exited; ``.stop_all(timeout)`` stops
   in reverse start order (so a recorder started first is stopped last) and returns the
   exit codes by name.
-* ``node_env(env=None, domain_id=None) -> dict``: the environment children get.
+* ``node_env(env=None, domain_id=None) -> dict``: the environment children get
+  (with ``FASTDDS_DEFAULT_PROFILES_FILE`` = :func:`fastdds_profile`, the shipped
+  ``config/fastdds_localhost.xml``, unless the caller's environment names a profile).
 
 :class:`ProcessError` is raised when a child dies or is not ready in time; its message
 carries the child's last output lines.
@@ -58,17 +60,38 @@ READY_PATTERNS = {
 }
 OUTPUT_LINES = 2000           # lines of a child's output kept for error messages
 DEFAULT_STOP_TIMEOUT_S = 5.0
+#: the Fast DDS profile the children get (config/, shipped in share/drill_rig/config)
+FASTDDS_PROFILE = "fastdds_localhost.xml"
+_PROFILE_VARS = ("FASTDDS_DEFAULT_PROFILES_FILE", "FASTRTPS_DEFAULT_PROFILES_FILE")
 
 
 class ProcessError(RuntimeError):
     """A child process died, or did not get ready in time."""
 
 
+def fastdds_profile() -> str | None:
+    """Path of the shipped Fast DDS profile (config/fastdds_localhost.xml: shared memory
+    with a 8 MiB segment and 8192-message ports, writers' heartbeats every 5 ms), or None
+    if it is not installed."""
+    from drill_sim.parameters import config_dir
+
+    folder = config_dir()
+    path = folder / FASTDDS_PROFILE if folder is not None else None
+    return str(path) if path is not None and path.is_file() else None
+
+
 def node_env(env: Mapping[str, str] | None = None, domain_id: int | None = None) -> dict:
     """The environment of a child node: ``env`` (default os.environ) with local discovery,
-    the domain id (given, else the inherited one), unbuffered Python output."""
+    the domain id (given, else the inherited one), unbuffered Python output, and the
+    shipped Fast DDS profile (:func:`fastdds_profile`) unless ``env`` names one."""
     out = dict(os.environ if env is None else env)
     out["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    if not any(out.get(name) for name in _PROFILE_VARS):
+        profile = fastdds_profile()
+        if profile is not None:
+            # a subscriber starved for tens of ms overflowed the default shared-memory
+            # port (512 messages) at 5 kHz per topic, and the writer resent what was lost
+            out["FASTDDS_DEFAULT_PROFILES_FILE"] = profile
     if domain_id is not None:
         if isinstance(domain_id, bool) or not 0 <= int(domain_id) <= 232:
             raise ValueError(f"domain_id = {domain_id!r}: must be an integer in [0, 232]")
@@ -293,4 +316,4 @@ def subscriber_gate(recording: bool, filtering: bool = True,
 
 
 __all__ = ["NodeProcess", "ProcessGroup", "ProcessError", "start_node", "node_env",
-           "subscriber_gate", "node_command", "READY_PATTERNS"]
+           "subscriber_gate", "node_command", "fastdds_profile", "READY_PATTERNS"]

@@ -12,6 +12,7 @@ from ros_harness import domain_id
 from drill_rig.processes import (
     ProcessError,
     ProcessGroup,
+    fastdds_profile,
     node_command,
     node_env,
     start_node,
@@ -27,6 +28,56 @@ def test_children_get_local_discovery_and_their_domain():
     assert node_env({"ROS_DOMAIN_ID": "7"})["ROS_DOMAIN_ID"] == "7"     # inherited
     with pytest.raises(ValueError, match="domain_id = 300"):
         node_env({}, domain_id=300)
+
+
+def test_children_get_the_shipped_fast_dds_profile_unless_one_is_set():
+    profile = fastdds_profile()
+    assert profile is not None and profile.endswith("config/fastdds_localhost.xml")
+    assert node_env({})["FASTDDS_DEFAULT_PROFILES_FILE"] == profile
+    for name in ("FASTDDS_DEFAULT_PROFILES_FILE", "FASTRTPS_DEFAULT_PROFILES_FILE"):
+        env = node_env({name: "/home/me/mine.xml"})
+        assert env[name] == "/home/me/mine.xml"
+        assert env.get("FASTDDS_DEFAULT_PROFILES_FILE", "") in ("", "/home/me/mine.xml")
+
+
+def test_the_fast_dds_profile_has_a_large_shared_memory_transport_and_fast_heartbeats():
+    import xml.etree.ElementTree as ET
+
+    ns = {"d": "http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles"}
+    root = ET.parse(fastdds_profile()).getroot()
+    shm = [t for t in root.iterfind(".//d:transport_descriptor", ns)
+           if t.findtext("d:type", namespaces=ns) == "SHM"]
+    assert len(shm) == 1
+    assert int(shm[0].findtext("d:segment_size", namespaces=ns)) >= 8 * 2**20
+    assert int(shm[0].findtext("d:port_queue_capacity", namespaces=ns)) >= 8192
+    participant = root.find(".//d:participant[@is_default_profile='true']", ns)
+    used = [t.text for t in participant.iterfind(".//d:userTransports/d:transport_id", ns)]
+    assert shm[0].findtext("d:transport_id", namespaces=ns) in used
+    assert participant.findtext(".//d:useBuiltinTransports", namespaces=ns) == "false"
+    beat = root.find(".//d:data_writer[@is_default_profile='true']/d:times/"
+                     "d:heartbeat_period", ns)
+    period = int(beat.findtext("d:sec", namespaces=ns)) + 1e-9 * int(
+        beat.findtext("d:nanosec", namespaces=ns))
+    assert period == pytest.approx(0.005)
+
+
+def test_fast_dds_loads_the_profile_in_a_child_its_shared_memory_segment_is_8_MiB():
+    """A child with node_env's environment: Fast DDS parses the profile without an
+    error and maps a shared-memory segment of the profile's size (the default is 512 KiB)."""
+    import subprocess
+
+    code = ("import os, rclpy\n"
+            "rclpy.init(); node = rclpy.create_node('profile_probe')\n"
+            "sizes = [int(b, 16) - int(a, 16) for a, b in (line.split()[0].split('-') for line "
+            "in open(f'/proc/{os.getpid()}/maps') if '/dev/shm/fastdds_' in line "
+            "and 'port' not in line)]\n"
+            "print('largest', max(sizes)); node.destroy_node(); rclpy.shutdown()\n")
+    out = subprocess.run([sys.executable, "-c", code], env=node_env(domain_id=domain_id(33)),
+                         capture_output=True, text=True, timeout=WAIT)
+    assert out.returncode == 0, out.stderr
+    assert "XMLPARSER" not in out.stderr and "rror" not in out.stderr, out.stderr
+    largest = int(out.stdout.split("largest")[1])
+    assert largest >= 8 * 2**20, out.stdout
 
 
 def test_the_command_puts_namespace_and_ros_args_after_one_ros_args_flag():
