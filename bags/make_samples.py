@@ -71,10 +71,16 @@ SAMPLES = [
 ]
 
 
+#: s of plant time at 0 V before the schedule starts: the plant's clock waits for the
+#: recorder and filter (wait_for_subscribers), so without it the schedule began at once
+LEAD_IN_S = 2.0
+
+
 def command_schedule(sample: Sample, domain_id: int, timeout: float) -> tuple[float, float]:
     """Publish the schedule's voltages against the plant's /clock, relative to the plant
     time t_start at which the recorder and the filter have been matched to the plant
-    for a second (0 V before: the rig rests); returns (t_start, t_end) of plant time."""
+    for a second, and at least LEAD_IN_S (0 V before: the rig rests); returns
+    (t_start, t_end) of plant time."""
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.parameter import Parameter
@@ -101,7 +107,8 @@ def command_schedule(sample: Sample, domain_id: int, timeout: float) -> tuple[fl
                          and node.count_publishers(interface.JOINT_STATES_FILTERED) >= 1)
                 if ready and matched_at is None:
                     matched_at = time.monotonic()
-                if matched_at is not None and time.monotonic() - matched_at > 1.0 and t > 0:
+                if (matched_at is not None and time.monotonic() - matched_at > 1.0
+                        and t >= LEAD_IN_S):
                     t_start = t
             if t_start is not None:
                 rel = t - t_start

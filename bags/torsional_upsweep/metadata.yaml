@@ -3,27 +3,27 @@ rosbag2_bagfile_information:
   compression_mode: ''
   custom_data: null
   duration:
-    nanoseconds: 156095000000
+    nanoseconds: 152065000000
   files:
   - duration:
       nanoseconds: 59995000000
-    message_count: 40558
+    message_count: 30922
     path: torsional_upsweep_0.mcap
     starting_time:
       nanoseconds_since_epoch: 0
   - duration:
-      nanoseconds: 59790000000
-    message_count: 40656
+      nanoseconds: 59995000000
+    message_count: 30924
     path: torsional_upsweep_1.mcap
     starting_time:
-      nanoseconds_since_epoch: 60005000000
+      nanoseconds_since_epoch: 60000000000
   - duration:
-      nanoseconds: 35700000000
-    message_count: 24666
+      nanoseconds: 32065000000
+    message_count: 16527
     path: torsional_upsweep_2.mcap
     starting_time:
-      nanoseconds_since_epoch: 120395000000
-  message_count: 105880
+      nanoseconds_since_epoch: 120000000000
+  message_count: 78373
   relative_file_paths:
   - torsional_upsweep_0.mcap
   - torsional_upsweep_1.mcap
@@ -33,7 +33,7 @@ rosbag2_bagfile_information:
     nanoseconds_since_epoch: 0
   storage_identifier: mcap
   topics_with_message_count:
-  - message_count: 600
+  - message_count: 738
     topic_metadata:
       name: /motor_voltage
       offered_qos_profiles: []
@@ -41,7 +41,7 @@ rosbag2_bagfile_information:
       type: std_msgs/msg/Float64
       type_description_hash: 
         RIHS01_705ba9c3d1a09df43737eb67095534de36fd426c0587779bda2bc51fe790182a
-  - message_count: 30818
+  - message_count: 1523
     topic_metadata:
       name: /applied_voltage
       offered_qos_profiles: []
@@ -49,7 +49,7 @@ rosbag2_bagfile_information:
       type: std_msgs/msg/Float64
       type_description_hash: 
         RIHS01_705ba9c3d1a09df43737eb67095534de36fd426c0587779bda2bc51fe790182a
-  - message_count: 30817
+  - message_count: 30413
     topic_metadata:
       name: /joint_states
       offered_qos_profiles: []
@@ -57,7 +57,7 @@ rosbag2_bagfile_information:
       type: sensor_msgs/msg/JointState
       type_description_hash: 
         RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e
-  - message_count: 31207
+  - message_count: 30413
     topic_metadata:
       name: /joint_states_filtered
       offered_qos_profiles: []
@@ -65,7 +65,7 @@ rosbag2_bagfile_information:
       type: sensor_msgs/msg/JointState
       type_description_hash: 
         RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e
-  - message_count: 12332
+  - message_count: 15207
     topic_metadata:
       name: /clock
       offered_qos_profiles: []
@@ -73,7 +73,7 @@ rosbag2_bagfile_information:
       type: rosgraph_msgs/msg/Clock
       type_description_hash: 
         RIHS01_692f7a66e93a3c83e71765d033b60349ba68023a8c689a79e48078bcb5c58564
-  - message_count: 106
+  - message_count: 79
     topic_metadata:
       name: /diagnostics
       offered_qos_profiles: []
