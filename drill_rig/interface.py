@@ -33,7 +33,8 @@ BRAKE_FORCE = "brake_force"
 #: (position/velocity, no quantisation or noise) -- for tests and analysis, not for
 #: controllers that should see what the rig's sensors see
 TRUE_STATE = "joint_states_true"
-#: std_msgs/Float64: the voltage the amplifier actually applies (after saturation / timeout)
+#: std_msgs/Float64: the voltage the amplifier actually applies (after saturation / timeout),
+#: sent at the tick it changes and at least every 0.1 s of plant time (plant.APPLIED_KEEPALIVE_S)
 APPLIED_VOLTAGE = "applied_voltage"
 
 # --- what the filter publishes ------------------------------------------------------
