@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import math
 import re
+import time
 
 import numpy as np
 import pytest
@@ -189,7 +190,11 @@ def test_applied_voltage_comes_at_a_change_every_0_1_s_and_at_once_to_a_late_sub
     late = Probe(domain_id(30), name="test_probe_late")
     try:
         late.sub(applied, Float64)
-        late.spin_until(lambda: late.received[applied], WAIT, "applied_voltage (late)")
+        deadline = time.monotonic() + WAIT
+        while not late.received[applied]:     # the probe keeps commanding 2 V meanwhile
+            assert time.monotonic() < deadline, "no applied_voltage for a late subscriber"
+            late.spin_for(0.01)
+            probe.spin_for(0.01)
         assert late.msgs(applied)[0].data == 2.0
     finally:
         late.close()
