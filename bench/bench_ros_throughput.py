@@ -19,7 +19,8 @@ time, i.e. the ratio to the real-time baseline), the sample rate through the cha
 (messages/s of wall time per topic), the losses per topic, whether the bag holds every
 sample, and the CPU time of each process over the timed window (cores, and s per 1000
 samples, i.e. per 1000 ticks of the plant: CPU is what limits three processes on two
-cores). The target: >= 5x real time with zero lost samples and every sample in the bag.
+cores), their sum per simulated second and the factor that bounds on idle cores. The
+target: >= 5x real time with zero lost samples and every sample in the bag.
 """
 
 from __future__ import annotations
@@ -198,6 +199,14 @@ def main(argv=None) -> int:
                             f"{1000 * c / samples if samples else float('nan'):5.3f} s/1000)"
                             for name, c in r["cpu"].items())
             print(f"      CPU: {cpu}")
+            if r["sim"] > 0:
+                # the three processes' CPU per simulated second bounds the factor on this
+                # machine's cores; other load (another session's processes get their own
+                # share of the CPU, whatever their nice value) keeps the run below it
+                per_sim = sum(r["cpu"].values()) / r["sim"]
+                cores = os.cpu_count() or 1
+                print(f"      CPU of the three per simulated second {per_sim:.3f} s: at most "
+                      f"{cores / per_sim:.1f}x real time on {cores} idle cores")
             if args.threads:
                 for name, per in r["threads"].items():
                     print(f"        {name:8s} " + ", ".join(
