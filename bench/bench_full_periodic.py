@@ -45,6 +45,9 @@ def main():
     ap.add_argument("--max-iter", type=int, default=PeriodicSettings.max_iter,
                     help="corrector iterations per attempt (default "
                          f"{PeriodicSettings.max_iter}; the diagram uses 8)")
+    ap.add_argument("--rtol", type=float, default=PeriodicSettings.rtol,
+                    help="integrator rtol of the shooting runs (default "
+                         f"{PeriodicSettings.rtol:g})")
     ap.add_argument("--whole-doubled", action="store_true",
                     help="follow each doubled branch to the end of the range")
     args = ap.parse_args()
@@ -57,7 +60,8 @@ def main():
                                 double_period=args.doublings > 0,
                                 max_doublings=max(args.doublings, 0),
                                 doubled_to_doubling=not args.whole_doubled,
-                                easy=args.easy, max_iter=args.max_iter)
+                                easy=args.easy, max_iter=args.max_iter,
+                                rtol=args.rtol)
     count = runs_counter()
     t0 = time.perf_counter()
     res = continue_periodic(params, orbit_from_hopf(params, u_F, eq, q, omega, amplitude=0.01),

@@ -182,6 +182,10 @@ def _covered(new: Branch, kept: list[Branch], span: float, tol: float = 2e-3) ->
     return out
 
 
+#: integrator rtol of the full model's shooting runs in the diagram (see below)
+FULL_RTOL = 1e-8
+
+
 def default_periodic_settings(model: str = "torsional"):
     """The diagram's continuation settings: 400 points per segment, three segments (B ->
     D -> E -> C of figure 4.9), the period-doubling cascade followed two levels deep
@@ -196,11 +200,17 @@ def default_periodic_settings(model: str = "torsional"):
     ``--easy 5 --max-iter 8``: 2931 flow runs instead of 2354 for the longer arc). The torsional
     diagram keeps 4 of 7: with the longer steps its p2 has so few points that the
     orbit simulated at 0.93 V is no longer recognised as lying on it (period
-    interpolated along the branch, 1 %) and is continued again as a branch of its own."""
+    interpolated along the branch, 1 %) and is continued again as a branch of its own.
+
+    The full model's shooting runs use rtol ``FULL_RTOL`` (1e-8) instead of 1e-10: a run
+    of its orbits takes about 0.6 of the time, and the cascade is the same to the digits
+    printed (``bench/bench_full_periodic.py --range 8.72 8.755 --doublings 3 --easy 5
+    --max-iter 8 --rtol 1e-8`` and ``--rtol 1e-10``: period doublings at 8.7450005,
+    8.7489304, 8.7497886 V, periods to 1e-8 s, the same 1310 flow runs)."""
     from .periodic_branches import PeriodicSettings
 
-    longer = ({"easy": 5, "max_iter": 8, "doublings_per_branch": 1} if model == "full"
-              else {})
+    longer = ({"easy": 5, "max_iter": 8, "doublings_per_branch": 1, "rtol": FULL_RTOL}
+              if model == "full" else {})
     return PeriodicSettings(max_points=400, max_segments=3, max_doublings=2,
                             doubled_to_doubling=True, **longer)
 
