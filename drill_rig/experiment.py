@@ -730,7 +730,8 @@ def start_plants(config: str, namespaces, sim_time: bool, bag: str | None = None
     ready. With several plants in simulated time each plant's ``/clock`` is remapped to
     ``<ns>/clock`` (for its plant, filter and recorder), so the plants' clocks do not mix.
     In simulated time each plant starts its clock once its filter, recorder and (with
-    ``experiment``, for run_node in this process) the experiment are matched.
+    ``experiment``, for run_node in this process) the experiment are matched; with a bag
+    the plant starts only once the recorder is matched to the filter's outputs.
     Returns the ProcessGroup (the caller stops it); on a start-up failure everything
     started so far is stopped and ProcessError raised."""
     from .processes import ProcessGroup, subscriber_gate
@@ -746,7 +747,14 @@ def start_plants(config: str, namespaces, sim_time: bool, bag: str | None = None
                 rec = ["--output", str(Path(bag) / ns.strip("/")), "--namespace", ns.strip("/")]
                 group.start("recorder", rec + (["--sim-time"] if sim_time else []),
                             ros_args=clock).wait_ready(READY_TIMEOUT_S)
-            group.start("filter", namespace=ns, ros_args=sim_ros).wait_ready(READY_TIMEOUT_S)
+            filt = group.start("filter", namespace=ns, ros_args=sim_ros)
+            filt.wait_ready(READY_TIMEOUT_S)
+            if bag is not None:
+                # the plant's clock waits for its own subscribers, not for the recorder
+                # on the filter's outputs: a late DDS match there lost the first second
+                # of joint_states_filtered/lateral_filtered for the bag
+                filt.wait_for_output(r"filter: outputs matched by [1-9]\d* and [1-9]",
+                                     READY_TIMEOUT_S)
             plant = ["--config", str(config)] + (["--sim-time"] if sim_time else [])
             if rate is not None:
                 plant += ["--rate", repr(float(rate))]

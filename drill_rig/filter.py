@@ -58,6 +58,7 @@ RESTART_BACKWARDS_S = 1.0  # stamps this far back start a new stream
 INPUT_QUEUE_DEPTH = 10_000
 GRID_TOLERANCE = 0.25      # of a sample interval: further off the grid is a new stream
 CLOSE_ACK_TIMEOUT_S = 2.0  # on shutdown, longest wait for the subscribers' acknowledgements
+MATCH_CHECK_S = 0.1        # wall s between checks of the outputs' matched subscribers
 
 FILTER_PARAMETERS = (
     NodeParam("rate", 0.0, "sample rate of the inputs, Hz (0 = from the stamps)",
@@ -266,6 +267,12 @@ class FilterNode:
         self._warned: set[str] = set()
         self.n_in = 0
         self.n_out = 0
+        # "filter: outputs matched by A and B subscriber(s)" at every change: a process
+        # that starts the plant after us waits for the recorder's match on this line
+        # (drill_rig.experiment.start_plants), or the bag would lack the first samples
+        self._matched = (0, 0)
+        node.create_timer(MATCH_CHECK_S, self._report_matches,
+                          clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.log.info(f"filter: {self.settings['velocity_cutoff']:g} rad/s on the encoder "
                       f"speeds, {self.settings['lvdt_cutoff']:g} Hz on the LVDTs")
 
@@ -293,6 +300,14 @@ class FilterNode:
         if key not in self._warned:
             self._warned.add(key)
             self.log.warning(text + " (warned once)")
+
+    def _report_matches(self) -> None:
+        matched = (self.pub_joint.get_subscription_count(),
+                   self.pub_lateral.get_subscription_count())
+        if matched != self._matched:
+            self._matched = matched
+            self.log.info(f"filter: outputs matched by {matched[0]} and {matched[1]} "
+                          "subscriber(s)")
 
     # ------------------------------------------------------------------ inputs
     def _on_joint_raw(self, data: bytes) -> None:

@@ -228,6 +228,8 @@ def test_over_dds_in_sim_time_the_filtered_signals_are_drill_sims(tmp_path):
                           interface.TRUE_STATE, interface.LATERAL_FILTERED):
                 probe.sub(topic, JointState)
             probe.sub(interface.LATERAL_DISPLACEMENT, Vector3Stamped)
+            # the filter says when its outputs are matched (start_plants waits for it)
+            filt.wait_for_output(r"filter: outputs matched by 1 and 1 subscriber", WAIT)
             plant = group.start("plant", ["--config", "full", "--sim-time", "--rate", "500",
                                           "--real-time-factor", "4", "--command-timeout", "0"])
             plant.wait_ready(WAIT)
