@@ -16,7 +16,10 @@ Generic: the equilibria and the periodic orbits (shooting) of the rig both use i
   ``is_boundary(point, reason) -> bool``: whether that located point really ends the
   branch (False: the corrector jumped onto a neighbouring branch; go on with short steps);
   ``max_step(point) -> float``: a cap on the next step (e.g. a fraction of the orbit's
-  size, so that a branch shrinking onto a Hopf point is not stepped over).
+  size, so that a branch shrinking onto a Hopf point is not stepped over);
+  ``stop_reason(points) -> str | None``: a reason to end the branch after the point just
+  accepted (e.g. a periodic orbit approaching a homoclinic orbit); the stop is then
+  "end: <reason>".
 
 Method (Keller's pseudo-arclength; Allgower & Georg, *Numerical Continuation Methods*,
 ch. 2; Dankowicz & Schilder, *Recipes for Continuation*, ch. 10): at a converged point
@@ -288,6 +291,9 @@ def continue_branch(problem, X0: np.ndarray, *, scale=None, direction: float = 1
         hit = [z.name for z in zeros if z.name in settings.stop_at]
         if hit:
             return ContinuationResult(points, zeros, f"zero: {hit[0]}")
+        end = problem.stop_reason(points) if hasattr(problem, "stop_reason") else None
+        if end:
+            return ContinuationResult(points, zeros, f"end: {end}")
         ds_cap = min(settings.ds_max, 1.25 * ds_cap)
         iters = new.data.get("_iterations", 3)
         if iters <= settings.easy:

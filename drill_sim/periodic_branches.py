@@ -78,6 +78,7 @@ class OrbitGuess:
     tangent: np.ndarray | None = None
     base: np.ndarray | None = None
     section: str | None = None      #: "stick_onset" | "period"; None: decided from a run
+    returns: int = 1                #: stick onsets per period (stick phases of the orbit)
 
 
 @dataclass
@@ -104,6 +105,11 @@ class PeriodicSettings:
     hopf_end: float = 1e-4         #: rad/s: an orbit this small has shrunk onto a Hopf point
     easy: int = 4                  #: corrector iterations after which the step grows
     max_iter: int = 7              #: corrector iterations per attempt
+    #: end a branch whose period grows by this fraction while p stays within
+    #: ``homoclinic_window`` * max(1, |p|) (an orbit approaching a homoclinic orbit:
+    #: the period grows without bound, p winds ever closer to one value); None: never
+    homoclinic_growth: float | None = 0.2
+    homoclinic_window: float = 2e-4
 
 
 @dataclass
@@ -197,7 +203,9 @@ def orbit_from_simulation(params: RigParameters, p: float, *, parameter: str = "
                           duration: float | None = None) -> OrbitGuess:
     """A periodic steady state found by simulating from ``y0`` (default: rest) for
     ``duration`` seconds (default 300 s) at p: the state at the last stick onset of a
-    stick-slip orbit, or at the last upward crossing of the mean of omega_l.
+    stick-slip orbit, or at the last upward crossing of the mean of omega_l. A stick-slip
+    orbit that repeats only after k stick onsets (k <= 4: two stick phases per period,
+    or a period-doubled orbit) is returned with ``returns`` = k.
 
     Raises ShootingError if the run ends on an equilibrium or does not repeat."""
     p = _check_p(p)
@@ -228,7 +236,8 @@ def orbit_from_simulation(params: RigParameters, p: float, *, parameter: str = "
             d = np.max(np.abs((nxt.y - start)[keep] / sc[keep]))
             if d < 1e-3 * max(1.0, np.max(np.abs(start[keep] / sc[keep]))):
                 start[m.THETA_U] = 0.0
-                return OrbitGuess(p, start, nxt.T, "simulation", section="stick_onset")
+                return OrbitGuess(p, start, nxt.T, "simulation", section="stick_onset",
+                                  returns=k)
         raise ShootingError(f"the stick-slip motion at {where} does not repeat within four "
                             f"stick onsets after {duration:.4g} s (state distance {d:.3g}): "
                             "no periodic steady state (chaotic or still transient?)")
@@ -277,14 +286,71 @@ def _tests(problem):
     return tests
 
 
+def homoclinic_approach(p, period, growth: float = 0.2, window: float = 2e-4,
+                        min_points: int = 6) -> str | None:
+    """Whether the end of a branch (its parameter values ``p`` and periods ``period`` in
+    s, in branch order) approaches a homoclinic orbit: over the last points whose p lie
+    within ``window`` * max(1, |p_last|) of the last one (at least ``min_points`` of
+    them) the period grew by more than ``growth`` (a fraction of its smallest value
+    there). Near a homoclinic orbit the period grows without bound while p converges
+    (around a saddle-focus in ever tighter folds, Shil'nikov's wiggles; Kuznetsov,
+    *Elements of Applied Bifurcation Theory*, ch. 6): each further point costs a longer
+    run and adds nothing to the diagram. Returns the reason (with the p window and the
+    period growth) or None."""
+    p = np.asarray(p, float)
+    T = np.asarray(period, float)
+    if p.shape != T.shape or p.ndim != 1:
+        raise ValueError(f"p and period must be 1-D arrays of one length, got shapes "
+                         f"{p.shape} and {T.shape}")
+    if p.size < min_points:
+        return None
+    width = window * max(1.0, abs(p[-1]))
+    inside = np.abs(p - p[-1]) <= width
+    k = p.size - 1
+    while k > 0 and inside[k - 1]:
+        k -= 1
+    if p.size - k < min_points:
+        return None
+    Tw = T[k:]
+    T0 = float(Tw.min())
+    if not (T0 > 0 and Tw[-1] > (1.0 + growth) * T0 and Tw[-1] >= Tw.max()):
+        return None
+    return (f"homoclinic approach: the period grows from {T0:.6g} s to {Tw[-1]:.6g} s over "
+            f"the last {p.size - k} points while p stays within [{p[k:].min():.7g}, "
+            f"{p[k:].max():.7g}] (the orbit nears a homoclinic orbit)")
+
+
+#: reason of a doubled-branch point that is the old orbit run twice; relative gap below
+#: which the state at T / 2 counts as back at the start (Newton's tolerance is ~1e-8;
+#: the doubled orbit next to its PD point is ~sqrt(du) away)
+HALF_PERIOD = "closes after half its period"
+HALF_GAP_TOL = 1e-6
+
+
 class _Wrapped:
     """A shooting problem with the branch's point data and test functions."""
 
-    def __init__(self, problem):
+    def __init__(self, problem, settings: PeriodicSettings | None = None,
+                 doubled: bool = False):
         self.p = problem
         self.stick = problem.stick
         self._tests = _tests(problem)
         self.hopf_amplitude = None
+        self.settings = settings or PeriodicSettings()
+        #: a period-doubled branch: a point that closes after half its period is the
+        #: undoubled orbit run twice (the corrector fell back onto the old branch)
+        self.doubled = doubled
+
+    def stop_reason(self, points) -> str | None:
+        """End the branch where its orbits approach a homoclinic orbit
+        (:func:`homoclinic_approach`)."""
+        s = self.settings
+        if s.homoclinic_growth is None or len(points) < 6:
+            return None
+        tail = points[-64:]
+        return homoclinic_approach([pt.p for pt in tail],
+                                   [self.p.period_of(pt.X, pt.info) for pt in tail],
+                                   s.homoclinic_growth, s.homoclinic_window)
 
     def evaluate(self, X):
         return self.p.evaluate(X)
@@ -314,6 +380,8 @@ class _Wrapped:
     def is_boundary(self, point, reason) -> bool:
         """A signature change of an orbit without stick is a grazing only if the orbit
         really touches omega_l = 0; otherwise the corrector jumped to another branch."""
+        if reason.startswith(HALF_PERIOD):
+            return False
         if self.stick or not reason.startswith("event sequence"):
             return True
         prof = orbit_profile(self.p.flow_at(point.p), self.p.state_of(point.X),
@@ -331,6 +399,9 @@ class _Wrapped:
                 self.hopf_amplitude = min(1e-3, 0.5 * amp)
             elif amp < self.hopf_amplitude:
                 reason = f"hopf: omega_l amplitude {amp:.3g} rad/s"
+            elif self.doubled and prof.half_gap < HALF_GAP_TOL:
+                reason = (f"{HALF_PERIOD} (gap {prof.half_gap:.2g}): the undoubled orbit "
+                          "run twice")
         if reason is None:
             self.p.accept(X, info)
         return reason
@@ -420,9 +491,10 @@ def _follow(sys, guess: OrbitGuess, direction, p_range, settings, out: PeriodicR
     pending = None                     # (p_g, approach, branch index) of the last grazing
     for _segment in range(settings.max_segments):
         model = sys.model(seg_start.p)
-        prob = make_problem(model, sys, state, seg_start.period, section, sys.parameter)
+        prob = make_problem(model, sys, state, seg_start.period, section, sys.parameter,
+                            returns=seg_start.returns if section == "stick_onset" else 1)
         prob.p_name = sys.parameter
-        wrapped = _Wrapped(prob)
+        wrapped = _Wrapped(prob, settings, doubled=depth > 0)
         scale = _scale(prob, model, settings, seg_start.p)
         X0 = prob.unknowns(state, seg_start.period, seg_start.p)
         cs = ContinuationSettings(ds=settings.ds, ds_max=settings.ds_max,

@@ -373,6 +373,9 @@ class OrbitProfile:
     stick_duration: float       #: s, total lower-disc stick time in one period
     amplitude: float            #: (max - min) of omega_l, rad/s
     sub_period: int             #: k > 1 if the orbit already closes after T / k
+    #: scaled distance (reduced coordinates) between the state at T / 2 and y0, relative
+    #: to the orbit's size; NaN without ``idx``. ~0: a period-T/2 orbit run twice
+    half_gap: float = math.nan
 
 
 def orbit_profile(flow: Flow, y0, T: float, samples: int = 2001,
@@ -401,10 +404,13 @@ def orbit_profile(flow: Flow, y0, T: float, samples: int = 2001,
     if run.events and run.events[0][1] == "slip_lower" and y0[m.OMEGA_L] == 0.0:
         stick_t += run.events[0][0]
     sub = 1
+    half_gap = math.nan
     if idx is not None:
         sc = m.state_scale()[idx]
         d = np.linalg.norm((Y[:, idx] - np.asarray(y0)[idx]) / sc, axis=1)
         size = float(np.max(d)) or 1.0
+        if samples % 2:
+            half_gap = float(d[samples // 2]) / size       # t[samples // 2] = T / 2
         for k in range(6, 1, -1):
             i = int(round(samples / k))
             if i < samples - 1 and d[i - 3:i + 4].min() < 1e-4 * size:
@@ -412,7 +418,7 @@ def orbit_profile(flow: Flow, y0, T: float, samples: int = 2001,
                 break
     stuck = bool(np.any(w == 0.0)) or stick_t > 0 or "stick_lower" in run.signature
     return OrbitProfile(float(w.max()), float(w.min()), float(r.max()), float(r.min()),
-                        stuck, stick_t, float(w.max() - w.min()), sub)
+                        stuck, stick_t, float(w.max() - w.min()), sub, half_gap)
 
 
 @dataclass

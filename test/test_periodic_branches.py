@@ -12,6 +12,7 @@ from drill_sim.periodic_branches import (
     PeriodicSettings,
     ShootingError,
     continue_periodic,
+    homoclinic_approach,
     orbit_from_hopf,
     orbit_from_simulation,
 )
@@ -178,3 +179,73 @@ def test_full_p5_doubles_again_near_8_7489_V_onto_a_stable_period_4_branch(full_
     assert all(pt.p > pd[0].p and pt.stable and not pt.stick for pt in p6.points)
     beyond = [pt for pt in p5.points if pt.p > pd[0].p + 1e-5]
     assert beyond and not any(pt.stable for pt in beyond)         # p5' of figure 5.9(b)
+
+
+def test_a_branch_whose_period_grows_while_u_winds_onto_one_value_nears_a_homoclinic_orbit():
+    """The full model's coupling-induced branch from 9.795 V down to 9.0858 V: the period
+    grows from 12 s to 16 s in ever tighter folds about one voltage (Shil'nikov's
+    wiggles); the branch ends there, with the window and the growth in the reason."""
+    k = np.arange(40)
+    p = 9.0858 + 2e-3 * np.exp(-k / 8.0) * np.cos(1.3 * k)
+    T = 12.0 + 0.1 * k
+    reason = homoclinic_approach(p, T)
+    assert reason is not None and reason.startswith("homoclinic approach")
+    assert "[9.08" in reason and "s to 15.9 s" in reason
+    # the first points, before the period has grown by 20 % in the window: not yet
+    assert homoclinic_approach(p[:12], T[:12]) is None
+
+
+def test_folds_and_cascades_in_a_narrow_voltage_window_are_not_a_homoclinic_approach():
+    k = np.arange(30)
+    # a fold: p turns within 1e-4 V, the period changes by 1 %
+    fold_p = 9.1165 - 1e-6 * (k - 15.0) ** 2
+    assert homoclinic_approach(fold_p, 12.78 - 0.006 * k) is None
+    # the period grows by 30 % but along a branch that crosses 0.3 V: a smooth branch
+    assert homoclinic_approach(8.8 + 0.01 * k, 9.0 + 0.1 * k) is None
+    # a growing period whose last point is not its largest (it shrinks again)
+    p = np.full(30, 9.0858)
+    T = np.concatenate([12.0 + 0.2 * k[:20], 16.0 - 0.2 * k[:10]])
+    assert homoclinic_approach(p, T) is None
+    with pytest.raises(ValueError, match="shapes"):
+        homoclinic_approach(p, T[:-1])
+
+
+def test_the_period_4_branch_does_not_fall_back_onto_p5_run_twice_and_reaches_its_own_doubling(
+        full_params):
+    """With the diagram's long steps (full model: rtol 1e-8, step growth after 5 of 8
+    iterations) the corrector's second step on p6 used to land on p5 run twice (a
+    solution of the period-2T problem too, unstable there: multiplier mu^2 > 1), so p6
+    never reached its period doubling and was followed for 400 points at four times
+    p4's period. A point that closes after half its period is refused as a jump and the
+    step shortened: p6 ends at its own doubling, 8.7497886 V (figure 5.9(b))."""
+    from drill_sim.bifurcation import FULL_RTOL
+
+    start = OrbitGuess(P5_U, np.array(P5_STATE), P5_PERIOD, "simulation", section="period")
+    res = continue_periodic(full_params, start, p_range=(8.7487, 8.7499), directions=(+1,),
+                            settings=PeriodicSettings(max_points=40, max_doublings=1, easy=5,
+                                                      max_iter=8, rtol=FULL_RTOL))
+    p5, p6 = res.branches
+    assert p6.origin == "period_doubling" and p6.end == "zero: period_doubling"
+    pds = sorted(b.p for b in res.bifurcations if b.type == "period_doubling")
+    assert pds == [pytest.approx(8.7489304, abs=2e-6), pytest.approx(8.7497886, abs=2e-6)]
+    assert all(pt.period == pytest.approx(2 * 15.8667, rel=5e-3) for pt in p6.points)
+
+
+def test_a_stick_slip_orbit_with_two_stick_phases_per_period_is_continued_on_two_returns(
+        full_params):
+    """With a softer, less damped lateral support and a larger eccentricity the lower
+    disc sticks twice per period (3.45 s and 4.05 s apart at 0.85 V): the simulated
+    orbit repeats after two stick onsets, and the branch is shot on two returns of the
+    stick-onset map (on one return Newton does not converge: no such orbit)."""
+    import dataclasses
+
+    params = dataclasses.replace(full_params, b_lat=0.78456, e=0.01637, k_lat=781.5)
+    guess = orbit_from_simulation(params, 0.85, duration=400.0)
+    assert guess.section == "stick_onset" and guess.returns == 2
+    assert guess.period == pytest.approx(7.4963, abs=2e-3)
+    res = continue_periodic(params, guess, p_range=(0.845, 0.855), directions=(+1,),
+                            settings=PeriodicSettings(max_points=4, rtol=1e-8))
+    (branch,) = res.branches
+    assert len(branch.points) >= 3
+    assert all(pt.stick and pt.stable for pt in branch.points)
+    assert all(pt.period == pytest.approx(7.496, abs=0.01) for pt in branch.points)
