@@ -2,6 +2,7 @@
 
     .venv/bin/python bench/bench_ros_throughput.py [--factors 1,5,10,0] [--duration 20]
                                                    [--rate 1000] [--config torsional]
+                                                   [--true-state]
 
 For each real-time factor (simulated seconds per wall second; 0 = unpaced: the plant runs
 as fast as the filter's output stamps let it) the recorder, filter and plant are started
@@ -21,6 +22,10 @@ sample, and the CPU time of each process over the timed window (cores, and s per
 samples, i.e. per 1000 ticks of the plant: CPU is what limits three processes on two
 cores), their sum per simulated second and the factor that bounds on idle cores. The
 target: >= 5x real time with zero lost samples and every sample in the bag.
+
+The plant publishes its sensor streams (encoders, LVDTs, brake force) as by default;
+``--true-state`` adds the sixth 1 kHz stream ``joint_states_true`` (the simulator's exact
+state, plant parameter ``publish_true_state``), recorded and counted like the others.
 """
 
 from __future__ import annotations
@@ -103,7 +108,8 @@ def thread_cpu(pid: int) -> dict[str, float]:
     return out
 
 
-def run(factor: float, duration: float, rate: float, config: str, tmp: Path) -> dict:
+def run(factor: float, duration: float, rate: float, config: str, tmp: Path,
+        true_state: bool = False) -> dict:
     import rclpy
 
     from drill_rig.experiment import start_plants
@@ -112,7 +118,7 @@ def run(factor: float, duration: float, rate: float, config: str, tmp: Path) -> 
     bag = tmp / f"rtf{factor:g}"
     ros_args = ["-p", f"real_time_factor:={float(factor)}"]
     group = start_plants(config, [ns], sim_time=True, bag=str(bag), rate=rate,
-                         plant_ros_args=ros_args, experiment=False)
+                         plant_ros_args=ros_args, experiment=False, true_state=true_state)
     ctx = rclpy.Context()
     rclpy.init(context=ctx)
     stop = threading.Event()
@@ -169,6 +175,8 @@ def main(argv=None) -> int:
     ap.add_argument("--duration", type=float, default=20.0, help="wall seconds per factor")
     ap.add_argument("--rate", type=float, default=1000.0, help="sample rate, Hz")
     ap.add_argument("--config", default="torsional")
+    ap.add_argument("--true-state", action="store_true",
+                    help="the plant also publishes joint_states_true (publish_true_state)")
     ap.add_argument("--threads", action="store_true",
                     help="also print each process's CPU per sample by thread")
     args = ap.parse_args(argv)
@@ -180,7 +188,7 @@ def main(argv=None) -> int:
     best = None
     with tempfile.TemporaryDirectory(prefix="bench_ros_") as tmp:
         for f in factors:
-            r = run(f, args.duration, args.rate, args.config, Path(tmp))
+            r = run(f, args.duration, args.rate, args.config, Path(tmp), args.true_state)
             lost = sum(v[1] for v in r["topics"].values())
             dup = sum(v[2] for v in r["topics"].values())
             label = "unpaced" if f == 0 else f"{f:g}x requested"

@@ -724,7 +724,7 @@ READY_TIMEOUT_S = 60.0   # a loaded 2-core machine may take this long to start r
 
 def start_plants(config: str, namespaces, sim_time: bool, bag: str | None = None,
                  rate: float | None = None, echo=None, domain_id: int | None = None,
-                 plant_ros_args=(), experiment: bool = True):
+                 plant_ros_args=(), experiment: bool = True, true_state: bool = False):
     """Start recorder (with ``bag``: one bag per plant, ``bag/<ns>``), filter and plant
     in each namespace as child processes (drill_rig.processes), waiting for each to be
     ready. With several plants in simulated time each plant's ``/clock`` is remapped to
@@ -732,6 +732,7 @@ def start_plants(config: str, namespaces, sim_time: bool, bag: str | None = None
     In simulated time each plant starts its clock once its filter, recorder and (with
     ``experiment``, for run_node in this process) the experiment are matched; with a bag
     the plant starts only once the recorder is matched to the filter's outputs.
+    ``true_state``: the plants also publish joint_states_true (publish_true_state).
     Returns the ProcessGroup (the caller stops it); on a start-up failure everything
     started so far is stopped and ProcessError raised."""
     from .processes import ProcessGroup, subscriber_gate
@@ -761,8 +762,10 @@ def start_plants(config: str, namespaces, sim_time: bool, bag: str | None = None
             gate = (["-p", "wait_for_subscribers:="
                      f"{subscriber_gate(bag is not None, experiment=experiment)}"]
                     if sim_time else [])
+            truth = ["-p", "publish_true_state:=true"] if true_state else []
             group.start("plant", plant, namespace=ns,
-                        ros_args=clock + gate + list(plant_ros_args)).wait_ready(READY_TIMEOUT_S)
+                        ros_args=clock + gate + truth + list(plant_ros_args)
+                        ).wait_ready(READY_TIMEOUT_S)
     except BaseException:
         group.stop_all()
         raise
@@ -799,7 +802,9 @@ def run_experiment(args, params: dict, plans, config_path, rig) -> int:
     try:
         if args.attach is None:
             group = start_plants(config_path, [p.namespace for p in plans], args.sim_time,
-                                 bag=args.bag, rate=args.rate, echo=sys.stderr)
+                                 bag=args.bag, rate=args.rate, echo=sys.stderr,
+                                 true_state=params.get("signal", NODE_PARAMETERS["signal"][0])
+                                 == "true")
             if stopped:
                 raise KeyboardInterrupt
         if params["schedule"]:

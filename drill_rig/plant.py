@@ -11,7 +11,8 @@ second rig), stamped with the simulation time:
 * ``joint_states``: encoder angles of ``upper_disc``/``lower_disc``, quantised (section 3.1);
 * ``lateral_displacement``: LVDT readings x0, y0 in the fixed frame with noise (m);
 * ``brake_force``: force.x = brake-sensor force (N), torque.z = T_flb (N m);
-* ``joint_states_true``: the simulator's exact state (angles, speeds, lateral x, y);
+* ``joint_states_true``: the simulator's exact state (angles, speeds, lateral x, y), with
+  ``publish_true_state`` (off by default: the rig has no such sensor);
 * ``applied_voltage``: the voltage the amplifier applies (after saturation / timeout),
   published at the tick it changes, at least every APPLIED_KEEPALIVE_S of simulated time
   while it does not, and at once when a new subscriber has matched (a zero-order hold
@@ -90,7 +91,10 @@ PLANT_PARAMETERS = (
               read_only=True),
     NodeParam("real_time_factor", 0.0, "simulated-time mode: simulated seconds per wall "
               "second; 0 = as fast as the reliable subscribers acknowledge", minimum=0.0),
-    NodeParam("publish_true_state", True, "also publish joint_states_true (exact state)"),
+    NodeParam("publish_true_state", False, "also publish joint_states_true (the "
+              "simulator's exact state; off by default: the rig's sensors are the encoders, "
+              "the LVDTs and the brake force, and a sixth 1 kHz stream costs a fifth of "
+              "the simulated-time throughput, bench/bench_ros_throughput.py)"),
     NodeParam("pace_topic", ",".join((interface.JOINT_STATES_FILTERED,
                                       interface.EXPERIMENT_PROGRESS)),
               "sim-time mode, factor 0: stamped topics (comma-separated) of the nodes that "

@@ -231,7 +231,8 @@ def test_over_dds_in_sim_time_the_filtered_signals_are_drill_sims(tmp_path):
             # the filter says when its outputs are matched (start_plants waits for it)
             filt.wait_for_output(r"filter: outputs matched by 1 and 1 subscriber", WAIT)
             plant = group.start("plant", ["--config", "full", "--sim-time", "--rate", "500",
-                                          "--real-time-factor", "4", "--command-timeout", "0"])
+                                          "--real-time-factor", "4", "--command-timeout", "0"],
+                                ros_args=["-p", "publish_true_state:=true"])
             plant.wait_ready(WAIT)
             probe.wait_for_subscriber(interface.MOTOR_VOLTAGE, WAIT)
             # the probe sees raw and filtered samples while the rig is still at rest,

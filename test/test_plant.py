@@ -30,6 +30,15 @@ WAIT = 60.0            # s of wall time any one wait may take on a loaded machin
 
 
 def _start_plant(config: str, domain: int, extra=()):
+    """A plant in sim time that also publishes joint_states_true (the tests read the
+    exact state there)."""
+    extra = list(extra)
+    truth = ["-p", "publish_true_state:=true"]
+    if "--ros-args" in extra:
+        k = extra.index("--ros-args") + 1
+        extra[k:k] = truth
+    else:
+        extra += ["--ros-args", *truth]
     proc = start_node("plant", ["--config", config, "--sim-time", "--rate", str(RATE),
                                 "--real-time-factor", str(PACE),
                                 "--command-timeout", str(TIMEOUT), *extra],
@@ -421,7 +430,8 @@ def test_wait_for_subscribers_names_an_unknown_topic_or_a_bad_count():
 def test_in_simulated_time_the_clock_waits_for_the_named_subscribers():
     """wait_for_subscribers: nothing is published (and simulated time does not move) until
     joint_states and applied_voltage have a subscriber each, so a recorder that DDS
-    discovers seconds late still gets the run from t = 0."""
+    discovers seconds late still gets the run from t = 0. By default the plant publishes
+    the rig's sensors only: no joint_states_true."""
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64
 
@@ -434,6 +444,7 @@ def test_in_simulated_time_the_clock_waits_for_the_named_subscribers():
     try:
         proc.wait_ready(WAIT)
         probe.sub(interface.JOINT_STATES, JointState)
+        probe.sub(interface.TRUE_STATE, JointState)
         probe.wait_for_subscriber(interface.MOTOR_VOLTAGE, WAIT)
         probe.spin_until(lambda: probe.node.count_publishers(interface.JOINT_STATES) > 0,
                          WAIT, "the plant's joint_states publisher")   # discovery is done
@@ -446,6 +457,7 @@ def test_in_simulated_time_the_clock_waits_for_the_named_subscribers():
         first = stamp_s(probe.msgs(interface.JOINT_STATES)[0])
         assert first == pytest.approx(DT, abs=0.5 * DT)
         proc.wait_for_output("subscribers matched after", WAIT)
+        assert probe.msgs(interface.TRUE_STATE) == []
     finally:
         probe.close()
         proc.stop()
