@@ -16,7 +16,10 @@ compared with the samples in the bag: lost = published - recorded, plus duplicat
 Samples at the ends of the run (a topic's first/last recorded stamp short of the others':
 the plant was stopped while the recorder was behind) are shown apart from losses inside
 the run, per end. Printed: the achieved real-time factor (ratio of simulated to wall
-time, i.e. the ratio to the real-time baseline), the sample rate through the chain
+time, i.e. the ratio to the real-time baseline: the bag's simulated span over the timed
+window, which includes the plant's stop), the sustained factor (the plant's /clock, as
+received by the bench, against the wall clock from 1 s into the window to the stop: the
+figure judged against the target), the sample rate through the chain
 (messages/s of wall time per topic), the losses per topic, whether the bag holds every
 sample, and the CPU time of each process over the timed window (cores, and s per 1000
 samples, i.e. per 1000 ticks of the plant: CPU is what limits three processes on two
@@ -48,17 +51,38 @@ CHECKED = (itf.JOINT_STATES, itf.LATERAL_DISPLACEMENT, itf.BRAKE_FORCE, itf.TRUE
            itf.JOINT_STATES_FILTERED, itf.LATERAL_FILTERED)
 
 
-def drive(ns: str, voltage: float, stop: threading.Event, context) -> None:
-    """Publish ``voltage`` on <ns>/motor_voltage every 50 ms (wall) until ``stop``."""
+def drive(ns: str, voltage: float, stop: threading.Event, context, clock: list) -> None:
+    """Publish ``voltage`` on <ns>/motor_voltage every 50 ms (wall) until ``stop``, and
+    note (wall time, simulated time) of each /clock message (100 per simulated second)
+    in ``clock``: the plant's progress against the wall clock."""
+    from rclpy.executors import SingleThreadedExecutor
     from rclpy.node import Node
+    from rosgraph_msgs.msg import Clock
     from std_msgs.msg import Float64
 
     node = Node("bench_driver", context=context)
     pub = node.create_publisher(Float64, f"{ns}/{itf.MOTOR_VOLTAGE}", itf.command_qos())
+    node.create_subscription(Clock, itf.CLOCK, lambda m: clock.append(
+        (time.monotonic(), m.clock.sec + 1e-9 * m.clock.nanosec)), 100)
+    ex = SingleThreadedExecutor(context=context)
+    ex.add_node(node)
+    next_pub = 0.0
     while not stop.is_set():
-        pub.publish(Float64(data=voltage))
-        stop.wait(0.05)
+        if time.monotonic() >= next_pub:
+            pub.publish(Float64(data=voltage))
+            next_pub = time.monotonic() + 0.05
+        ex.spin_once(timeout_sec=0.01)
+    ex.remove_node(node)
     node.destroy_node()
+
+
+def sustained_factor(clock: list, t_from: float, t_to: float) -> float:
+    """Simulated seconds per wall second between wall times t_from and t_to, from the
+    (wall, simulated) /clock samples nearest each; NaN without samples in the window."""
+    pts = [(w, c) for w, c in clock if t_from <= w <= t_to]
+    if len(pts) < 2 or pts[-1][0] - pts[0][0] <= 0:
+        return float("nan")
+    return (pts[-1][1] - pts[0][1]) / (pts[-1][0] - pts[0][0])
 
 
 def stamps_of(bag_dir: Path, ns: str) -> dict[str, np.ndarray]:
@@ -122,7 +146,8 @@ def run(factor: float, duration: float, rate: float, config: str, tmp: Path,
     ctx = rclpy.Context()
     rclpy.init(context=ctx)
     stop = threading.Event()
-    driver = threading.Thread(target=drive, args=(ns, 1.0, stop, ctx), daemon=True)
+    clock: list = []
+    driver = threading.Thread(target=drive, args=(ns, 1.0, stop, ctx, clock), daemon=True)
     driver.start()
     procs = {p.name: p for p in group.processes}
     try:
@@ -133,6 +158,7 @@ def run(factor: float, duration: float, rate: float, config: str, tmp: Path,
         cpu1 = {name: cpu_seconds(p.pid) for name, p in procs.items()}
         th1 = {name: thread_cpu(p.pid) for name, p in procs.items()}
         plant = procs["plant"]
+        t_stop = time.monotonic()
         plant.stop()
         wall = time.monotonic() - t0
         time.sleep(1.0)             # let the filter and recorder take what is in flight
@@ -142,7 +168,10 @@ def run(factor: float, duration: float, rate: float, config: str, tmp: Path,
         rclpy.shutdown(context=ctx)
         group.stop_all()
     st = stamps_of(bag / ns.strip("/"), ns)
+    # sustained: the plant's progress over the window after its first second (its
+    # start-up and the stop's wait for acknowledgements left out)
     res = {"factor": factor, "wall": wall, "topics": {},
+           "sustained": sustained_factor(clock, t0 + 1.0, t_stop),
            "cpu": {name: cpu1[name] - cpu0[name] for name in procs},
            "threads": {name: {t: c - th0[name].get(t, 0.0) for t, c in th1[name].items()}
                        for name in procs}}
@@ -195,6 +224,8 @@ def main(argv=None) -> int:
             print(f"  {label:14s}: {r['sim']:7.1f} s simulated in {r['wall']:5.1f} s wall = "
                   f"{r['rtf']:5.2f}x real time, {r['rtf'] * args.rate:7.0f} samples/s per "
                   f"topic; lost {lost}, duplicated {dup}")
+            print(f"      sustained (the plant's /clock against the wall clock, from 1 s "
+                  f"after the start to the stop): {r['sustained']:5.2f}x real time")
             short = 0
             for topic, (pub, lo, du, head, tail) in r["topics"].items():
                 print(f"      {topic:24s} published {pub:7d}  lost {lo:5d}  dup {du}  "
@@ -224,12 +255,13 @@ def main(argv=None) -> int:
             whole = "every sample" if short == 0 else f"{short} samples short at the ends"
             print(f"      the bag holds {whole} of {r['sim']:.1f} s")
             if (lost == 0 and dup == 0 and short == 0 and r["sim"] > 0
-                    and (best is None or r["rtf"] > best)):
-                best = r["rtf"]
+                    and (best is None or r["sustained"] > best)):
+                best = r["sustained"]
     if best is None:
         print("no factor ran without losses and with every sample in the bag")
         return 1
-    print(f"highest real-time factor with zero lost samples and every sample in the bag: "
+    print(f"highest sustained real-time factor with zero lost samples and every sample in "
+          f"the bag: "
           f"{best:.2f}x (target >= 5x: {'met' if best >= 5 else 'NOT met'})")
     return 0
 

@@ -373,8 +373,13 @@ class PlantNode:
                                          "dropping the lag", throttle_duration_sec=5.0)
                     self._reanchor()
                     due = 1
+                # chunks of 10 ms of wall time (commands act within that); in simulated
+                # time no further ahead of the followers than max_ahead
+                chunk = max(1, int(self.rate * 0.01 * pace))
                 while due > 0 and time.monotonic() - start < BATCH_WALL_S:
-                    n = min(due, max(1, int(self.rate * 0.01)))
+                    if self.sim_time and self._pace_blocked():
+                        break
+                    n = min(due, chunk)
                     self._poll_commands()
                     self._run_ticks(n)
                     due -= n
