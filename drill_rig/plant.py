@@ -318,7 +318,7 @@ class PlantNode:
         if unpaced:
             period = 0.001      # a blocked callback returns at once; no busy loop
         elif self.sim_time:
-            period = 0.002
+            period = 0.01       # 10 ms of wall time per batch of ticks (see _on_timer)
         else:
             period = min(1.0 / self.rate, 0.001)
         self._timer = self.node.create_timer(period, self._on_timer)
