@@ -142,7 +142,9 @@ def make(sample: Sample, out: Path, domain_id: int) -> Path:
         plant = group.start("plant", ["--config", sample.config, "--sim-time", "--rate",
                                       repr(sample.rate), "--real-time-factor",
                                       repr(sample.rtf), "--command-timeout", "0"],
-                            ros_args=["-p", "wait_for_subscribers:=joint_states:2"])
+                            ros_args=["-p", "wait_for_subscribers:=joint_states:2",
+                                      # the full-model sample records the exact state too
+                                      "-p", "publish_true_state:=true"])
         plant.wait_ready(30)
         t_start, t_end = command_schedule(sample, domain_id,
                                           timeout=60 + 5 * sample.duration / sample.rtf)
