@@ -607,7 +607,15 @@ def _record_zero(sys, prob, z, bi, out, settings, direction, p_range, depth):
                                             state=state, data={"period": T,
                                                                "multiplier": crit.real}))
     elif z.name == "period_doubling":
-        k = int(np.argmin(np.abs(nontriv + 1.0)))
+        k = int(np.argmin(np.abs(nontriv + 1.0))) if nontriv.size else None
+        crit = complex(nontriv[k]) if k is not None else complex(math.nan)
+        if not abs(crit + 1.0) < 0.2:
+            # det(M + I) also changes sign where the branch turns with a noisy Jacobian
+            # (a stick-slip branch ending in a failed corrector): not a period doubling
+            out.messages.append(f"det(M + I) changes sign at {_where(sys, pt.p)} without a "
+                                f"multiplier near -1 (closest {crit:.3g}): not reported as "
+                                "a period doubling")
+            return
         out.bifurcations.append(Bifurcation(
             "period_doubling", pt.p, branch=bi, parameter=sys.parameter, state=state,
             data={"period": T, "multiplier": float(nontriv[k].real)}))

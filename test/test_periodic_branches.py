@@ -249,3 +249,23 @@ def test_a_stick_slip_orbit_with_two_stick_phases_per_period_is_continued_on_two
     assert len(branch.points) >= 3
     assert all(pt.stick and pt.stable for pt in branch.points)
     assert all(pt.period == pytest.approx(7.496, abs=0.01) for pt in branch.points)
+
+
+def test_a_sign_change_of_det_M_plus_I_without_a_multiplier_near_minus_1_is_no_period_doubling(
+        full_params):
+    """A stick-slip branch continued in the eccentricity e (soft, less damped lateral
+    support, 0.75 V) ends where its corrector fails at e = 0.02151; the test function
+    det(M + I) changes sign over that last step though the multipliers there are a
+    complex pair of modulus 0.65: the point is not reported as a period doubling."""
+    import dataclasses
+
+    params = dataclasses.replace(full_params, b_lat=1.3, k_lat=781.5)
+    start_params = dataclasses.replace(params, e=0.01637)
+    guess = orbit_from_simulation(start_params, 0.01637, parameter="e", u=0.75,
+                                  duration=400.0)
+    res = continue_periodic(params, guess, parameter="e", u=0.75, p_range=(0.01, 0.03),
+                            directions=(+1,),
+                            settings=PeriodicSettings(max_points=40, rtol=1e-8))
+    assert not [b for b in res.bifurcations if b.type == "period_doubling"]
+    assert any("without a multiplier near -1" in m for m in res.messages)
+    assert all(pt.stick for pt in res.branches[0].points)
