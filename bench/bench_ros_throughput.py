@@ -209,6 +209,9 @@ def main(argv=None) -> int:
     ap.add_argument("--threads", action="store_true",
                     help="also print each process's CPU per sample by thread")
     args = ap.parse_args(argv)
+    global CHECKED
+    if not args.true_state:     # the plant does not publish it: nothing to count
+        CHECKED = tuple(t for t in CHECKED if t != itf.TRUE_STATE)
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     factors = [float(f) for f in args.factors.split(",")]
     print(f"plant -> filter -> recorder, {args.config}, {args.rate:g} Hz, sim time, "
