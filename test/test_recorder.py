@@ -226,7 +226,12 @@ def test_in_simulated_time_log_times_are_the_stamps_and_each_voltage_gets_its_ti
         while any(p.get_subscription_count() == 0 for p in (*pubs.values(), clock)):
             assert time.monotonic() < deadline, "recorder did not subscribe in time"
             time.sleep(0.05)
-        time.sleep(0.5)
+        # /clock at t = 0 for 2 s first: discovery is per topic and not symmetric, and
+        # until the recorder has a /clock the data it records have no simulated time (log
+        # time 0; on a loaded machine its reader matched /clock after the data writers)
+        for _ in range(40):
+            clock.publish(Clock())
+            time.sleep(0.05)
         t0 = time.perf_counter()
         for k in range(n):
             if k % 10 == 0:
@@ -250,7 +255,11 @@ def test_in_simulated_time_log_times_are_the_stamps_and_each_voltage_gets_its_ti
             for conn, log_ns, data in reader.messages():
                 log.setdefault(conn.topic, []).append((log_ns, bytes(data)))
                 order.append(log_ns)
-    assert order == sorted(order) and len(order) == 2 * n + (n - lag) + n // 10
+    assert order == sorted(order)
+    ticks = log.pop(interface.CLOCK, [])
+    assert len(ticks) >= n // 10          # the run's and those of the warm-up received
+    assert [lt for lt, _ in ticks[-(n // 10):]] == [int(round(x * 1e9)) for x in t[::10]]
+    assert sum(map(len, log.values())) == 2 * n + (n - lag)
     js_log = [(lt, d) for lt, d in log[f"{ns}/{interface.JOINT_STATES}"]]
     assert [lt for lt, _ in js_log] == [int(round(x * 1e9)) for x in t]
     assert [lt for lt, _ in log[f"{ns}/{interface.APPLIED_VOLTAGE}"]] == [lt for lt, _ in js_log]
