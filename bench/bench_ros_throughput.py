@@ -85,13 +85,18 @@ def sustained_factor(clock: list, t_from: float, t_to: float) -> float:
     return (pts[-1][1] - pts[0][1]) / (pts[-1][0] - pts[0][0])
 
 
-def stamps_of(bag_dir: Path, ns: str) -> dict[str, np.ndarray]:
+def checked(true_state: bool) -> tuple[str, ...]:
+    """The counted topics: joint_states_true only when the plant publishes it."""
+    return tuple(t for t in CHECKED if true_state or t != itf.TRUE_STATE)
+
+
+def stamps_of(bag_dir: Path, ns: str, topics) -> dict[str, np.ndarray]:
     """Header stamps (s) per checked topic in the bag."""
     from drill_rig.bag_io import open_bag
 
     bag = open_bag(bag_dir)
     out = {}
-    for topic in CHECKED:
+    for topic in topics:
         name = f"{ns}/{topic}"
         if name not in bag.topics:
             out[topic] = np.zeros(0)
@@ -167,7 +172,8 @@ def run(factor: float, duration: float, rate: float, config: str, tmp: Path,
         driver.join(2.0)
         rclpy.shutdown(context=ctx)
         group.stop_all()
-    st = stamps_of(bag / ns.strip("/"), ns)
+    topics = checked(true_state)
+    st = stamps_of(bag / ns.strip("/"), ns, topics)
     # sustained: the plant's progress over the window after its first second (its
     # start-up and the stop's wait for acknowledgements left out)
     res = {"factor": factor, "wall": wall, "topics": {},
@@ -180,7 +186,7 @@ def run(factor: float, duration: float, rate: float, config: str, tmp: Path,
         return {**res, "sim": 0.0, "rtf": 0.0}
     k_lo = min(k.min() for k in ks.values())
     k_hi = max(k.max() for k in ks.values())
-    for topic in CHECKED:
+    for topic in topics:
         k = ks.get(topic, np.zeros(0, np.int64))
         unique = np.unique(k)
         if unique.size == 0:
@@ -209,9 +215,6 @@ def main(argv=None) -> int:
     ap.add_argument("--threads", action="store_true",
                     help="also print each process's CPU per sample by thread")
     args = ap.parse_args(argv)
-    global CHECKED
-    if not args.true_state:     # the plant does not publish it: nothing to count
-        CHECKED = tuple(t for t in CHECKED if t != itf.TRUE_STATE)
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     factors = [float(f) for f in args.factors.split(",")]
     print(f"plant -> filter -> recorder, {args.config}, {args.rate:g} Hz, sim time, "

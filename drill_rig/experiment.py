@@ -88,7 +88,8 @@ NODE_PARAMETERS = {
     "namespaces": (["/rig1"], "plant namespaces; the sweep is split over them"),
     "schedule": ("", "t,u CSV played into motor_voltage instead of a sweep"),
     "signal": ("filtered", "omega_l and r from: filtered (joint_states_filtered, "
-               "lateral_filtered: what the rig's sensors give) | true (joint_states_true)"),
+               "lateral_filtered: what the rig's sensors give) | true (joint_states_true: the "
+               "plants need publish_true_state:=true)"),
     "voltage_limit": (5.0, "reject voltages beyond +- this, V (the plant's amplifier)"),
     "stall_timeout": (15.0, "error if a plant's filtered stream stops this long, s (wall)"),
     "start_timeout": (60.0, "error if a plant is not publishing after this long, s (wall)"),
@@ -802,9 +803,7 @@ def run_experiment(args, params: dict, plans, config_path, rig) -> int:
     try:
         if args.attach is None:
             group = start_plants(config_path, [p.namespace for p in plans], args.sim_time,
-                                 bag=args.bag, rate=args.rate, echo=sys.stderr,
-                                 true_state=params.get("signal", NODE_PARAMETERS["signal"][0])
-                                 == "true")
+                                 bag=args.bag, rate=args.rate, echo=sys.stderr)
             if stopped:
                 raise KeyboardInterrupt
         if params["schedule"]:

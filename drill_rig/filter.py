@@ -378,31 +378,31 @@ class FilterNode:
         if len(self.lateral) >= self.settings["max_batch"]:
             self.flush()
 
-    def _joint_block(self, datas: list[bytes]) -> bool:
-        """joint_states messages of the plant's layout, finite, continuing the grid:
-        added at once (True), else nothing is added (False)."""
-        rows = self._in_joint.decode_block(datas)
+    @staticmethod
+    def _add_block(decoder, datas: list[bytes], values, stream) -> bool:
+        """Messages ``datas`` of the plant's layout (``decoder``), finite
+        (``values(rows)``), continuing the grid of ``stream``: added at once (True), else
+        nothing is added (False)."""
+        rows = decoder.decode_block(datas)
         if rows is None:
             return False
-        position = rows["position"]
-        if not np.isfinite(position).all():
+        v = values(rows)
+        if not np.isfinite(v).all():
             return False
         stamps = np.column_stack((rows["sec"], rows["nanosec"])).astype(np.int64)
-        if not self.joint.add_block(stamps, position):
+        return stream.add_block(stamps, v)
+
+    def _joint_block(self, datas: list[bytes]) -> bool:
+        """joint_states messages in one go (:meth:`_add_block`): the encoder angles."""
+        if not self._add_block(self._in_joint, datas, lambda r: r["position"], self.joint):
             return False
         self.n_in += len(datas)
         return True
 
     def _lateral_block(self, datas: list[bytes]) -> bool:
-        """lateral_displacement messages as :meth:`_joint_block`."""
-        rows = self._in_lateral.decode_block(datas)
-        if rows is None:
-            return False
-        xy = rows["vector"][:, :2]
-        if not np.isfinite(xy).all():
-            return False
-        stamps = np.column_stack((rows["sec"], rows["nanosec"])).astype(np.int64)
-        return self.lateral.add_block(stamps, xy)
+        """lateral_displacement messages in one go: the LVDT readings x0, y0."""
+        return self._add_block(self._in_lateral, datas, lambda r: r["vector"][:, :2],
+                               self.lateral)
 
     def poll(self) -> int:
         """Take the queued input messages, filter and publish them; the number taken."""

@@ -93,8 +93,8 @@ PLANT_PARAMETERS = (
               "second; 0 = as fast as the reliable subscribers acknowledge", minimum=0.0),
     NodeParam("publish_true_state", False, "also publish joint_states_true (the "
               "simulator's exact state; off by default: the rig's sensors are the encoders, "
-              "the LVDTs and the brake force, and a sixth 1 kHz stream costs a fifth of "
-              "the simulated-time throughput, bench/bench_ros_throughput.py)"),
+              "the LVDTs and the brake force, and a sixth 1 kHz stream costs about a third "
+              "of the simulated-time throughput, bench/bench_ros_throughput.py)"),
     NodeParam("pace_topic", ",".join((interface.JOINT_STATES_FILTERED,
                                       interface.EXPERIMENT_PROGRESS)),
               "sim-time mode, factor 0: stamped topics (comma-separated) of the nodes that "

@@ -304,11 +304,8 @@ def homoclinic_approach(p, period, growth: float = 0.2, window: float = 2e-4,
                          f"{p.shape} and {T.shape}")
     if p.size < min_points:
         return None
-    width = window * max(1.0, abs(p[-1]))
-    inside = np.abs(p - p[-1]) <= width
-    k = p.size - 1
-    while k > 0 and inside[k - 1]:
-        k -= 1
+    outside = np.flatnonzero(np.abs(p - p[-1]) > window * max(1.0, abs(p[-1])))
+    k = int(outside[-1]) + 1 if outside.size else 0     # the window: the last run inside
     if p.size - k < min_points:
         return None
     Tw = T[k:]
@@ -345,7 +342,7 @@ class _Wrapped:
         """End the branch where its orbits approach a homoclinic orbit
         (:func:`homoclinic_approach`)."""
         s = self.settings
-        if s.homoclinic_growth is None or len(points) < 6:
+        if s.homoclinic_growth is None:
             return None
         tail = points[-64:]
         return homoclinic_approach([pt.p for pt in tail],
@@ -590,6 +587,14 @@ def _near_grazing(prob, point) -> bool:
     return min(abs(prof.omega_l_min), abs(prof.omega_l_max)) < 1e-3 * max(1.0, prof.amplitude)
 
 
+def _nearest(multipliers: np.ndarray, value: float) -> complex:
+    """The multiplier closest to ``value`` (+1 at a fold, -1 at a period doubling); NaN
+    if there is none."""
+    if not multipliers.size:
+        return complex(math.nan)
+    return complex(multipliers[int(np.argmin(np.abs(multipliers - value)))])
+
+
 def _record_zero(sys, prob, z, bi, out, settings, direction, p_range, depth):
     pt = z.point
     mu = pt.data.get("multipliers", np.zeros(0))
@@ -597,8 +602,7 @@ def _record_zero(sys, prob, z, bi, out, settings, direction, p_range, depth):
     state = prob.state_of(pt.X)
     T = prob.period_of(pt.X, pt.info)
     if z.name == "fold":
-        k = int(np.argmin(np.abs(nontriv - 1.0))) if nontriv.size else None
-        crit = complex(nontriv[k]) if k is not None else complex(math.nan)
+        crit = _nearest(nontriv, 1.0)
         if not abs(crit - 1.0) < 0.2:
             out.messages.append(f"turning point at {_where(sys, pt.p)} without a multiplier "
                                 f"near +1 (closest {crit:.3g}): not reported as a fold")
@@ -607,8 +611,7 @@ def _record_zero(sys, prob, z, bi, out, settings, direction, p_range, depth):
                                             state=state, data={"period": T,
                                                                "multiplier": crit.real}))
     elif z.name == "period_doubling":
-        k = int(np.argmin(np.abs(nontriv + 1.0))) if nontriv.size else None
-        crit = complex(nontriv[k]) if k is not None else complex(math.nan)
+        crit = _nearest(nontriv, -1.0)
         if not abs(crit + 1.0) < 0.2:
             # det(M + I) also changes sign where the branch turns with a noisy Jacobian
             # (a stick-slip branch ending in a failed corrector): not a period doubling
@@ -618,7 +621,7 @@ def _record_zero(sys, prob, z, bi, out, settings, direction, p_range, depth):
             return
         out.bifurcations.append(Bifurcation(
             "period_doubling", pt.p, branch=bi, parameter=sys.parameter, state=state,
-            data={"period": T, "multiplier": float(nontriv[k].real)}))
+            data={"period": T, "multiplier": crit.real}))
         done = out.switched.get(bi, 0)
         if (settings.double_period and depth < settings.max_doublings
                 and (settings.doublings_per_branch is None
