@@ -34,10 +34,10 @@ setup(
             "drill-sim = drill_sim.cli:main",
             "drill-rig = drill_rig.cli:main",
             # the nodes, for `ros2 run drill_rig <node>` (setup.cfg puts them in lib/drill_rig)
-            "plant = drill_rig.plant:main",
-            "filter = drill_rig.filter:main",
-            "experiment = drill_rig.experiment:main",
-            "recorder = drill_rig.recorder:main",
+            "plant = drill_rig.nodes.plant:main",
+            "filter = drill_rig.nodes.filter:main",
+            "experiment = drill_rig.nodes.experiment:main",
+            "recorder = drill_rig.nodes.recorder:main",
         ],
     },
 )

@@ -9,7 +9,7 @@ voltage every 0.2 s of plant time, the plant's command timeout heartbeat). The s
 starts (its t = 0) once the recorder and the filter have been matched to the plant for a
 second; until then the rig rests at 0 V, so the bag starts with a short 0 V lead-in. When
 the plant's time passes the end of the schedule, the plant and filter are stopped, then
-the recorder, which closes the bag. The bags are then read back (drill_rig.bag_io) and their size
+the recorder, which closes the bag. The bags are then read back (drill_sim.io.bags) and their size
 printed.
 
     python bags/make_samples.py [--only NAME] [--out DIR] [--domain ID]
@@ -169,7 +169,7 @@ def main() -> int:
     p.add_argument("--domain", type=int,
                    default=(int(os.environ.get("ROS_DOMAIN_ID", "42")) + 7) % 233)
     args = p.parse_args()
-    from drill_rig.bag_io import read_record
+    from drill_sim.io.bags import read_record
 
     for sample in SAMPLES:
         if args.only and sample.name != args.only:

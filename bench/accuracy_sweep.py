@@ -4,7 +4,7 @@
 
 1. The reference (solve_ivp DOP853 per phase, terminal events) at rtol 1e-8 ...
    1e-12, both configurations: the period and max omega_l of the last
-   stick-slip cycle (drill_sim.cycles.stick_slip_metrics) with 12 significant
+   stick-slip cycle (drill_sim.measure.cycles.stick_slip_metrics) with 12 significant
    digits and their relative difference to the rtol-1e-12 run. If the
    differences shrink with rtol, the rtol-1e-10 reference is converged to
    about its difference from 1e-12.

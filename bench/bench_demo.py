@@ -6,7 +6,7 @@ Runs ``python -m drill_rig.demo --output TMP`` (with ``--script``: ``./scripts/d
 which also runs scripts/setup) as a child process and prints its wall time, the
 simulated time per plant and the ratio of the two (the demo's real-time factor), and,
 as the baseline measured in the same run, the time the pure simulation core needs for
-the same sweep plan (``drill_sim.sweep.simulate_plan``, both directions, no ROS).
+the same sweep plan (``drill_sim.experiment.sweep.simulate_plan``, both directions, no ROS).
 """
 
 from __future__ import annotations
@@ -28,7 +28,7 @@ def baseline(demo_args) -> tuple[float, float]:
     """(seconds for simulate_plan of the demo's plan, simulated seconds per plant)."""
     from drill_rig import demo
     from drill_sim import load_parameters, make_model
-    from drill_sim.sweep import (
+    from drill_sim.experiment.sweep import (
         parse_perturbations,
         parse_voltages,
         plan_sweep,

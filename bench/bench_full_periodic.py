@@ -28,7 +28,7 @@ import numpy as np
 from bench_shooting import hopf_point, runs_counter
 
 from drill_sim import load_parameters
-from drill_sim.periodic_branches import PeriodicSettings, continue_periodic, orbit_from_hopf
+from drill_sim.periodic.branches import PeriodicSettings, continue_periodic, orbit_from_hopf
 
 
 def main():

@@ -1,4 +1,4 @@
-"""Single against multiple shooting (drill_sim.shooting / drill_sim.multiple_shooting).
+"""Single against multiple shooting (drill_sim.periodic: shooting, multiple_shooting).
 
 For each case, measured in this run: the condition number of the Newton matrix at fixed
 parameter (``newton_condition``), the achieved residual, Newton iterations, wall time,
@@ -36,17 +36,17 @@ from bench_shooting import hopf_point  # noqa: E402
 from known_models import HopfNormalForm, RepellingCycle  # noqa: E402
 
 from drill_sim import load_parameters, make_model, simulate  # noqa: E402
-from drill_sim.multiple_shooting import (  # noqa: E402
-    find_periodic_orbit_multiple,
-    newton_condition,
-    segments_for,
-)
-from drill_sim.periodic_branches import (  # noqa: E402
+from drill_sim.periodic.branches import (  # noqa: E402
     PeriodicSettings,
     continue_periodic,
     orbit_from_hopf,
 )
-from drill_sim.shooting import (  # noqa: E402
+from drill_sim.periodic.multiple_shooting import (  # noqa: E402
+    find_periodic_orbit_multiple,
+    newton_condition,
+    segments_for,
+)
+from drill_sim.periodic.shooting import (  # noqa: E402
     Flow,
     PeriodProblem,
     ShootingError,

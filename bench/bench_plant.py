@@ -16,7 +16,7 @@ as fast as its reliable subscribers acknowledge / the filter's output follows):
 The real-time factor is the median of what the plant reports on /diagnostics (simulated
 seconds per wall second, about once a second) after a warm-up; the subscriber counts the
 samples it got and the gaps in their stamps (lost samples). The baseline of the same run:
-``drill_sim.simulator.Simulator`` advanced in the same ticks in this process, without ROS.
+``drill_sim.simulate.simulator.Simulator`` advanced in the same ticks in this process, without ROS.
 """
 
 from __future__ import annotations
@@ -40,8 +40,8 @@ WARMUP_S = 2.0
 def bare_simulator(config: str, rate: float, seconds: float, voltage: float) -> float:
     """Real-time factor of the simulator alone in ticks of 1/rate (no sensors, no ROS)."""
     from drill_sim import load_parameters, make_model
-    from drill_sim.inputs import Voltage
-    from drill_sim.simulator import Simulator
+    from drill_sim.model.inputs import Voltage
+    from drill_sim.simulate.simulator import Simulator
 
     params = load_parameters(config)
     sim = Simulator(make_model(params), keep_dense=False)

@@ -68,7 +68,7 @@ COUNTER = textwrap.dedent("""
     from rclpy.signals import SignalHandlerOptions
     from sensor_msgs.msg import JointState
     from drill_rig import interface
-    from drill_rig.recorder import RECORDER_QUEUE_DEPTH
+    from drill_rig.nodes.recorder import RECORDER_QUEUE_DEPTH
     stop = []
     signal.signal(signal.SIGINT, lambda *a: stop.append(1))
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)

@@ -6,7 +6,7 @@
 
 For each real-time factor (simulated seconds per wall second; 0 = unpaced: the plant runs
 as fast as the filter's output stamps let it) the recorder, filter and plant are started
-as separate processes in simulated time (``drill_rig.experiment.start_plants``), the plant
+as separate processes in simulated time (``drill_rig.nodes.experiment.start_plants``), the plant
 is driven at 1 V (stick-slip, so every stream changes), and after ``--duration`` wall
 seconds everything is stopped by PID (plant first, recorder last, so the bag holds all
 that was published). Then, per sensor topic, the samples the plant/filter published
@@ -92,7 +92,7 @@ def checked(true_state: bool) -> tuple[str, ...]:
 
 def stamps_of(bag_dir: Path, ns: str, topics) -> dict[str, np.ndarray]:
     """Header stamps (s) per checked topic in the bag."""
-    from drill_rig.bag_io import open_bag
+    from drill_sim.io.bags import open_bag
 
     bag = open_bag(bag_dir)
     out = {}
@@ -141,7 +141,7 @@ def run(factor: float, duration: float, rate: float, config: str, tmp: Path,
         true_state: bool = False) -> dict:
     import rclpy
 
-    from drill_rig.experiment import start_plants
+    from drill_rig.nodes.experiment import start_plants
 
     ns = "/bench"
     bag = tmp / f"rtf{factor:g}"

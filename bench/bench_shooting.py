@@ -1,4 +1,4 @@
-"""Cost of the periodic-orbit machinery (drill_sim.shooting / periodic_branches).
+"""Cost of the periodic-orbit machinery (drill_sim.periodic.shooting / periodic_branches).
 
 Prints, for the torsional configuration (table 4.1):
 
@@ -24,15 +24,15 @@ import numpy as np
 from scipy.optimize import brentq
 
 from drill_sim import load_parameters, make_model, simulate
-from drill_sim.equilibria import equilibria
-from drill_sim.periodic_branches import (
+from drill_sim.equilibria.points import equilibria
+from drill_sim.equilibria.stability import critical_pair_real_part, jacobian, pad_theta
+from drill_sim.periodic.branches import (
     PeriodicSettings,
     continue_periodic,
     orbit_from_hopf,
     orbit_from_simulation,
 )
-from drill_sim.shooting import Flow, find_periodic_orbit
-from drill_sim.stability import critical_pair_real_part, jacobian, pad_theta
+from drill_sim.periodic.shooting import Flow, find_periodic_orbit
 
 
 def hopf_point(params, a, b):

@@ -10,7 +10,7 @@ are run as separate processes of bench/simulate_run.py, alternating, R times
 each. Each run is timed end-to-end with time.perf_counter around
 subprocess.run: interpreter start, imports, parameter loading, the simulation
 and the cycle metrics. An "empty" process (``python -c "import
-drill_sim.simulator"``) shows the fixed start-up cost both pay.
+drill_sim.simulate.simulator"``) shows the fixed start-up cost both pay.
 
 Printed: median (min-max) whole-process seconds, the ratio baseline/fast of
 the medians, the relative differences of the limit-cycle period and max
@@ -97,7 +97,7 @@ def _anchor(func) -> str | None:
     """Fixed group of a profiled function, or None: inherit from its callers."""
     path, _, name = func
     path = path.replace("\\", "/")
-    if path.endswith("drill_sim/rk.py"):
+    if path.endswith("drill_sim/simulate/rk.py"):
         if name == "step":
             return "RK stages"
         if name in ("evaluate", "dense_coefficients", "interpolate"):
@@ -105,9 +105,9 @@ def _anchor(func) -> str | None:
         if name in ("initial_step", "accepted_factor", "rejected_factor"):
             return "bookkeeping"      # step-size control
         return None
-    if path.endswith("drill_sim/models.py") and name == "rhs":
+    if path.endswith("drill_sim/model/models.py") and name == "rhs":
         return "right-hand side"
-    if path.endswith("drill_sim/simulator.py"):
+    if path.endswith("drill_sim/simulate/simulator.py"):
         if name == "fun":             # the counting closure of _phase_function around rhs
             return "right-hand side"
         if name in ("_find_event", "_root", "<lambda>", "slope", "gT", "state"):
@@ -117,7 +117,7 @@ def _anchor(func) -> str | None:
         if name.startswith("<"):
             return None
         return "bookkeeping"
-    if path.endswith("drill_sim/roots.py") and name == "brent_root":
+    if path.endswith("drill_sim/simulate/roots.py") and name == "brent_root":
         return "event location"
     if "scipy/optimize" in path and name == "brentq":
         return "event location"
@@ -164,10 +164,10 @@ def group_shares(stats: pstats.Stats) -> dict:
 
 
 def profile_fast(config: str, args, top: int) -> None:
-    from drill_sim.cycles import stick_slip_metrics
-    from drill_sim.models import make_model
-    from drill_sim.parameters import load_parameters
-    from drill_sim.simulator import simulate
+    from drill_sim.measure.cycles import stick_slip_metrics
+    from drill_sim.model.models import make_model
+    from drill_sim.model.parameters import load_parameters
+    from drill_sim.simulate.simulator import simulate
 
     model = make_model(load_parameters(config))
     rtol = fast_rtol(args)
@@ -204,7 +204,7 @@ def profile_fast(config: str, args, top: int) -> None:
 
 
 def fast_rtol(args) -> float:
-    from drill_sim.simulator import DEFAULT_RTOL
+    from drill_sim.simulate.simulator import DEFAULT_RTOL
 
     return args.fast_rtol or DEFAULT_RTOL
 
@@ -217,7 +217,7 @@ def main(argv=None) -> int:
     p.add_argument("--voltage", type=float, default=3.0, help="V")
     p.add_argument("--fast-rtol", type=float, default=None,
                    help="rtol of the fast integrator (default: the CLI default, "
-                        "drill_sim.simulator.DEFAULT_RTOL)")
+                        "drill_sim.simulate.simulator.DEFAULT_RTOL)")
     p.add_argument("--top", type=int, default=12, help="functions shown per profile")
     p.add_argument("--no-profile", action="store_true", help="skip the cProfile part")
     args = p.parse_args(argv)
@@ -230,10 +230,10 @@ def main(argv=None) -> int:
     version = simulate_run.code_version()
     print(f"code: {version}")
     print(f"baseline: reference (solve_ivp DOP853, event-driven), rtol {BASELINE_RTOL:g}; "
-          f"fast: drill_sim.simulator lean stepper, rtol {fast_rtol(args):g}")
+          f"fast: drill_sim.simulate.simulator lean stepper, rtol {fast_rtol(args):g}")
 
-    empty_cmd = [sys.executable, "-c", "import drill_sim.simulator"]
-    empty_ref_cmd = [sys.executable, "-c", "import drill_sim.reference"]
+    empty_cmd = [sys.executable, "-c", "import drill_sim.simulate.simulator"]
+    empty_ref_cmd = [sys.executable, "-c", "import drill_sim.simulate.reference"]
     timed(empty_cmd, env)   # warm the file cache before anything is measured
     timed(empty_ref_cmd, env)
     empty, empty_ref = [], []
@@ -250,9 +250,9 @@ def main(argv=None) -> int:
                 lines.setdefault(integrator, []).append(json.loads(out.strip().splitlines()[-1]))
         res[config] = (times, lines)
 
-    print(f"\nempty process (python -c 'import drill_sim.simulator'): {spread(empty)} s "
+    print(f"\nempty process (python -c 'import drill_sim.simulate.simulator'): {spread(empty)} s "
           f"median (min-max) over {len(empty)}")
-    print(f"empty process (python -c 'import drill_sim.reference'): {spread(empty_ref)} s "
+    print(f"empty process (python -c 'import drill_sim.simulate.reference'): {spread(empty_ref)} s "
           "(+ scipy.integrate, which only the baseline imports)")
     print("\nwhole-process wall time, s: median (min-max)")
     hdr = (f"{'config':<10} {'baseline':>22} {'fast':>22} {'ratio':>6} {'d period':>9} "

@@ -16,8 +16,8 @@ import math
 import time
 
 from drill_sim import load_parameters, make_model, simulate
-from drill_sim.inputs import Voltage
-from drill_sim.simulator import Simulator
+from drill_sim.model.inputs import Voltage
+from drill_sim.simulate.simulator import Simulator
 
 
 def run(config: str, duration: float, tick: float) -> None:

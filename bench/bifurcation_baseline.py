@@ -4,7 +4,7 @@
 
 At each voltage of the grid, simulate from rest for ``--settle`` s and classify the end:
 the stick-slip cycle (period, max/min omega_l from the stick onsets,
-drill_sim.cycles.stick_slip_metrics) or the final speed (equilibrium or stuck). Prints
+drill_sim.measure.cycles.stick_slip_metrics) or the final speed (equilibrium or stuck). Prints
 how many voltages ended in each class and where stick-slip was seen.
 """
 
@@ -16,7 +16,7 @@ import sys
 import numpy as np
 
 from drill_sim import load_parameters, make_model, simulate
-from drill_sim.cycles import stick_slip_metrics
+from drill_sim.measure.cycles import stick_slip_metrics
 
 
 def main(argv=None) -> int:

@@ -43,7 +43,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from drill_sim.estimation import (  # noqa: E402
+from drill_sim.identification.estimation import (  # noqa: E402
     _prepare,
     _simulate_levels,
     fit,
@@ -51,18 +51,18 @@ from drill_sim.estimation import (  # noqa: E402
     record_from_columns,
     validate,
 )
-from drill_sim.estimation_stages import (  # noqa: E402
+from drill_sim.identification.excitation import quasi_random, validation, write_excitation  # noqa: E402
+from drill_sim.identification.stages import (  # noqa: E402
     STAGE_RESULTS,
     carry_over,
     simulate_upper,
     stage_parameters,
 )
-from drill_sim.excitation import quasi_random, validation, write_excitation  # noqa: E402
-from drill_sim.models import make_model  # noqa: E402
-from drill_sim.output import sensor_table, write_csv  # noqa: E402
-from drill_sim.parameters import load_parameters, to_yaml  # noqa: E402
-from drill_sim.sensors import SensorConfig  # noqa: E402
-from drill_sim.simulator import simulate  # noqa: E402
+from drill_sim.io.tables import sensor_table, write_csv  # noqa: E402
+from drill_sim.measure.sensors import SensorConfig  # noqa: E402
+from drill_sim.model.models import make_model  # noqa: E402
+from drill_sim.model.parameters import load_parameters, to_yaml  # noqa: E402
+from drill_sim.simulate.simulator import simulate  # noqa: E402
 
 DISCONNECTED = 1e-9     # N m/rad: a string that transmits no torque (upper part alone)
 RATE_HZ = 1000.0        # the rig's sample rate

@@ -11,7 +11,7 @@ simulate_seconds).
 ``simulate_seconds`` is time.perf_counter around ``simulate(...)`` only.
 
 Only what the chosen integrator needs is imported: the fast path never
-imports ``drill_sim.reference`` (nor ``scipy.integrate``).
+imports ``drill_sim.simulate.reference`` (nor ``scipy.integrate``).
 """
 
 from __future__ import annotations
@@ -27,7 +27,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 
 # default tolerances, as in drill_sim.cli (`drill-sim simulate --integrator ...`):
-# the fast one is drill_sim.simulator.DEFAULT_RTOL (read at run time), the baseline 1e-10
+# the fast one is drill_sim.simulate.simulator.DEFAULT_RTOL (read at run time), the baseline 1e-10
 DEFAULT_RTOL = {"fast": None, "reference": 1e-10}
 
 
@@ -57,7 +57,7 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--voltage", type=float, default=3.0, help="constant motor voltage, V")
     p.add_argument("--duration", type=float, default=1000.0, help="simulated time, s")
     p.add_argument("--rtol", type=float, default=None,
-                   help="relative tolerance (default: DEFAULT_RTOL of drill_sim.simulator for "
+                   help="relative tolerance (default: simulator.DEFAULT_RTOL for "
                         "fast, 1e-10 for reference, as the CLI)")
     return p.parse_args(argv)
 
@@ -65,18 +65,18 @@ def parse_args(argv=None) -> argparse.Namespace:
 def run(config: str, integrator: str, voltage: float, duration: float,
         rtol: float | None = None) -> dict:
     """Simulate and return the figures of the JSON line (also used in-process)."""
-    from drill_sim.cycles import stick_slip_metrics
-    from drill_sim.models import make_model
-    from drill_sim.parameters import load_parameters
-    from drill_sim.simulator import DEFAULT_RTOL as FAST_RTOL
-    from drill_sim.simulator import simulate
+    from drill_sim.measure.cycles import stick_slip_metrics
+    from drill_sim.model.models import make_model
+    from drill_sim.model.parameters import load_parameters
+    from drill_sim.simulate.simulator import DEFAULT_RTOL as FAST_RTOL
+    from drill_sim.simulate.simulator import simulate
 
     if rtol is None:
         rtol = DEFAULT_RTOL[integrator] or FAST_RTOL
     model = make_model(load_parameters(config))
     kwargs = {}
     if integrator == "reference":
-        from drill_sim.reference import ReferenceSimulator
+        from drill_sim.simulate.reference import ReferenceSimulator
         kwargs["simulator_class"] = ReferenceSimulator
     t0 = time.perf_counter()
     result = simulate(model, duration, voltage, rtol=rtol, **kwargs)

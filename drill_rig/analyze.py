@@ -2,12 +2,12 @@
 
     drill-rig analyze BAG [--output-dir DIR] [--namespace NS] [--min-step S] [--record S]
 
-Reads the record (:func:`drill_rig.bag_io.read_record`; no ROS needed), cuts it into
+Reads the record (:func:`drill_sim.io.bags.read_record`; no ROS needed), cuts it into
 constant-voltage steps (the experiment's step events if the bag has them, else every
 change of the applied voltage), classifies each step's last window and writes into DIR
 (default ``BAG_analysis`` next to the bag):
 
-* ``steps.csv`` -- one row per step, the columns of drill_sim.sweep (class, means of
+* ``steps.csv`` -- one row per step, the columns of drill_sim.experiment.sweep (class, means of
   maxima/minima, period, r, window);
 * ``bifurcation.png`` -- the experimental bifurcation diagram (figure 4.17), and
   ``bifurcation_r.png`` (figure 5.21) when lateral data exist;
@@ -27,8 +27,8 @@ import sys
 import warnings
 from pathlib import Path
 
-from drill_rig.bag_io import BagError, BagRecoveryWarning, read_events, read_record
 from drill_rig.cli import CommandParser
+from drill_sim.io.bags import BagError, BagRecoveryWarning, read_events, read_record
 
 
 def parser() -> argparse.ArgumentParser:
@@ -56,8 +56,8 @@ def analyze(bag, output_dir, namespace: str = "", min_step=None, record=None,
     """Run the analysis; returns the StepResults (raises BagError / RecordError)."""
     import numpy as np
 
-    from drill_sim import record_analysis as ra
-    from drill_sim.sweep import plot_experiment, write_results_csv
+    from drill_sim.experiment import records as ra
+    from drill_sim.experiment.sweep import plot_experiment, write_results_csv
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", BagRecoveryWarning)   # reported below instead
@@ -124,7 +124,7 @@ def analyze(bag, output_dir, namespace: str = "", min_step=None, record=None,
 
 
 def main(argv=None) -> int:
-    from drill_sim.record_analysis import RecordError
+    from drill_sim.experiment.records import RecordError
 
     argv = list(sys.argv[1:] if argv is None else argv)
     args = parser().parse_args(argv)

@@ -23,7 +23,7 @@ import time
 from drill_rig.cli import CommandParser
 from drill_rig.params import split_ros_args
 from drill_rig.processes import ProcessError, ProcessGroup, subscriber_gate
-from drill_sim.parameters import ParameterError, load_parameters
+from drill_sim.model.parameters import ParameterError, load_parameters
 
 READY_TIMEOUT_S = 60.0     # a loaded 2-core machine may take this long to start rclpy
 POLL_S = 0.2
@@ -65,9 +65,9 @@ def main(argv=None) -> int:
         return _error(f"--real-time-factor {args.real_time_factor!r}: must be >= 0")
     if args.bag:
         try:
-            from drill_rig.bag_io import BagError, check_output_folder
+            from drill_sim.io.bags import BagError, check_output_folder
         except ImportError:
-            return _error("--bag: the recorder (drill_rig.recorder) is not available")
+            return _error("--bag: the recorder (drill_rig.nodes.recorder) is not available")
         try:
             check_output_folder(args.bag)
         except BagError as exc:

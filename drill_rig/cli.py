@@ -28,10 +28,10 @@ class CommandParser(argparse.ArgumentParser):
 
 #: subcommand -> (module, one-line help)
 SUBCOMMANDS = {
-    "plant": ("drill_rig.plant", "the simulated rig: voltage in, sensor topics out"),
-    "filter": ("drill_rig.filter", "velocities from encoder angles, LVDT low-pass, r"),
-    "experiment": ("drill_rig.experiment", "run a bifurcation experiment (sweep of voltages)"),
-    "recorder": ("drill_rig.recorder", "record the rig's topics into an MCAP bag"),
+    "plant": ("drill_rig.nodes.plant", "the simulated rig: voltage in, sensor topics out"),
+    "filter": ("drill_rig.nodes.filter", "velocities from encoder angles, LVDT low-pass, r"),
+    "experiment": ("drill_rig.nodes.experiment", "run a bifurcation experiment (voltage sweep)"),
+    "recorder": ("drill_rig.nodes.recorder", "record the rig's topics into an MCAP bag"),
     "up": ("drill_rig.bringup", "start plant, filter (and recorder) as processes"),
     "analyze": ("drill_rig.analyze", "classification and plots from a bag"),
     "play": ("drill_rig.play", "republish a bag with /clock"),

@@ -7,11 +7,11 @@ so the up sweep follows the stick-slip branch and the down sweep the equilibrium
 Each up step starts with a brief hold of the lower disc (figure 4.18: the perturbation
 that finds the stick-slip attractor where it coexists with steady rotation); the down
 sweep is not perturbed. Meanwhile a separate process computes the model's bifurcation
-diagram (``drill_sim.bifurcation.compute_diagram``) for the overlay.
+diagram (``drill_sim.bifurcation.diagram.compute_diagram``) for the overlay.
 
 Output, in one folder (default ``out/demo-<date>-<time>/``):
 
-* ``<config>.csv``: one row per step (drill_sim.sweep.CSV_COLUMNS);
+* ``<config>.csv``: one row per step (drill_sim.experiment.sweep.CSV_COLUMNS);
 * ``<config>_diagram.png``: the experimental points over the model's branches (fig. 4.17);
 * ``<config>_experiment.png``: the points alone, with the period panel;
 * ``bag/<config>/<ns>/``: the MCAP bags of each plant (all topics, experiment events);
@@ -21,7 +21,7 @@ The model's expected class of a step comes from the bifurcation points of the co
 diagram: stuck below u_Ep (4.7); on the up sweep stick-slip up to the discontinuous fold
 E, steady rotation above; on the down sweep steady rotation down to Hopf C, stick-slip
 below. The same plan is also run on the noise-free model
-(``drill_sim.sweep.simulate_plan``); without a diagram (``--no-diagram``, or a config not
+(``drill_sim.experiment.sweep.simulate_plan``); without a diagram (``--no-diagram``, or a config not
 in ``--diagram-configs``: the full model's diagram takes over 20 minutes here) that
 simulated steady state is the model's class, and the overlay shows the model's
 equilibria and those simulated stick-slip states.
@@ -37,7 +37,7 @@ import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
-from drill_sim.sweep import (
+from drill_sim.experiment.sweep import (
     SweepError,
     parse_perturbations,
     parse_voltages,
@@ -69,8 +69,8 @@ THESIS_C, THESIS_E = 1.6865, 3.835
 
 def _diagram(config: str):
     """The model's bifurcation diagram over u in [0, 5] V (runs in a worker process)."""
-    from drill_sim.bifurcation import compute_diagram
-    from drill_sim.parameters import load_parameters
+    from drill_sim.bifurcation.diagram import compute_diagram
+    from drill_sim.model.parameters import load_parameters
 
     return compute_diagram(load_parameters(config), "u", (0.0, 5.0))
 
@@ -131,13 +131,13 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def _fallback_branches(params, model_rows, th):
-    """Overlay without a computed diagram: the equilibrium branch from drill_sim.equilibria
+    """Overlay without a computed diagram: the equilibrium branch from drill_sim.equilibria.points
     (stable above Hopf C of ``th``) and the model's simulated stick-slip steady states of
     the same plan (simulate_plan, up sweep) as a periodic branch."""
     import numpy as np
 
-    from drill_sim.branches import Branch, BranchPoint
-    from drill_sim.equilibria import equilibria
+    from drill_sim.bifurcation.results import Branch, BranchPoint
+    from drill_sim.equilibria.points import equilibria
 
     pts = []
     for u in np.linspace(0.16, 5.0, 120):
@@ -156,10 +156,15 @@ def run_config(config: str, args, out: Path, diagram_future, log) -> dict:
     """One configuration: the experiment on two plants, CSV, plots, comparison."""
     import rclpy
 
-    from drill_sim.models import make_model
-    from drill_sim.parameters import load_parameters
-
-    from .experiment import NODE_PARAMETERS, _check_config, _dead_check, run_node, start_plants
+    from drill_rig.nodes.experiment import (
+        NODE_PARAMETERS,
+        _check_config,
+        _dead_check,
+        run_node,
+        start_plants,
+    )
+    from drill_sim.model.models import make_model
+    from drill_sim.model.parameters import load_parameters
 
     params_rig = load_parameters(config)
     node_params = {k: v for k, (v, _) in NODE_PARAMETERS.items()}

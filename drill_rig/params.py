@@ -1,10 +1,10 @@
-"""ROS parameters of the plant from :class:`drill_sim.parameters.RigParameters`.
+"""ROS parameters of the plant from :class:`drill_sim.model.parameters.RigParameters`.
 
 Every field of ``RigParameters`` becomes a ROS parameter of the same name, declared with a
 ``ParameterDescriptor`` (description with the unit, type, a range where one exists), so
 ``--ros-args -p T_sl:=0.3`` and ``--ros-args --params-file config/full.yaml`` work as for
 any ROS node. Values are validated by drill_sim's own loader
-(:func:`drill_sim.parameters.parameters_from_mapping`): a bad value gives the same message
+(:func:`drill_sim.model.parameters.parameters_from_mapping`): a bad value gives the same message
 as a bad YAML file, naming key and value.
 
 The nodes' own parameters (rate, command timeout, ...) are described by :class:`NodeParam`
@@ -22,7 +22,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from drill_sim.parameters import (
+from drill_sim.model.parameters import (
     FRICTION_LAWS,
     MODELS,
     PARAMETER_NAMES,

@@ -28,14 +28,14 @@ import time
 import warnings
 
 from drill_rig import interface
-from drill_rig.bag_io import (
+from drill_rig.cli import CommandParser
+from drill_sim.io.bags import (
     NS_PER_S,
     TOPIC_EXPERIMENT_EVENT,
     BagError,
     BagRecoveryWarning,
     open_bag,
 )
-from drill_rig.cli import CommandParser
 
 DEFAULT_CLOCK_HZ = 100.0
 DEFAULT_WAIT_S = 3.0
@@ -83,7 +83,7 @@ def play(node, bag, rate: float, namespace: str = "", clock_hz: float = DEFAULT_
     subscriber counts of the publishers have been steady for DISCOVERY_STEADY_S."""
     from rosgraph_msgs.msg import Clock
 
-    from drill_rig.recorder import message_class
+    from drill_rig.nodes.recorder import message_class
 
     chosen = [t for t in bag.topics if t != interface.CLOCK]
     if topics is not None:

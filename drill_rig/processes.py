@@ -73,7 +73,7 @@ def fastdds_profile() -> str | None:
     """Path of the shipped Fast DDS profile (config/fastdds_localhost.xml: shared memory
     with a 8 MiB segment and 8192-message ports, writers' heartbeats every 5 ms), or None
     if it is not installed."""
-    from drill_sim.parameters import config_dir
+    from drill_sim.model.parameters import config_dir
 
     folder = config_dir()
     path = folder / FASTDDS_PROFILE if folder is not None else None

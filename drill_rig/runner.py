@@ -14,8 +14,8 @@ import signal
 import sys
 from collections.abc import Callable
 
-from drill_sim.inputs import InputError
-from drill_sim.parameters import ParameterError
+from drill_sim.model.inputs import InputError
+from drill_sim.model.parameters import ParameterError
 
 SPIN_TIMEOUT_S = 0.1   # the stop flag is checked at least this often
 

@@ -6,10 +6,17 @@ event-driven simulator with exact stick phases, sensors, signal processing
 and steady-state analysis. numpy/scipy only.
 """
 
-from .inputs import FixLateral, Hold, Kick, ReleaseLateral, VoltageSchedule, read_schedule
-from .models import FullModel, TorsionalModel, make_model
-from .parameters import ParameterError, RigParameters, load_parameters
-from .simulator import SimulationResult, Simulator, Trajectory, simulate
+from drill_sim.model.inputs import (
+    FixLateral,
+    Hold,
+    Kick,
+    ReleaseLateral,
+    VoltageSchedule,
+    read_schedule,
+)
+from drill_sim.model.models import FullModel, TorsionalModel, make_model
+from drill_sim.model.parameters import ParameterError, RigParameters, load_parameters
+from drill_sim.simulate.simulator import SimulationResult, Simulator, Trajectory, simulate
 
 __all__ = [
     "FixLateral", "Hold", "Kick", "ReleaseLateral", "VoltageSchedule", "read_schedule",

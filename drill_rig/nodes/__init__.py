@@ -1,0 +1,2 @@
+"""The ROS 2 nodes: plant, filter, experiment and recorder.
+"""

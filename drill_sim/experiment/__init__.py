@@ -1,0 +1,3 @@
+"""Bifurcation experiments as data: sweep plans, step classification and the analysis of
+records (bags as arrays).
+"""

@@ -1,0 +1,1071 @@
+"""Rosbag2 bags of the rig in MCAP storage: writing, reading, recovering (no rclpy here).
+
+A *recording* is one rosbag2 bag folder ``DIR`` holding closed splits
+``DIR/<name>_<k>.mcap`` and a ``metadata.yaml`` that lists them (rewritten after every
+split closes, so ``rosbags.highlevel.AnyReader`` and ``ros2 bag`` open the folder as one
+bag). The split being written lives in ``DIR/<name>_<k>/`` until it is closed; after a
+crash (SIGKILL, power loss) that folder holds an unindexed MCAP, which :func:`open_bag`
+reads sequentially with the ``mcap`` library's non-seeking reader as far as it is intact
+and reports how much it recovered. So a killed recording loses at most the unwritten
+tail of its last split.
+
+* :class:`BagWriter` -- split-by-duration writer over ``rosbags.rosbag2.Writer``
+  (version 9, MCAP, optional zstd chunk compression); :func:`write_record` writes a
+  :class:`RigRecord` as the rig's topics (for simulated bags and round-trip tests).
+* :func:`open_bag` -> :class:`Bag`: every message of a recording, complete splits through
+  AnyReader, unindexed or truncated files recovered; ``Bag.notes`` says what was lost.
+* :func:`read_record` -> :class:`RigRecord`: the rig's signals as arrays on the
+  joint_states time base, for analysis and estimation.
+
+Bad input (no folder, no bag in it, a file that is not MCAP, a missing topic) raises
+:class:`BagError` with the offending path or topic in the message.
+
+Units: s, V, rad, rad/s, m, N (as on the topics, see drill_sim/io/topics.py).
+"""
+
+from __future__ import annotations
+
+import heapq
+import shutil
+import struct
+import warnings
+from collections import defaultdict
+from collections.abc import Iterable, Iterator
+from dataclasses import dataclass, field
+from io import BytesIO
+from pathlib import Path
+
+import numpy as np
+
+from drill_sim.io import topics as interface
+from drill_sim.measure.sensors import R_BRAKE
+
+#: the experiment's step events (drill_rig.nodes.experiment; std_msgs/String with JSON)
+TOPIC_EXPERIMENT_EVENT = getattr(interface, "EXPERIMENT_EVENT", "experiment_event")
+#: message type of every topic the rig publishes (relative names, as in interface.py)
+TOPIC_TYPES = {
+    interface.MOTOR_VOLTAGE: "std_msgs/msg/Float64",
+    interface.APPLIED_VOLTAGE: "std_msgs/msg/Float64",
+    interface.HOLD_LOWER: "std_msgs/msg/Float64",
+    interface.KICK_LOWER: "std_msgs/msg/Float64",
+    interface.JOINT_STATES: "sensor_msgs/msg/JointState",
+    interface.TRUE_STATE: "sensor_msgs/msg/JointState",
+    interface.JOINT_STATES_FILTERED: "sensor_msgs/msg/JointState",
+    interface.LATERAL_FILTERED: "sensor_msgs/msg/JointState",
+    interface.LATERAL_DISPLACEMENT: "geometry_msgs/msg/Vector3Stamped",
+    interface.BRAKE_FORCE: "geometry_msgs/msg/WrenchStamped",
+    TOPIC_EXPERIMENT_EVENT: "std_msgs/msg/String",
+    interface.CLOCK: "rosgraph_msgs/msg/Clock",
+    interface.DIAGNOSTICS: "diagnostic_msgs/msg/DiagnosticArray",
+}
+
+METADATA = "metadata.yaml"
+NS_PER_S = 1_000_000_000
+#: log times within this of the header stamps (median) are on the same (simulated) clock
+SAME_TIME_BASE_S = 0.1
+#: an MCAP Message record's head: opcode, length, channel id, sequence, log/publish time
+_MCAP_MESSAGE = struct.Struct("<BQHIQQ")
+#: rosbags' McapWriter closes a chunk once it holds more than this (bytes)
+_MCAP_CHUNK_SIZE = 2**20
+#: a voltage message is placed at the stamp of the joint_states received just before it,
+#: unless its log time says it came more than this much later (s)
+VOLTAGE_MATCH_S = 0.05
+
+
+class BagError(Exception):
+    """A bag that cannot be written or read as asked; the message names path or topic."""
+
+
+class BagRecoveryWarning(UserWarning):
+    """Part of a bag was unindexed or truncated; what could be read was recovered."""
+
+
+def typestore():
+    """The rosbags type store of this ROS distribution (Kilted message definitions)."""
+    from rosbags.typesys import Stores, get_typestore
+
+    return get_typestore(Stores.ROS2_KILTED)
+
+
+def topic_name(name: str, namespace: str = "") -> str:
+    """Absolute topic of a relative rig topic ``name`` in ``namespace`` ('/clock' stays)."""
+    if name.startswith("/"):
+        return name
+    ns = namespace.strip("/")
+    return f"/{ns}/{name}" if ns else f"/{name}"
+
+
+# --- messages -------------------------------------------------------------------------
+
+def _stamp(store, t_s: float):
+    ns = int(round(float(t_s) * NS_PER_S))
+    return store.types["builtin_interfaces/msg/Time"](sec=ns // NS_PER_S, nanosec=ns % NS_PER_S)
+
+
+def _header(store, t_s: float, frame_id: str = ""):
+    return store.types["std_msgs/msg/Header"](stamp=_stamp(store, t_s), frame_id=frame_id)
+
+
+def stamp_seconds(stamp) -> float:
+    """builtin_interfaces/Time -> s."""
+    return stamp.sec + stamp.nanosec * 1e-9
+
+
+def joint_state(store, t_s: float, names, position=(), velocity=(), effort=()):
+    """sensor_msgs/JointState with exact float64 arrays (rosbags needs ndarrays)."""
+    f64 = np.float64
+    return store.types["sensor_msgs/msg/JointState"](
+        header=_header(store, t_s), name=list(names),
+        position=np.asarray(position, dtype=f64), velocity=np.asarray(velocity, dtype=f64),
+        effort=np.asarray(effort, dtype=f64))
+
+
+def float64(store, value: float):
+    return store.types["std_msgs/msg/Float64"](data=float(value))
+
+
+def vector3_stamped(store, t_s: float, x: float, y: float, z: float = 0.0):
+    vec = store.types["geometry_msgs/msg/Vector3"]
+    return store.types["geometry_msgs/msg/Vector3Stamped"](
+        header=_header(store, t_s), vector=vec(x=float(x), y=float(y), z=float(z)))
+
+
+def wrench_stamped(store, t_s: float, force_x: float, torque_z: float):
+    vec = store.types["geometry_msgs/msg/Vector3"]
+    wrench = store.types["geometry_msgs/msg/Wrench"](
+        force=vec(x=float(force_x), y=0.0, z=0.0), torque=vec(x=0.0, y=0.0, z=float(torque_z)))
+    return store.types["geometry_msgs/msg/WrenchStamped"](header=_header(store, t_s),
+                                                          wrench=wrench)
+
+
+def clock(store, t_s: float):
+    return store.types["rosgraph_msgs/msg/Clock"](clock=_stamp(store, t_s))
+
+
+# --- writing --------------------------------------------------------------------------
+
+def check_output_folder(path) -> Path:
+    """A new bag folder ``path``: it must not exist and its parent must be writable.
+
+    Raises BagError naming the path otherwise; creates nothing.
+    """
+    path = Path(path)
+    if path.exists() or path.is_symlink():
+        raise BagError(f"bag folder {str(path)!r} exists already; refusing to overwrite it "
+                       f"(choose a new name)")
+    parent = path.parent if str(path.parent) else Path(".")
+    if not parent.is_dir():
+        raise BagError(f"cannot create bag folder {str(path)!r}: parent folder "
+                       f"{str(parent)!r} does not exist")
+    import os
+
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise BagError(f"cannot create bag folder {str(path)!r}: parent folder "
+                       f"{str(parent)!r} is not writable")
+    return path
+
+
+class BagWriter:
+    """A recording folder written as splits of at most ``split_duration`` s of log time.
+
+    ``add_topic(topic, msgtype)`` once per topic, then ``write(topic, t_ns, data)`` with
+    serialized CDR bytes (e.g. from a raw subscription) or ``write_msg`` with a message
+    object. Log times are in ns (the recorder's clock). When a message's log time is
+    ``split_duration`` or more past the start of the current split, the split is closed
+    (indexed, moved into the folder, metadata.yaml rewritten) and a new one begins.
+    ``split_duration=None`` writes one split. ``compress=True`` zstd-compresses the MCAP
+    chunks (readable by rosbags and by the mcap library).
+
+    Always ``close()`` (or use as a context manager): an unclosed split has no index.
+    """
+
+    def __init__(self, path, split_duration: float | None = None, compress: bool = False,
+                 store=None) -> None:
+        if split_duration is not None and not (np.isfinite(split_duration)
+                                               and split_duration > 0):
+            raise BagError(f"split_duration = {split_duration!r} s: must be finite and > 0")
+        self.path = check_output_folder(path)
+        self.path.mkdir()
+        self.split_ns = None if split_duration is None else int(split_duration * NS_PER_S)
+        self.compress = compress
+        self.store = typestore() if store is None else store
+        self.topics: dict[str, str] = {}
+        self.counts: dict[str, int] = {}
+        self.closed_splits: list[dict] = []
+        self._writer = None
+        self._conns: dict[str, object] = {}
+        self._ids: dict[str, int] = {}
+        self._msgdefs: dict[str, tuple[str, str]] = {}
+        self._fast = False
+        self._split_start: int | None = None
+        self._index = 0
+
+    # context manager
+    def __enter__(self) -> BagWriter:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def add_topic(self, topic: str, msgtype: str) -> None:
+        if topic in self.topics:
+            if self.topics[topic] != msgtype:
+                raise BagError(f"topic {topic!r} already added with type "
+                               f"{self.topics[topic]!r}, not {msgtype!r}")
+            return
+        if msgtype not in self.store.types:
+            raise BagError(f"topic {topic!r}: unknown message type {msgtype!r}")
+        self.topics[topic] = msgtype
+        self.counts[topic] = 0
+        if msgtype not in self._msgdefs:   # generating these costs ms: once per type
+            self._msgdefs[msgtype] = (self.store.generate_msgdef(msgtype, ros_version=2)[0],
+                                      self.store.hash_rihs01(msgtype))
+        if self._writer is not None:
+            self._conns[topic] = self._add_connection(self._writer, topic)
+            self._ids[topic] = self._conns[topic].id
+
+    def _add_connection(self, writer, topic: str):
+        msgtype = self.topics[topic]
+        msgdef, rihs01 = self._msgdefs[msgtype]
+        return writer.add_connection(topic, msgtype, msgdef=msgdef, rihs01=rihs01)
+
+    def open(self) -> None:
+        """Open the first split now (else the first write does; that takes a few ms)."""
+        if self._writer is None:
+            self._open_split()
+
+    def _open_split(self) -> None:
+        from rosbags.rosbag2 import StoragePlugin, Writer
+        from rosbags.rosbag2.enums import CompressionFormat, CompressionMode
+
+        split_dir = self.path / f"{self.path.name}_{self._index}"
+        writer = Writer(split_dir, version=9, storage_plugin=StoragePlugin.MCAP)
+        if self.compress:
+            writer.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
+        writer.open()
+        self._writer = writer
+        st = writer.storage
+        self._fast = (type(st).__name__ == "McapWriter"
+                      and writer.compression_mode != CompressionMode.MESSAGE
+                      and all(hasattr(st, a) for a in (
+                          "chunk", "channel_stats", "message_start_time", "message_end_time",
+                          "bio", "chunks", "compressor", "compression"))
+                      and all(hasattr(st.chunk, a) for a in (
+                          "bio", "msgs", "message_start_time", "message_end_time"))
+                      and all(hasattr(writer, a) for a in ("counts", "min_timestamp",
+                                                            "max_timestamp")))
+        self._conns = {topic: self._add_connection(writer, topic) for topic in self.topics}
+        self._ids = {topic: conn.id for topic, conn in self._conns.items()}
+        # the pending chunk's message index: channel id, log time, offset per message
+        self._cids: list[int] = []
+        self._times: list[int] = []
+        self._offsets: list[int] = []
+
+    def _close_split(self) -> None:
+        from ruamel.yaml import YAML
+
+        writer, self._writer = self._writer, None
+        if writer is None:
+            return
+        if self._fast and writer.storage.chunk.bio.tell():
+            self._close_chunk(writer)
+        writer.close()
+        split_dir = writer.path
+        mcap = split_dir / f"{split_dir.name}.mcap"
+        yaml = YAML(typ="safe")
+        info = yaml.load((split_dir / METADATA).read_text())["rosbag2_bagfile_information"]
+        mcap.replace(self.path / mcap.name)
+        shutil.rmtree(split_dir)
+        self.closed_splits.append(info)
+        self._index += 1
+        self._split_start = None
+        self._write_metadata()
+
+    def _write_metadata(self) -> None:
+        """metadata.yaml of the folder: the closed splits as one rosbag2 bag (version 9)."""
+        from ruamel.yaml import YAML
+
+        splits = self.closed_splits
+        topics: dict[str, dict] = {}
+        for info in splits:
+            for entry in info["topics_with_message_count"]:
+                name = entry["topic_metadata"]["name"]
+                if name in topics:
+                    topics[name]["message_count"] += entry["message_count"]
+                else:
+                    topics[name] = {"topic_metadata": dict(entry["topic_metadata"]),
+                                    "message_count": entry["message_count"]}
+        files = [f for info in splits for f in info["files"]]
+        counted = [f for f in files if f["message_count"]]
+        if counted:
+            start = min(f["starting_time"]["nanoseconds_since_epoch"] for f in counted)
+            end = max(f["starting_time"]["nanoseconds_since_epoch"] + f["duration"]["nanoseconds"]
+                      for f in counted)
+        else:
+            start = end = 0
+        meta = {"rosbag2_bagfile_information": {
+            "version": 9,
+            "storage_identifier": "mcap",
+            "relative_file_paths": [f["path"] for f in files],
+            "duration": {"nanoseconds": end - start},
+            "starting_time": {"nanoseconds_since_epoch": start},
+            "message_count": sum(f["message_count"] for f in files),
+            "topics_with_message_count": list(topics.values()),
+            "compression_format": "",
+            "compression_mode": "",
+            "files": files,
+            "custom_data": None,
+            "ros_distro": "rosbags",
+        }}
+        yaml = YAML(typ="safe")
+        yaml.default_flow_style = False
+        tmp = self.path / (METADATA + ".tmp")
+        with tmp.open("w") as fh:
+            yaml.dump(meta, fh)
+        tmp.replace(self.path / METADATA)
+
+    def write(self, topic: str, t_ns: int, data) -> None:
+        """Write serialized CDR ``data`` on ``topic`` at log time ``t_ns`` (ns)."""
+        self.write_batch(((topic, t_ns, data),))
+
+    def write_batch(self, messages) -> None:
+        """Write ``(topic, t_ns, data)`` messages in this order (as :meth:`write` each).
+
+        With rosbags' MCAP storage (and no per-message compression) the records of the
+        batch are laid out here, joined and written at once, and the chunk's message
+        index is built with numpy when the chunk closes (:meth:`_close_chunk`): rosbags'
+        own path costs several BytesIO writes per message and two per index entry. The
+        records are the same as rosbags writes; the tests read them with rosbags and with
+        the mcap library."""
+        if self._writer is None:
+            self._open_split()
+        split_ns, pack = self.split_ns, _MCAP_MESSAGE.pack
+        parts: list = []
+        counts = self.counts
+        for topic, t_ns, data in messages:
+            t_ns = int(t_ns)
+            if self._split_start is None:
+                self._split_start = t_ns
+            elif split_ns is not None and t_ns - self._split_start >= split_ns:
+                self._flush(parts)
+                parts = []
+                self._close_split()
+                self._open_split()
+                self._split_start = t_ns
+            try:
+                cid = self._ids[topic]
+            except KeyError:
+                self._flush(parts)
+                raise BagError(f"topic {topic!r} was not added to the bag") from None
+            if t_ns < 0:
+                t_ns = 0
+            if self._fast:
+                parts.append(pack(0x05, 22 + len(data), cid, 0, t_ns, t_ns))
+                parts.append(data)
+                self._cids.append(cid)
+                self._times.append(t_ns)
+            else:
+                self._writer.write(self._conns[topic], t_ns, data)
+            counts[topic] += 1
+        self._flush(parts)
+
+    def _flush(self, parts: list) -> None:
+        """Append the records ``parts`` (header, data, header, data, ...) to the pending
+        chunk, note their offsets, close the chunk once it holds _MCAP_CHUNK_SIZE bytes."""
+        if not parts:
+            return
+        writer = self._writer
+        bio = writer.storage.chunk.bio
+        pos = bio.tell()
+        offsets = self._offsets
+        for k in range(0, len(parts), 2):
+            offsets.append(pos)
+            pos += 31 + len(parts[k + 1])     # a Message record: 31 bytes + data
+        bio.write(b"".join(parts))
+        if bio.tell() > _MCAP_CHUNK_SIZE:
+            self._close_chunk(writer)
+
+    def _close_chunk(self, writer) -> None:
+        """Close the pending MCAP chunk of ``writer`` as rosbags' McapWriter.close_chunk
+        does (Chunk record, one Message Index record per channel, the Chunk Index kept
+        for the summary), with the message index of this writer's batches, and update the
+        statistics rosbags writes on close (per channel counts, start and end times)."""
+        st = writer.storage
+        chunk = st.chunk
+        cids = np.asarray(self._cids, dtype=np.int64)
+        times = np.asarray(self._times, dtype=np.int64)
+        offsets = np.asarray(self._offsets, dtype=np.int64)
+        self._cids, self._times, self._offsets = [], [], []
+        if times.size:
+            start, end = int(times.min()), int(times.max())
+            st.message_start_time = min(st.message_start_time, start)
+            st.message_end_time = max(st.message_end_time, end)
+            writer.min_timestamp = min(writer.min_timestamp, start)
+            writer.max_timestamp = max(writer.max_timestamp, end)
+        else:
+            start, end = chunk.message_start_time, chunk.message_end_time
+        raw = chunk.bio.getvalue()
+        compressed = st.compressor(raw)
+        comp = st.compression.encode()
+        body = (struct.pack("<QQQI", start, end, len(raw), 0)
+                + struct.pack("<I", len(comp)) + comp + struct.pack("<Q", len(compressed)))
+        out = st.bio
+        chunk_start = out.tell()
+        out.write(struct.pack("<BQ", 0x06, len(body) + len(compressed)))
+        out.write(body)
+        out.write(compressed)
+        chunk_end = out.tell()
+        index_offsets = []
+        _, first = np.unique(cids, return_index=True)
+        for cid in cids[np.sort(first)].tolist():     # channels in order of appearance
+            mine = cids == cid
+            pairs = np.empty((int(mine.sum()), 2), dtype="<u8")
+            pairs[:, 0] = times[mine]
+            pairs[:, 1] = offsets[mine]
+            index_offsets.append((cid, out.tell()))
+            data = pairs.tobytes()
+            out.write(struct.pack("<BQHI", 0x07, 6 + len(data), cid, len(data)))
+            out.write(data)
+            n = int(mine.sum())
+            st.channel_stats[cid] += n
+            writer.counts[cid] += n
+        rec = BytesIO()
+        rec.write(struct.pack("<QQQQI", start, end, chunk_start, chunk_end - chunk_start,
+                              10 * len(index_offsets)))
+        for cid, offset in index_offsets:
+            rec.write(struct.pack("<HQ", cid, offset))
+        rec.write(struct.pack("<Q", out.tell() - chunk_end))
+        rec.write(struct.pack("<I", len(comp)) + comp)
+        rec.write(struct.pack("<QQ", len(compressed), len(raw)))
+        st.chunks.append(rec)
+        st.chunk = type(chunk)(2**63 - 1, 0, BytesIO(), defaultdict(list))
+
+    def write_msg(self, topic: str, t_ns: int, msg) -> None:
+        """Serialize ``msg`` (a rosbags message of the topic's type) and write it."""
+        self.write(topic, t_ns, self.store.serialize_cdr(msg, self.topics[topic]))
+
+    def close(self) -> None:
+        """Close the current split (index, metadata); an empty recording gets one split."""
+        if self._writer is None and not self.closed_splits:
+            self._open_split()
+        self._close_split()
+
+
+# --- reading --------------------------------------------------------------------------
+
+@dataclass
+class Bag:
+    """All messages of a recording, in log-time order (see :func:`open_bag`).
+
+    topics: topic -> message type. counts: topic -> number of readable messages.
+    notes: what was unindexed/truncated and how much of it was recovered (empty for a
+    cleanly closed recording). files: the MCAP files read.
+    """
+
+    path: Path
+    topics: dict[str, str]
+    counts: dict[str, int]
+    files: list[Path]
+    notes: list[str] = field(default_factory=list)
+    _indexed: list[Path] = field(default_factory=list, repr=False)
+    _recovered: list[tuple[int, str, bytes]] = field(default_factory=list, repr=False)
+    _store: object = field(default=None, repr=False)
+
+    @property
+    def store(self):
+        return self._store
+
+    @property
+    def recovered(self) -> bool:
+        return bool(self.notes)
+
+    def messages(self, topics: Iterable[str] | None = None
+                 ) -> Iterator[tuple[str, str, int, bytes]]:
+        """(topic, msgtype, log_time_ns, cdr_bytes) of every message, by log time."""
+        wanted = None if topics is None else set(topics)
+        streams = []
+        if self._indexed:
+            streams.append(self._indexed_messages(wanted))
+        if self._recovered:
+            streams.append((t, topic, data) for t, topic, data in self._recovered
+                           if wanted is None or topic in wanted)
+        for t, topic, data in heapq.merge(*streams, key=lambda m: m[0]):
+            yield topic, self.topics[topic], t, data
+
+    def _indexed_messages(self, wanted):
+        from rosbags.highlevel import AnyReader
+
+        try:
+            with AnyReader([self.path]) as reader:
+                conns = [c for c in reader.connections if wanted is None or c.topic in wanted]
+                if not conns:
+                    return
+                for conn, t, data in reader.messages(connections=conns):
+                    yield t, conn.topic, bytes(data)
+        except Exception as err:  # noqa: BLE001 -- a reader error mid-file is bad input
+            raise BagError(f"bag {str(self.path)!r}: reading failed: {err}") from err
+
+    def decode(self, data: bytes, msgtype: str):
+        return self._store.deserialize_cdr(data, msgtype)
+
+    def decoded(self, topics: Iterable[str] | None = None):
+        """(topic, log_time_ns, message) for the given topics, by log time."""
+        for topic, msgtype, t, data in self.messages(topics):
+            yield topic, t, self._store.deserialize_cdr(data, msgtype)
+
+
+def _listed_files(path: Path) -> dict[Path, int] | None:
+    """Files listed in metadata.yaml with their message counts (None without metadata)."""
+    meta = path / METADATA
+    if not meta.is_file():
+        return None
+    from ruamel.yaml import YAML
+
+    try:
+        info = YAML(typ="safe").load(meta.read_text())["rosbag2_bagfile_information"]
+        counts = {Path(f["path"]).name: int(f.get("message_count", -1))
+                  for f in info.get("files") or []}
+        return {path / Path(p).name: counts.get(Path(p).name, -1)
+                for p in info["relative_file_paths"]}
+    except Exception as err:  # noqa: BLE001
+        raise BagError(f"bag {str(path)!r}: unreadable {METADATA}: {err}") from err
+
+
+def _recover_mcap(file: Path, store) -> tuple[list[tuple[int, str, bytes]], dict[str, str], str]:
+    """Read an unindexed or truncated MCAP front to back as far as it is intact.
+
+    Returns (messages as (log_ns, topic, data), topic -> type, how it ended).
+    """
+    from mcap.exceptions import McapError
+    from mcap.records import Channel, Footer, Message, Schema
+    from mcap.stream_reader import StreamReader
+    from rosbags.typesys import get_types_from_msg
+
+    schemas: dict[int, str] = {}
+    channels: dict[int, tuple[str, str]] = {}
+    msgs: list[tuple[int, str, bytes]] = []
+    ended = "ends without a footer"
+    try:
+        with file.open("rb") as fh:
+            for rec in StreamReader(fh, record_size_limit=1 << 30).records:
+                if isinstance(rec, Schema):
+                    schemas[rec.id] = rec.name
+                    if rec.name not in store.types and rec.encoding == "ros2msg":
+                        try:
+                            store.register(get_types_from_msg(rec.data.decode(), rec.name))
+                        except Exception:  # noqa: BLE001 -- unknown type: keep raw bytes
+                            pass
+                elif isinstance(rec, Channel):
+                    channels[rec.id] = (rec.topic, schemas.get(rec.schema_id, ""))
+                elif isinstance(rec, Message) and rec.channel_id in channels:
+                    msgs.append((rec.log_time, channels[rec.channel_id][0], bytes(rec.data)))
+                elif isinstance(rec, Footer):
+                    ended = "complete"
+    except (McapError, EOFError, OSError, ValueError, struct.error) as err:
+        ended = f"truncated ({type(err).__name__}{': ' + str(err) if str(err) else ''})"
+    except Exception as err:  # noqa: BLE001 -- corrupt data of any kind ends the recovery
+        ended = f"corrupt ({type(err).__name__}: {err})"
+    types = dict(channels.values())
+    return msgs, types, ended
+
+
+def _mcap_files(path: Path) -> list[Path]:
+    """MCAP files in the folder and in unfinished split folders one level down."""
+    files = sorted(path.glob("*.mcap"))
+    files += sorted(p for p in path.glob("*/*.mcap") if p.is_file())
+    return files
+
+
+def open_bag(path) -> Bag:
+    """Open a recording folder (see the module docstring) for reading.
+
+    The splits listed in metadata.yaml are read with rosbags' AnyReader. MCAP files it
+    cannot read -- not listed (a split that was being written when the recorder was
+    killed), unindexed or truncated -- are read sequentially as far as they are intact;
+    ``Bag.notes`` says per file how many messages were recovered, and a
+    :class:`BagRecoveryWarning` is issued. BagError if the folder does not exist, holds no
+    MCAP file, or nothing in it is readable.
+    """
+    path = Path(path)
+    if not path.exists():
+        raise BagError(f"bag {str(path)!r} does not exist")
+    if path.is_file():
+        raise BagError(f"bag {str(path)!r} is a file; give the bag folder (the one with "
+                       f"{METADATA} and the .mcap splits)")
+    store = typestore()
+    listed = _listed_files(path)
+    all_files = _mcap_files(path)
+    if not all_files and not listed:
+        raise BagError(f"bag {str(path)!r}: no {METADATA} and no .mcap file in it; not a bag")
+    notes: list[str] = []
+    topics: dict[str, str] = {}
+    counts: dict[str, int] = {}
+    indexed: list[Path] = []
+    if listed is not None:
+        missing = [p for p in listed if not p.is_file()]
+        if missing:
+            notes.append(f"files listed in {METADATA} are missing: "
+                         + ", ".join(p.name for p in missing))
+        else:
+            try:
+                from rosbags.highlevel import AnyReader
+
+                with AnyReader([path]) as reader:
+                    for conn in reader.connections:
+                        topics[conn.topic] = conn.msgtype
+                        counts[conn.topic] = counts.get(conn.topic, 0) + conn.msgcount
+                indexed = list(listed)
+            except Exception as err:  # noqa: BLE001 -- unreadable index: recover below
+                notes.append(f"rosbags could not open the bag ({err}); reading its files "
+                             f"sequentially instead")
+                topics.clear()
+                counts.clear()
+    else:
+        notes.append(f"no {METADATA} (the recording was not closed)")
+    to_recover = [p for p in all_files if p not in indexed]
+    recovered: list[tuple[int, str, bytes]] = []
+    for file in to_recover:
+        msgs, types, ended = _recover_mcap(file, store)
+        for topic, msgtype in types.items():
+            if topic in topics and topics[topic] != msgtype:
+                raise BagError(f"bag {str(path)!r}: topic {topic!r} has type {topics[topic]!r} "
+                               f"in one file and {msgtype!r} in {file.name}")
+            topics[topic] = msgtype
+        for _, topic, _ in msgs:
+            counts[topic] = counts.get(topic, 0) + 1
+        recovered.extend(msgs)
+        expected = listed.get(file, -1) if listed else -1
+        if ended == "complete" and (expected < 0 or expected == len(msgs)):
+            continue        # intact, only read sequentially
+        span = (f", log time {msgs[0][0] / NS_PER_S:.3f} .. {msgs[-1][0] / NS_PER_S:.3f} s"
+                if msgs else "")
+        of = f" of {expected} listed" if expected >= 0 else ""
+        state = "unfinished split" if file.parent != path else "split"
+        lost = ("no message lost" if expected == len(msgs)
+                else "the rest of it is lost")
+        notes.append(f"{state} {file.relative_to(path)} {ended}: recovered {len(msgs)}{of} "
+                     f"messages{span}; {lost}")
+    recovered.sort(key=lambda m: m[0])
+    if not indexed and not recovered:
+        raise BagError(f"bag {str(path)!r}: no readable messages ({'; '.join(notes)})")
+    bag = Bag(path=path, topics=topics, counts=counts, files=indexed + to_recover,
+              notes=notes, _indexed=indexed, _recovered=recovered, _store=store)
+    if notes:
+        warnings.warn(f"bag {str(path)!r}: " + "; ".join(notes), BagRecoveryWarning,
+                      stacklevel=2)
+    return bag
+
+
+# --- the rig's record -----------------------------------------------------------------
+
+@dataclass
+class RigRecord:
+    """The rig's signals from a bag, on the time base of joint_states (SI units).
+
+    t: s, header stamps of joint_states (simulation time).
+    u: V, applied voltage at t (zero-order hold of applied_voltage, else of motor_voltage,
+        0 V before the first command).
+    theta_u, theta_l: rad, encoder angles (quantised) from joint_states.
+    x0, y0: m, LVDT readings at t (latest sample at or before t), None if not recorded.
+    brake_force: N at t, None if not recorded.
+    omega_u, omega_l: rad/s from joint_states_filtered at t, None if not recorded.
+    r: m, radial displacement from lateral_filtered at t, None if not recorded.
+    The optional streams are NaN at times they do not cover: before their first sample,
+    and in gaps longer than 2.5 of their median sample intervals (a topic that lost
+    messages, or started later than joint_states).
+    notes: what was recovered from an unclosed or truncated bag (empty if it was clean).
+    """
+
+    t: np.ndarray
+    u: np.ndarray
+    theta_u: np.ndarray
+    theta_l: np.ndarray
+    x0: np.ndarray | None = None
+    y0: np.ndarray | None = None
+    brake_force: np.ndarray | None = None
+    omega_u: np.ndarray | None = None
+    omega_l: np.ndarray | None = None
+    r: np.ndarray | None = None
+    notes: tuple[str, ...] = ()
+
+
+def _hold(t_src: np.ndarray, v_src: np.ndarray, t: np.ndarray, before=None,
+          max_gap: float | None = None) -> np.ndarray:
+    """Zero-order hold of samples (t_src, v_src) at times t (latest sample at or before t).
+
+    Before the first sample: ``before`` if given, else the first sample's value.
+    ``max_gap`` (s): NaN where the latest sample is older than this, and before the
+    first sample -- for sampled streams, so a gap is not hidden by the hold.
+    """
+    order = np.argsort(t_src, kind="stable")
+    t_src, v_src = t_src[order], v_src[order]
+    idx = np.searchsorted(t_src, t, side="right") - 1
+    out = v_src[np.clip(idx, 0, None)].astype(float)
+    if max_gap is not None:
+        out[(idx < 0) | (t - t_src[np.clip(idx, 0, None)] > max_gap)] = np.nan
+    elif before is not None:
+        out[idx < 0] = before
+    return out
+
+
+def _stream_gap(t_src: np.ndarray) -> float:
+    """Gap (s) beyond which a sampled stream counts as missing: 2.5 median intervals."""
+    if t_src.size < 2:
+        return np.inf
+    return 2.5 * float(np.median(np.diff(np.sort(t_src))))
+
+
+def _align(o: int, n: int) -> int:
+    return o + (-o) % n
+
+
+def _u32(data, o: int) -> int:
+    return struct.unpack_from("<I", data, 4 + o)[0]
+
+
+def _skip_header(data) -> int:
+    """Payload offset after std_msgs/Header (stamp, frame_id) in little-endian CDR."""
+    return 12 + _u32(data, 8)
+
+
+def _float64_offsets(data, msgtype: str, fields) -> list[int] | None:
+    """Payload offsets of the float64 ``fields`` of one CDR message (None: unsupported).
+
+    fields: "stamp" (two offsets: int32 sec, uint32 nanosec), "data", "vector.x|y",
+    "wrench.force.x", or ("position"|"velocity"|"effort", index) of a JointState.
+    """
+    offsets: list[int] = []
+    if msgtype == "std_msgs/msg/Float64":
+        named = {"data": 0}
+    elif msgtype in ("geometry_msgs/msg/Vector3Stamped", "geometry_msgs/msg/WrenchStamped"):
+        o = _align(_skip_header(data), 8)
+        named = ({"vector.x": o, "vector.y": o + 8} if msgtype.endswith("Vector3Stamped")
+                 else {"wrench.force.x": o, "wrench.torque.z": o + 40})
+    elif msgtype == "sensor_msgs/msg/JointState":
+        o = _align(_skip_header(data), 4)
+        n, o = _u32(data, o), o + 4
+        for _ in range(n):
+            o = _align(o, 4)
+            o += 4 + _u32(data, o)
+        named = {}
+        for seq in ("position", "velocity", "effort"):
+            o = _align(o, 4)
+            n, o = _u32(data, o), o + 4
+            if n:
+                o = _align(o, 8)
+            named.update({(seq, k): o + 8 * k for k in range(n)})
+            o += 8 * n
+    else:
+        return None
+    for f in fields:
+        if f == "stamp":
+            offsets += [0, 4]
+        elif f in named:
+            offsets.append(named[f])
+        else:
+            return None
+    return offsets
+
+
+def _field_value(msg, f):
+    if f == "stamp":
+        return stamp_seconds(msg.header.stamp)
+    if isinstance(f, tuple):
+        return getattr(msg, f[0])[f[1]]
+    for part in f.split("."):
+        msg = getattr(msg, part)
+    return msg
+
+
+def _columns(store, msgtype: str, datas: list, fields, topic: str = "") -> np.ndarray:
+    """(n, len(fields)) float array of the fields of n serialized messages.
+
+    Fast path: when every message has the same length and is little-endian CDR, the
+    fields sit at the same byte offsets in each; they are read with numpy from one
+    buffer, and checked against rosbags' decoding of the first and last message.
+    Otherwise (or if that check fails) every message is decoded with rosbags.
+    """
+    n = len(datas)
+    lengths = {len(d) for d in datas}
+    fast = None
+    if len(lengths) == 1 and all(d[1] == 1 for d in (datas[0], datas[-1])):
+        try:
+            offs = _float64_offsets(datas[0], msgtype, fields)
+        except struct.error:
+            offs = None
+        if offs is not None:
+            buf = np.frombuffer(b"".join(bytes(d) for d in datas), dtype=np.uint8)
+            buf = buf.reshape(n, lengths.pop())
+            if np.all(buf[:, 1] == 1):
+                out, k = np.empty((n, len(fields))), 0
+                for j, f in enumerate(fields):
+                    if f == "stamp":
+                        sec = buf[:, 4 + offs[k]:8 + offs[k]].copy().view("<i4")[:, 0]
+                        nsec = buf[:, 8 + offs[k]:12 + offs[k]].copy().view("<u4")[:, 0]
+                        out[:, j] = sec + nsec * 1e-9
+                        k += 2
+                    else:
+                        out[:, j] = buf[:, 4 + offs[k]:12 + offs[k]].copy().view("<f8")[:, 0]
+                        k += 1
+                fast = out
+    if fast is not None:
+        for i in (0, n - 1):
+            msg = store.deserialize_cdr(datas[i], msgtype)
+            if [_field_value(msg, f) for f in fields] != fast[i].tolist():
+                fast = None
+                break
+    if fast is not None:
+        return fast
+    rows = []
+    for i, d in enumerate(datas):
+        try:
+            msg = store.deserialize_cdr(d, msgtype)
+        except Exception as err:  # noqa: BLE001 -- a corrupt message is bad input
+            raise BagError(f"topic {topic!r}: message {i} is not a valid {msgtype}: "
+                           f"{err}") from None
+        try:
+            rows.append([_field_value(msg, f) for f in fields])
+        except IndexError:
+            rows.append([np.nan] * len(fields))    # e.g. a JointState without velocities
+    return np.asarray(rows, dtype=float).reshape(n, len(fields))
+
+
+def _joint_index(names, wanted: str, topic: str) -> int:
+    try:
+        return list(names).index(wanted)
+    except ValueError:
+        raise BagError(f"topic {topic!r}: no joint {wanted!r} in names {list(names)!r}") from None
+
+
+def read_record(path, namespace: str = "") -> RigRecord:
+    """The rig's record from a bag folder (see :class:`RigRecord`).
+
+    Needs joint_states and applied_voltage or motor_voltage in ``namespace``; BagError
+    names the missing topics (and lists the ones present). The voltages have no header:
+    each is placed at the stamp of the joint_states message received just before it
+    (see VOLTAGE_MATCH_S), else via its log time mapped through the log times of
+    joint_states, so the record is right whether the recorder ran on simulated or wall
+    time.
+    """
+    bag = open_bag(path)
+    name = {key: topic_name(key, namespace) for key in TOPIC_TYPES}
+    js = name[interface.JOINT_STATES]
+    voltage_topics = [name[interface.APPLIED_VOLTAGE], name[interface.MOTOR_VOLTAGE]]
+    missing = [js] if js not in bag.topics else []
+    if not any(v in bag.topics for v in voltage_topics):
+        missing.append(" or ".join(voltage_topics))
+    if missing:
+        raise BagError(f"bag {str(path)!r}: missing topic(s) {', '.join(missing)}; "
+                       f"it has {sorted(bag.topics) or 'no topics'}")
+    for topic in bag.topics:
+        if topic in name.values():
+            key = next(k for k, v in name.items() if v == topic)
+            if bag.topics[topic] != TOPIC_TYPES[key]:
+                raise BagError(f"bag {str(path)!r}: topic {topic!r} has type "
+                               f"{bag.topics[topic]!r}, expected {TOPIC_TYPES[key]!r}")
+
+    wanted = [js, *voltage_topics, name[interface.LATERAL_DISPLACEMENT],
+              name[interface.BRAKE_FORCE], name[interface.JOINT_STATES_FILTERED],
+              name[interface.LATERAL_FILTERED]]
+    raw: dict[str, tuple[list, list]] = {topic: ([], []) for topic in wanted}
+    # per voltage message, the joint_states message received just before it (-1: none)
+    after_js: dict[str, list[int]] = {topic: [] for topic in voltage_topics}
+    n_js = 0
+    for topic, _, log_ns, data in bag.messages(wanted):
+        raw[topic][0].append(log_ns)
+        raw[topic][1].append(data)
+        if topic == js:
+            n_js += 1
+        elif topic in after_js:
+            after_js[topic].append(n_js - 1)
+    store = bag.store
+    cols: dict[str, list | np.ndarray] = {}
+    logs, datas = raw[js]
+    log_js = logs
+    if datas:
+        first = store.deserialize_cdr(datas[0], TOPIC_TYPES[interface.JOINT_STATES])
+        iu = _joint_index(first.name, interface.JOINTS[0], js)
+        il = _joint_index(first.name, interface.JOINTS[1], js)
+        cols[js] = _columns(store, "sensor_msgs/msg/JointState", datas,
+                            ["stamp", ("position", iu), ("position", il)], js)
+    for topic in voltage_topics:
+        logs, datas = raw[topic]
+        if datas:
+            values = _columns(store, "std_msgs/msg/Float64", datas, ["data"], topic)
+            cols[topic] = np.column_stack([np.asarray(logs, dtype=float) / NS_PER_S,
+                                           values[:, 0]])
+    topic = name[interface.LATERAL_DISPLACEMENT]
+    if raw[topic][1]:
+        cols[topic] = _columns(store, "geometry_msgs/msg/Vector3Stamped", raw[topic][1],
+                               ["stamp", "vector.x", "vector.y"], topic)
+    topic = name[interface.BRAKE_FORCE]
+    if raw[topic][1]:
+        cols[topic] = _columns(store, "geometry_msgs/msg/WrenchStamped", raw[topic][1],
+                               ["stamp", "wrench.force.x"], topic)
+    topic = name[interface.JOINT_STATES_FILTERED]
+    if raw[topic][1]:
+        first = store.deserialize_cdr(raw[topic][1][0], "sensor_msgs/msg/JointState")
+        fu = _joint_index(first.name, interface.JOINTS[0], topic)
+        fl = _joint_index(first.name, interface.JOINTS[1], topic)
+        cols[topic] = _columns(store, "sensor_msgs/msg/JointState", raw[topic][1],
+                               ["stamp", ("velocity", fu), ("velocity", fl)], topic)
+    topic = name[interface.LATERAL_FILTERED]
+    if raw[topic][1]:
+        first = store.deserialize_cdr(raw[topic][1][0], "sensor_msgs/msg/JointState")
+        ir = _joint_index(first.name, interface.LATERAL_FILTERED_NAMES[2], topic)
+        cols[topic] = _columns(store, "sensor_msgs/msg/JointState", raw[topic][1],
+                               ["stamp", ("position", ir)], topic)
+    cols = {topic: cols.get(topic, []) for topic in wanted}
+    if not len(cols[js]):
+        raise BagError(f"bag {str(path)!r}: topic {js!r} has no readable messages")
+    arr = {k: np.asarray(v, dtype=float) if len(v) else np.empty((0, 3))
+           for k, v in cols.items()}
+    order = np.argsort(arr[js][:, 0], kind="stable")
+    t = arr[js][order, 0]
+    # log time -> stamp time, from joint_states (identity under sim time; wall -> sim else)
+    log_s = np.asarray(log_js, dtype=float)[order] / NS_PER_S
+    lo = np.argsort(log_s, kind="stable")
+
+    same_base = log_s.size < 2 or float(np.median(np.abs(log_s - t))) < SAME_TIME_BASE_S
+
+    def on_stamp_time(log_t: np.ndarray) -> np.ndarray:
+        if same_base:
+            return log_t
+        # extrapolate beyond the joint_states span at unit slope
+        inside = np.clip(log_t, log_s[lo][0], log_s[lo][-1])
+        return np.interp(inside, log_s[lo], t[lo]) + (log_t - inside)
+
+    stamps_received = arr[js][:, 0]      # in the order they were written
+
+    def voltage_times(topic: str, delay: float) -> np.ndarray:
+        """Stamp time of each voltage message: the stamp of the joint_states message
+        received just before it (the plant publishes applied_voltage right after the
+        joint_states of the same tick), plus ``delay``; from the log time where there is
+        none, or where that is more than VOLTAGE_MATCH_S later (a gap in joint_states).
+        The log time alone is as coarse as the /clock period under simulated time."""
+        by_log = on_stamp_time(arr[topic][:, 0])
+        idx = np.asarray(after_js[topic], dtype=int)
+        by_js = np.where(idx >= 0, stamps_received[np.clip(idx, 0, None)] + delay, by_log)
+        return np.where(by_log - by_js > VOLTAGE_MATCH_S, by_log, by_js)
+
+    applied = name[interface.APPLIED_VOLTAGE]
+    if arr[applied].size:
+        u = _hold(voltage_times(applied, 0.0), arr[applied][:, 1], t)
+    elif arr[voltage_topics[1]].size:
+        # a command received after the stamp-t tick is applied from the next tick on
+        mv = voltage_times(voltage_topics[1], 1e-9)
+        u = _hold(mv, arr[voltage_topics[1]][:, 1], t, before=0.0)
+    else:
+        raise BagError(f"bag {str(path)!r}: topics {voltage_topics} have no readable messages")
+
+    def held(topic: str, column: int):
+        a = arr[topic]
+        if not a.size:
+            return None
+        return _hold(a[:, 0], a[:, column], t, max_gap=_stream_gap(a[:, 0]))
+
+    lat = name[interface.LATERAL_DISPLACEMENT]
+    jf = name[interface.JOINT_STATES_FILTERED]
+    return RigRecord(
+        t=t, u=u, theta_u=arr[js][order, 1], theta_l=arr[js][order, 2],
+        x0=held(lat, 1), y0=held(lat, 2), brake_force=held(name[interface.BRAKE_FORCE], 1),
+        omega_u=held(jf, 1), omega_l=held(jf, 2), r=held(name[interface.LATERAL_FILTERED], 1),
+        notes=tuple(bag.notes))
+
+
+def read_events(path, namespace: str = "") -> list[dict]:
+    """The experiment's step events in the bag (JSON objects of ``<ns>/experiment_event``,
+    in log-time order); [] if the topic was not recorded. BagError on a malformed one."""
+    import json
+
+    bag = open_bag(path)
+    topic = topic_name(TOPIC_EXPERIMENT_EVENT, namespace)
+    if topic not in bag.topics:
+        return []
+    events = []
+    for _, log_ns, msg in bag.decoded([topic]):
+        try:
+            ev = json.loads(msg.data)
+        except ValueError as err:
+            raise BagError(f"bag {str(path)!r}: {topic} at log time {log_ns / NS_PER_S:.3f} s "
+                           f"is not JSON: {msg.data[:80]!r} ({err})") from None
+        if isinstance(ev, dict):
+            events.append(ev)
+    return events
+
+
+def write_record(path, record: RigRecord, namespace: str = "",
+                 split_duration: float | None = None, compress: bool = True,
+                 clock_period: float | None = None) -> dict[str, int]:
+    """Write a :class:`RigRecord` as the rig's topics into a new recording folder.
+
+    Log time = the sample time (as a recorder on simulated time writes it). joint_states
+    carries theta_u, theta_l; applied_voltage is written at the first sample and at every
+    change of u; the optional signals go to lateral_displacement, brake_force,
+    joint_states_filtered (velocities) and lateral_filtered (x0, y0 and r; x0/y0 are
+    the record's LVDT readings, NaN if absent). ``clock_period`` (s) adds /clock.
+    Returns the message count per topic.
+    """
+    t = np.asarray(record.t, dtype=float)
+    n = t.size
+    for fname in ("u", "theta_u", "theta_l", "x0", "y0", "brake_force", "omega_u", "omega_l",
+                  "r"):
+        v = getattr(record, fname)
+        if v is not None and np.shape(v) != (n,):
+            raise BagError(f"record.{fname} has shape {np.shape(v)}, t has ({n},)")
+    if (record.omega_u is None) != (record.omega_l is None):
+        raise BagError("record.omega_u and record.omega_l must both be given or both None")
+    if (record.x0 is None) != (record.y0 is None):
+        raise BagError("record.x0 and record.y0 must both be given or both None")
+    name = {key: topic_name(key, namespace) for key in TOPIC_TYPES}
+    used = [interface.JOINT_STATES, interface.APPLIED_VOLTAGE]
+    if record.x0 is not None:
+        used.append(interface.LATERAL_DISPLACEMENT)
+    if record.brake_force is not None:
+        used.append(interface.BRAKE_FORCE)
+    if record.omega_l is not None:
+        used.append(interface.JOINT_STATES_FILTERED)
+    if record.r is not None:
+        used.append(interface.LATERAL_FILTERED)
+    if clock_period is not None:
+        used.append(interface.CLOCK)
+    u = np.asarray(record.u, dtype=float)
+    changes = np.flatnonzero(np.r_[True, u[1:] != u[:-1]])
+    next_clock = t[0] if n else 0.0
+    with BagWriter(path, split_duration=split_duration, compress=compress) as bag:
+        store = bag.store
+        for key in used:
+            bag.add_topic(name[key], TOPIC_TYPES[key])
+        change_set = set(changes.tolist())
+        for k in range(n):
+            tk = float(t[k])
+            ns = int(round(tk * NS_PER_S))
+            if clock_period is not None and tk >= next_clock:
+                bag.write_msg(name[interface.CLOCK], ns, clock(store, tk))
+                next_clock = tk + clock_period
+            bag.write_msg(name[interface.JOINT_STATES], ns, joint_state(
+                store, tk, interface.JOINTS, (record.theta_u[k], record.theta_l[k])))
+            if k in change_set:     # after joint_states of the same tick, as the plant
+                bag.write_msg(name[interface.APPLIED_VOLTAGE], ns, float64(store, u[k]))
+            if record.x0 is not None:
+                bag.write_msg(name[interface.LATERAL_DISPLACEMENT], ns,
+                              vector3_stamped(store, tk, record.x0[k], record.y0[k]))
+            if record.brake_force is not None:
+                bag.write_msg(name[interface.BRAKE_FORCE], ns, wrench_stamped(
+                    store, tk, record.brake_force[k], record.brake_force[k] * R_BRAKE))
+            if record.omega_l is not None:
+                bag.write_msg(name[interface.JOINT_STATES_FILTERED], ns, joint_state(
+                    store, tk, interface.JOINTS, (record.theta_u[k], record.theta_l[k]),
+                    (record.omega_u[k], record.omega_l[k])))
+            if record.r is not None:
+                x0 = record.x0[k] if record.x0 is not None else np.nan
+                y0 = record.y0[k] if record.y0 is not None else np.nan
+                bag.write_msg(name[interface.LATERAL_FILTERED], ns, joint_state(
+                    store, tk, interface.LATERAL_FILTERED_NAMES, (x0, y0, record.r[k])))
+        counts = dict(bag.counts)
+    return counts
+
+
+__all__ = ["BagError", "BagRecoveryWarning", "BagWriter", "Bag", "RigRecord", "TOPIC_TYPES",
+           "open_bag", "read_record", "read_events", "write_record", "check_output_folder",
+           "topic_name", "typestore"]

@@ -1,0 +1,278 @@
+"""The two rig models: torsional (4.1) and torsional + lateral (5.1).
+
+Both are written with the lower-disc speed omega_l = omega_u + d(alpha)/dt as
+a state instead of d(alpha)/dt (equivalent, model-notes), plus theta_u so the
+encoders can be simulated:
+
+* :class:`TorsionalModel` (4.1), state ``[theta_u, alpha, omega_u, omega_l]``::
+
+      J_u  d(omega_u)/dt = k_m u + k_theta alpha - T_fu(omega_u)
+      J_A  d(omega_l)/dt = -k_theta alpha - T_fl(omega_l)
+      d(alpha)/dt = omega_l - omega_u
+
+* :class:`FullModel` (5.1) in the frame co-rotating with the upper disc,
+  state ``[theta_u, alpha, x, y, omega_u, omega_l, xdot, ydot]``. The first
+  equation of (5.1) gives d(omega_u)/dt alone; the other three are linear in
+  (xddot, yddot, d(omega_l)/dt) with the symmetric mass matrix::
+
+      [[M, 0, -m_r e sin a], [0, M, m_r e cos a], [-m_r e sin a, m_r e cos a, J_C + m_r e^2]]
+
+  (M = m_r + m_t), solved in closed form. With the x/y constraints fixed the
+  lateral states are held at 0 and the lower equation becomes the torsional
+  one with J = J_C + m_r e^2 (= J_A by (3.23)).
+
+A *mode* says which discs stick: ``s_u``/``s_l`` are +1/-1 (slipping with
+that sign) or 0 (stuck: the speed is exactly 0 and the friction torque is
+the holding torque, the unknown of the constrained dynamics, model-notes).
+``fixed`` says whether the lateral constraints are locked.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from drill_sim.model.friction import (
+    BearingFriction,
+    LowerFriction,
+    UpperFriction,
+    bearing_friction,
+    lower_friction,
+    upper_friction,
+)
+from drill_sim.model.parameters import RigParameters
+
+
+@dataclass(frozen=True)
+class Accelerations:
+    """Right-hand side pieces at one state (or arrays of states), SI units."""
+
+    domega_u: object   # rad/s^2
+    domega_l: object   # rad/s^2
+    xddot: object      # m/s^2 (0 for the torsional model)
+    yddot: object
+    T_fu: object       # N m, upper friction (holding torque when stuck)
+    T_fl: object       # N m, lower friction (holding torque when stuck)
+
+
+class RigModel:
+    """Common part of both models: parameters, friction laws, holding torques."""
+
+    name = "rig"
+    integrator = "DOP853"       # default Runge-Kutta pair of the simulator (drill_sim.simulate.rk)
+    closed_form_stick = False   # lower-stick phases solved exactly (drill_sim.simulate.stick_phase)
+    state_names: tuple[str, ...] = ()
+    has_lateral = False
+    THETA_U = 0
+    ALPHA = 1
+
+    def __init__(self, params: RigParameters):
+        self.params = params
+        self.upper: UpperFriction = upper_friction(params)
+        self.lower: LowerFriction = lower_friction(params)
+        self.bearing: BearingFriction = bearing_friction(params)
+        self.n = len(self.state_names)
+        p = params
+        self._k_m, self._k_th, self._J_u = p.k_m, p.k_theta, p.J_u
+        self._J_lock = p.J_A_eff  # lower inertia about its axis, laterally fixed
+        # slip branches of the upper law as (offset, slope) per sign: T_fu = c + d w
+        self._up = {s: (self.upper.offset(s), self.upper.slope_of(s)) for s in (1, -1)}
+        self._mag = self.lower.magnitude
+
+    # -- upper disc: independent of the lower disc in both models (first eq. of 4.1/5.1)
+    def upper_holding_torque(self, alpha, u):
+        """Friction torque that keeps omega_u = 0: k_m u + k_theta alpha (N m)."""
+        return self._k_m * u + self._k_th * alpha
+
+    def upper_acceleration(self, alpha, omega_u, u, s_u, xp=math):
+        """d(omega_u)/dt and T_fu for upper mode s_u."""
+        if s_u == 0:
+            return 0.0 * omega_u, self.upper_holding_torque(alpha, u)
+        c, d = self._up[s_u]
+        T_fu = c + d * omega_u
+        return (self._k_m * u + self._k_th * alpha - T_fu) / self._J_u, T_fu
+
+    def lower_slip_torque(self, omega_l, s_l, xp=math):
+        """T_fl on the slip branch of sign s_l (N m)."""
+        return s_l * self._mag(s_l * omega_l, xp)
+
+    def state_scale(self) -> np.ndarray:
+        """Typical magnitude of each state, used to scale absolute tolerances."""
+        raise NotImplementedError  # pragma: no cover
+
+    def rest_state(self) -> np.ndarray:
+        return np.zeros(self.n)
+
+
+class TorsionalModel(RigModel):
+    """Model (4.1): lower disc laterally fixed; 4 states."""
+
+    name = "torsional"
+    integrator = "RK45"
+    closed_form_stick = True
+    state_names = ("theta_u", "alpha", "omega_u", "omega_l")
+    OMEGA_U = 2
+    OMEGA_L = 3
+
+    def accelerations(self, y, u, s_u, s_l, fixed=True, xp=math) -> Accelerations:
+        """All accelerations and friction torques in mode (s_u, s_l); y is the state
+        (a length-4 sequence; its entries may be arrays when xp is numpy)."""
+        alpha, omega_u, omega_l = y[1], y[2], y[3]
+        dwu, T_fu = self.upper_acceleration(alpha, omega_u, u, s_u, xp)
+        if s_l == 0:
+            T_fl = -self._k_th * alpha
+            dwl = 0.0 * omega_l
+        else:
+            T_fl = self.lower_slip_torque(omega_l, s_l, xp)
+            dwl = (-self._k_th * alpha - T_fl) / self._J_lock
+        zero = 0.0 * omega_l
+        return Accelerations(dwu, dwl, zero, zero, T_fu, T_fl)
+
+    def lower_holding_torque(self, y, u, s_u, fixed=True, xp=math):
+        """Friction torque that keeps omega_l = 0: -k_theta alpha (N m)."""
+        return -self._k_th * y[1]
+
+    def rhs(self, y, u, s_u, s_l, fixed=True) -> tuple:
+        """dy/dt in mode (s_u, s_l), scalar fast path (y: float sequence)."""
+        alpha, omega_u, omega_l = y[1], y[2], y[3]
+        k_th = self._k_th
+        if s_u == 0:
+            dwu = 0.0
+        else:
+            c, d = self._up[s_u]
+            dwu = (self._k_m * u + k_th * alpha - c - d * omega_u) / self._J_u
+        if s_l == 0:
+            dwl = 0.0
+        else:
+            dwl = (-k_th * alpha - s_l * self._mag(s_l * omega_l, math)) / self._J_lock
+        return (omega_u, omega_l - omega_u, dwu, dwl)
+
+    def state_scale(self) -> np.ndarray:
+        return np.array([1.0, 1.0, 1.0, 1.0])
+
+    def velocity_jump_lower(self, y: np.ndarray, new_omega_l: float,
+                            fixed: bool = True) -> np.ndarray:
+        """State after an impulsive torque on the lower disc sets omega_l."""
+        out = np.array(y, dtype=float)
+        out[self.OMEGA_L] = new_omega_l
+        return out
+
+    def lateral(self, Y):
+        """Co-rotating lateral position (x, y): zero for the torsional model."""
+        z = np.zeros(Y.shape[0])
+        return z, z
+
+
+class FullModel(RigModel):
+    """Model (5.1): torsional + lateral, co-rotating frame; 8 states."""
+
+    name = "full"
+    integrator = "DOP853"
+    has_lateral = True
+    state_names = ("theta_u", "alpha", "x", "y", "omega_u", "omega_l", "xdot", "ydot")
+    X, Y, OMEGA_U, OMEGA_L, XDOT, YDOT = 2, 3, 4, 5, 6, 7
+    LATERAL = (2, 3, 6, 7)
+
+    def __init__(self, params: RigParameters):
+        super().__init__(params)
+        p = params
+        self._M = p.m_r_eff + p.m_t
+        self._eps = p.m_r_eff * p.e_eff          # m_r e, kg m
+        self._J = p.J_C_eff + p.m_r_eff * p.e_eff ** 2
+        self._k, self._b = p.k_lat, p.b_lat
+        self._Jred = self._J - self._eps ** 2 / self._M   # > 0: J_C + m_r e^2 m_t / M
+
+    def _acc(self, y, u, s_u, s_l, fixed, xp):
+        """(domega_u, domega_l, xddot, yddot, T_fu, T_fl) of (5.1) in one pass.
+
+        With the lower disc stuck, d(omega_l)/dt = 0 is the extra equation and
+        T_fl the unknown (the holding torque). Written out in full because the
+        simulator calls it for every Runge-Kutta stage.
+        """
+        alpha, x, y_, wu, wl, xd, yd = y[1], y[2], y[3], y[4], y[5], y[6], y[7]
+        k_th = self._k_th
+        dwu, T_fu = self.upper_acceleration(alpha, wu, u, s_u, xp)
+        zero = 0.0 * wl
+        if fixed:
+            if s_l == 0:
+                return dwu, zero, zero, zero, T_fu, -k_th * alpha
+            T_fl = self.lower_slip_torque(wl, s_l, xp)
+            return dwu, (-k_th * alpha - T_fl) / self._J, zero, zero, T_fu, T_fl
+        M, eps, k, b = self._M, self._eps, self._k, self._b
+        c, s = xp.cos(alpha), xp.sin(alpha)
+        wu2, wl2 = wu * wu, wl * wl
+        # r2, r3: lateral equations with the omega_l-dot terms moved left (module doc)
+        r2 = M * (dwu * y_ + 2.0 * wu * yd + wu2 * x) - b * (xd - wu * y_) - k * x + eps * c * wl2
+        r3 = -M * (dwu * x + 2.0 * wu * xd - wu2 * y_) - b * (yd + wu * x) - k * y_ + eps * s * wl2
+        # r4: lower-disc equation without T_fl
+        r4 = (-eps * dwu * (x * c + y_ * s) - 2.0 * eps * wu * (xd * c + yd * s)
+              - eps * wu2 * (x * s - y_ * c) - k_th * alpha)
+        if s_l == 0:
+            xdd, ydd = r2 / M, r3 / M
+            return dwu, zero, xdd, ydd, T_fu, r4 + eps * (s * xdd - c * ydd)
+        T_fl = self.lower_slip_torque(wl, s_l, xp)
+        es, ec = eps * s, eps * c
+        dwl = (r4 - T_fl + (es * r2 - ec * r3) / M) / self._Jred
+        return dwu, dwl, (r2 + es * dwl) / M, (r3 - ec * dwl) / M, T_fu, T_fl
+
+    def accelerations(self, y, u, s_u, s_l, fixed=False, xp=math) -> Accelerations:
+        return Accelerations(*self._acc(y, u, s_u, s_l, fixed, xp))
+
+    def lower_holding_torque(self, y, u, s_u, fixed=False, xp=math):
+        """Friction torque that keeps omega_l = 0, from the mass-matrix system with
+        T_fl as unknown and d(omega_l)/dt = 0 as extra equation (model-notes)."""
+        return self._acc(y, u, s_u, 0, fixed, xp)[5]
+
+    def rhs(self, y, u, s_u, s_l, fixed=False) -> tuple:
+        """dy/dt in mode (s_u, s_l, fixed), scalar path (y: float sequence)."""
+        dwu, dwl, xdd, ydd, _, _ = self._acc(y, u, s_u, s_l, fixed, math)
+        wu, wl = y[4], y[5]
+        if fixed:
+            return (wu, wl - wu, 0.0, 0.0, dwu, dwl, 0.0, 0.0)
+        return (wu, wl - wu, y[6], y[7], dwu, dwl, xdd, ydd)
+
+    def state_scale(self) -> np.ndarray:
+        return np.array([1.0, 1.0, 1e-3, 1e-3, 1.0, 1.0, 1e-2, 1e-2])
+
+    def lateral(self, Y):
+        return Y[:, self.X], Y[:, self.Y]
+
+    # -- impulsive velocity maps (perturbations, fixing the constraints) ----------
+    def velocity_jump_lower(self, y: np.ndarray, new_omega_l: float,
+                            fixed: bool = False) -> np.ndarray:
+        """State after an impulsive torque on the lower disc sets omega_l.
+
+        The impulse P enters only the lower equation of (5.1): the mass matrix
+        gives M dxdot - m_r e sin(a) dw = 0, M dydot + m_r e cos(a) dw = 0, so
+        the lateral velocities change with omega_l; omega_u does not.
+        """
+        out = np.array(y, dtype=float)
+        dw = new_omega_l - out[self.OMEGA_L]
+        out[self.OMEGA_L] = new_omega_l
+        if not fixed:
+            s, c = math.sin(out[self.ALPHA]), math.cos(out[self.ALPHA])
+            out[self.XDOT] += self._eps * s * dw / self._M
+            out[self.YDOT] -= self._eps * c * dw / self._M
+        return out
+
+    def fix_lateral(self, y: np.ndarray) -> np.ndarray:
+        """State right after the x/y constraints lock: the disc is re-centred
+        (x = y = 0) and an impulse on the lateral coordinates stops it; through
+        the mass matrix that impulse changes omega_l by
+        m_r e (sin(a) xdot - cos(a) ydot) / (J_C + m_r e^2)."""
+        out = np.array(y, dtype=float)
+        s, c = math.sin(out[self.ALPHA]), math.cos(out[self.ALPHA])
+        xd, yd = out[self.XDOT], out[self.YDOT]
+        if out[self.OMEGA_L] != 0.0:
+            out[self.OMEGA_L] += self._eps * (s * xd - c * yd) / self._J
+        out[[self.X, self.Y, self.XDOT, self.YDOT]] = 0.0
+        return out
+
+
+def make_model(params: RigParameters) -> RigModel:
+    """The model selected by ``params.model``."""
+    if params.model == "full":
+        return FullModel(params)
+    return TorsionalModel(params)

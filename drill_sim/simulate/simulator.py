@@ -1,0 +1,843 @@
+"""Event-driven simulation of the rig's Filippov system with exact stick phases.
+
+The flow is split into *phases* of constant mode (which disc sticks, whether
+the x/y constraints are locked). Within a phase the vector field is smooth
+and is integrated by a lean embedded Runge-Kutta pair of :mod:`drill_sim.simulate.rk`
+(DOP853 or Dormand-Prince 5(4), the model's choice); a stuck disc's speed is
+held at exactly 0 and its friction torque is the holding torque of the
+constrained dynamics. The torsional model's lower-stick phases are linear and
+are solved in closed form (:mod:`drill_sim.simulate.stick_phase`). A phase ends at an event, located
+on the step's dense output to ``event_tol`` seconds (methods-notes):
+
+* slip -> stick: the speed reaches 0 and the holding torque lies in the stick
+  interval; slip -> slip of the other sign if it does not;
+* stick -> slip: the holding torque leaves the stick interval (the phase ends
+  just past the crossing, so the new slip phase starts with the net torque
+  pointing the right way and cannot re-stick spuriously);
+* time events: schedule breakpoints, perturbations (hold, kick, release or fix
+  the lateral constraints), the end of the run.
+
+Velocity events are also found when the speed dips through 0 and back within
+one step (turning-point check on the interpolant), so short reversals and
+grazing contacts are not stepped over. Runs are deterministic: same inputs,
+same floating-point results.
+
+:func:`simulate` runs a whole experiment; :class:`Simulator` advances step by
+step for callers that get their voltage as they go (the ROS plant).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from drill_sim.model.friction import brake_torque
+from drill_sim.model.inputs import (
+    FixLateral,
+    Hold,
+    InputError,
+    Kick,
+    ReleaseLateral,
+    Voltage,
+    check_perturbation,
+)
+from drill_sim.model.models import RigModel
+from drill_sim.simulate import rk
+from drill_sim.simulate.roots import brent_root
+from drill_sim.simulate.stick_phase import TorsionalStickPhase
+
+# Default relative tolerance: the stick-slip period and peak speed at 3 V then agree
+# with a rtol-1e-10 reference to a few 1e-6 (bench/accuracy_sweep.py), far inside 1e-4.
+DEFAULT_RTOL = 1e-5
+
+
+class SimulationError(RuntimeError):
+    """The simulation cannot go on (e.g. endless switching at one instant)."""
+
+
+@dataclass(frozen=True)
+class Event:
+    """A discrete event of a run: ``kind`` is e.g. ``stick_lower``, ``slip_lower``
+    (``detail`` = direction +1/-1), ``reverse_lower``, ``stick_upper``, ``hold_start``,
+    ``kick``, ``release_lateral``, ``voltage_step``."""
+
+    t: float
+    kind: str
+    detail: float = 0.0
+
+
+@dataclass(frozen=True)
+class Mode:
+    """s_u, s_l: +1/-1 slipping with that sign, 0 stuck; fixed: x/y constraints locked;
+    held: the lower disc is held still by a perturbation."""
+
+    s_u: int
+    s_l: int
+    fixed: bool
+    held: bool = False
+
+
+class _Steps:
+    """Accepted steps of the run, kept for dense output.
+
+    Each record is (t0, h, y0, K, segment, fun, y1): the Runge-Kutta stages are
+    kept as they come and turned into interpolation coefficients only for the
+    steps a caller samples (DOP853 needs three more right-hand sides for that).
+    """
+
+    def __init__(self, method: rk.Method = rk.DOP853):
+        self.method = method
+        self.records: list = []
+        self._t0: np.ndarray | None = None
+        self._dense: dict = {}
+
+    def add(self, t0, h, y0, K, seg, fun, y1):
+        self.records.append((t0, h, y0, K, seg, fun, y1))
+        self._t0 = None
+
+    def coefficients(self, i: int) -> np.ndarray:
+        Cm = self._dense.get(i)
+        if Cm is None:
+            t0, h, y0, K, _, fun, y1 = self.records[i]
+            Cm = self._dense[i] = self.method.dense(fun, t0, y0, h, K, y1)
+        return Cm
+
+    def starts(self) -> np.ndarray:
+        if self._t0 is None or self._t0.size != len(self.records):
+            self._t0 = np.fromiter((r[0] for r in self.records), float, len(self.records))
+        return self._t0
+
+    def evaluate(self, k: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """States at times t inside steps k (arrays), and their segment indices.
+
+        Polynomial steps use their interpolant; closed-form phases (records whose
+        stages are None) evaluate their exact solution."""
+        n = len(self.records[0][2])
+        Y = np.empty((t.size, n))
+        seg = np.array([self.records[i][4] for i in k], dtype=int)
+        analytic = np.array([self.records[i][3] is None for i in k], dtype=bool)
+        for i in np.unique(k[analytic]):
+            sel = k == i
+            Y[sel] = self.records[i][5].states(t[sel])
+        poly = ~analytic
+        if poly.any():
+            kp, tp = k[poly], t[poly]
+            uniq, inv = np.unique(kp, return_inverse=True)
+            recs = [self.records[i] for i in uniq]
+            t0 = np.array([r[0] for r in recs])
+            h = np.array([r[1] for r in recs])
+            y0 = np.array([r[2] for r in recs], dtype=float)
+            Cm = np.array([self.coefficients(int(i)) for i in uniq])  # (m, n, d)
+            s = (tp - t0[inv]) / h[inv]
+            powers = s[:, None] ** np.arange(1, Cm.shape[2] + 1)
+            Y[poly] = y0[inv] + np.einsum("knj,kj->kn", Cm[inv], powers)
+        return Y, seg
+
+    def span(self) -> tuple[float, float]:
+        first, last = self.records[0], self.records[-1]
+        return first[0], last[0] + last[1]
+
+
+class _Ahead:
+    """A step taken past the requested time by a streaming simulator (see _phase)."""
+
+    def __init__(self, t0, h, y0, K, y1, f1, fun, voltage, mode, event, h_next, err_old,
+                 method, Q=None):
+        self.t0, self.h, self.y0, self.K, self.y1, self.f1 = t0, h, y0, K, y1, f1
+        self.t1 = t0 + h
+        self.fun, self.voltage, self.mode, self.event = fun, voltage, mode, event
+        self.h_next, self.err_old, self.method, self._Q = h_next, err_old, method, Q
+
+    def state(self, t: float) -> np.ndarray:
+        if self._Q is None:
+            self._Q = self.method.dense(self.fun, self.t0, self.y0, self.h, self.K, self.y1)
+        return rk.evaluate(self.y0, self._Q, (t - self.t0) / self.h)
+
+
+@dataclass(frozen=True)
+class Segment:
+    """A phase of constant mode over [t0, t1] under one voltage."""
+
+    t0: float
+    t1: float
+    mode: Mode
+    voltage: Voltage
+
+
+class Simulator:
+    """Advance the rig from its current state, phase by phase.
+
+    Parameters follow ``scipy.integrate.solve_ivp``: ``rtol`` and ``atol``
+    (absolute, per state or scalar; default ``rtol * model.state_scale()``),
+    ``max_step`` (s), ``method`` ("RK45" or "DOP853"; default the model's
+    ``integrator``: RK45 for the 4-state torsional model, whose cheap right-hand
+    side favours few stage combinations, DOP853 for the 8-state full model,
+    whose lateral oscillation favours large high-order steps). ``event_tol`` is
+    the accuracy of event times (s).
+    """
+
+    def __init__(self, model: RigModel, y0=None, t0: float = 0.0, rtol: float = DEFAULT_RTOL,
+                 atol=None, max_step: float = 1.0, event_tol: float = 1e-12,
+                 lateral_fixed: bool | None = None, keep_dense: bool = True,
+                 method: str | None = None):
+        self.model = model
+        self.n = model.n
+        y = model.rest_state() if y0 is None else np.array(y0, dtype=float)
+        if y.shape != (self.n,) or not np.all(np.isfinite(y)):
+            raise InputError(f"initial state must be {self.n} finite numbers "
+                             f"{model.state_names}, got {y0!r}")
+        if not (rtol > 0 and max_step > 0):
+            raise InputError(f"rtol {rtol!r} and max_step {max_step!r} must be > 0")
+        self.rtol = float(rtol)
+        self.atol = (rtol * model.state_scale() if atol is None
+                     else np.broadcast_to(np.asarray(atol, dtype=float), (self.n,)).copy())
+        self.atol_list = self.atol.tolist()
+        self.max_step = float(max_step)
+        self.event_tol = float(event_tol)
+        self.t = float(t0)
+        self.y = y
+        if lateral_fixed is None:
+            lateral_fixed = (not model.has_lateral) or model.params.lateral_fixed
+        if model.has_lateral and lateral_fixed:
+            y[list(model.LATERAL)] = 0.0
+        self.fixed = bool(lateral_fixed)
+        self.held = False
+        self.s_u = self._sign(y[model.OMEGA_U])
+        self.s_l = self._sign(y[model.OMEGA_L])
+        method = method or model.integrator
+        if method not in rk.METHODS:
+            raise InputError(f"unknown integration method {method!r} "
+                             f"(choose {', '.join(rk.METHODS)})")
+        self.method = rk.METHODS[method]
+        self.keep_dense = keep_dense
+        self.steps = _Steps(self.method)
+        self.segments: list[Segment] = []
+        self.events: list[Event] = []
+        self.n_steps = 0
+        self.n_rejected = 0
+        self.n_rhs = 0
+        self._h = None
+        self._fresh = True
+        self._ahead: _Ahead | None = None
+        self._hold_end: dict = {}
+        self._hold_end_t: float | None = None
+        self._err_old = 1e-4
+        #: event kinds that end advance() early (e.g. {"stick_lower"}: a Poincare section
+        #: at the stick onset); advance() then returns the event, see ``stopped``
+        self.stop_events: frozenset = frozenset()
+        self.stopped: Event | None = None
+
+    # ------------------------------------------------------------------ helpers
+    @staticmethod
+    def _sign(v: float) -> int:
+        return 1 if v > 0 else (-1 if v < 0 else 0)
+
+    @property
+    def mode(self) -> Mode:
+        return Mode(self.s_u, self.s_l, self.fixed, self.held)
+
+    def _holding(self, disc: str, y, u, s_u=None):
+        m = self.model
+        if disc == "upper":
+            return m.upper_holding_torque(y[m.ALPHA], u)
+        return m.lower_holding_torque(y, u, self.s_u if s_u is None else s_u, self.fixed)
+
+    def _interval(self, disc: str):
+        f = self.model.upper if disc == "upper" else self.model.lower
+        return f.lo, f.hi
+
+    def _decide(self, disc: str, y, u, current: int) -> int:
+        """Mode of a disc whose speed is exactly 0: stick if the holding torque
+        fits the stick interval, else slip towards the net torque."""
+        T = self._holding(disc, y, u)
+        lo, hi = self._interval(disc)
+        tol = 1e-12 * max(1.0, abs(hi), abs(lo))
+        if current > 0 and T >= hi - tol:
+            return 1          # just released upwards: keep going
+        if current < 0 and T <= lo + tol:
+            return -1
+        if lo <= T <= hi:
+            return 0
+        return 1 if T > hi else -1
+
+    def _resolve(self, u, forced: dict | None = None):
+        """Make every disc at rest consistent with its holding torque."""
+        forced = forced or {}
+        m = self.model
+        y = self.y
+        for disc, idx in (("upper", m.OMEGA_U), ("lower", m.OMEGA_L)):
+            attr = "s_u" if disc == "upper" else "s_l"
+            if disc in forced:
+                setattr(self, attr, forced[disc])
+                continue
+            if disc == "lower" and self.held:
+                self.s_l = 0
+                continue
+            if y[idx] != 0.0:
+                setattr(self, attr, self._sign(y[idx]))
+                continue
+            new = self._decide(disc, y, u, getattr(self, attr))
+            old = getattr(self, attr)
+            if new != old:
+                kind = (f"stick_{disc}" if new == 0 else
+                        (f"slip_{disc}" if old == 0 else f"reverse_{disc}"))
+                self.events.append(Event(self.t, kind, float(new)))
+            setattr(self, attr, new)
+
+    def _phase_function(self, voltage: Voltage):
+        m = self.model
+        s_u, s_l, fixed = self.s_u, self.s_l, self.fixed
+        rhs = m.rhs
+        counter = self
+
+        if voltage.kind == "constant":
+            u = voltage.constant
+
+            def fun(t, y):
+                counter.n_rhs += 1
+                return rhs(y, u, s_u, s_l, fixed)
+        else:
+            value = voltage.value
+
+            def fun(t, y):
+                counter.n_rhs += 1
+                return rhs(y, value(t), s_u, s_l, fixed)
+        return fun
+
+    # ------------------------------------------------------------------ events
+    def _event_checks(self):
+        """Switching surfaces of the current mode: (disc, kind, state index, sign).
+
+        'speed': a slipping disc, event when s * omega reaches 0; 'hold': a stuck disc
+        (not held by a perturbation), event when its holding torque leaves the stick
+        interval.
+        """
+        m = self.model
+        checks = []
+        for disc, idx, s in (("upper", m.OMEGA_U, self.s_u), ("lower", m.OMEGA_L, self.s_l)):
+            if s != 0:
+                checks.append((disc, "speed", idx, s))
+            elif not (disc == "lower" and self.held):
+                checks.append((disc, "hold", idx, 0))
+        return checks
+
+    def _find_event(self, t0, y0, f0, h, y1, f1, K, voltage: Voltage, checks, fun):
+        """Earliest event inside the accepted step [t0, t0 + h], or None.
+
+        Speed events: sign change of s*omega at the step ends, or a dip through
+        0 between a falling and a rising end (turning point of the interpolant).
+        Holding-torque events: the bound is tested at both ends and the middle.
+        """
+        t1 = t0 + h
+        best = None
+        Q = None
+        rows = None
+
+        def dense():
+            nonlocal rows
+            Qd = self.method.dense(fun, t0, y0, h, K, y1)
+            rows = Qd.tolist()
+            return Qd
+
+        def component(t, i):
+            """Dense output of one state entry, Horner in pure Python."""
+            x = (t - t0) / h
+            acc = 0.0
+            for c in reversed(rows[i]):
+                acc = (acc + c) * x
+            return y0[i] + acc
+
+        def state(t):
+            return [component(t, i) for i in range(len(y0))]
+
+        for disc, kind, idx, s in checks:
+            if kind == "speed":
+                g0, g1 = s * y0[idx], s * y1[idx]
+                if g0 > 0 and g1 <= 0:
+                    if Q is None:
+                        Q = dense()
+                    tr = self._root(lambda t, i=idx, s=s: s * component(t, i), t0, t1, g1 == 0)
+                elif (g0 > 0 and g1 > 0 and s * f0[idx] < 0 and s * f1[idx] > 0
+                      and min(g0, g1) < 2.0 * h * max(-s * f0[idx], s * f1[idx])):
+                    # a turning point inside the step, close enough to zero to dip through
+                    if Q is None:
+                        Q = dense()
+                    d = Q.shape[1]
+                    dQ = Q[idx] * np.arange(1, d + 1)
+                    expo = np.arange(d)
+
+                    def slope(t, dQ=dQ, expo=expo):
+                        return float(dQ @ (((t - t0) / h) ** expo))
+
+                    try:
+                        tm = brent_root(slope, t0, t1, xtol=self.event_tol)
+                    except ValueError:
+                        continue
+                    if s * component(tm, idx) > 0:
+                        continue
+                    tr = self._root(lambda t, i=idx, s=s: s * component(t, i), t0, tm, False)
+                else:
+                    continue
+                cand = (tr, disc, "speed", 0)
+            else:
+                lo, hi = self._interval(disc)
+                # the start of this step is the end of the previous one in this phase
+                T0 = self._hold_end.get(disc) if self._hold_end_t == t0 else None
+                if T0 is None:
+                    T0 = self._holding(disc, y0, voltage.value(t0))
+                T1 = self._holding(disc, y1, voltage.value(t1))
+                self._hold_end[disc] = T1
+                ym = rk.hermite(y0, f0, y1, f1, h, 0.5)
+                Tm = self._holding(disc, ym, voltage.value(t0 + 0.5 * h))
+                cand = None
+                for bound, sign in ((hi, 1), (lo, -1)):
+                    g = [sign * (bound - v) for v in (T0, Tm, T1)]
+                    if g[1] < 0 and g[0] >= 0:
+                        a, b = t0, t0 + 0.5 * h
+                    elif g[2] < 0 and g[1] >= 0:
+                        a, b = t0 + 0.5 * h, t1
+                    else:
+                        continue
+                    if Q is None:
+                        Q = dense()
+
+                    def gT(t, bound=bound, sign=sign, disc=disc):
+                        return sign * (bound - self._holding(disc, state(t), voltage.value(t)))
+
+                    tr = self._root(gT, a, b, False)
+                    if cand is None or tr < cand[0]:
+                        cand = (tr, disc, "release", sign)
+                if cand is None:
+                    continue
+            if best is None or cand[0] < best[0]:
+                best = cand
+        self._hold_end_t = t1
+        if best is not None:
+            best = best + (Q,)
+        return best
+
+    def _root(self, g, a, b, at_end: bool):
+        """First time in (a, b] where g <= 0 (g(a) > 0), located to event_tol and
+        returned on the far side of the crossing (g(t) <= 0 at the returned t)."""
+        if at_end:
+            return b
+        ga = g(a)
+        if ga <= 0:
+            return a
+        gb = g(b)
+        if gb > 0:  # pragma: no cover - callers guarantee a sign change
+            return b
+        r = brent_root(g, a, b, xtol=self.event_tol, fa=ga, fb=gb)
+        step = self.event_tol
+        while g(r) > 0 and r < b:
+            r = min(b, r + step)
+            step *= 2.0
+        return r
+
+    # ------------------------------------------------------------------ phases
+    def _store(self, t0, h, y0, K, fun, y1):
+        if self.keep_dense:
+            self.steps.add(t0, h, y0, K, len(self.segments) - 1, fun, y1)
+
+    def _open_segment(self, voltage: Voltage):
+        """Start a phase record, or continue the last one if nothing changed since."""
+        last = self.segments[-1] if self.segments else None
+        if (last is not None and last.t1 == self.t and last.mode == self.mode
+                and last.voltage is voltage):
+            return
+        if not self.keep_dense and self.segments:
+            # streaming (e.g. the ROS plant): no dense output refers to old phases
+            del self.segments[:-1]
+        self.segments.append(Segment(self.t, self.t, self.mode, voltage))
+        self._fresh = True
+
+    def _close_segment(self):
+        if self.segments:
+            s = self.segments[-1]
+            self.segments[-1] = Segment(s.t0, self.t, s.mode, s.voltage)
+
+
+    def _phase(self, t_end: float, voltage: Voltage):
+        """Integrate in the current mode until t_end or the first event.
+        Returns the event tuple or None.
+
+        Streaming (``keep_dense=False``): the last step may reach past t_end; it is
+        kept as a look-ahead, so the next call with the same voltage and mode only
+        interpolates, or continues from its end, instead of cutting a step per tick.
+        """
+        self._open_segment(voltage)
+        ahead, self._ahead = self._ahead, None
+        if ahead is not None and (self._fresh or ahead.voltage is not voltage
+                                  or ahead.mode != self.mode):
+            ahead = None
+        if ahead is not None:
+            if ahead.event is not None and ahead.event[0] <= t_end:
+                self.t, self.y = ahead.event[0], ahead.state(ahead.event[0])
+                self._close_segment()
+                return ahead.event
+            if ahead.t1 >= t_end:
+                self.t, self.y = t_end, ahead.state(t_end)
+                self._ahead = ahead
+                self._close_segment()
+                return None
+        elif (self.model.closed_form_stick and voltage.kind == "constant" and self.s_l == 0
+                and self.s_u != 0 and not self.held):
+            try:
+                return self._closed_form_stick(t_end, voltage)
+            except ArithmeticError:
+                pass                      # repeated eigenvalue: integrate numerically
+        if ahead is not None:             # continue from the end of the step taken ahead
+            fun, t, y, f = ahead.fun, ahead.t1, ahead.y1, ahead.f1
+            self._h, self._err_old = ahead.h_next, ahead.err_old
+        else:
+            fun = self._phase_function(voltage)
+            t, y = self.t, self.y.tolist()
+            f = list(fun(t, y))
+        if voltage.kind == "constant" and not any(f):
+            # at rest in this mode with a constant input: nothing changes until t_end
+            # (the holding torques are constant too, so no event can occur)
+            self._store(t, t_end - t, y, (f,) * self.method.n_k, fun, y)
+            self.t = t_end
+            self._close_segment()
+            return None
+        rtol, atol, max_step = self.rtol, self.atol_list, self.max_step
+        method = self.method
+        if self._fresh or not self._h:
+            # a new phase: the dynamics may have changed abruptly (release, reversal)
+            h0 = rk.initial_step(fun, t, y, f, rtol, atol, max_step, method.error_order)
+            h = min(self._h, h0) if self._h else h0
+            self._fresh = False
+        else:
+            h = self._h
+        checks = self._event_checks()
+        self._hold_end, self._hold_end_t = {}, None   # holding torques at the last step end
+        speed = [(idx, sg) for _, kind, idx, sg in checks if kind == "speed"]
+        always = any(kind != "speed" for _, kind, _, _ in checks)
+        err_old = self._err_old
+        step = method.step
+        lookahead = not self.keep_dense
+        while True:
+            remaining = t_end - t
+            if remaining <= 0:
+                break
+            if h > max_step:
+                h = max_step
+            last = h >= remaining * (1 - 1e-12)
+            if last and not lookahead:
+                h = remaining
+            y_new, f_new, err, K = step(fun, t, y, f, h, rtol, atol)
+            if not err <= 1.0:
+                self.n_rejected += 1
+                h *= method.rejected_factor(err)
+                if h < 1e-14 * max(1.0, abs(t)):
+                    raise SimulationError(f"step size underflow at t = {t!r} s in mode "
+                                          f"{self.mode}")
+                continue
+            self.n_steps += 1
+            # cheap screen first: a speed event needs a sign change or a turning point
+            look = always
+            for idx, sg in speed:
+                if sg * y_new[idx] <= 0 or (sg * f[idx] < 0 and sg * f_new[idx] > 0):
+                    look = True
+            ev = (self._find_event(t, y, f, h, y_new, f_new, K, voltage, checks, fun)
+                  if look else None)
+            if lookahead and t + h > t_end and (ev is None or ev[0] > t_end):
+                # the step reaches past t_end: keep it, stop at t_end on its interpolant
+                h_next = h * method.accepted_factor(err, err_old)
+                self._ahead = _Ahead(t, h, y, K, y_new, f_new, fun, voltage, self.mode,
+                                     None if ev is None else ev[:-1], h_next,
+                                     max(err, 1e-4), method, ev[-1] if ev else None)
+                self._h, self._err_old = h_next, max(err, 1e-4)
+                self.t, self.y = t_end, self._ahead.state(t_end)
+                self._close_segment()
+                return None
+            if ev is not None:
+                t_ev, Q = ev[0], ev[-1]
+                if t_ev > t:
+                    self._store(t, h, y, K, fun, y_new)
+                    if Q is None:
+                        Q = method.dense(fun, t, y, h, K, y_new)
+                    y_ev = rk.evaluate(y, Q, (t_ev - t) / h)
+                else:
+                    y_ev = np.array(y)
+                self._h, self._err_old = h, err_old
+                self.t, self.y = t_ev, np.array(y_ev, dtype=float)
+                self._close_segment()
+                return ev[:-1]
+            self._store(t, h, y, K, fun, y_new)
+            t = t_end if last else t + h
+            y, f = y_new, f_new
+            h *= method.accepted_factor(err, err_old)
+            err_old = max(err, 1e-4)
+        self._h, self._err_old = h, err_old
+        self.t, self.y = t, np.array(y, dtype=float)
+        self._close_segment()
+        return None
+
+    def _closed_form_stick(self, t_end: float, voltage: Voltage):
+        """Lower-stick phase of the torsional model solved exactly (stick_phase.py)."""
+        m = self.model
+        ph = TorsionalStickPhase(m, self.t, self.y, voltage.constant, self.s_u)
+        span = t_end - self.t
+        k, lo, hi = m.params.k_theta, m.lower.lo, m.lower.hi
+        (l1, l2), (a1, a2) = ph.lam, ph.amp
+        s_u, tol = self.s_u, self.event_tol
+        split_alpha = ph.extremum(a1, a2)
+        found = []
+        tau = ph.first_crossing(lambda x: s_u * ph.omega_u(x), span,
+                                ph.extremum(-l1 * a1, -l2 * a2), tol)
+        if tau is not None:
+            found.append((tau, "upper", "speed", 0))
+        for g, sign in ((lambda x: hi + k * ph.alpha(x), 1), (lambda x: -k * ph.alpha(x) - lo, -1)):
+            tau = ph.first_crossing(g, span, split_alpha, tol)
+            if tau is not None:
+                found.append((tau, "lower", "release", sign))
+        self.n_steps += 1
+        t0, y0 = self.t, self.y.tolist()
+        if found:
+            tau, disc, kind, sign = min(found)
+            if self.keep_dense:
+                self.steps.add(t0, tau, y0, None, len(self.segments) - 1, ph, None)
+            self.t, self.y = t0 + tau, np.array(ph.state(tau))
+            self._close_segment()
+            return (self.t, disc, kind, sign)
+        if self.keep_dense:
+            self.steps.add(t0, span, y0, None, len(self.segments) - 1, ph, None)
+        self.t, self.y = t_end, np.array(ph.state(span))
+        self._close_segment()
+        return None
+
+    def _handle(self, ev, voltage: Voltage):
+        self._fresh = True
+        self._ahead = None
+        t_ev, disc, kind, sign = ev
+        m = self.model
+        u = voltage.value(t_ev)
+        idx = m.OMEGA_U if disc == "upper" else m.OMEGA_L
+        if kind == "speed":
+            self.y[idx] = 0.0                         # the speed reached 0: exactly
+            new = self._decide(disc, self.y, u, 0)
+            setattr(self, "s_u" if disc == "upper" else "s_l", new)
+            self.events.append(Event(t_ev, f"stick_{disc}" if new == 0 else f"reverse_{disc}",
+                                     float(new)))
+            self._resolve(u, forced={disc: new})
+        else:
+            self.y[idx] = 0.0
+            self.events.append(Event(t_ev, f"slip_{disc}", float(sign)))
+            self._resolve(u, forced={disc: sign})
+
+    def advance(self, t_end: float, voltage: Voltage) -> Event | None:
+        """Integrate from the current time to ``t_end`` under ``voltage``.
+
+        Stops early at the first event whose kind is in ``stop_events`` (the state is
+        then the state right after that event) and returns it; else returns None."""
+        if not t_end >= self.t:
+            raise InputError(f"cannot advance to t = {t_end!r} s from t = {self.t!r} s")
+        self.stopped = None
+        self._resolve(voltage.value(self.t))
+        same_instant = 0
+        while self.t < t_end:
+            t_before = self.t
+            ev = self._phase(t_end, voltage)
+            if ev is None:
+                break
+            n_events = len(self.events)
+            self._handle(ev, voltage)
+            if self.stop_events:
+                hit = [e for e in self.events[n_events:] if e.kind in self.stop_events]
+                if hit:
+                    self.stopped = hit[0]
+                    return hit[0]
+            same_instant = same_instant + 1 if self.t - t_before <= 1e-9 else 0
+            if same_instant > 50:
+                raise SimulationError(f"endless switching at t = {self.t!r} s "
+                                      f"(mode {self.mode}, state {self.y.tolist()})")
+
+    def apply(self, perturbation, voltage: Voltage) -> None:
+        """Apply a perturbation at the current time."""
+        m = self.model
+        check_perturbation(perturbation, -math.inf, m.has_lateral)
+        u = voltage.value(self.t)
+        if isinstance(perturbation, Hold):
+            self.y = m.velocity_jump_lower(self.y, 0.0, self.fixed)
+            self.held = True
+            self.s_l = 0
+            self.events.append(Event(self.t, "hold_start", perturbation.duration))
+        elif isinstance(perturbation, Kick):
+            self.y = m.velocity_jump_lower(self.y, self.y[m.OMEGA_L] + perturbation.delta_omega,
+                                           self.fixed)
+            self.events.append(Event(self.t, "kick", perturbation.delta_omega))
+        elif isinstance(perturbation, ReleaseLateral):
+            self.fixed = False
+            self.events.append(Event(self.t, "release_lateral"))
+        elif isinstance(perturbation, FixLateral):
+            if not self.fixed:
+                self.y = m.fix_lateral(self.y)
+            self.fixed = True
+            self.events.append(Event(self.t, "fix_lateral"))
+        self._h = None
+        self._fresh = True
+        self._resolve(u)
+
+    def voltage_step(self, voltage: Voltage) -> None:
+        """The voltage jumps at the current time: restart the step control and let
+        stuck discs release if their holding torque left the interval."""
+        self.events.append(Event(self.t, "voltage_step", voltage.value(self.t)))
+        self._fresh = True
+        self._resolve(voltage.value(self.t))
+
+    def release_hold(self, voltage: Voltage) -> None:
+        self._fresh = True
+        self.held = False
+        self.events.append(Event(self.t, "hold_end"))
+        self._resolve(voltage.value(self.t))
+
+    # ------------------------------------------------------------------ output
+    def sample(self, t) -> tuple[np.ndarray, np.ndarray]:
+        """States at times ``t`` (array, within the integrated span) and the
+        index of the segment (phase) each sample belongs to."""
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        if not self.steps.records:
+            raise InputError("nothing has been integrated yet")
+        start, end = self.steps.span()
+        if t.size and (t.min() < start - 1e-12 or t.max() > end + 1e-9):
+            raise InputError(f"sample times must lie in [{start!r}, {end!r}] s")
+        t0s = self.steps.starts()
+        k = np.clip(np.searchsorted(t0s, t, side="right") - 1, 0, t0s.size - 1)
+        return self.steps.evaluate(k, t)
+
+
+# ---------------------------------------------------------------------- results
+@dataclass
+class SimulationResult:
+    """A finished run: dense output, phases and events.
+
+    ``sample(t)`` gives a :class:`Trajectory` at any times inside the run.
+    """
+
+    model: RigModel
+    simulator: Simulator
+    t0: float
+    t1: float
+    saturation: object = None
+
+    @property
+    def events(self) -> list[Event]:
+        return self.simulator.events
+
+    @property
+    def segments(self) -> list[Segment]:
+        return self.simulator.segments
+
+    def event_times(self, kind: str) -> np.ndarray:
+        return np.array([e.t for e in self.events if e.kind == kind])
+
+    def sample(self, t) -> Trajectory:
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        Y, seg = self.simulator.sample(t)
+        return Trajectory.build(self.model, t, Y, seg, self.simulator.segments)
+
+    def sample_rate(self, rate_hz: float) -> Trajectory:
+        if not (math.isfinite(rate_hz) and rate_hz > 0):
+            raise InputError(f"sample rate {rate_hz!r} Hz must be a positive number")
+        n = int(math.floor((self.t1 - self.t0) * rate_hz + 1e-9)) + 1
+        return self.sample(self.t0 + np.arange(n) / rate_hz)
+
+
+@dataclass
+class Trajectory:
+    """Sampled run, SI units. Angles rad, speeds rad/s, lateral m, torques N m."""
+
+    t: np.ndarray
+    states: np.ndarray          # (N, n) in model.state_names order
+    state_names: tuple
+    u: np.ndarray               # V, after saturation
+    T_fu: np.ndarray            # upper friction torque
+    T_fl: np.ndarray            # lower friction torque (holding torque in stick)
+    T_flb: np.ndarray           # brake part of T_fl (3.19)
+    stick_upper: np.ndarray     # bool
+    stick_lower: np.ndarray     # bool
+    lateral_fixed: np.ndarray   # bool
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        return self.states[:, self.state_names.index(name)]
+
+    @property
+    def theta_l(self) -> np.ndarray:
+        return self["theta_u"] + self["alpha"]
+
+    @staticmethod
+    def build(model: RigModel, t, Y, seg_idx, segments) -> Trajectory:
+        N = t.size
+        u = np.empty(N)
+        T_fu = np.empty(N)
+        T_fl = np.empty(N)
+        stick_u = np.zeros(N, bool)
+        stick_l = np.zeros(N, bool)
+        fixed = np.zeros(N, bool)
+        for k in np.unique(seg_idx):
+            sel = seg_idx == k
+            seg = segments[k]
+            mode = seg.mode
+            uk = seg.voltage.values(t[sel])
+            cols = [Y[sel, j] for j in range(Y.shape[1])]
+            acc = model.accelerations(cols, uk, mode.s_u, mode.s_l, mode.fixed, xp=np)
+            u[sel] = uk
+            T_fu[sel] = acc.T_fu
+            T_fl[sel] = acc.T_fl
+            stick_u[sel] = mode.s_u == 0
+            stick_l[sel] = mode.s_l == 0
+            fixed[sel] = mode.fixed
+        w_l = Y[:, model.OMEGA_L]
+        T_flb = brake_torque(T_fl, np.where(stick_l, 0.0, w_l), model.lower, model.bearing)
+        return Trajectory(t, Y, model.state_names, u, T_fu, T_fl, T_flb, stick_u, stick_l,
+                          fixed)
+
+
+def simulate(model: RigModel, duration: float, voltage=0.0, y0=None, perturbations=(),
+             rtol: float = DEFAULT_RTOL, atol=None, max_step: float = 1.0,
+             lateral_fixed: bool | None = None, t0: float = 0.0,
+             simulator_class=None, method: str | None = None) -> SimulationResult:
+    """Simulate the rig for ``duration`` seconds.
+
+    ``voltage``: a number (V), a :class:`~drill_sim.model.inputs.VoltageSchedule` or a
+    function of t; saturated at ``params.voltage_limit`` (see
+    ``result.saturation``). ``perturbations``: :class:`~drill_sim.model.inputs.Hold`,
+    ``Kick``, ``ReleaseLateral``, ``FixLateral``. ``y0`` defaults to rest.
+    """
+    duration = float(duration)
+    if not (math.isfinite(duration) and duration > 0):
+        raise InputError(f"duration {duration!r} s must be a positive number")
+    volt = Voltage.make(voltage, model.params.voltage_limit)
+    if volt.kind == "schedule":
+        volt.schedule.check_covers(t0)
+    t_end = t0 + duration
+    for p in perturbations:
+        check_perturbation(p, t0, model.has_lateral)
+    kwargs = {"method": method} if method else {}
+    sim = (simulator_class or Simulator)(model, y0=y0, t0=t0, rtol=rtol, atol=atol,
+                                         max_step=max_step, lateral_fixed=lateral_fixed,
+                                         **kwargs)
+    # time events: (time, order, action)
+    actions = []
+    for b in volt.breakpoints(t0, t_end):
+        actions.append((float(b), 0, "voltage", None))
+    for p in perturbations:
+        actions.append((p.t, 1, "apply", p))
+        if isinstance(p, Hold):
+            actions.append((p.t + p.duration, 2, "unhold", p))
+    actions.sort(key=lambda a: (a[0], a[1]))
+    for t_act, _, what, p in actions:
+        if t_act > t_end:
+            break
+        sim.advance(t_act, volt)
+        if what == "voltage":
+            sim.voltage_step(volt)
+        elif what == "apply":
+            sim.apply(p, volt)
+        else:
+            sim.release_hold(volt)
+    sim.advance(t_end, volt)
+    return SimulationResult(model, sim, t0, t_end, volt.saturation)

@@ -1,0 +1,161 @@
+"""ROS parameters of the plant from RigParameters (drill_rig.params): descriptors, the
+configs read by ROS's own parameter-file parser, validation by drill_sim, CLI errors."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from drill_rig.params import (
+    NodeParam,
+    check_node_value,
+    rig_changes,
+    rig_descriptor,
+    split_ros_args,
+)
+from drill_sim.model.parameters import (
+    PARAMETER_NAMES,
+    ParameterError,
+    RigParameters,
+    load_parameters,
+    parameters_from_mapping,
+)
+
+
+def test_every_rig_parameter_has_a_typed_descriptor_with_its_unit():
+    from rcl_interfaces.msg import ParameterType
+
+    units = ("kg", "N", "m", "V", "rad", "s", "count", "seed", "-", "model", "law",
+             "constraints")
+    for name in PARAMETER_NAMES:
+        d = rig_descriptor(name)
+        assert d.name == name and any(u in d.description for u in units), name
+    assert rig_descriptor("model").type == ParameterType.PARAMETER_STRING
+    assert rig_descriptor("lateral_fixed").type == ParameterType.PARAMETER_BOOL
+    assert rig_descriptor("sensor_seed").type == ParameterType.PARAMETER_INTEGER
+    k_theta = rig_descriptor("k_theta")
+    assert k_theta.type == ParameterType.PARAMETER_DOUBLE
+    assert k_theta.floating_point_range[0].from_value == 0.0
+    assert "N m / rad" in k_theta.description
+    assert rig_descriptor("nn_T").dynamic_typing     # an empty list has no ROS type
+
+
+def test_a_run_time_change_is_validated_by_drill_sim_with_the_same_message():
+    current = load_parameters("torsional")
+    with pytest.raises(ParameterError) as ros:
+        rig_changes(current, {"T_cl": 0.5})
+    with pytest.raises(ParameterError) as core:
+        parameters_from_mapping({**current.as_dict(), "T_cl": 0.5}, source="set_parameters")
+    assert str(ros.value) == str(core.value)
+    assert "'T_cl' = 0.5" in str(ros.value) and "T_sl" in str(ros.value)
+    changed = rig_changes(current, {"T_sl": 0.35, "nn_T": []})
+    assert changed.T_sl == 0.35 and changed.J_A == current.J_A
+
+
+def test_node_parameters_name_the_bad_value():
+    rate = NodeParam("rate", 1000.0, "Hz", minimum=0.0, exclusive_minimum=True)
+    assert check_node_value(rate, 250.0, "x") == 250.0
+    for bad, why in ((-3.0, "must be > 0"), (0.0, "must be > 0"), (math.nan, "finite"),
+                     ("fast", "expected a number"), (True, "expected a number")):
+        with pytest.raises(ParameterError, match=why) as err:
+            check_node_value(rate, bad, "set_parameters")
+        assert f"'rate' = {bad!r}" in str(err.value)
+
+
+def test_ros_args_are_split_off_the_node_options():
+    assert split_ros_args(["--config", "full", "--ros-args", "-p", "a:=1"]) == (
+        ["--config", "full"], ["--ros-args", "-p", "a:=1"])
+    assert split_ros_args(["--sim-time"]) == (["--sim-time"], [])
+
+
+@pytest.fixture
+def ros_args():
+    """rclpy initialised with the given command line, shut down afterwards."""
+    import rclpy
+
+    contexts = []
+
+    def init(*args):
+        rclpy.init(args=["test", "--ros-args", *args])
+        contexts.append(True)
+
+    yield init
+    if contexts and rclpy.ok():
+        rclpy.shutdown()
+
+
+@pytest.mark.parametrize("config", ["torsional", "full"])
+def test_rosidl_reads_the_shipped_configs_as_drill_sim_does(ros_args, config):
+    """`--ros-args --params-file config/<x>.yaml`: ROS's own parser gives the plant the
+    same RigParameters as drill_sim.load_parameters (the /** layout of config/)."""
+    from drill_rig.nodes.plant import PlantNode
+    from drill_sim.model.parameters import resolve_config
+
+    ros_args("--params-file", str(resolve_config(config)))
+    plant = PlantNode(RigParameters())
+    try:
+        assert plant.params == load_parameters(config)
+        assert plant.model.name == config
+    finally:
+        plant.node.destroy_node()
+
+
+def test_an_unknown_or_bad_parameter_at_start_up_is_an_error(ros_args):
+    from drill_rig.nodes.plant import PlantNode
+
+    ros_args("-p", "T_sll:=0.3")
+    with pytest.raises(ParameterError, match="unknown parameter 'T_sll'"):
+        PlantNode(RigParameters())
+
+
+def test_inconsistent_parameters_at_start_up_are_an_error(ros_args):
+    from drill_rig.nodes.plant import PlantNode
+
+    ros_args("-p", "T_cl:=0.4")
+    with pytest.raises(ParameterError, match="'T_cl' = 0.4"):
+        PlantNode(RigParameters())
+
+
+def test_plant_command_line_errors_are_one_line_and_exit_2(capsys):
+    from drill_rig.nodes import plant
+
+    assert plant.main(["--config", "no_such_config"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err == "drill-rig: error: config file 'no_such_config' does not exist"
+    assert plant.main(["--rate", "-1"]) == 2
+    assert "'rate' = -1.0: must be > 0" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as exit_:
+        plant.main(["--no-such-option"])
+    assert exit_.value.code == 2
+    assert capsys.readouterr().err.startswith("drill-rig: error: plant: unrecognized")
+
+
+def test_setting_config_at_run_time_swaps_in_every_parameter_of_that_file(ros_args):
+    """Torsional -> full while turning: the full model takes over the angles and speeds
+    (lateral state 0), and the ROS parameters now read as config/full.yaml."""
+    from rclpy.parameter import Parameter
+
+    from drill_rig.nodes.plant import PlantNode
+    from drill_rig.params import read_rig_parameters
+
+    ros_args()
+    plant = PlantNode(load_parameters("torsional"), {"sim_time": True})
+    try:
+        plant._set_voltage(4.0)
+        plant._run_ticks(2000)
+        before = plant.sim.y.copy()
+        bad = plant.node.set_parameters([Parameter("config", value="nope")])[0]
+        assert not bad.successful and "'nope' does not exist" in bad.reason
+        ok = plant.node.set_parameters([Parameter("config", value="full")])[0]
+        assert ok.successful, ok.reason
+        plant._apply_config(plant._pending_config)       # what the next timer tick does
+        assert plant.params == load_parameters("full")
+        assert read_rig_parameters(plant.node) == plant.params
+        y = plant.sim.y
+        assert plant.model.name == "full" and y.shape == (8,)
+        assert list(y[[0, 1, 4, 5]]) == list(before) and not y[[2, 3, 6, 7]].any()
+        plant._run_ticks(100)
+        assert plant.sim.t == pytest.approx(2.1)
+    finally:
+        plant.node.destroy_node()
