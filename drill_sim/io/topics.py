@@ -73,3 +73,9 @@ RECORDED_TOPICS = (
 #: depth of the KEEP_LAST queues of the 1 kHz sensor streams: deep enough that a
 #: subscriber that falls behind by a second loses nothing (reliable delivery)
 SENSOR_QUEUE_DEPTH = 1000
+
+#: std_msgs/String, one JSON object {"node", "state", "detail"}, latched
+#: (transient-local, depth 1): each node's own readiness (drill_rig.transport.status)
+STATUS = "~/status"
+#: the states a node reports on STATUS, in the order of a normal life
+STATUS_STATES = ("starting", "ready", "stopping")

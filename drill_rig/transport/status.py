@@ -1,0 +1,107 @@
+"""Readiness of a node as a message, not as a log line.
+
+Every drill_rig node owns a latched status topic ``~/status`` (``<namespace>/<node>/status``,
+std_msgs/String holding one JSON object ``{"node", "state", "detail"}``, reliable,
+transient-local, depth 1), so whoever starts it (``drill-rig up``, the experiment, the
+tests) learns its state by subscribing, however late: DDS hands a late subscriber the
+last status of each publisher. States, in order of a normal life:
+
+* ``starting``: publishers, subscriptions and services exist;
+* ``ready``: the node does its job (what that needs is the node's own rule: the plant
+  once its start gate opened, the filter and recorder once their inputs and outputs
+  are matched); ``detail`` may say more (matched counts, model, mode);
+* ``stopping``: on a clean shutdown.
+
+:class:`StatusPublisher` is the node side, :class:`StatusWatcher` the side that waits.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import Callable, Iterable
+
+from drill_sim.io.topics import STATUS, STATUS_STATES
+
+
+def status_qos():
+    """Latched: reliable, transient-local, the last message only."""
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                      reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+def status_topic(node_path: str) -> str:
+    """The status topic of the node at ``node_path`` (``/ns/name`` or ``name``)."""
+    return "/" + "/".join(p for p in (node_path.strip("/"), STATUS.removeprefix("~/")) if p)
+
+
+class StatusPublisher:
+    """Publishes the node's state on ``~/status``; only a change is sent."""
+
+    def __init__(self, node, state: str = "starting", **detail) -> None:
+        from std_msgs.msg import String
+
+        self._node = node
+        self._msg = String
+        self._pub = node.create_publisher(String, STATUS, status_qos())
+        self._last: tuple[str, str] | None = None
+        self.set(state, **detail)
+
+    def set(self, state: str, **detail) -> None:
+        if state not in STATUS_STATES:
+            raise ValueError(f"status state {state!r} is not one of {STATUS_STATES}")
+        text = json.dumps({"node": self._node.get_fully_qualified_name(), "state": state,
+                           "detail": detail}, sort_keys=True)
+        if self._last == (state, text):
+            return
+        self._last = (state, text)
+        self._pub.publish(self._msg(data=text))
+
+    @property
+    def state(self) -> str | None:
+        return None if self._last is None else self._last[0]
+
+
+class StatusWatcher:
+    """The last status of each watched node (by fully qualified name, ``/ns/name``)."""
+
+    def __init__(self, node, node_paths: Iterable[str]) -> None:
+        from std_msgs.msg import String
+
+        self.statuses: dict[str, dict] = {}
+        self._subs = []
+        for path in node_paths:
+            key = "/" + path.strip("/")
+            self._subs.append(node.create_subscription(
+                String, status_topic(key), self._callback(key), status_qos()))
+
+    def _callback(self, key: str) -> Callable:
+        def on_status(msg) -> None:
+            try:
+                self.statuses[key] = json.loads(msg.data)
+            except ValueError:
+                self.statuses[key] = {"node": key, "state": "invalid", "detail": {}}
+        return on_status
+
+    def state(self, node_path: str) -> str | None:
+        status = self.statuses.get("/" + node_path.strip("/"))
+        return None if status is None else status.get("state")
+
+    def wait(self, node_paths: Iterable[str], state: str, spin_once: Callable[[float], None],
+             timeout: float, alive: Callable[[], bool] = lambda: True) -> list[str]:
+        """Spin (``spin_once(seconds)``) until every node in ``node_paths`` reports
+        ``state``, ``timeout`` wall seconds pass or ``alive()`` turns false; the nodes
+        still not there (empty when all are)."""
+        paths = ["/" + p.strip("/") for p in node_paths]
+        deadline = time.monotonic() + timeout
+        while True:
+            missing = [p for p in paths if self.state(p) != state]
+            if not missing or time.monotonic() >= deadline or not alive():
+                return missing
+            spin_once(0.05)
+
+
+__all__ = ["StatusPublisher", "StatusWatcher", "status_qos", "status_topic"]
