@@ -23,61 +23,12 @@ from dataclasses import dataclass
 from typing import Any
 
 from drill_sim.model.parameters import (
-    FRICTION_LAWS,
-    MODELS,
     PARAMETER_NAMES,
+    PARAMETERS,
     ParameterError,
     RigParameters,
     parameters_from_mapping,
 )
-
-# name -> description with unit (the thesis symbol and equation where there is one)
-RIG_DESCRIPTIONS = {
-    "model": "rig model: torsional (4.1, laterally fixed) or full (5.1, with lateral motion)",
-    "friction_law": "lower friction law: stribeck (4.2), coulomb, coulomb_viscous, neural (3.5)",
-    "J_u": "J_u, inertia of motor + upper disc, kg m^2 (3.28)",
-    "k_m": "k_m, motor constant, N m / V (3.25)",
-    "T_su": "T_su, upper static friction level, N m (3.26)",
-    "dT_su": "Delta T_su, asymmetry of the upper static friction, N m (3.26)",
-    "b_u": "b_u, upper viscous friction, N m s / rad (3.26)",
-    "db_u": "Delta b_u, asymmetry of the upper viscous friction, N m s / rad (3.26)",
-    "k_theta": "k_theta, torsional stiffness of the string, N m / rad (3.33)",
-    "J_A": "J_A, lower-disc inertia about its axis (torsional model), kg m^2 (3.33)",
-    "J_C": "J_C, lower-disc inertia about its centre of mass (full model), kg m^2 (3.37)",
-    "e": "e, eccentricity of the lower disc's centre of mass, m (3.37)",
-    "m_r": "m_r, rotating mass of the lower disc, kg (3.37)",
-    "m_t": "m_t, translating (non-rotating) mass, kg (3.37)",
-    "k_lat": "k, lateral stiffness, N / m (table 5.1)",
-    "b_lat": "b, lateral damping, N s / m (table 5.1)",
-    "T_sl": "T_sl, lower static friction level (brake normal force), N m (4.2)",
-    "T_cl": "T_cl, lower Coulomb friction level, N m (4.2)",
-    "omega_sl": "omega_sl, Stribeck velocity, rad / s (4.2)",
-    "delta_sl": "delta_sl, Stribeck shape exponent, - (4.2)",
-    "b_l": "b_l, lower viscous friction, N m s / rad (4.2)",
-    "nn_T": "neural friction law (3.5): node amplitudes, N m (list)",
-    "nn_w": "neural friction law (3.5): node weights, s / rad (list)",
-    "T_sla": "T_sla, bearing part of the lower static friction, N m (3.34)",
-    "b_la": "b_la, bearing viscous friction, N m s / rad (3.34)",
-    "r_brake": "lever arm of the brake force sensor, m (section 4.3.1)",
-    "added_mass": "Delta m, added point mass on the lower disc, kg (5.15)",
-    "added_mass_radius": "d_Delta, radius of the added mass, m (5.15)",
-    "voltage_limit": "amplifier limit: commands are saturated at +- this voltage, V",
-    "lateral_fixed": "full model: start with the x/y constraints fixed (figure 5.22)",
-    "encoder_counts_upper": "encoder counts per upper-disc revolution (section 3.1)",
-    "encoder_counts_lower": "encoder counts per lower-disc revolution (section 3.1)",
-    "lvdt_noise_std": "std of the white noise on each LVDT reading x0, y0, m",
-    "brake_force_noise_std": "std of the white noise on the brake force sensor, N",
-    "sensor_seed": "seed of the sensor noise generator (same seed, same noise)",
-}
-assert set(RIG_DESCRIPTIONS) == set(PARAMETER_NAMES), "describe every RigParameters field"
-
-# fields drill_sim requires > 0 or >= 0 (ROS ranges accept the edge; drill_sim rejects 0
-# where it must be > 0, with its own message)
-_POSITIVE = {"J_u", "k_m", "k_theta", "J_A", "J_C", "m_r", "k_lat", "r_brake", "omega_sl",
-             "delta_sl", "voltage_limit", "encoder_counts_upper", "encoder_counts_lower"}
-_NON_NEGATIVE = {"T_su", "b_u", "T_sl", "T_cl", "b_l", "e", "m_t", "b_lat", "T_sla", "b_la",
-                 "added_mass", "added_mass_radius", "lvdt_noise_std", "brake_force_noise_std"}
-_LISTS = {"nn_T", "nn_w"}
 
 
 def _ros():
@@ -92,42 +43,45 @@ def _ros():
 
 
 def rig_descriptor(name: str):
-    """The ``ParameterDescriptor`` of one RigParameters field."""
+    """The ``ParameterDescriptor`` of one RigParameters field, from its metadata
+    (:data:`drill_sim.model.parameters.PARAMETERS`)."""
     ParameterDescriptor, ParameterType, FloatingPointRange, IntegerRange = _ros()
-    default = getattr(RigParameters, name, None)
-    d = ParameterDescriptor(name=name, description=RIG_DESCRIPTIONS[name])
-    if name in _LISTS:
+    info = PARAMETERS[name]
+    d = ParameterDescriptor(name=name, description=info.description)
+    if info.kind == "list":
         # an empty list has no element type in ROS: accept any array, drill_sim checks it
         d.dynamic_typing = True
         d.additional_constraints = "list of numbers"
-    elif name in ("model", "friction_law"):
+    elif info.kind == "choice":
         d.type = ParameterType.PARAMETER_STRING
-        d.additional_constraints = "one of " + "|".join(MODELS if name == "model"
-                                                        else FRICTION_LAWS)
-    elif isinstance(default, bool):
+        d.additional_constraints = "one of " + "|".join(info.options())
+    elif info.kind == "bool":
         d.type = ParameterType.PARAMETER_BOOL
-    elif isinstance(default, int):
+    elif info.kind == "int":
         d.type = ParameterType.PARAMETER_INTEGER
         d.integer_range = [IntegerRange(from_value=0, to_value=2 ** 31 - 1, step=1)]
     else:
         d.type = ParameterType.PARAMETER_DOUBLE
-        if name in _POSITIVE or name in _NON_NEGATIVE:
+        if info.bound is not None:
+            # ROS ranges include the edge: drill_sim rejects 0 where it must be > 0,
+            # with its own message
             d.floating_point_range = [FloatingPointRange(from_value=0.0, to_value=math.inf,
                                                          step=0.0)]
-            d.additional_constraints = "> 0" if name in _POSITIVE else ">= 0"
+            d.additional_constraints = info.bound
     return d
 
 
 def ros_value(name: str, value: Any) -> Any:
     """A RigParameters value as a ROS parameter value (tuples become lists of floats)."""
-    if name in _LISTS:
+    if PARAMETERS[name].kind == "list":
         return [float(v) for v in value]
     return value
 
 
 def from_ros_value(name: str, value: Any) -> Any:
     """A ROS parameter value as drill_sim expects it (arrays become lists)."""
-    if name in _LISTS and value is not None and not isinstance(value, (str, bytes)):
+    if (PARAMETERS.get(name) is not None and PARAMETERS[name].kind == "list"
+            and value is not None and not isinstance(value, (str, bytes))):
         try:
             return list(value)
         except TypeError:
@@ -256,7 +210,7 @@ def split_ros_args(argv: Sequence[str]) -> tuple[list[str], list[str]]:
     return argv, []
 
 
-__all__ = ["RIG_DESCRIPTIONS", "rig_descriptor", "declare_rig_parameters",
+__all__ = ["rig_descriptor", "declare_rig_parameters",
            "read_rig_parameters", "rig_changes", "NodeParam", "declare_node_parameters",
            "check_node_value", "read_node_parameters", "unknown_overrides", "split_ros_args",
            "ros_value", "from_ros_value", "ParameterError"]

@@ -38,12 +38,18 @@ from drill_sim.equilibria.stability import (
 )
 from drill_sim.model.friction import lower_friction, upper_friction
 from drill_sim.model.models import make_model
-from drill_sim.model.parameters import PARAMETER_NAMES, ParameterError, RigParameters
+from drill_sim.model.parameters import (
+    PARAMETER_NAMES,
+    PARAMETERS,
+    ParameterError,
+    RigParameters,
+)
 
-#: parameters that are not numbers (or not physics) and cannot be continued
-NOT_CONTINUABLE = {"model", "friction_law", "nn_T", "nn_w", "lateral_fixed", "sensor_seed",
-                   "voltage_limit", "encoder_counts_upper", "encoder_counts_lower",
-                   "lvdt_noise_std", "brake_force_noise_std", "r_brake", "T_sla", "b_la"}
+#: parameters that are not numbers (law names, lists, flags, seeds) or not in the
+#: equilibrium equations, and cannot be continued
+NOT_CONTINUABLE = {n for n, info in PARAMETERS.items() if info.kind != "float"} | {
+    "voltage_limit", "encoder_counts_upper", "encoder_counts_lower", "lvdt_noise_std",
+    "brake_force_noise_std", "r_brake", "T_sla", "b_la"}
 
 
 def continuable_parameters() -> tuple[str, ...]:

@@ -59,7 +59,7 @@ def d_min(params: RigParameters) -> float:
     """(4.20): d_min = max(d1, d2, d3), the least lower friction damping (4.18) for which
     the equilibrium of (4.1) is locally asymptotically stable (Routh-Hurwitz (4.17))."""
     J_u, J_A, k = params.J_u, params.J_A_eff, params.k_theta
-    b = params.b_u + params.db_u
+    b = upper_friction(params).slope_of(1)    # upper damping at omega > 0, b_u + db_u
     d1 = -b * J_A / J_u
     s = J_u ** 2 * k + b ** 2 * J_A
     d2 = (-s + math.sqrt(s * s - 4.0 * J_u * J_A ** 2 * k * b ** 2)) / (2.0 * J_u * b)

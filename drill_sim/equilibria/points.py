@@ -156,9 +156,11 @@ def equilibrium_set(params: RigParameters, u: float) -> EquilibriumSet | None:
     """(4.14), (4.15): the resting equilibria for u_En <= u <= u_Ep, else None."""
     if not params.u_En <= u <= params.u_Ep:
         return None
+    # alpha where the upper law's and the lower law's stick intervals hold the disc
+    up, lo = upper_friction(params), lower_friction(params)
     k, kt = params.k_m, params.k_theta
-    a_min = max((-k * u - params.T_su_neg) / kt, -params.T_sl / kt)
-    a_max = min((-k * u + params.T_su_pos) / kt, params.T_sl / kt)
+    a_min = max((-k * u + up.lo) / kt, lo.lo / kt)
+    a_max = min((-k * u + up.hi) / kt, lo.hi / kt)
     return EquilibriumSet(u, a_min, a_max)
 
 

@@ -59,7 +59,6 @@ from drill_sim.identification.excitation import excitation_order
 from drill_sim.identification.stages import (
     FITTABLE,
     LAW_NAMES,
-    POSITIVE,
     STAGES,
     TYPICAL,
     UPPER_NAMES,
@@ -67,6 +66,7 @@ from drill_sim.identification.stages import (
     Stage,
     allowed_names,
     carry_over,
+    lower_bound,
     signals_for,
     simulate_upper,
     stage_parameters,
@@ -516,8 +516,7 @@ def fit(record: Record, start: RigParameters, stage: str | None = None, free=Non
     scale = np.array([abs(v) if v != 0 else TYPICAL.get(n, 1.0) for n, v in zip(names, p0)])
     # scaled bounds: positive parameters above 1/1000 of their start, the friction
     # levels and damping >= 0, the asymmetries dT_su, db_u signed
-    lower = np.array([1e-3 if n in POSITIVE else (-np.inf if n in ("dT_su", "db_u") else 0.0)
-                      for n in names])
+    lower = np.array([lower_bound(n) for n in names])
     upper = np.full(len(names), np.inf)
     x0 = np.clip(p0 / scale, lower, upper)
     counters = {"simulate_s": 0.0, "evaluations": 0, "failed": 0}

@@ -45,28 +45,52 @@ exponential in closed form and a stick phase lasts until the voltage changes.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
 
-from drill_sim.model.parameters import RigParameters
+from drill_sim.model.friction import law_class, law_names, upper_friction
+from drill_sim.model.parameters import PARAMETERS, RigParameters
 
-UPPER_NAMES = ("J_u", "k_m", "T_su", "dT_su", "b_u", "db_u")
+# the upper law's own parameters are those of the default law (3.26)
+UPPER_NAMES = ("J_u", "k_m") + law_class("upper", PARAMETERS["upper_friction_law"].default
+                                         ).parameter_names()
 STRING_NAMES = ("k_theta", "J_A")
 BEARING_NAMES = ("T_sla", "b_la")
 LATERAL_NAMES = ("e", "m_r", "m_t", "k_lat", "b_lat", "J_C")
-LAW_NAMES = {
-    "stribeck": ("T_sl", "T_cl", "omega_sl", "delta_sl", "b_l"),
-    "coulomb": ("T_sl",),
-    "coulomb_viscous": ("T_sl", "b_l"),
-    "neural": ("T_sl", "b_l"),
-}
+
+
+class _LawNames(Mapping):
+    """Lower law name -> the numeric parameters it reads (the fittable ones), read from
+    the friction registry when asked, so a law registered later is fittable too."""
+
+    def __getitem__(self, name: str) -> tuple[str, ...]:
+        if name not in law_names("lower"):
+            raise KeyError(name)
+        return tuple(n for n in law_class("lower", name).parameter_names()
+                     if PARAMETERS[n].kind == "float")
+
+    def __iter__(self):
+        return iter(law_names("lower"))
+
+    def __len__(self) -> int:
+        return len(law_names("lower"))
+
+
+LAW_NAMES = _LawNames()
 FITTABLE = UPPER_NAMES + STRING_NAMES + LATERAL_NAMES + LAW_NAMES["stribeck"] + BEARING_NAMES
-# sign constraints of RigParameters (parameters._check_physics); the rest are signed
-POSITIVE = {"J_u", "k_m", "k_theta", "J_A", "J_C", "m_r", "k_lat", "omega_sl", "delta_sl"}
-# magnitudes used to scale a parameter whose start value is 0 (table 5.1)
-TYPICAL = {"dT_su": 0.01, "db_u": 0.01, "T_su": 0.4, "b_u": 2.0, "T_sl": 0.3, "T_cl": 0.05,
-           "b_l": 0.01, "T_sla": 0.02, "b_la": 0.01, "e": 0.005, "m_t": 3.0, "b_lat": 25.0}
+# sign constraints from the parameter metadata (PARAMETERS[n].bound)
+POSITIVE = {n for n in FITTABLE if PARAMETERS[n].bound == "> 0"}
+# magnitudes used to scale a parameter whose start value is 0
+TYPICAL = {n: info.typical for n, info in PARAMETERS.items() if info.typical is not None}
+
+
+def lower_bound(name: str) -> float:
+    """Least value of a fitted parameter scaled by its start value: 1e-3 (1/1000 of the
+    start) if it must be > 0, 0 if >= 0 (friction levels, damping), -inf if signed."""
+    bound = PARAMETERS[name].bound
+    return 1e-3 if bound == "> 0" else 0.0 if bound == ">= 0" else -np.inf
 
 
 class EstimationError(ValueError):
@@ -202,8 +226,9 @@ def simulate_upper(params: RigParameters, t_u, u, t, theta0: float = 0.0,
     """
     p = params
     J, km = p.J_u, p.k_m
-    c = {1: p.T_su + p.dT_su, -1: -p.T_su + p.dT_su}
-    d = {1: max(p.b_u + p.db_u, 1e-12), -1: max(p.b_u - p.db_u, 1e-12)}
+    up = upper_friction(p)
+    c = {s: up.offset(s) for s in (1, -1)}
+    d = {s: max(up.slope_of(s), 1e-12) for s in (1, -1)}
     t_u = np.asarray(t_u, dtype=float)
     u = np.clip(np.asarray(u, dtype=float), -p.voltage_limit, p.voltage_limit)
     t = np.asarray(t, dtype=float)
@@ -262,4 +287,5 @@ def simulate_upper(params: RigParameters, t_u, u, t, theta0: float = 0.0,
 
 __all__ = ["Stage", "STAGES", "STAGE_ORDER", "EstimationError", "FITTABLE", "UPPER_NAMES",
            "LATERAL_NAMES", "LAW_NAMES", "allowed_names", "signals_for", "stage_parameters",
-           "carry_over", "STAGE_RESULTS", "simulate_upper"]
+           "carry_over", "STAGE_RESULTS", "simulate_upper", "POSITIVE", "TYPICAL",
+           "lower_bound"]

@@ -13,6 +13,11 @@ symbols in snake_case (``dT_su`` is Delta T_su, ``k_lat``/``b_lat`` are the
 lateral k and b of table 5.1). All values are SI: kg m^2, N m, N m s/rad, m,
 kg, N/m, N s/m, V.
 
+Each field carries its :class:`ParameterInfo` (unit, thesis symbol and equation,
+bounds, a one-line description); :data:`PARAMETERS` is that table, read by the
+loader here, the ROS parameter descriptors (``drill_rig.params``) and the
+estimator (``drill_sim.identification.stages``).
+
 Sources: table 4.1 (torsional, lateral fixed), table 5.1 (torsional + lateral),
 (3.34) bearing friction, (5.15) added mass, section 3.1 sensors.
 """
@@ -23,12 +28,14 @@ import dataclasses
 import math
 import re
 import sys
-from collections.abc import Mapping
-from dataclasses import dataclass
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import yaml
+
+from drill_sim.model.friction import law_class, law_names, lower_friction, upper_friction
 
 
 class ParameterError(ValueError):
@@ -66,63 +73,157 @@ _Loader.add_implicit_resolver(
 
 
 MODELS = ("torsional", "full")
-FRICTION_LAWS = ("stribeck", "coulomb", "coulomb_viscous", "neural")
+_MODEL_REFERENCES = {"torsional": "(4.1, laterally fixed)", "full": "(5.1, with lateral motion)"}
+
+
+def _lower_laws() -> dict[str, str]:
+    return {n: law_class("lower", n).reference for n in law_names("lower")}
+
+
+def _upper_laws() -> dict[str, str]:
+    return {n: law_class("upper", n).reference for n in law_names("upper")}
+
+
+@dataclass(frozen=True)
+class ParameterInfo:
+    """What one RigParameters field is: written once, on the field (see :func:`_param`).
+
+    Read by the loader (types, bounds, required keys), the ROS parameter descriptors
+    (:mod:`drill_rig.params`) and the estimator (bounds, scales). ``kind`` is ``float``,
+    ``int``, ``bool``, ``list`` (of floats) or ``choice`` (a string from ``choices``).
+    """
+
+    unit: str                      # SI unit; "-" for a pure number, "" where none applies
+    doc: str                       # one line: what it is
+    symbol: str = ""               # thesis symbol
+    ref: str = ""                  # thesis equation, table or section
+    bound: str | None = None       # "> 0" or ">= 0"; None: any finite value
+    typical: float | None = None   # magnitude to scale a fit whose start value is 0
+    required: bool = False         # a file for a model using it must give it
+    models: tuple[str, ...] = MODELS   # the models whose equations use it
+    choices: Callable[[], Mapping[str, str]] | None = None   # choice -> thesis reference
+    name: str = ""                 # the rest is filled in from the field
+    kind: str = ""
+    default: Any = None
+
+    def options(self) -> tuple[str, ...]:
+        """The accepted strings of a ``choice`` parameter (read when asked: a friction
+        law registered later is accepted too)."""
+        return tuple(self.choices()) if self.choices else ()
+
+    @property
+    def description(self) -> str:
+        """One line with symbol, meaning, unit and thesis reference (ROS descriptors)."""
+        if self.kind == "choice":
+            return f"{self.doc}: " + ", ".join(f"{n} {r}".strip()
+                                                for n, r in self.choices().items())
+        unit = f"list, {self.unit}" if self.kind == "list" else self.unit
+        text = ", ".join(part for part in (self.symbol, self.doc, unit) if part)
+        return f"{text} ({self.ref})" if self.ref else text
+
+
+def _param(default: Any, unit: str, doc: str, **info: Any) -> Any:
+    """A RigParameters field with its :class:`ParameterInfo`."""
+    return field(default=default, metadata={"info": ParameterInfo(unit, doc, **info)})
+
+
+_LATERAL = ("full",)
 
 
 @dataclass(frozen=True)
 class RigParameters:
-    """All parameters of the rig model, SI units.
+    """All parameters of the rig model, SI units; :data:`PARAMETERS` says what each is.
 
     ``J_A`` is used by the torsional model (4.1); ``J_C, e, m_r, m_t, k_lat,
     b_lat`` by the full model (5.1). ``added_mass`` (Delta m, kg) placed at
     ``added_mass_radius`` (d_Delta, m) changes e, m_r, J_C as (5.15); read the
-    effective values through :meth:`effective`.
+    effective values through :meth:`effective`. ``friction_law`` and
+    ``upper_friction_law`` name laws of the registry of :mod:`drill_sim.model.friction`.
     """
 
-    model: str = "torsional"
-    friction_law: str = "stribeck"
+    model: str = _param("torsional", "", "rig model",
+                        choices=lambda: _MODEL_REFERENCES)
+    friction_law: str = _param("stribeck", "", "lower friction law", choices=_lower_laws)
+    upper_friction_law: str = _param("asymmetric", "", "upper friction law",
+                                     choices=_upper_laws)
     # upper part: DC motor + upper disc (3.25), (3.28)
-    J_u: float = 0.4765          # kg m^2
-    k_m: float = 4.3228          # N m / V
-    T_su: float = 0.37975        # N m
-    dT_su: float = -0.00575      # N m
-    b_u: float = 2.4245          # N m s / rad
-    db_u: float = -0.0084        # N m s / rad
+    J_u: float = _param(0.4765, "kg m^2", "inertia of motor + upper disc", symbol="J_u",
+                        ref="3.28", bound="> 0", required=True)
+    k_m: float = _param(4.3228, "N m / V", "motor constant", symbol="k_m", ref="3.25",
+                        bound="> 0", required=True)
+    T_su: float = _param(0.37975, "N m", "upper static friction level", symbol="T_su",
+                         ref="3.26", bound=">= 0", typical=0.4, required=True)
+    dT_su: float = _param(-0.00575, "N m", "asymmetry of the upper static friction",
+                          symbol="Delta T_su", ref="3.26", typical=0.01, required=True)
+    b_u: float = _param(2.4245, "N m s / rad", "upper viscous friction", symbol="b_u",
+                        ref="3.26", bound=">= 0", typical=2.0, required=True)
+    db_u: float = _param(-0.0084, "N m s / rad", "asymmetry of the upper viscous friction",
+                         symbol="Delta b_u", ref="3.26", typical=0.01, required=True)
     # string and lower disc (3.33), (3.37), (3.38)
-    k_theta: float = 0.0775      # N m / rad
-    J_A: float = 0.0414          # kg m^2, about the geometric centre A
-    J_C: float = 0.0412          # kg m^2, about the centre of mass C
-    e: float = 0.00489           # m
-    m_r: float = 9.9137          # kg
-    m_t: float = 3.3202          # kg
-    k_lat: float = 2974.25       # N / m
-    b_lat: float = 25.0          # N s / m
-    # lower friction, Stribeck law (4.2)
-    T_sl: float = 0.2781         # N m, static level (stick interval half-width)
-    T_cl: float = 0.0473         # N m, Coulomb level
-    omega_sl: float = 1.4302     # rad / s, Stribeck velocity
-    delta_sl: float = 2.0575     # -, Stribeck shape
-    b_l: float = 0.0105          # N m s / rad, viscous
+    k_theta: float = _param(0.0775, "N m / rad", "torsional stiffness of the string",
+                            symbol="k_theta", ref="3.33", bound="> 0", required=True)
+    J_A: float = _param(0.0414, "kg m^2", "lower-disc inertia about its axis (torsional "
+                        "model)", symbol="J_A", ref="3.33", bound="> 0", required=True,
+                        models=("torsional",))
+    J_C: float = _param(0.0412, "kg m^2", "lower-disc inertia about its centre of mass "
+                        "(full model)", symbol="J_C", ref="3.37", bound="> 0", required=True,
+                        models=_LATERAL)
+    e: float = _param(0.00489, "m", "eccentricity of the lower disc's centre of mass",
+                      symbol="e", ref="3.37", bound=">= 0", typical=0.005, required=True,
+                      models=_LATERAL)
+    m_r: float = _param(9.9137, "kg", "rotating mass of the lower disc", symbol="m_r",
+                        ref="3.37", bound="> 0", required=True, models=_LATERAL)
+    m_t: float = _param(3.3202, "kg", "translating (non-rotating) mass", symbol="m_t",
+                        ref="3.37", bound=">= 0", typical=3.0, required=True, models=_LATERAL)
+    k_lat: float = _param(2974.25, "N / m", "lateral stiffness", symbol="k", ref="table 5.1",
+                          bound="> 0", required=True, models=_LATERAL)
+    b_lat: float = _param(25.0, "N s / m", "lateral damping", symbol="b", ref="table 5.1",
+                          bound=">= 0", typical=25.0, required=True, models=_LATERAL)
+    # lower friction: the Stribeck law (4.2) and its special cases
+    T_sl: float = _param(0.2781, "N m", "lower static friction level (brake normal force)",
+                         symbol="T_sl", ref="4.2", bound=">= 0", typical=0.3, required=True)
+    T_cl: float = _param(0.0473, "N m", "lower Coulomb friction level", symbol="T_cl",
+                         ref="4.2", bound=">= 0", typical=0.05)
+    omega_sl: float = _param(1.4302, "rad / s", "Stribeck velocity", symbol="omega_sl",
+                             ref="4.2", bound="> 0")
+    delta_sl: float = _param(2.0575, "-", "Stribeck shape exponent", symbol="delta_sl",
+                             ref="4.2", bound="> 0")
+    b_l: float = _param(0.0105, "N m s / rad", "lower viscous friction", symbol="b_l",
+                        ref="4.2", bound=">= 0", typical=0.01)
     # neural-network law (3.5): T_cl(w) = T_sl + sum nn_T_i tanh(nn_w_i |w|) + b_l |w|
-    nn_T: tuple[float, ...] = ()  # N m
-    nn_w: tuple[float, ...] = ()  # s / rad
+    nn_T: tuple[float, ...] = _param((), "N m", "node amplitudes of the neural friction "
+                                     "law", ref="3.5")
+    nn_w: tuple[float, ...] = _param((), "s / rad", "node weights of the neural friction "
+                                     "law", ref="3.5")
     # bearing part of the lower friction (3.31), (3.34); brake radius (section 4.3.1)
-    T_sla: float = 0.0171        # N m
-    b_la: float = 0.0092         # N m s / rad
-    r_brake: float = 0.042       # m
+    T_sla: float = _param(0.0171, "N m", "bearing part of the lower static friction",
+                          symbol="T_sla", ref="3.34", bound=">= 0", typical=0.02)
+    b_la: float = _param(0.0092, "N m s / rad", "bearing viscous friction", symbol="b_la",
+                         ref="3.34", bound=">= 0", typical=0.01)
+    r_brake: float = _param(0.042, "m", "lever arm of the brake force sensor",
+                            ref="section 4.3.1", bound="> 0")
     # extra unbalance (5.15)
-    added_mass: float = 0.0      # kg
-    added_mass_radius: float = 0.1  # m
-    # amplifier
-    voltage_limit: float = 5.0   # V
-    # full model only: start with the x/y constraints fixed (figure 5.22)
-    lateral_fixed: bool = False
+    added_mass: float = _param(0.0, "kg", "added point mass on the lower disc",
+                               symbol="Delta m", ref="5.15", bound=">= 0")
+    added_mass_radius: float = _param(0.1, "m", "radius of the added mass",
+                                      symbol="d_Delta", ref="5.15", bound=">= 0")
+    voltage_limit: float = _param(5.0, "V", "amplifier limit: commands are saturated at "
+                                  "+- this voltage", bound="> 0")
+    lateral_fixed: bool = _param(False, "", "full model: start with the x/y constraints "
+                                 "fixed", ref="figure 5.22", models=_LATERAL)
     # sensors (section 3.1)
-    encoder_counts_upper: float = 54934.26   # counts per upper-disc revolution, 4*1000*3969/289
-    encoder_counts_lower: float = 40000.0    # counts per lower-disc revolution
-    lvdt_noise_std: float = 2.0e-5           # m, white noise on x0, y0
-    brake_force_noise_std: float = 0.0       # N
-    sensor_seed: int = 0
+    encoder_counts_upper: float = _param(54934.26, "counts / rev", "upper-disc encoder "
+                                         "resolution, 4 x 1000 x 3969/289",
+                                         ref="section 3.1", bound="> 0")
+    encoder_counts_lower: float = _param(40000.0, "counts / rev", "lower-disc encoder "
+                                         "resolution, 4 x 10000", ref="section 3.1",
+                                         bound="> 0")
+    lvdt_noise_std: float = _param(2.0e-5, "m", "std of the white noise on each LVDT "
+                                   "reading x0, y0", bound=">= 0")
+    brake_force_noise_std: float = _param(0.0, "N", "std of the white noise on the brake "
+                                          "force sensor", bound=">= 0")
+    sensor_seed: int = _param(0, "", "seed of the sensor noise generator (same seed, same "
+                              "noise)")
 
     # ------------------------------------------------------------------ derived
     @property
@@ -156,23 +257,23 @@ class RigParameters:
 
     @property
     def T_su_pos(self) -> float:
-        """Upper static level for positive torque, T_cu(0+) = T_su + dT_su (3.26)."""
-        return self.T_su + self.dT_su
+        """Upper static level for positive torque, T_cu(0+) (T_su + dT_su in (3.26)), N m."""
+        return upper_friction(self).hi
 
     @property
     def T_su_neg(self) -> float:
-        """Upper static level for negative torque, T_cu(0-) = T_su - dT_su (3.26)."""
-        return self.T_su - self.dT_su
+        """Upper static level for negative torque, -T_cu(0-) (T_su - dT_su in (3.26)), N m."""
+        return -upper_friction(self).lo
 
     @property
     def u_Ep(self) -> float:
         """(4.7): below this voltage no positive-velocity equilibrium exists, V."""
-        return (self.T_su_pos + self.T_sl) / self.k_m
+        return (self.T_su_pos + lower_friction(self).hi) / self.k_m
 
     @property
     def u_En(self) -> float:
         """(4.11): above this voltage no negative-velocity equilibrium exists, V."""
-        return -(self.T_su_neg + self.T_sl) / self.k_m
+        return -(self.T_su_neg + lower_friction(self).hi) / self.k_m
 
     def replace(self, **changes: Any) -> RigParameters:
         """A validated copy with some values changed (same rules as a file)."""
@@ -181,48 +282,49 @@ class RigParameters:
         return parameters_from_mapping(merged, source="replace()")
 
     def as_dict(self) -> dict[str, Any]:
+        """Field name -> value, lists where the field is a tuple (as in a YAML file)."""
         out = dataclasses.asdict(self)
-        out["nn_T"] = list(self.nn_T)
-        out["nn_w"] = list(self.nn_w)
+        for name, info in PARAMETERS.items():
+            if info.kind == "list":
+                out[name] = list(out[name])
         return out
 
 
-_FIELDS = {f.name: f for f in dataclasses.fields(RigParameters)}
-_STRING_KEYS = {"model": MODELS, "friction_law": FRICTION_LAWS}
-_LIST_KEYS = {"nn_T", "nn_w"}
-_BOOL_KEYS = {"lateral_fixed"}
-_INT_KEYS = {"sensor_seed"}
-_POSITIVE = {"J_u", "k_m", "k_theta", "J_A", "J_C", "m_r", "k_lat", "r_brake",
-             "omega_sl", "delta_sl", "voltage_limit", "encoder_counts_upper",
-             "encoder_counts_lower"}
-_NON_NEGATIVE = {"T_su", "b_u", "T_sl", "T_cl", "b_l", "e", "m_t", "b_lat", "T_sla",
-                 "b_la", "added_mass", "added_mass_radius", "lvdt_noise_std",
-                 "brake_force_noise_std"}
+def _info(f: dataclasses.Field) -> ParameterInfo:
+    info = f.metadata["info"]
+    default = f.default
+    kind = ("bool" if isinstance(default, bool) else "int" if isinstance(default, int)
+            else "float" if isinstance(default, float) else "list"
+            if isinstance(default, tuple) else "choice")
+    return dataclasses.replace(info, name=f.name, kind=kind, default=default)
+
+
+#: name -> what the parameter is, in field order (the one table of parameter metadata)
+PARAMETERS: dict[str, ParameterInfo] = {f.name: _info(f)
+                                        for f in dataclasses.fields(RigParameters)}
+PARAMETER_NAMES = tuple(PARAMETERS)
 # keys whose absence from a file is an error, per model
-REQUIRED = {
-    "torsional": ("J_u", "k_m", "T_su", "dT_su", "b_u", "db_u", "k_theta", "J_A", "T_sl"),
-    "full": ("J_u", "k_m", "T_su", "dT_su", "b_u", "db_u", "k_theta", "J_C", "e", "m_r",
-             "m_t", "k_lat", "b_lat", "T_sl"),
-}
-PARAMETER_NAMES = tuple(_FIELDS)
+REQUIRED = {model: tuple(n for n, i in PARAMETERS.items() if i.required and model in i.models)
+            for model in MODELS}
 
 
 def _coerce(key: str, value: Any, source: str) -> Any:
     where = f"{source}: parameter {key!r}"
-    if key in _STRING_KEYS:
-        if not isinstance(value, str) or value not in _STRING_KEYS[key]:
-            choices = "|".join(_STRING_KEYS[key])
-            raise ParameterError(f"{where} = {value!r}: expected one of {choices}")
+    kind = PARAMETERS[key].kind
+    if kind == "choice":
+        choices = PARAMETERS[key].options()
+        if not isinstance(value, str) or value not in choices:
+            raise ParameterError(f"{where} = {value!r}: expected one of {'|'.join(choices)}")
         return value
-    if key in _BOOL_KEYS:
+    if kind == "bool":
         if not isinstance(value, bool):
             raise ParameterError(f"{where} = {value!r}: expected true or false")
         return value
-    if key in _LIST_KEYS:
+    if kind == "list":
         if not isinstance(value, (list, tuple)):
             raise ParameterError(f"{where} = {value!r}: expected a list of numbers")
         return tuple(_number(f"{key}[{i}]", v, source) for i, v in enumerate(value))
-    if key in _INT_KEYS:
+    if kind == "int":
         if isinstance(value, bool) or not isinstance(value, int):
             raise ParameterError(f"{where} = {value!r}: expected an integer")
         return value
@@ -242,25 +344,16 @@ def _check_physics(p: RigParameters, source: str) -> None:
     def bad(key: str, why: str) -> ParameterError:
         return ParameterError(f"{source}: parameter {key!r} = {getattr(p, key)!r}: {why}")
 
-    for key in _POSITIVE:
-        if getattr(p, key) <= 0:
-            raise bad(key, "must be > 0")
-    for key in _NON_NEGATIVE:
-        if getattr(p, key) < 0:
-            raise bad(key, "must be >= 0")
-    if abs(p.dT_su) > p.T_su:
-        raise bad("dT_su", f"|dT_su| must not exceed T_su = {p.T_su!r} (stick interval (3.26))")
-    if abs(p.db_u) > p.b_u:
-        raise bad("db_u", f"|db_u| must not exceed b_u = {p.b_u!r} (viscous slopes b_u +- db_u)")
-    if p.friction_law == "stribeck" and p.T_cl > p.T_sl:
-        raise bad("T_cl", f"Coulomb level above the static level T_sl = {p.T_sl!r}")
+    for key, info in PARAMETERS.items():
+        value = getattr(p, key)
+        if (info.bound == "> 0" and value <= 0) or (info.bound == ">= 0" and value < 0):
+            raise bad(key, f"must be {info.bound}")
+    for law in (upper_friction(p), lower_friction(p)):
+        problem = law.problem()
+        if problem is not None:
+            raise bad(*problem)
     if p.T_sla > p.T_sl:
         raise bad("T_sla", f"bearing static friction above the total T_sl = {p.T_sl!r}")
-    if p.friction_law == "neural":
-        if len(p.nn_T) != len(p.nn_w):
-            raise bad("nn_w", f"needs as many weights as nn_T has entries ({len(p.nn_T)})")
-        if not p.nn_T:
-            raise bad("nn_T", "the neural law (3.5) needs at least one node")
     if p.model == "full":
         if p.m_r + p.m_t <= 0:
             raise bad("m_r", "m_r + m_t must be > 0")
@@ -277,7 +370,7 @@ def parameters_from_mapping(values: Mapping[str, Any], source: str = "<mapping>"
     ``require=True`` (used for files) insists that the physics keys of the
     chosen model are present rather than falling back to the thesis values.
     """
-    unknown = [k for k in values if k not in _FIELDS]
+    unknown = [k for k in values if k not in PARAMETERS]
     if unknown:
         key = unknown[0]
         raise ParameterError(f"{source}: unknown parameter {key!r} = {values[key]!r} "
@@ -326,7 +419,7 @@ def parse_override(text: str) -> tuple[str, Any]:
         raise ParameterError(f"--set {text!r}: expected NAME=VALUE")
     name, raw = text.split("=", 1)
     name = name.strip()
-    if name not in _FIELDS:
+    if name not in PARAMETERS:
         raise ParameterError(f"--set {text!r}: unknown parameter {name!r}")
     try:
         value = yaml.load(raw, Loader=_Loader) if raw.strip() else None
@@ -387,17 +480,14 @@ def load_parameters(path: str | Path, overrides: Mapping[str, Any] | None = None
 def to_yaml(params: RigParameters, node: str = "/**") -> str:
     """The parameters in the same ROS 2 layout as ``config/``."""
     values = params.as_dict()
-    if params.model == "torsional":
-        for k in ("J_C", "e", "m_r", "m_t", "k_lat", "b_lat", "lateral_fixed"):
-            values.pop(k)
-    else:
-        values.pop("J_A")
-    if params.friction_law != "neural":
-        values.pop("nn_T")
-        values.pop("nn_w")
+    used = set(lower_friction(params).parameter_names())
+    for name, info in PARAMETERS.items():
+        # what the model's equations do not use; lists only for the law that reads them
+        if params.model not in info.models or (info.kind == "list" and name not in used):
+            values.pop(name)
     return yaml.safe_dump({node: {"ros__parameters": values}}, sort_keys=False)
 
 
 __all__ = ["RigParameters", "ParameterError", "load_parameters", "parameters_from_mapping",
            "parse_override", "to_yaml", "resolve_config", "config_dir", "PARAMETER_NAMES",
-           "MODELS", "FRICTION_LAWS"]
+           "PARAMETERS", "ParameterInfo", "REQUIRED", "MODELS"]

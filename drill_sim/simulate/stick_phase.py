@@ -1,4 +1,4 @@
-"""Closed-form stick phase of the torsional model (methods-notes, "Modes and events").
+"""Closed-form stick phase of the torsional model (docs/simulation.md, stick phases).
 
 While the lower disc sticks (omega_l = 0) and the upper disc slips with sign
 s_u under a constant voltage, (4.1) reduces to a linear system in
@@ -6,7 +6,8 @@ z = (omega_u, alpha)::
 
     J_u omega_u' = k_m u + k_theta alpha - c - d omega_u,    alpha' = -omega_u
 
-with T_fu = c + d omega_u the slip branch (3.26). Its solution is
+with T_fu = c + d omega_u the slip branch of the upper law (3.26): every upper law
+of :mod:`drill_sim.model.friction` is affine on each slip branch. Its solution is
 z(tau) = z* + a1 v1 exp(l1 tau) + a2 v2 exp(l2 tau), z* = (0, (c - k_m u) / k_theta),
 v = (-l, 1). The phase ends where the holding torque -k_theta alpha reaches
 +-T_sl (stick -> slip) or where omega_u reaches 0 (the upper disc stops); both
@@ -28,7 +29,7 @@ class TorsionalStickPhase:
 
     def __init__(self, model, t0: float, y0, u: float, s_u: int):
         p = model.params
-        c, d = model._up[s_u]
+        c, d = model.upper.offset(s_u), model.upper.slope_of(s_u)
         J, k = p.J_u, p.k_theta
         self.t0 = t0
         self.theta0, self.alpha0, w0 = float(y0[0]), float(y0[1]), float(y0[2])
