@@ -4,7 +4,9 @@
 /**:
   ros__parameters:
     model: full
-    friction_law: stribeck        # stribeck (4.1) | coulomb | coulomb_viscous | neural (3.5)
+    # friction laws: names registered in drill_sim/model/friction.py
+    friction_law: stribeck        # lower: stribeck (4.2) | coulomb | coulomb_viscous | neural (3.5)
+    upper_friction_law: asymmetric  # upper: asymmetric Coulomb + viscous (3.26)
     # neural (3.5): T_cl(w) = T_sl + sum nn_T[i] tanh(nn_w[i] |w|) + b_l |w|, e.g.
     #   nn_T: [-0.23, 0.0]        # N m
     #   nn_w: [0.9, 1.0]          # s / rad

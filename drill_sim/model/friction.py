@@ -398,24 +398,16 @@ class NeuralFriction(LowerFriction):
 
 # ---------------------------------------------------------------- bearing and brake
 @dataclass(frozen=True)
-class BearingFriction(LowerFriction):
+class BearingFriction(CoulombViscousFriction):
     """Bearing part of the lower friction (3.31): T_cla(w) = T_sla + b_la |w|, values (3.34).
 
-    Not a choosable law: the bearings are always there, whatever the brake's law.
+    The Coulomb + viscous law on the bearings' own parameters; not a choosable law (the
+    bearings are there whatever the brake's law), so not registered.
     """
 
-    T_sla: float
-    b_la: float
-
-    @property
-    def T_s(self) -> float:
-        return self.T_sla
-
-    def magnitude(self, w_abs, xp=np):
-        return self.T_sla + self.b_la * w_abs
-
-    def magnitude_slope(self, w_abs, xp=np):
-        return self.b_la + 0.0 * w_abs
+    @classmethod
+    def parameter_names(cls) -> tuple[str, ...]:
+        return ("T_sla", "b_la")
 
 
 def bearing_friction(p: RigParameters) -> BearingFriction:

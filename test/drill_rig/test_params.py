@@ -41,6 +41,27 @@ def test_every_rig_parameter_has_a_typed_descriptor_with_its_unit():
     assert rig_descriptor("nn_T").dynamic_typing     # an empty list has no ROS type
 
 
+def test_descriptors_are_read_from_the_parameter_metadata():
+    from rcl_interfaces.msg import ParameterType
+
+    from drill_sim.model.parameters import PARAMETERS
+
+    for name, info in PARAMETERS.items():
+        d = rig_descriptor(name)
+        assert d.description == info.description, name
+        if info.kind == "float":
+            assert d.additional_constraints == (info.bound or ""), name
+            assert bool(d.floating_point_range) == (info.bound is not None), name
+    for name in ("friction_law", "upper_friction_law"):
+        d = rig_descriptor(name)
+        assert d.type == ParameterType.PARAMETER_STRING
+        assert d.additional_constraints == "one of " + "|".join(PARAMETERS[name].options())
+    assert rig_descriptor("friction_law").additional_constraints == (
+        "one of stribeck|coulomb|coulomb_viscous|neural")
+    assert rig_descriptor("upper_friction_law").additional_constraints == "one of asymmetric"
+    assert "stribeck (4.2)" in rig_descriptor("friction_law").description
+
+
 def test_a_run_time_change_is_validated_by_drill_sim_with_the_same_message():
     current = load_parameters("torsional")
     with pytest.raises(ParameterError) as ros:

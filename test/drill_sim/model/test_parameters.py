@@ -1,6 +1,7 @@
 """Claims about drill_sim.model.parameters: the shipped files are tables 4.1 and 5.1, and one
 loader rejects every bad file or override with a one-line error naming key and value."""
 
+import dataclasses
 import math
 import re
 
@@ -372,3 +373,49 @@ def test_a_key_given_twice_is_an_error_naming_it_and_both_lines(tmp_path):
                     "    J_u: 0.5\n")
     with pytest.raises(ParameterError, match=r"'J_u' appears twice \(lines 4 and 5\)"):
         load_parameters(path)
+
+
+# ------------------------------------------------------------------ metadata
+def test_every_field_carries_its_metadata_in_field_order():
+    from drill_sim.model.parameters import PARAMETERS
+
+    assert tuple(PARAMETERS) == tuple(f.name for f in dataclasses.fields(RigParameters))
+    for name, info in PARAMETERS.items():
+        assert info.name == name and info.doc and info.description, name
+        assert info.default == getattr(RigParameters(), name), name
+    kinds = {n: i.kind for n, i in PARAMETERS.items()}
+    assert kinds["friction_law"] == kinds["upper_friction_law"] == kinds["model"] == "choice"
+    assert (kinds["nn_T"], kinds["lateral_fixed"], kinds["sensor_seed"]) == ("list", "bool",
+                                                                            "int")
+    assert PARAMETERS["k_theta"].description == (
+        "k_theta, torsional stiffness of the string, N m / rad (3.33)")
+    assert PARAMETERS["dT_su"].bound is None and PARAMETERS["J_u"].bound == "> 0"
+
+
+def test_the_bounds_of_the_metadata_are_enforced_with_the_bound_in_the_message():
+    from drill_sim.model.parameters import PARAMETERS
+
+    base = RigParameters().as_dict()
+    for name, info in PARAMETERS.items():
+        if info.bound is None:
+            continue
+        bad = 0.0 if info.bound == "> 0" else -1.0
+        with pytest.raises(ParameterError) as err:
+            parameters_from_mapping({**base, name: bad}, source="x")
+        assert str(err.value) == f"x: parameter {name!r} = {bad!r}: must be {info.bound}"
+
+
+def test_required_keys_follow_the_models_each_parameter_enters():
+    from drill_sim.model.parameters import REQUIRED
+
+    assert REQUIRED["torsional"] == ("J_u", "k_m", "T_su", "dT_su", "b_u", "db_u", "k_theta",
+                                     "J_A", "T_sl")
+    assert REQUIRED["full"] == ("J_u", "k_m", "T_su", "dT_su", "b_u", "db_u", "k_theta",
+                                "J_C", "e", "m_r", "m_t", "k_lat", "b_lat", "T_sl")
+
+
+def test_the_upper_friction_law_is_a_parameter_of_the_shipped_files():
+    for name in ("torsional", "full"):
+        assert load_parameters(name).upper_friction_law == "asymmetric"
+        assert "    upper_friction_law: asymmetric" in shipped_text(name)
+    assert " upper_friction_law: asymmetric" in to_yaml(load_parameters("torsional"))
