@@ -1,7 +1,9 @@
 """ROS parameters of the plant from :class:`drill_sim.model.parameters.RigParameters`.
 
 Every field of ``RigParameters`` becomes a ROS parameter of the same name, declared with a
-``ParameterDescriptor`` (description with the unit, type, a range where one exists), so
+``ParameterDescriptor`` built from the field's metadata
+(:data:`drill_sim.model.parameters.PARAMETERS`: description with the unit and thesis
+reference, type, a range where one exists, the registered friction laws), so
 ``--ros-args -p T_sl:=0.3`` and ``--ros-args --params-file config/full.yaml`` work as for
 any ROS node. Values are validated by drill_sim's own loader
 (:func:`drill_sim.model.parameters.parameters_from_mapping`): a bad value gives the same message
@@ -80,8 +82,9 @@ def ros_value(name: str, value: Any) -> Any:
 
 def from_ros_value(name: str, value: Any) -> Any:
     """A ROS parameter value as drill_sim expects it (arrays become lists)."""
-    if (PARAMETERS.get(name) is not None and PARAMETERS[name].kind == "list"
-            and value is not None and not isinstance(value, (str, bytes))):
+    info = PARAMETERS.get(name)
+    is_list = info is not None and info.kind == "list"
+    if is_list and value is not None and not isinstance(value, (str, bytes)):
         try:
             return list(value)
         except TypeError:

@@ -51,6 +51,7 @@ if TYPE_CHECKING:  # friction.py is imported by parameters.py, not the other way
 
 #: the RigParameters field that names each disc's law
 LAW_PARAMETER = {"lower": "friction_law", "upper": "upper_friction_law"}
+_FIELD_NAMES: dict[type, tuple[str, ...]] = {}
 
 
 class FrictionLaw:
@@ -89,11 +90,14 @@ class FrictionLaw:
     @classmethod
     def parameter_names(cls) -> tuple[str, ...]:
         """The RigParameters fields this law reads, in constructor order."""
-        return tuple(f.name for f in dataclasses.fields(cls))
+        names = _FIELD_NAMES.get(cls)
+        if names is None:  # cached: equilibria build laws inside their root searches
+            names = _FIELD_NAMES[cls] = tuple(f.name for f in dataclasses.fields(cls))
+        return names
 
     @classmethod
     def from_parameters(cls, p: RigParameters) -> FrictionLaw:
-        return cls(*(getattr(p, n) for n in cls.parameter_names()))
+        return cls(*[getattr(p, n) for n in cls.parameter_names()])
 
 
 class UpperFriction(FrictionLaw):
