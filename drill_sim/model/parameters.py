@@ -30,6 +30,7 @@ import re
 import sys
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -76,12 +77,9 @@ MODELS = ("torsional", "full")
 _MODEL_REFERENCES = {"torsional": "(4.1, laterally fixed)", "full": "(5.1, with lateral motion)"}
 
 
-def _lower_laws() -> dict[str, str]:
-    return {n: law_class("lower", n).reference for n in law_names("lower")}
-
-
-def _upper_laws() -> dict[str, str]:
-    return {n: law_class("upper", n).reference for n in law_names("upper")}
+def _law_references(disc: str) -> dict[str, str]:
+    """Registered law name -> its thesis reference, for one disc (read when asked)."""
+    return {n: law_class(disc, n).reference for n in law_names(disc)}
 
 
 @dataclass(frozen=True)
@@ -143,9 +141,10 @@ class RigParameters:
 
     model: str = _param("torsional", "", "rig model",
                         choices=lambda: _MODEL_REFERENCES)
-    friction_law: str = _param("stribeck", "", "lower friction law", choices=_lower_laws)
+    friction_law: str = _param("stribeck", "", "lower friction law",
+                               choices=partial(_law_references, "lower"))
     upper_friction_law: str = _param("asymmetric", "", "upper friction law",
-                                     choices=_upper_laws)
+                                     choices=partial(_law_references, "upper"))
     # upper part: DC motor + upper disc (3.25), (3.28)
     J_u: float = _param(0.4765, "kg m^2", "inertia of motor + upper disc", symbol="J_u",
                         ref="3.28", bound="> 0", required=True)
