@@ -31,6 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
+from drill_sim.bifurcation import types as bifurcation_types
 from drill_sim.bifurcation.results import Bifurcation, Branch, BranchPoint
 from drill_sim.equilibria.branches import (
     BranchError,
@@ -146,9 +147,14 @@ def _equilibrium_part(analysis: EquilibriumAnalysis, params: RigParameters, para
                                                               for z in h.q]}))
                 hopf_starts.append((e, bifs[-1]))
             else:
-                bifs.append(Bifurcation("fold", e.p, subtype="equilibrium", branch=bi,
-                                        parameter=parameter, state=e.state,
-                                        data={"omega_eq": e.omega_eq, "kind": "equilibrium"}))
+                # a fold, or any other registered type found on an equilibrium curve:
+                # its recorded fields (a "subtype" among them) go to the JSON as they are
+                extra = dict(e.data)
+                bifs.append(Bifurcation(e.type, e.p,
+                                        subtype=extra.pop("subtype", "equilibrium"),
+                                        branch=bi, parameter=parameter, state=e.state,
+                                        data={"omega_eq": e.omega_eq, "kind": "equilibrium",
+                                              **extra}))
     return branches, bifs, hopf_starts
 
 
@@ -617,17 +623,15 @@ def _dedupe(bifs: list[Bifurcation], span: float, messages: list[str]) -> list[B
 def _label(bifs: list[Bifurcation], hopf_before: int = 0) -> None:
     """Letters as in figures 4.9/5.6: Hopf points B, C, F, G, ... (``hopf_before``: Hopf
     points below the range, so a partial diagram keeps the letters); discontinuous folds
-    D, E, then smooth folds of periodic branches H, ...; the rest numbered (PD1, ...)."""
+    D, E, then smooth folds of periodic branches H, ...; the rest numbered (PD1, ...).
+    Each type's rank and prefix are registered in :mod:`drill_sim.bifurcation.types`."""
     hopf = iter(HOPF_LETTERS[hopf_before:])
     other = iter(OTHER_LETTERS)
     counts: dict[str, int] = {}
 
     def rank(x):
-        letter = x.type == "discontinuous_fold" or (x.type == "fold"
-                                                    and x.data.get("kind") == "periodic")
         side = 0 if x.data.get("omega_eq", x.p) >= 0 else 1   # forward rotation first
-        return (0 if x.type == "hopf" else 1 if x.type == "discontinuous_fold"
-                else 2 if letter else 3, side, abs(x.p))
+        return (bifurcation_types.get(x.type).label_rank(x), side, abs(x.p))
 
     for b in sorted(bifs, key=rank):
         r = rank(b)[0]
@@ -636,8 +640,7 @@ def _label(bifs: list[Bifurcation], hopf_before: int = 0) -> None:
         elif r in (1, 2):
             b.label = next(other, "")
         else:
-            key = {"period_doubling": "PD", "neimark_sacker": "NS", "grazing": "g",
-                   "fold": "LP"}[b.type]
+            key = bifurcation_types.get(b.type).prefix
             counts[key] = counts.get(key, 0) + 1
             b.label = f"{key}{counts[key]}"
 

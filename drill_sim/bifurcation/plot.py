@@ -15,11 +15,9 @@ from pathlib import Path
 
 import numpy as np
 
+from drill_sim.bifurcation.types import marker_of
 from drill_sim.io.plotting import _pyplot
 
-MARKERS = {"hopf": ("o", "tab:red"), "fold": ("s", "tab:purple"),
-           "period_doubling": ("D", "tab:orange"), "neimark_sacker": ("^", "tab:brown"),
-           "discontinuous_fold": ("v", "tab:green"), "grazing": ("x", "tab:olive")}
 VARIANT_COLORS = ("0.55", "tab:blue", "tab:green", "tab:orange", "tab:purple", "tab:cyan")
 
 
@@ -68,7 +66,7 @@ def _draw(diagram, axes, color, lateral, label_points=True, name=None):
         return
     for bf in diagram.bifurcations:
         y, r = _point_y(diagram, bf)
-        mk, c = MARKERS.get(bf.type, ("o", "k"))
+        mk, c = marker_of(bf.type)          # as its type registers it
         ax_w.plot([bf.p], [y], mk, color=c, ms=5, mfc="none", mew=1.4)
         if bf.label:
             ax_w.annotate(bf.label, (bf.p, y), xytext=(3, 4), textcoords="offset points",

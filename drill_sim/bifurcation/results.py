@@ -19,10 +19,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-#: the bifurcation types the diagram reports (issue 3); ``subtype`` refines them, e.g.
-#: hopf: "subcritical" | "supercritical" | "degenerate"
-BIFURCATION_TYPES = ("hopf", "fold", "period_doubling", "neimark_sacker",
-                     "discontinuous_fold", "grazing")
+from drill_sim.bifurcation import types as bifurcation_types
+
 BRANCH_KINDS = ("equilibrium", "periodic")
 
 
@@ -98,7 +96,10 @@ class Branch:
 
 @dataclass
 class Bifurcation:
-    """A located bifurcation point at parameter value ``p``."""
+    """A located bifurcation point at parameter value ``p``.
+
+    ``type``: a name registered in :mod:`drill_sim.bifurcation.types`; ``subtype``
+    refines it, e.g. hopf: "subcritical" | "supercritical" | "degenerate"."""
 
     type: str
     p: float
@@ -110,9 +111,7 @@ class Bifurcation:
     data: dict = field(default_factory=dict)  #: extras (period, omega, l1, multiplier...)
 
     def __post_init__(self):
-        if self.type not in BIFURCATION_TYPES:
-            raise ValueError(f"bifurcation type {self.type!r} is not one of "
-                             f"{BIFURCATION_TYPES}")
+        bifurcation_types.get(self.type)      # ValueError naming the registered types
 
     def to_dict(self) -> dict:
         out = {"type": self.type, self.parameter: _num(self.p), "subtype": self.subtype,

@@ -35,6 +35,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from drill_sim.bifurcation import types as bifurcation_types
 from drill_sim.bifurcation.results import Bifurcation, Branch, BranchPoint
 from drill_sim.continuation import (
     BranchSwitchError,
@@ -272,20 +273,6 @@ def orbit_from_simulation(params: RigParameters, p: float, *, parameter: str = "
 
 
 # ---------------------------------------------------------------------- tests
-def _tests(problem):
-    def tests(X, J, info, data):
-        mu = data["nontrivial"]
-        out = {"period_doubling": float(np.real(np.prod(1.0 + mu)))}
-        if mu.size >= 2:
-            # bialternate product prod_{i<j} (mu_i mu_j - 1): continuous in the multipliers
-            # whether they are real or complex; 0 for a pair on the unit circle (or a
-            # real reciprocal pair, a neutral saddle, sorted out when located)
-            i, j = np.triu_indices(mu.size, 1)
-            out["neimark_sacker"] = float(np.real(np.prod(mu[i] * mu[j] - 1.0)))
-        return out
-    return tests
-
-
 def homoclinic_approach(p, period, growth: float = 0.2, window: float = 2e-4,
                         min_points: int = 6) -> str | None:
     """Whether the end of a branch (its parameter values ``p`` and periods ``period`` in
@@ -331,7 +318,6 @@ class _Wrapped:
                  doubled: bool = False):
         self.p = problem
         self.stick = problem.stick
-        self._tests = _tests(problem)
         self.hopf_amplitude = None
         self.settings = settings or PeriodicSettings()
         #: a period-doubled branch: a point that closes after half its period is the
@@ -364,7 +350,9 @@ class _Wrapped:
                 "consistent": bool(getattr(self.p, "consistent", True))}
 
     def tests(self, X, J, info, data):
-        return self._tests(X, J, info, data)
+        """The test functions of the registered periodic bifurcation types
+        (:mod:`drill_sim.bifurcation.types`)."""
+        return bifurcation_types.periodic_tests(self.p, X, J, info, data)
 
     def max_step(self, point) -> float:
         """Steps of at most the omega_l amplitude: an orbit shrinking onto a Hopf
@@ -587,61 +575,39 @@ def _near_grazing(prob, point) -> bool:
     return min(abs(prof.omega_l_min), abs(prof.omega_l_max)) < 1e-3 * max(1.0, prof.amplitude)
 
 
-def _nearest(multipliers: np.ndarray, value: float) -> complex:
-    """The multiplier closest to ``value`` (+1 at a fold, -1 at a period doubling); NaN
-    if there is none."""
-    if not multipliers.size:
-        return complex(math.nan)
-    return complex(multipliers[int(np.argmin(np.abs(multipliers - value)))])
-
-
 def _record_zero(sys, prob, z, bi, out, settings, direction, p_range, depth):
+    """Record a located zero of a test function as the bifurcation its registered type
+    says (:func:`drill_sim.bifurcation.types.record_fields`); at a period doubling,
+    switch onto the doubled branch."""
     pt = z.point
-    mu = pt.data.get("multipliers", np.zeros(0))
-    nontriv = pt.data.get("nontrivial", np.zeros(0))
-    state = prob.state_of(pt.X)
-    T = prob.period_of(pt.X, pt.info)
-    if z.name == "fold":
-        crit = _nearest(nontriv, 1.0)
-        if not abs(crit - 1.0) < 0.2:
-            out.messages.append(f"turning point at {_where(sys, pt.p)} without a multiplier "
-                                f"near +1 (closest {crit:.3g}): not reported as a fold")
-            return
-        out.bifurcations.append(Bifurcation("fold", pt.p, branch=bi, parameter=sys.parameter,
-                                            state=state, data={"period": T,
-                                                               "multiplier": crit.real}))
-    elif z.name == "period_doubling":
-        crit = _nearest(nontriv, -1.0)
-        if not abs(crit + 1.0) < 0.2:
-            # det(M + I) also changes sign where the branch turns with a noisy Jacobian
-            # (a stick-slip branch ending in a failed corrector): not a period doubling
-            out.messages.append(f"det(M + I) changes sign at {_where(sys, pt.p)} without a "
-                                f"multiplier near -1 (closest {crit:.3g}): not reported as "
-                                "a period doubling")
-            return
-        out.bifurcations.append(Bifurcation(
-            "period_doubling", pt.p, branch=bi, parameter=sys.parameter, state=state,
-            data={"period": T, "multiplier": crit.real}))
-        done = out.switched.get(bi, 0)
-        if (settings.double_period and depth < settings.max_doublings
-                and (settings.doublings_per_branch is None
-                     or done < settings.doublings_per_branch)):
-            out.switched[bi] = done + 1
-            _double(sys, prob, pt, T, out, settings, p_range, depth)
-        elif settings.double_period and depth < settings.max_doublings:
-            out.messages.append(f"period doubling at {_where(sys, pt.p)}: located, not "
-                                f"switched (doublings_per_branch = "
-                                f"{settings.doublings_per_branch})")
-    elif z.name == "neimark_sacker":
-        cplx = nontriv[np.abs(nontriv.imag) > 1e-9]
-        k = int(np.argmin(np.abs(np.abs(cplx) - 1.0))) if cplx.size else None
-        angle = float(abs(np.angle(cplx[k]))) if k is not None else math.nan
-        if k is None or abs(abs(cplx[k]) - 1.0) > 0.05:
-            return                      # a neutral saddle, not a Neimark-Sacker point
-        out.bifurcations.append(Bifurcation(
-            "neimark_sacker", pt.p, branch=bi, parameter=sys.parameter, state=state,
-            data={"period": T, "angle": angle}))
-    del mu
+    fields = bifurcation_types.record_fields(z.name, pt, _where(sys, pt.p))
+    if isinstance(fields, str):
+        out.messages.append(fields)
+        return
+    if fields is None:
+        return
+    data = {"period": prob.period_of(pt.X, pt.info), **fields}
+    subtype = data.pop("subtype", None)
+    out.bifurcations.append(Bifurcation(z.name, pt.p, subtype=subtype, branch=bi,
+                                        parameter=sys.parameter,
+                                        state=prob.state_of(pt.X), data=data))
+    if z.name == "period_doubling":
+        _maybe_double(sys, prob, pt, data["period"], bi, out, settings, p_range, depth)
+
+
+def _maybe_double(sys, prob, pt, T, bi, out, settings, p_range, depth):
+    """Switch at this period doubling if the cascade is followed this deep and the
+    branch has not used its switches (``doublings_per_branch``)."""
+    if not (settings.double_period and depth < settings.max_doublings):
+        return
+    done = out.switched.get(bi, 0)
+    if settings.doublings_per_branch is None or done < settings.doublings_per_branch:
+        out.switched[bi] = done + 1
+        _double(sys, prob, pt, T, out, settings, p_range, depth)
+    else:
+        out.messages.append(f"period doubling at {_where(sys, pt.p)}: located, not "
+                            f"switched (doublings_per_branch = "
+                            f"{settings.doublings_per_branch})")
 
 
 def _double(sys, prob, pt, T, out, settings, p_range, depth):
