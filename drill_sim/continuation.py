@@ -72,6 +72,9 @@ class ContinuationSettings:
     refresh: float = 0.3        #: recompute J once when the residual falls slower than this
     #: names of test functions whose first located zero ends the branch (stop "zero: NAME")
     stop_at: tuple = ()
+    #: locate the zeros of the test functions and the folds; False: trace the branch only
+    #: (the equilibrium curves: their events are located on the traced curve afterwards)
+    locate: bool = True
 
 
 @dataclass
@@ -362,6 +365,8 @@ def _locate(problem, prev, ds, scale, settings, g):
 def _detect(problem, points, zeros, scale, settings):
     """Sign changes of the test functions (and of the tangent's p-component: a fold in
     p) between the last two points; locate each by the secant method."""
+    if not settings.locate:
+        return
     a, b = points[-2], points[-1]
     names = [("fold", lambda pt: float(pt.tangent[-1]))]
     for name in b.tests:

@@ -26,8 +26,9 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.optimize import brentq
 
+from drill_sim.continuation import ContinuationSettings, continue_branch
 from drill_sim.equilibria.hopf import HopfData, lyapunov_coefficient
-from drill_sim.equilibria.points import whirl_denominator, whirl_torque
+from drill_sim.equilibria.points import equilibria, whirl_denominator, whirl_torque
 from drill_sim.equilibria.stability import (
     critical_pair_real_part,
     jacobian,
@@ -384,123 +385,125 @@ def check_parameter(params: RigParameters, name: str) -> None:
                           f"{', '.join(continuable_parameters())})")
 
 
+class _FixedVoltageProblem:
+    """The equilibria at fixed voltage ``u`` as a continuation problem
+    (:mod:`drill_sim.continuation`): unknowns X = (omega, p), residual
+    F = g(omega, p) / k_m (V) with g the first equation of (4.5)/(5.3), Jacobian by
+    central differences; the branch ends after the point where omega changes sign
+    (the rig stops turning that way: the stuck rig takes over)."""
+
+    def __init__(self, params: RigParameters, name: str, u: float, span: float,
+                 sign: int):
+        self.params, self.name, self.u, self.span, self.sign = params, name, u, span, sign
+
+    def g(self, w: float, pv: float) -> float:
+        # inner evaluations: the range's ends were validated by the caller
+        return _residual(_raw(self.params, self.name, pv), self.u, w) / self.params.k_m
+
+    def grad(self, w: float, pv: float) -> np.ndarray:
+        hw = 1e-7 * max(1.0, abs(w))
+        hp = 1e-7 * max(self.span, abs(pv), 1e-9)
+        return np.array([(self.g(w + hw, pv) - self.g(w - hw, pv)) / (2 * hw),
+                         (self.g(w, pv + hp) - self.g(w, pv - hp)) / (2 * hp)])
+
+    def evaluate(self, X):
+        return np.array([self.g(X[0], X[1])]), None
+
+    def jacobian(self, X, F, info):
+        return self.grad(X[0], X[1])[None, :]
+
+    def stop_reason(self, points) -> str | None:
+        if points[-1].X[0] * self.sign <= 0:
+            return "omega_eq changes sign: the rig no longer turns this way"
+        return None
+
+
+def _trace_settings(step: float, max_points: int) -> ContinuationSettings:
+    """Fixed steps of ``step`` (scaled arclength, the range = 1), halved up to seven
+    times where the corrector fails; tight Newton tolerances (the closed-form residual
+    has no noise), no tangent-angle limit, no located zeros (the events are located on
+    the traced curve by :func:`find_events`)."""
+    return ContinuationSettings(ds=step, ds_max=step, ds_min=step / 128,
+                                max_points=max_points + 1, tol=1e-11, ftol=1e-12,
+                                max_iter=12, max_angle=math.pi, locate_tol=1e-12,
+                                locate=False)
+
+
+def _trace(problem: _FixedVoltageProblem, w0: float, p0: float, p_range, scale,
+           settings: ContinuationSettings) -> tuple[np.ndarray, str]:
+    """Points (omega, p) (N, 2) of the branch through the equilibrium (w0, p0) at an end
+    of ``p_range``, continued into the range; and the engine's stop reason."""
+    direction = 1.0 if p0 <= p_range[0] else -1.0
+    res = continue_branch(problem, np.array([w0, p0]), scale=scale, direction=direction,
+                          p_range=p_range, settings=settings)
+    return np.array([pt.X for pt in res.points]), res.stop
+
+
+def _starts(params: RigParameters, name: str, a: float, b: float, u: float) -> list:
+    """(omega, p) of every rotating equilibrium at the ends of the range."""
+    return [(eq.omega, pv) for pv in (a, b) for eq in equilibria(_with(params, name, pv), u)]
+
+
+def _stuck_interval(params: RigParameters, name: str, a: float, b: float,
+                    u: float) -> tuple[float, float] | None:
+    """The p-interval (on a 201-point grid) where u_En <= u <= u_Ep: the rig rests."""
+    grid = np.linspace(a, b, 201)
+    rest = np.array([_raw(params, name, v).u_En <= u <= _raw(params, name, v).u_Ep
+                     for v in grid])
+    return (float(grid[rest][0]), float(grid[rest][-1])) if rest.any() else None
+
+
+def _curve_events(params, name, u, problem, pts) -> tuple[EquilibriumCurve,
+                                                          list[CurveEvent]]:
+    """The sampled curve through the traced points and its Hopf points and folds (the
+    samples refined at the events)."""
+    curve = _arclength_curve(params, name, u, problem.sign, pts, problem.g, problem.grad)
+    samples = curve.evaluate(curve.s)
+
+    def fold_test(x):
+        pv, wv, _ = curve.point(x)
+        return float(problem.grad(wv, pv)[0])
+    evs = find_events(curve, samples, fold_test=fold_test, s_tol=1e-10)
+    if evs:
+        samples = curve.evaluate(np.unique(np.concatenate([curve.s, [e.s for e in evs]])))
+    return samples, evs
+
+
 def parameter_branches(params: RigParameters, name: str, p_range: tuple[float, float],
                        u: float, *, ds: float | None = None,
                        max_points: int = 400) -> EquilibriumAnalysis:
     """Equilibrium branches over parameter ``name`` in ``p_range`` at fixed voltage ``u``:
-    pseudo-arclength continuation of g(omega, p) = 0 (module doc) from every equilibrium
-    at the range's ends, with stability, Hopf points and folds in p."""
+    pseudo-arclength continuation (:func:`drill_sim.continuation.continue_branch`) of
+    g(omega, p) = 0 (module doc) from every equilibrium at the range's ends, with
+    stability, Hopf points and folds in p. ``ds``: the step in arclength scaled so that
+    the range is 1 (default 0.01), ``max_points``: steps per branch."""
     check_parameter(params, name)
     a, b = sorted(map(float, p_range))
     _with(params, name, a)
     _with(params, name, b)
-    from drill_sim.equilibria.points import equilibria
-
     span = b - a
     w_scale = max(1.0, abs(u) * params.k_m / upper_friction(params).slope_of(1))
-    step = ds if ds is not None else 0.01  # in scaled arclength (range = 1)
-
-    def g(w, pv):  # inner evaluations: the range ends were validated above
-        return _residual(_raw(params, name, pv), u, w) / params.k_m
-
-    def grad(w, pv):
-        hw = 1e-7 * max(1.0, abs(w))
-        hp = 1e-7 * max(span, abs(pv), 1e-9)
-        return np.array([(g(w + hw, pv) - g(w - hw, pv)) / (2 * hw),
-                         (g(w, pv + hp) - g(w, pv - hp)) / (2 * hp)])
-
-    sp = max(span, 1e-12)
-
-    def G(zeta):  # in scaled coordinates zeta = (omega / w_scale, (p - a) / span)
-        return g(zeta[0] * w_scale, a + zeta[1] * sp)
-
-    def gradG(zeta):
-        gw = grad(zeta[0] * w_scale, a + zeta[1] * sp)
-        return np.array([gw[0] * w_scale, gw[1] * sp])
-
-    def trace(w0, p0, direction):
-        z = np.array([w0 / w_scale, (p0 - a) / sp])
-        pts = [z.copy()]
-        gr = gradG(z)
-        tang = direction * np.array([-gr[1], gr[0]]) / np.linalg.norm(gr)
-        for _ in range(max_points):
-            h, ok = step, False
-            for _try in range(8):
-                pred = z + h * tang
-                zz = pred.copy()
-                for _it in range(12):
-                    r = np.array([G(zz), float(np.dot(tang, zz - pred))])
-                    Jm = np.array([gradG(zz), tang])
-                    dz = np.linalg.solve(Jm, -r)
-                    zz = zz + dz
-                    if np.max(np.abs(dz)) < 1e-11:
-                        ok = True
-                        break
-                if ok:
-                    break
-                h *= 0.5
-            if not ok:
-                msgs.append(f"equilibrium continuation in {name} stopped at {name} = "
-                            f"{a + z[1] * sp:.6g}: corrector did not converge")
-                break
-            gr = gradG(zz)
-            new_t = np.array([-gr[1], gr[0]]) / np.linalg.norm(gr)
-            tang = new_t if np.dot(new_t, tang) >= 0 else -new_t
-            if not -1e-12 <= zz[1] <= 1 + 1e-12:
-                if len(pts) == 1:
-                    return None              # this direction leaves the range at once
-                # stepped out of the range: end exactly on its edge (Newton in omega)
-                edge = 0.0 if zz[1] < 0 else 1.0
-                w = z[0] + (zz[0] - z[0]) * (edge - z[1]) / (zz[1] - z[1])
-                for _it in range(30):
-                    dw = -G([w, edge]) / gradG([w, edge])[0]
-                    w += dw
-                    if abs(dw) < 1e-13:
-                        break
-                pts.append(np.array([w, edge]))
-                break
-            z = zz
-            pts.append(z.copy())
-            if z[0] * np.sign(w0) <= 0:
-                break
-        P = np.array(pts)
-        return np.stack([P[:, 0] * w_scale, a + P[:, 1] * sp], axis=1)
-
+    scale = np.array([w_scale, max(span, 1e-12)])
+    settings = _trace_settings(ds if ds is not None else 0.01, max_points)
     curves, events, msgs = [], [], []
-    starts = []
-    for pv in (a, b):
-        for eq in equilibria(_with(params, name, pv), u):
-            starts.append((eq.omega, pv))
     seen: list[np.ndarray] = []
-    for w0, p0 in starts:
-        if any(np.min(np.abs(tr[:, 0] - w0) / w_scale + np.abs(tr[:, 1] - p0)
-                      / max(span, 1e-12)) < 1e-6 for tr in seen):   # reached already
+    for w0, p0 in _starts(params, name, a, b, u):
+        if any(np.min(np.sum(np.abs(tr - [w0, p0]) / scale, axis=1)) < 1e-6
+               for tr in seen):   # reached already
             continue
-        pts = trace(w0, p0, 1.0)
-        if pts is None or len(pts) < 2:
-            pts = trace(w0, p0, -1.0)
-        if pts is None:
-            continue
+        problem = _FixedVoltageProblem(params, name, u, span, 1 if w0 > 0 else -1)
+        pts, stop = _trace(problem, w0, p0, (a, b), scale, settings)
+        if stop.startswith("no convergence"):
+            msgs.append(f"equilibrium continuation in {name} stopped at {name} = "
+                        f"{pts[-1, 1]:.6g}: corrector did not converge")
         seen.append(pts)
         pts = pts[(pts[:, 1] >= a - 1e-12) & (pts[:, 1] <= b + 1e-12)]
         if len(pts) < 2:
             continue
-        sign = 1 if w0 > 0 else -1
-        curve = _arclength_curve(params, name, u, sign, pts, g, grad)
-        samples = curve.evaluate(curve.s)
-
-        def fold_test(x, curve=curve):
-            pv, wv, _ = curve.point(x)
-            return float(grad(wv, pv)[0])
-        evs = find_events(curve, samples, fold_test=fold_test, s_tol=1e-10)
-        if evs:
-            samples = curve.evaluate(np.unique(np.concatenate([curve.s, [e.s for e in evs]])))
+        samples, evs = _curve_events(params, name, u, problem, pts)
         curves.append(samples)
         events.append(evs)
-    grid = np.linspace(a, b, 201)
-    rest = np.array([_raw(params, name, v).u_En <= u <= _raw(params, name, v).u_Ep
-                     for v in grid])
-    stuck = (float(grid[rest][0]), float(grid[rest][-1])) if rest.any() else None
+    stuck = _stuck_interval(params, name, a, b, u)
     if not curves and stuck is None:
         raise BranchError(f"no equilibrium at u = {u:g} V for {name} in [{a:g}, {b:g}]")
     if not curves:
