@@ -7,7 +7,8 @@ du/domega, and several equilibria at one voltage (figure 5.16) fall out by thems
 
 **Any other parameter** p (a name of :class:`RigParameters`, as for ``--set``) at a fixed
 voltage: the scalar residual g(omega, p) = k_m u - T_fu - T_fl - whirl torque (5.3) is
-traced in the (omega, p) plane by pseudo-arclength continuation.
+traced in the (omega, p) plane by pseudo-arclength continuation, with the engine of the
+periodic branches (:func:`drill_sim.continuation.continue_branch`).
 
 Along either curve the eigenvalues of the linearisation (2.9) (:mod:`.stability`)
 give the stability; a change of the number of unstable eigenvalues is bisected down to the
@@ -296,6 +297,10 @@ def _speed_grid(params: RigParameters, sign: int, u_lo: float, u_hi: float,
 
 
 def _u_curve(params: RigParameters, sign: int, omega: np.ndarray) -> _Curve:
+    # No continuation engine here: at an equilibrium u is explicit in omega (first
+    # equation of (4.5)/(5.3)), so every sample (u(omega), omega) lies exactly on the
+    # branch with nothing to correct, folds are the zeros of du/domega, and several
+    # equilibria at one voltage (figure 5.16) come out without any branch switching.
     def point(s):
         return float(voltage_of_speed(params, s)), float(s), params
     return _Curve("u", sign, point, omega, None)

@@ -43,6 +43,24 @@ def test_goes_around_the_fold_where_natural_stepping_stops():
         assert pt.X[0] ** 2 + pt.X[1] ** 2 == pytest.approx(1.0, abs=1e-8)
 
 
+def test_trace_only_finds_no_zeros_and_a_stop_hook_ends_the_branch():
+    """locate=False: the same branch, no folds or test-function zeros located (the
+    equilibrium curves locate their events afterwards); stop_reason ends it after the
+    point that triggers it."""
+    class Stopping(Circle):
+        def stop_reason(self, points):
+            return "x crossed 0.5" if points[-1].X[0] > 0.5 else None
+
+    settings = ContinuationSettings(ds=0.05, ds_max=0.1, max_points=60, locate=False)
+    res = continue_branch(Stopping(), np.array([-0.9, math.sqrt(1 - 0.81)]),
+                          settings=settings, p_range=(-2.0, 2.0))
+    assert res.zeros == []
+    assert res.stop == "end: x crossed 0.5"
+    xs = np.array([pt.X[0] for pt in res.points])
+    assert xs[-1] > 0.5 and np.all(xs[:-1] <= 0.5)
+    assert max(pt.p for pt in res.points) == pytest.approx(1.0, abs=2e-3)   # round the fold
+
+
 def test_stops_at_the_end_of_the_parameter_range():
     class Line:
         def evaluate(self, X):
