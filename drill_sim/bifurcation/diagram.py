@@ -687,10 +687,11 @@ def compute_diagram(params: RigParameters, parameter: str = "u",
         u = float(u)
     messages: list[str] = []
     try:
+        tests = bifurcation_types.curve_tests()       # registered equilibrium types
         if parameter == "u":
-            analysis = voltage_branches(params, (a, b), n=n_samples)
+            analysis = voltage_branches(params, (a, b), n=n_samples, tests=tests)
         else:
-            analysis = parameter_branches(params, parameter, (a, b), u)
+            analysis = parameter_branches(params, parameter, (a, b), u, tests=tests)
     except BranchError as exc:
         raise DiagramError(str(exc)) from None
     if not analysis.curves and analysis.stuck is None:

@@ -69,7 +69,7 @@ def stability_map(params: RigParameters, name: str, values_range: tuple[float, f
             for e in events:
                 if e.type == "hopf":
                     out.hopf.append((float(v), float(e.p), e.hopf.subtype))
-                else:
+                elif e.type == "fold":
                     out.folds.append((float(v), float(e.p)))
         unstable[i] = exists & ~stable
     return out

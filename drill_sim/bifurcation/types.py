@@ -10,16 +10,24 @@ A :class:`BifurcationType` says what a type is and everything the code does with
   method on the arclength. Types without one are found another way, said in ``located``
   (the engine's turning-point test for folds, an eigenvalue count on equilibrium curves
   for Hopf points, the event sequence of the orbit for grazings);
-* what a located zero **records**: ``record(point, where)`` with the located
-  :class:`~drill_sim.continuation.ContinuationPoint` and a text naming where it is; it
+* its **test on an equilibrium curve**, ``curve_test(samples)``: an array over the
+  samples of an :class:`~drill_sim.equilibria.branches.EquilibriumCurve` whose sign
+  changes are located by Brent's method on the curve (the voltage curves and the curves
+  traced in another parameter alike);
+* what a located zero **records**: ``record(point, where)`` with the located point (a
+  :class:`~drill_sim.continuation.ContinuationPoint` on a periodic branch, a one-sample
+  ``EquilibriumCurve`` on an equilibrium curve) and a text naming where it is; it
   returns the JSON fields of the bifurcation (a ``"subtype"`` key becomes the subtype),
-  a message (str) why the zero is not this bifurcation, or None (drop it silently);
+  a message (str) why the zero is not this bifurcation, or None (drop it silently; on
+  an equilibrium curve a message drops it too);
 * how it is **labelled** (``label_rank``: 0 Hopf letters B, C, F, ...; 1 and 2 the other
   letters D, E, H, ... of figures 4.9/5.6; 3 numbered ``prefix``1, ``prefix``2, ...) and
-  **drawn** (``marker``, ``color``, ``legend``).
+  **drawn** (``marker``, ``color``; the label next to the marker).
 
 Adding a type is one :func:`register` call (see docs/how-to-change.md); the periodic
-branches detect through :func:`periodic_tests` and :func:`record_fields`, the result
+branches detect through :func:`periodic_tests` and :func:`record_fields`, the
+equilibrium curves through :func:`curve_tests` (which the diagram passes to them), the
+result
 types validate with :func:`get`, the diagram labels and the plot draws from here. The
 JSON layout does not depend on the type: ``{"type": NAME, PARAMETER: value, "subtype":
 ..., "branch": ..., "label": ..., FIELDS...}``.
@@ -44,9 +52,12 @@ class BifurcationType:
     located: str                        #: how a point of this type is found and located
     marker: str = "o"                   #: matplotlib marker
     color: str = "k"                    #: matplotlib colour
-    legend: str = ""                    #: text naming the type in a legend
     prefix: str = ""                    #: label prefix of numbered points (rank 3)
     test: Callable | None = None        #: test(problem, X, J, info, data) -> float
+    #: test on an equilibrium curve: curve_test(samples) -> array, one value per sample
+    #: of an :class:`~drill_sim.equilibria.branches.EquilibriumCurve` (p, omega, states,
+    #: eigenvalues, u, r); its sign changes are located by Brent on the curve
+    curve_test: Callable | None = None
     record: Callable | None = None      #: record(point, where) -> dict | str | None
     label_rank: Callable = lambda bif: 3
 
@@ -98,6 +109,12 @@ def periodic_tests(problem, X, J, info, data) -> dict[str, float]:
     order: the order in which zeros between two points are recorded)."""
     return {k.name: float(k.test(problem, X, J, info, data)) for k in _REGISTRY.values()
             if k.test is not None and "periodic" in k.kinds}
+
+
+def curve_tests() -> tuple[BifurcationType, ...]:
+    """The equilibrium types with a test on equilibrium curves, in registration order."""
+    return tuple(k for k in _REGISTRY.values()
+                 if k.curve_test is not None and "equilibrium" in k.kinds)
 
 
 def record_fields(name: str, point, where: str):
@@ -183,30 +200,30 @@ register(BifurcationType(
     "(sections 4.2.1, 5.2.1); subtype from the first Lyapunov coefficient",
     ("equilibrium",), "a change of the unstable eigenvalue counts on an equilibrium curve, "
     "bisected, then Brent on the critical pair's real part (drill_sim.equilibria.branches)",
-    "o", "tab:red", "Hopf", "H", label_rank=lambda bif: 0))
+    "o", "tab:red", label_rank=lambda bif: 0))
 register(BifurcationType(
     "fold", "a turning point of a branch in the parameter (a multiplier +1 on a periodic "
     "branch, a real eigenvalue 0 on an equilibrium curve)", ("equilibrium", "periodic"),
     "the sign change of the tangent's parameter component (the continuation engine's "
     "turning-point test, secant on the arclength); on equilibrium curves du/domega",
-    "s", "tab:purple", "fold", "LP", record=_record_fold, label_rank=_fold_rank))
+    "s", "tab:purple", "LP", record=_record_fold, label_rank=_fold_rank))
 register(BifurcationType(
     "period_doubling", "a real Floquet multiplier passes -1 (figure 5.9's cascade)",
     ("periodic",), "secant on the arclength for the zero of det(M + I)", "D", "tab:orange",
-    "period doubling", "PD", test=_test_period_doubling, record=_record_period_doubling))
+    "PD", test=_test_period_doubling, record=_record_period_doubling))
 register(BifurcationType(
     "neimark_sacker", "a complex pair of Floquet multipliers crosses the unit circle",
     ("periodic",), "secant on the arclength for the zero of the bialternate product",
-    "^", "tab:brown", "Neimark-Sacker", "NS", test=_test_neimark_sacker,
+    "^", "tab:brown", "NS", test=_test_neimark_sacker,
     record=_record_neimark_sacker))
 register(BifurcationType(
     "discontinuous_fold", "the branch turns back in p at a grazing, the multipliers jump "
     "instead of passing +1 (figure 4.9: D, E)", ("periodic",),
     "a grazing after which the next segment turns back in p (drill_sim.periodic.branches; "
     "drill_sim.bifurcation.diagram retypes such grazings)", "v", "tab:green",
-    "discontinuous fold", "DF", label_rank=lambda bif: 1))
+    "DF", label_rank=lambda bif: 1))
 register(BifurcationType(
     "grazing", "the orbit's event sequence changes: min omega_l reaches 0, or a stick "
     "phase shrinks to nothing", ("periodic",), "bisection of the continuation step to the "
     "first point whose event sequence differs (the engine's admissibility boundary)",
-    "x", "tab:olive", "grazing", "g"))
+    "x", "tab:olive", "g"))

@@ -130,7 +130,7 @@ class EquilibriumCurve:
 class CurveEvent:
     """A bifurcation of equilibria found on a curve at curve coordinate ``s``."""
 
-    type: str                #: "hopf" | "fold"
+    type: str                #: "hopf" | "fold" | another registered type
     s: float
     p: float
     omega_eq: float
@@ -216,7 +216,7 @@ def _classify_hopf(curve: _Curve, s: float) -> CurveEvent:
 
 def find_events(curve: _Curve, samples: EquilibriumCurve,
                 fold_test: Callable[[float], float] | None = None,
-                s_tol: float = 1e-11) -> list[CurveEvent]:
+                s_tol: float = 1e-11, tests=()) -> list[CurveEvent]:
     """Hopf points and folds between consecutive samples of ``curve``.
 
     Intervals whose ends have different numbers of unstable real/non-real eigenvalues are
@@ -225,6 +225,10 @@ def find_events(curve: _Curve, samples: EquilibriumCurve,
     Im > 0), a change of the real count by 1 a fold (refined on ``fold_test``, the curve's
     turning-point function, when given). A real pair turning into a complex pair in the
     right half-plane changes the counts by (-2, +2): no bifurcation.
+
+    ``tests``: further bifurcation types with a test on equilibrium curves (objects with
+    ``name``, ``curve_test`` and ``record`` as :class:`drill_sim.bifurcation.types.
+    BifurcationType`; the diagram passes the registered ones), located by Brent.
     """
     sig = _signature(samples.eigenvalues)
     s = curve.s
@@ -238,6 +242,8 @@ def find_events(curve: _Curve, samples: EquilibriumCurve,
             c = curve.evaluate([sf])
             events.append(CurveEvent("fold", sf, float(c.p[0]), float(c.omega[0]),
                                      c.states[0], c.eigenvalues[0]))
+    for kind in tests:
+        events += _registered_zeros(curve, samples, kind, s_tol)
     guard = 0
     while stack and guard < 10000:
         guard += 1
@@ -273,6 +279,27 @@ def find_events(curve: _Curve, samples: EquilibriumCurve,
             stack.append((m, b, sm, sb))
     events.sort(key=lambda e: e.s)
     return events
+
+
+def _registered_zeros(curve: _Curve, samples: EquilibriumCurve, kind,
+                      s_tol: float) -> list[CurveEvent]:
+    """Zeros of a registered type's curve test between consecutive samples, located by
+    Brent on the curve coordinate and recorded as the type says (``kind.record``; a
+    message or None drops the zero)."""
+    def g(x):
+        return float(np.asarray(kind.curve_test(curve.evaluate([x])), float)[0])
+
+    values = np.asarray(kind.curve_test(samples), float)
+    out = []
+    for i in np.flatnonzero(np.sign(values[:-1]) * np.sign(values[1:]) < 0):
+        s = brentq(g, curve.s[i], curve.s[i + 1], xtol=s_tol, rtol=1e-15)
+        c = curve.evaluate([s])
+        where = f"{curve.parameter} = {float(c.p[0]):.6g}"
+        fields = {} if kind.record is None else kind.record(c, where)
+        if isinstance(fields, dict):
+            out.append(CurveEvent(kind.name, s, float(c.p[0]), float(c.omega[0]),
+                                  c.states[0], c.eigenvalues[0], data=dict(fields)))
+    return out
 
 
 # ----------------------------------------------------------------- voltage: u(omega) curves
@@ -345,8 +372,10 @@ def _clip_to_range(curve: _Curve, samples: EquilibriumCurve, a: float, b: float,
 
 
 def voltage_branches(params: RigParameters, u_range: tuple[float, float],
-                     n: int = 1500) -> EquilibriumAnalysis:
-    """All equilibrium branches for u in ``u_range`` (V), with their Hopf points and folds."""
+                     n: int = 1500, tests=()) -> EquilibriumAnalysis:
+    """All equilibrium branches for u in ``u_range`` (V), with their Hopf points and folds
+    (and the zeros of the curve tests of the bifurcation types ``tests``, see
+    :func:`find_events`)."""
     a, b = sorted(map(float, u_range))
     curves, events, msgs = [], [], []
     for sign in (1, -1):
@@ -358,7 +387,7 @@ def voltage_branches(params: RigParameters, u_range: tuple[float, float],
         curve = _u_curve(params, sign, omega)
         samples = curve.evaluate(omega)
         evs = find_events(curve, samples,
-                          fold_test=lambda x: float(dvoltage_dspeed(params, x)))
+                          fold_test=lambda x: float(dvoltage_dspeed(params, x)), tests=tests)
         pieces, kept = _clip_to_range(curve, samples, a, b, evs)
         for pc in pieces:
             curves.append(_u_curve(params, sign, pc).evaluate(pc))
@@ -458,8 +487,8 @@ def _stuck_interval(params: RigParameters, name: str, a: float, b: float,
     return (float(grid[rest][0]), float(grid[rest][-1])) if rest.any() else None
 
 
-def _curve_events(params, name, u, problem, pts) -> tuple[EquilibriumCurve,
-                                                          list[CurveEvent]]:
+def _curve_events(params, name, u, problem, pts, tests) -> tuple[EquilibriumCurve,
+                                                                 list[CurveEvent]]:
     """The sampled curve through the traced points and its Hopf points and folds (the
     samples refined at the events)."""
     curve = _arclength_curve(params, name, u, problem.sign, pts, problem.g, problem.grad)
@@ -468,20 +497,21 @@ def _curve_events(params, name, u, problem, pts) -> tuple[EquilibriumCurve,
     def fold_test(x):
         pv, wv, _ = curve.point(x)
         return float(problem.grad(wv, pv)[0])
-    evs = find_events(curve, samples, fold_test=fold_test, s_tol=1e-10)
+    evs = find_events(curve, samples, fold_test=fold_test, s_tol=1e-10, tests=tests)
     if evs:
         samples = curve.evaluate(np.unique(np.concatenate([curve.s, [e.s for e in evs]])))
     return samples, evs
 
 
 def parameter_branches(params: RigParameters, name: str, p_range: tuple[float, float],
-                       u: float, *, ds: float | None = None,
-                       max_points: int = 400) -> EquilibriumAnalysis:
+                       u: float, *, ds: float | None = None, max_points: int = 400,
+                       tests=()) -> EquilibriumAnalysis:
     """Equilibrium branches over parameter ``name`` in ``p_range`` at fixed voltage ``u``:
     pseudo-arclength continuation (:func:`drill_sim.continuation.continue_branch`) of
     g(omega, p) = 0 (module doc) from every equilibrium at the range's ends, with
     stability, Hopf points and folds in p. ``ds``: the step in arclength scaled so that
-    the range is 1 (default 0.01), ``max_points``: steps per branch."""
+    the range is 1 (default 0.01), ``max_points``: steps per branch; ``tests``: as for
+    :func:`find_events`."""
     check_parameter(params, name)
     a, b = sorted(map(float, p_range))
     _with(params, name, a)
@@ -505,7 +535,7 @@ def parameter_branches(params: RigParameters, name: str, p_range: tuple[float, f
         pts = pts[(pts[:, 1] >= a - 1e-12) & (pts[:, 1] <= b + 1e-12)]
         if len(pts) < 2:
             continue
-        samples, evs = _curve_events(params, name, u, problem, pts)
+        samples, evs = _curve_events(params, name, u, problem, pts, tests)
         curves.append(samples)
         events.append(evs)
     stuck = _stuck_interval(params, name, a, b, u)

@@ -72,7 +72,7 @@ def test_a_type_registered_in_one_place_is_detected_located_stored_and_drawn(
     kind = types.BifurcationType(
         "period_level", "the orbit's period crosses a given level", ("periodic",),
         "secant on the arclength for period - level", marker="*", color="tab:pink",
-        legend="period level", prefix="T",
+        prefix="T",
         test=lambda problem, X, J, info, data: problem.period_of(X, info) - LEVEL,
         record=lambda point, where: {"subtype": "level", "level": LEVEL})
     types.register(kind)
@@ -106,3 +106,48 @@ def test_a_type_registered_in_one_place_is_detected_located_stored_and_drawn(
     assert "period_level" not in types.names()
     with pytest.raises(ValueError, match="period_level"):
         Bifurcation("period_level", 1.0)
+
+
+SPEED = 3.0   #: rad/s: a level the equilibrium speed passes on e4 of figure 4.9
+
+
+def _drawn(diagram, marker):
+    plt = _pyplot()
+    fig, ax = plt.subplots()
+    _draw(diagram, (ax, None, None), "k", False)
+    lines = [(ln.get_color(), float(ln.get_xdata()[0])) for ln in ax.get_lines()
+             if ln.get_marker() == marker]
+    plt.close(fig)
+    return lines
+
+
+def test_an_equilibrium_type_registered_in_one_place_is_found_on_both_kinds_of_curve(
+        torsional_params):
+    """A test on equilibrium curves (omega_eq - level): located by Brent on the voltage
+    curves and on a curve traced in another parameter, in the JSON, drawn."""
+    from drill_sim.equilibria.branches import voltage_of_speed
+
+    kind = types.BifurcationType(
+        "speed_level", "the equilibrium speed crosses a given level", ("equilibrium",),
+        "Brent on the curve for omega_eq - level", marker="P", color="tab:cyan",
+        prefix="W", curve_test=lambda c: c.omega - SPEED,
+        record=lambda point, where: {"level": SPEED})
+    types.register(kind)
+    try:
+        d = compute_diagram(torsional_params, "u", (0.0, 5.0), periodic=False)
+        (hit,) = d.of_type("speed_level")
+        assert hit.p == pytest.approx(float(voltage_of_speed(torsional_params, SPEED)),
+                                      abs=1e-9)
+        assert hit.data["omega_eq"] == pytest.approx(SPEED, abs=1e-9)
+        assert hit.subtype == "equilibrium" and hit.label == "W1"
+        entry = [b for b in json.loads(json.dumps(d.to_dict()))["bifurcations"]
+                 if b["type"] == "speed_level"]
+        assert entry[0]["level"] == SPEED and entry[0]["kind"] == "equilibrium"
+        assert _drawn(d, "P") == [("tab:cyan", pytest.approx(hit.p))]
+        # the same level in T_cl at the voltage found: crossed at the nominal T_cl
+        d2 = compute_diagram(torsional_params, "T_cl", (0.03, 0.06), u=hit.p,
+                             periodic=False)
+        (hit2,) = d2.of_type("speed_level")
+        assert hit2.p == pytest.approx(torsional_params.T_cl, abs=1e-8)
+    finally:
+        types.unregister("speed_level")
