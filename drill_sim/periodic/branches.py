@@ -24,7 +24,11 @@ Along a branch (each *signature*, i.e. event sequence, separately):
   0, or the stick phase of a stick-slip orbit shrinks to nothing); the point is located
   by bisection of the step, the branch is restarted with the other section from the
   grazing orbit, and if the new branch turns back in p it is a **discontinuous fold**
-  (figure 4.9: D and E), where the multipliers jump instead of passing +1 (methods-notes).
+  (figure 4.9: D and E), where the multipliers jump instead of passing +1
+  (docs/periodic-orbits.md).
+
+The test functions of fold, period doubling and Neimark-Sacker points and what each
+records are declared once, with the other types, in :mod:`drill_sim.bifurcation.types`.
 """
 
 from __future__ import annotations
@@ -169,8 +173,8 @@ def _check_p(p, what="p"):
 def orbit_from_hopf(params: RigParameters, p: float, eq_state, eigvec, omega: float, *,
                     parameter: str = "u", u: float | None = None,
                     amplitude: float | None = None) -> OrbitGuess:
-    """Small orbit born at a Hopf point (methods-notes): eq + a Re(v e^{i phi}) with the
-    phase chosen so that omega_l is at its maximum, period 2 pi / omega.
+    """Small orbit born at a Hopf point (docs/periodic-orbits.md): eq + a Re(v e^{i phi})
+    with the phase chosen so that omega_l is at its maximum, period 2 pi / omega.
 
     ``eigvec``: complex critical eigenvector in the model's full state order; ``omega``:
     imaginary part of the crossing pair (rad/s); ``amplitude``: of omega_l (rad/s),
@@ -272,7 +276,7 @@ def orbit_from_simulation(params: RigParameters, p: float, *, parameter: str = "
                         "steady state")
 
 
-# ---------------------------------------------------------------------- tests
+# ---------------------------------------------------------------------- branch ends
 def homoclinic_approach(p, period, growth: float = 0.2, window: float = 2e-4,
                         min_points: int = 6) -> str | None:
     """Whether the end of a branch (its parameter values ``p`` and periods ``period`` in
