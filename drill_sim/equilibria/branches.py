@@ -27,7 +27,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.optimize import brentq
 
-from drill_sim.continuation import ContinuationSettings, continue_branch
+from drill_sim.continuation import ContinuationSettings, ConvergenceError, continue_branch
 from drill_sim.equilibria.hopf import HopfData, lyapunov_coefficient
 from drill_sim.equilibria.points import equilibria, whirl_denominator, whirl_torque
 from drill_sim.equilibria.stability import (
@@ -468,8 +468,11 @@ def _trace(problem: _FixedVoltageProblem, w0: float, p0: float, p_range, scale,
     """Points (omega, p) (N, 2) of the branch through the equilibrium (w0, p0) at an end
     of ``p_range``, continued into the range; and the engine's stop reason."""
     direction = 1.0 if p0 <= p_range[0] else -1.0
-    res = continue_branch(problem, np.array([w0, p0]), scale=scale, direction=direction,
-                          p_range=p_range, settings=settings)
+    try:
+        res = continue_branch(problem, np.array([w0, p0]), scale=scale,
+                              direction=direction, p_range=p_range, settings=settings)
+    except ConvergenceError as exc:     # the start itself (not refined: none to trace)
+        return np.array([[w0, p0]]), f"no convergence: {exc}"
     return np.array([pt.X for pt in res.points]), res.stop
 
 

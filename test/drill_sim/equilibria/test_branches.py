@@ -142,3 +142,23 @@ def test_reverse_rotation_has_its_own_hopf_points(torsional_params):
     assert neg[1] == pytest.approx(-pos[0], rel=0.03) and neg[0] == pytest.approx(-pos[1],
                                                                                  rel=0.03)
     assert an.stuck == (pytest.approx(torsional_params.u_En), pytest.approx(torsional_params.u_Ep))
+
+
+def test_parameter_branch_is_traced_in_fixed_arclength_steps_on_the_equilibrium_curve(
+        torsional_params):
+    """The engine's trace (drill_sim.continuation): each sample solves (5.3) at the fixed
+    voltage; k_theta does not move omega_eq (4.5), so the curve is straight and the steps
+    are exactly ds of the range, the last one ends on the range's edge; max_points caps
+    the steps."""
+    an = parameter_branches(torsional_params, "k_theta", (0.05, 0.12), 3.0, ds=0.02)
+    (c,) = an.curves
+    for p, w in zip(c.p, c.omega, strict=True):
+        prm = torsional_params.replace(k_theta=float(p))
+        assert float(voltage_of_speed(prm, w)) == pytest.approx(3.0, abs=1e-11)
+    steps = np.diff(c.p)
+    assert steps[:-1] == pytest.approx(np.full(len(steps) - 1, 0.02 * 0.07), rel=1e-9)
+    assert 0 < steps[-1] <= 0.02 * 0.07 and c.p[-1] == pytest.approx(0.12, abs=1e-14)
+    capped = parameter_branches(torsional_params, "k_theta", (0.05, 0.12), 3.0, ds=0.02,
+                                max_points=10)
+    assert len(capped.curves[0].p) == 11
+    assert capped.curves[0].p[-1] == pytest.approx(0.05 + 10 * 0.02 * 0.07, rel=1e-9)
