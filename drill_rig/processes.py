@@ -9,7 +9,7 @@ in its own process (talking over DDS), in its own process group, with
     with ProcessGroup(domain_id=43) as group:
         plant = group.start("plant", ["--config", "torsional", "--sim-time"])
         filt = group.start("filter", namespace="/rig2")
-        plant.wait_ready(timeout=20)          # its start-up line appeared
+        plant.wait_ready(timeout=20)          # it published its status
         ...
     # leaving the block stops them in reverse start order: SIGINT, SIGTERM, SIGKILL
 
@@ -21,7 +21,10 @@ API:
   thread: kept (last lines, :meth:`NodeProcess.output`) and, with ``echo`` a stream,
   copied there prefixed with ``[name]``.
 * ``NodeProcess``: ``.pid``, ``.alive()``, ``.returncode``, ``.wait_ready(timeout)`` (the
-  node's start-up line, :data:`READY_PATTERNS`, or ``ready=`` given to start_node),
+  node's first status on its latched ``~/status`` topic, see
+  :mod:`drill_rig.transport.status`; or a line matching ``ready=``, a regex given to
+  start_node, for a program that publishes no status), ``.wait_status(state, timeout,
+  accept=None)`` (a given state, optionally with a test on the status),
   ``.wait_for_output(regex, timeout, since=0)`` (lines after ``.mark()``), ``.output()``,
   ``.stop(timeout=5.0) -> returncode`` (SIGINT to the group, then SIGTERM, then SIGKILL,
   each after ``timeout`` s).
@@ -39,6 +42,7 @@ carries the child's last output lines.
 
 from __future__ import annotations
 
+import atexit
 import collections
 import os
 import re
@@ -47,17 +51,12 @@ import subprocess
 import sys
 import threading
 import time
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from typing import TextIO
 
 from drill_rig import interface as itf
+from drill_rig.transport.status import StatusMonitor
 
-#: start-up lines each node logs once its publishers, subscriptions and services exist
-READY_PATTERNS = {
-    "plant": r"\bplant: model \w+",
-    "filter": r"\bfilter: ",
-    "recorder": r"^recorder: recording ",
-}
 OUTPUT_LINES = 2000           # lines of a child's output kept for error messages
 DEFAULT_STOP_TIMEOUT_S = 5.0
 #: the Fast DDS profile the children get (config/, shipped in share/drill_rig/config)
@@ -67,6 +66,29 @@ _PROFILE_VARS = ("FASTDDS_DEFAULT_PROFILES_FILE", "FASTRTPS_DEFAULT_PROFILES_FIL
 
 class ProcessError(RuntimeError):
     """A child process died, or did not get ready in time."""
+
+
+_monitors: dict[int | None, StatusMonitor] = {}
+_monitors_lock = threading.Lock()
+
+
+def status_monitor(domain_id: int | None) -> StatusMonitor:
+    """The one :class:`StatusMonitor` of this process for a ROS domain (created on first
+    use, closed at exit)."""
+    with _monitors_lock:
+        monitor = _monitors.get(domain_id)
+        if monitor is None:
+            if not _monitors:
+                atexit.register(close_monitors)
+            monitor = _monitors[domain_id] = StatusMonitor(domain_id)
+        return monitor
+
+
+def close_monitors() -> None:
+    with _monitors_lock:
+        for monitor in _monitors.values():
+            monitor.close()
+        _monitors.clear()
 
 
 def fastdds_profile() -> str | None:
@@ -107,7 +129,9 @@ class NodeProcess:
                  echo: TextIO | None = None):
         self.name = name
         self.cmd = cmd
-        self.ready_pattern = ready if ready is not None else READY_PATTERNS.get(name)
+        self.ready_pattern = ready
+        domain = env.get("ROS_DOMAIN_ID")
+        self.domain_id = int(domain) if domain else None
         self._lines: collections.deque[str] = collections.deque(maxlen=OUTPUT_LINES)
         self._cond = threading.Condition()
         self._n_lines = 0
@@ -187,17 +211,38 @@ class NodeProcess:
                                       f"{timeout:g} s")
                 self._cond.wait(min(left, 0.2))
 
+    def status(self) -> dict | None:
+        """The child's last status message (a dict, see drill_rig.transport.status)."""
+        return status_monitor(self.domain_id).status_of(self.pid)
+
+    def wait_status(self, state: str | None, timeout: float,
+                    accept: Callable[[dict], bool] | None = None) -> dict:
+        """Wait until the child's status is ``state`` (any state if None) and, with
+        ``accept``, passes that test; the status. ProcessError if the child exits first
+        or ``timeout`` seconds pass."""
+        monitor = status_monitor(self.domain_id)
+        deadline = time.monotonic() + timeout
+        while True:
+            status = monitor.status_of(self.pid)
+            if (status is not None and (state is None or status.get("state") == state)
+                    and (accept is None or accept(status))):
+                return status
+            if not self.alive():
+                raise self._error(f"exited with code {self.returncode} before reporting "
+                                  f"status {state or 'any'!r}")
+            if time.monotonic() >= deadline:
+                seen = "no status" if status is None else f"status {status}"
+                raise self._error(f"did not report status {state or 'any'!r} within "
+                                  f"{timeout:g} s ({seen})")
+            time.sleep(0.05)
+
     def wait_ready(self, timeout: float = 30.0) -> None:
-        """Wait for the node's start-up line (or, with no known pattern, for it to be
-        still alive after a second)."""
+        """Wait until the node is up: its first status message (``starting`` or later),
+        or, if start_node was given ``ready=REGEX``, a matching output line."""
         if self.ready_pattern:
             self.wait_for_output(self.ready_pattern, timeout)
-            return
-        try:
-            self.popen.wait(min(timeout, 1.0))
-        except subprocess.TimeoutExpired:
-            return
-        raise self._error(f"exited with code {self.returncode} at start-up")
+        else:
+            self.wait_status(None, timeout)
 
     # ------------------------------------------------------------------ stopping
     def send(self, sig: int) -> None:
@@ -316,4 +361,4 @@ def subscriber_gate(recording: bool, filtering: bool = True,
 
 
 __all__ = ["NodeProcess", "ProcessGroup", "ProcessError", "start_node", "node_env",
-           "subscriber_gate", "node_command", "fastdds_profile", "READY_PATTERNS"]
+           "subscriber_gate", "node_command", "fastdds_profile", "status_monitor"]

@@ -130,3 +130,49 @@ def test_a_group_stops_in_reverse_start_order_and_reports_exit_codes():
         codes = group.stop_all()
     assert codes == {"filter": 0, "plant": -signal.SIGKILL}
     assert not filt.alive()
+
+
+#: a child that reports "starting", then "ready" after DELAY s, then waits to be stopped
+_STATUS_CHILD = """
+import sys, time, rclpy
+from drill_rig.transport.status import StatusPublisher
+delay = float(sys.argv[1])
+rclpy.init(); node = rclpy.create_node('status_child', namespace='/rig9')
+status = StatusPublisher(node)
+time.sleep(delay)
+status.set('ready', matched=3)
+try:
+    while True:
+        rclpy.spin_once(node, timeout_sec=0.1)
+except KeyboardInterrupt:
+    pass
+"""
+
+
+def _status_child(delay: float):
+    from drill_rig.processes import NodeProcess
+
+    cmd = [sys.executable, "-c", _STATUS_CHILD, str(delay)]
+    return NodeProcess("status_child", cmd, node_env(domain_id=domain_id(36)))
+
+
+def test_a_node_is_ready_when_its_status_says_so_not_when_a_log_line_appears():
+    proc = _status_child(delay=1.0)
+    try:
+        proc.wait_ready(WAIT)                       # its first status: starting
+        status = proc.wait_status("ready", WAIT, accept=lambda s: s["detail"]["matched"] == 3)
+        assert status["node"] == "/rig9/status_child" and status["pid"] == proc.pid
+        assert proc.status()["state"] == "ready"
+    finally:
+        proc.stop()
+
+
+def test_waiting_for_a_state_a_node_never_reports_names_the_node_and_what_it_said():
+    proc = _status_child(delay=600.0)
+    try:
+        proc.wait_ready(WAIT)
+        with pytest.raises(ProcessError, match=r"status_child \(pid \d+\) did not report "
+                           r"status 'ready' within 1 s \(status .*'starting'"):
+            proc.wait_status("ready", 1.0)
+    finally:
+        proc.stop()
