@@ -170,6 +170,14 @@ class Sensors:
         """Restart the noise stream from the configured seed."""
         self._rng = np.random.default_rng(self.config.seed)
 
+    def reconfigure(self, config: SensorConfig) -> None:
+        """Take new resolutions, noise levels and lever arm, continuing the noise stream:
+        the readings after the change draw the same normals as they would have without
+        it (a changed seed takes effect at the next :meth:`reset`)."""
+        if not isinstance(config, SensorConfig):
+            raise ValueError(f"config = {config!r}: must be a SensorConfig")
+        self.config = config
+
     def read(self, t, theta_u, theta_l, brake_torque, x=None, y=None) -> SensorReadings:
         """Sensor readings for true samples of the motion.
 

@@ -85,6 +85,27 @@ def test_chunked_reads_equal_one_read_with_same_seed():
         np.testing.assert_array_equal(joined, getattr(whole, field))
 
 
+def test_reconfigure_changes_the_noise_level_and_continues_the_noise_stream():
+    """After reconfigure the LVDT noise is the old stream's next normals times the new
+    std: twice the std, exactly twice the deviation of an unchanged sensor's reading."""
+    t, tu, tl, T, x, y = _motion(200)
+    cfg = SensorConfig(lvdt_noise_std=1e-4, seed=3)
+    plain, changed = Sensors(cfg), Sensors(cfg)
+    plain.read(t[:100], tu[:100], tl[:100], T[:100], x=x[:100], y=y[:100])
+    changed.read(t[:100], tu[:100], tl[:100], T[:100], x=x[:100], y=y[:100])
+    changed.reconfigure(SensorConfig(lvdt_noise_std=2e-4, seed=99))
+    a = plain.read(t[100:], tu[100:], tl[100:], T[100:], x=x[100:], y=y[100:])
+    b = changed.read(t[100:], tu[100:], tl[100:], T[100:], x=x[100:], y=y[100:])
+    x0, _ = fixed_frame(x[100:], y[100:], tu[100:])
+    np.testing.assert_allclose(b.x0 - x0, 2.0 * (a.x0 - x0), rtol=1e-9, atol=1e-15)
+    changed.reset()                       # the new seed from here on
+    np.testing.assert_array_equal(
+        changed.read(t, tu, tl, T, x=x, y=y).x0,
+        Sensors(SensorConfig(lvdt_noise_std=2e-4, seed=99)).read(t, tu, tl, T, x=x, y=y).x0)
+    with pytest.raises(ValueError, match="must be a SensorConfig"):
+        changed.reconfigure({"lvdt_noise_std": 1e-4})
+
+
 def test_different_seed_gives_different_noise():
     t, tu, tl, T, x, y = _motion(100)
     a = Sensors(SensorConfig(seed=1)).read(t, tu, tl, T, x=x, y=y)
