@@ -1,8 +1,9 @@
 <?xml version="1.0" encoding="UTF-8" ?>
 <!--
-  Fast DDS profile for the drill_rig node suite on one host (drill_rig/processes.py sets
-  FASTDDS_DEFAULT_PROFILES_FILE to this file for the nodes it starts, unless the user has
-  set a profile file; with `ros2 run` it is opt-in:
+  Fast DDS profile for the drill_rig node suite on one host (drill_rig/transport/fastdds.py
+  sets FASTDDS_DEFAULT_PROFILES_FILE to this file for the nodes drill_rig starts and for a
+  plant in simulated time, unless the user has set a profile file; otherwise, with
+  `ros2 run`, it is opt-in:
       export FASTDDS_DEFAULT_PROFILES_FILE=$(ros2 pkg prefix drill_rig)/share/drill_rig/config/fastdds_localhost.xml
 
   * Shared memory with room for bursts: in unpaced simulated time the plant publishes
@@ -13,7 +14,7 @@
     discovery and data (the node suite itself runs with ROS_AUTOMATIC_DISCOVERY_RANGE).
   * Writers beat every 5 ms instead of 3 s: a writer learns that a reader has a sample
     from the reader's answer to a heartbeat, and the plant waits for its subscribers'
-    acknowledgements in unpaced simulated time (as drill_rig.plant's own profile does).
+    acknowledgements in unpaced simulated time.
 -->
 <dds xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <profiles>

@@ -51,6 +51,7 @@ from collections.abc import Mapping, Sequence
 from typing import TextIO
 
 from drill_rig import interface as itf
+from drill_rig.transport.fastdds import fastdds_profile, use_profile
 
 #: start-up lines each node logs once its publishers, subscriptions and services exist
 READY_PATTERNS = {
@@ -60,24 +61,10 @@ READY_PATTERNS = {
 }
 OUTPUT_LINES = 2000           # lines of a child's output kept for error messages
 DEFAULT_STOP_TIMEOUT_S = 5.0
-#: the Fast DDS profile the children get (config/, shipped in share/drill_rig/config)
-FASTDDS_PROFILE = "fastdds_localhost.xml"
-_PROFILE_VARS = ("FASTDDS_DEFAULT_PROFILES_FILE", "FASTRTPS_DEFAULT_PROFILES_FILE")
 
 
 class ProcessError(RuntimeError):
     """A child process died, or did not get ready in time."""
-
-
-def fastdds_profile() -> str | None:
-    """Path of the shipped Fast DDS profile (config/fastdds_localhost.xml: shared memory
-    with a 8 MiB segment and 8192-message ports, writers' heartbeats every 5 ms), or None
-    if it is not installed."""
-    from drill_sim.model.parameters import config_dir
-
-    folder = config_dir()
-    path = folder / FASTDDS_PROFILE if folder is not None else None
-    return str(path) if path is not None and path.is_file() else None
 
 
 def node_env(env: Mapping[str, str] | None = None, domain_id: int | None = None) -> dict:
@@ -86,12 +73,7 @@ def node_env(env: Mapping[str, str] | None = None, domain_id: int | None = None)
     shipped Fast DDS profile (:func:`fastdds_profile`) unless ``env`` names one."""
     out = dict(os.environ if env is None else env)
     out["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    if not any(out.get(name) for name in _PROFILE_VARS):
-        profile = fastdds_profile()
-        if profile is not None:
-            # a subscriber starved for tens of ms overflowed the default shared-memory
-            # port (512 messages) at 5 kHz per topic, and the writer resent what was lost
-            out["FASTDDS_DEFAULT_PROFILES_FILE"] = profile
+    use_profile(out)
     if domain_id is not None:
         if isinstance(domain_id, bool) or not 0 <= int(domain_id) <= 232:
             raise ValueError(f"domain_id = {domain_id!r}: must be an integer in [0, 232]")

@@ -95,10 +95,10 @@ def test_rosidl_reads_the_shipped_configs_as_drill_sim_does(ros_args, config):
     ros_args("--params-file", str(resolve_config(config)))
     plant = PlantNode(RigParameters())
     try:
-        assert plant.params == load_parameters(config)
-        assert plant.model.name == config
+        assert plant.rig.params == load_parameters(config)
+        assert plant.rig.model.name == config
     finally:
-        plant.node.destroy_node()
+        plant.destroy_node()
 
 
 def test_an_unknown_or_bad_parameter_at_start_up_is_an_error(ros_args):
@@ -142,20 +142,20 @@ def test_setting_config_at_run_time_swaps_in_every_parameter_of_that_file(ros_ar
     ros_args()
     plant = PlantNode(load_parameters("torsional"), {"sim_time": True})
     try:
-        plant._set_voltage(4.0)
-        plant._run_ticks(2000)
-        before = plant.sim.y.copy()
-        bad = plant.node.set_parameters([Parameter("config", value="nope")])[0]
+        plant.rig.command(plant.rig.t, 4.0)
+        plant.rig.advance(2000)
+        before = plant.rig.sim.y.copy()
+        bad = plant.set_parameters([Parameter("config", value="nope")])[0]
         assert not bad.successful and "'nope' does not exist" in bad.reason
-        ok = plant.node.set_parameters([Parameter("config", value="full")])[0]
+        ok = plant.set_parameters([Parameter("config", value="full")])[0]
         assert ok.successful, ok.reason
         plant._apply_config(plant._pending_config)       # what the next timer tick does
-        assert plant.params == load_parameters("full")
-        assert read_rig_parameters(plant.node) == plant.params
-        y = plant.sim.y
-        assert plant.model.name == "full" and y.shape == (8,)
+        assert plant.rig.params == load_parameters("full")
+        assert read_rig_parameters(plant) == plant.rig.params
+        y = plant.rig.sim.y
+        assert plant.rig.model.name == "full" and y.shape == (8,)
         assert list(y[[0, 1, 4, 5]]) == list(before) and not y[[2, 3, 6, 7]].any()
-        plant._run_ticks(100)
-        assert plant.sim.t == pytest.approx(2.1)
+        plant.rig.advance(100)
+        assert plant.rig.sim.t == pytest.approx(2.1)
     finally:
-        plant.node.destroy_node()
+        plant.destroy_node()

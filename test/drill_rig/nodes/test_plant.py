@@ -209,28 +209,6 @@ def test_applied_voltage_comes_at_a_change_every_0_1_s_and_at_once_to_a_late_sub
         late.close()
 
 
-def test_applied_voltage_ticks_are_the_changes_the_keep_alives_and_a_new_subscriber():
-    """PlantNode._applied_ticks on 1 kHz ticks: the first tick, every change, every
-    0.1 s after the last one sent, none without subscribers, and the next tick again
-    when a subscriber has joined."""
-    from types import SimpleNamespace
-
-    from drill_rig.nodes.plant import PlantNode
-
-    subs = [1]
-    fake = SimpleNamespace(pub_applied=SimpleNamespace(get_subscription_count=lambda: subs[0]),
-                           _applied_last=None, _applied_subs=0)
-    t = np.arange(1, 301) / 1000.0
-    u = np.where(t < 0.1505, 1.0, 2.5)
-    assert PlantNode._applied_ticks(fake, t, u) == [0, 100, 150, 250]
-    t2 = t + 0.3
-    assert PlantNode._applied_ticks(fake, t2, np.full(300, 2.5)) == [50, 150, 250]
-    subs[0] = 0
-    assert PlantNode._applied_ticks(fake, t2 + 0.3, np.full(300, 2.5)) == []
-    subs[0] = 2
-    assert PlantNode._applied_ticks(fake, t2 + 0.6, np.full(300, 2.5))[:1] == [0]
-
-
 def test_without_commands_the_voltage_falls_to_zero_after_the_timeout(rig):
     """One 3 V command, then silence: the amplifier input falls to 0 V command_timeout
     (0.5 s of simulated time) later, the upper disc brakes hard and the rig comes to rest."""
@@ -410,21 +388,6 @@ def test_releasing_the_lateral_constraints_at_3_7_V_makes_the_torsional_vibratio
     assert np.ptp(late[:, 4]) < 0.15 * swing_fixed
     released = [m for m in probe.msgs(interface.TRUE_STATE) if stamp_s(m) > t_release + 1]
     assert max(math.hypot(*m.position[2:4]) for m in released) > 1e-4   # it whirls
-
-
-def test_wait_for_subscribers_names_an_unknown_topic_or_a_bad_count():
-    from drill_rig.nodes.plant import parse_subscriber_gate
-    from drill_sim.model.parameters import ParameterError
-
-    pubs = {interface.JOINT_STATES: "pub_j", interface.APPLIED_VOLTAGE: "pub_u"}
-    assert parse_subscriber_gate("", pubs) == {}
-    assert parse_subscriber_gate(" joint_states:2 , applied_voltage", pubs) == {
-        interface.JOINT_STATES: ("pub_j", 2), interface.APPLIED_VOLTAGE: ("pub_u", 1)}
-    with pytest.raises(ParameterError, match="'motor_voltage' is not a plant topic"):
-        parse_subscriber_gate("motor_voltage:1", pubs)
-    for bad in ("joint_states:0", "joint_states:two", "joint_states:-1"):
-        with pytest.raises(ParameterError, match="must be an integer >= 1"):
-            parse_subscriber_gate(bad, pubs)
 
 
 def test_in_simulated_time_the_clock_waits_for_the_named_subscribers():

@@ -1,0 +1,121 @@
+"""The plant's sensor samples onto their topics: a batch encoded at once, published raw.
+
+Why it exists: at 1 kHz the plant publishes three to five messages per tick, and the
+fixed cost per DDS message (rclpy's message objects, serialisation, the publish
+wrapper: several microseconds each) is most of a tick, far more than the physics.
+So a batch of ticks is serialized with numpy into byte templates
+(:mod:`drill_rig.transport.cdr`) and handed to the rcl publishers as they are
+(``publish_raw``), tick by tick in stamp order; a writer without readers is skipped
+(a volatile writer delivers to nobody, and a reader matched later does not get old
+samples). ``applied_voltage`` goes out only when it changes, at least every
+APPLIED_KEEPALIVE_S of plant time and at once to a new subscriber
+(:class:`ChangeKeepAlive`; a zero-order hold of it is the applied voltage of every
+tick), and ``/clock`` at CLOCK_HZ of plant time in simulated-time mode.
+"""
+
+from __future__ import annotations
+
+import struct
+from collections.abc import Callable
+
+import numpy as np
+
+from drill_rig import interface
+from drill_rig.transport import cdr
+
+#: applied_voltage is published when it changes and at least this often (plant s): one
+#: message per tick would be a seventh of a tick's messages for a value constant for seconds
+APPLIED_KEEPALIVE_S = 0.1
+CLOCK_HZ = 100.0      # /clock messages per second of plant time in simulated-time mode
+_CLOCK_CDR = struct.Struct("<4siI")   # rosgraph_msgs/Clock: encapsulation, sec, nanosec
+
+
+class ChangeKeepAlive:
+    """Which ticks of a value to publish: where it changes, ``every`` s after the last
+    one sent, and the first tick after a new subscriber matched; none without
+    subscribers (``subscribers()``: their count)."""
+
+    def __init__(self, subscribers: Callable[[], int],
+                 every: float = APPLIED_KEEPALIVE_S) -> None:
+        self._subscribers = subscribers
+        self._every = every - 1e-9
+        self._last: tuple[float, float] | None = None   # (t, value) last published
+        self._n_subs = 0
+
+    def ticks(self, t: np.ndarray, u: np.ndarray) -> list[int]:
+        """Indices of the ticks (times ``t`` s, values ``u``) to publish."""
+        n_sub = self._subscribers()
+        if n_sub > self._n_subs:
+            self._last = None                  # a new subscriber: publish at once
+        self._n_subs = n_sub
+        if not n_sub:
+            return []
+        out = []
+        last = self._last
+        for k, (tk, uk) in enumerate(zip(t.tolist(), u.tolist())):
+            if last is None or uk != last[1] or tk - last[0] >= self._every:
+                out.append(k)
+                last = (tk, uk)
+        self._last = last
+        return out
+
+
+class PlantStreams:
+    """Publishes :class:`~drill_sim.rig.plant.PlantSamples` on the plant's topics.
+
+    ``publishers``: the rclpy publishers by topic (interface.JOINT_STATES,
+    LATERAL_DISPLACEMENT, BRAKE_FORCE, TRUE_STATE, APPLIED_VOLTAGE, and CLOCK in
+    simulated-time mode).
+    """
+
+    def __init__(self, publishers: dict) -> None:
+        self.pubs = publishers
+        self._clock = publishers.get(interface.CLOCK)
+        self._clock_next = 0.0
+        self._joint = cdr.joint_state_template(interface.JOINTS, 2)
+        self._lateral = cdr.vector3_stamped_template()
+        self._brake = cdr.wrench_stamped_template()
+        self._true = cdr.joint_state_template(interface.JOINTS + interface.LATERAL_JOINTS,
+                                              4, 4)
+        self._applied = cdr.float64_template()
+        self.applied = ChangeKeepAlive(publishers[interface.APPLIED_VOLTAGE]
+                                       .get_subscription_count)
+
+    def publish(self, s) -> None:
+        """One batch of samples ``s``, tick by tick."""
+        if not len(s):
+            return
+        zero = np.zeros(len(s))
+        sec, nanosec = cdr.stamps(s.t)
+        encoders = {
+            interface.JOINT_STATES: lambda: self._joint.encode(
+                sec=sec, nanosec=nanosec, position=np.column_stack((s.theta_u, s.theta_l))),
+            interface.LATERAL_DISPLACEMENT: lambda: self._lateral.encode(
+                sec=sec, nanosec=nanosec, vector=np.column_stack((s.x0, s.y0, zero))),
+            interface.BRAKE_FORCE: lambda: self._brake.encode(
+                sec=sec, nanosec=nanosec, wrench=np.column_stack(
+                    (s.brake_force, zero, zero, zero, zero, s.brake_torque))),
+        }
+        if s.true_state is not None:
+            encoders[interface.TRUE_STATE] = lambda: self._true.encode(
+                sec=sec, nanosec=nanosec, position=s.true_state[:, :4],
+                velocity=s.true_state[:, 4:])
+        streams = [(self.pubs[topic].handle.publish_raw, encode())
+                   for topic, encode in encoders.items()
+                   if self.pubs[topic].get_subscription_count()]
+        ticks = self.applied.ticks(s.t, s.voltage)
+        applied = (dict(zip(ticks, self._applied.encode(data=s.voltage[ticks])))
+                   if ticks else {})
+        publish_applied = self.pubs[interface.APPLIED_VOLTAGE].handle.publish_raw
+        for k, t in enumerate(s.t.tolist()):
+            for publish_raw, data in streams:
+                publish_raw(data[k])
+            if k in applied:                  # after the sensors of its tick
+                publish_applied(applied[k])
+            if self._clock is not None and t >= self._clock_next - 1e-12:
+                self._clock.handle.publish_raw(_CLOCK_CDR.pack(
+                    cdr.ENCAPSULATION_LE, int(sec[k]), int(nanosec[k])))
+                self._clock_next = t + 1.0 / CLOCK_HZ
+
+
+__all__ = ["APPLIED_KEEPALIVE_S", "CLOCK_HZ", "ChangeKeepAlive", "PlantStreams"]
