@@ -424,3 +424,31 @@ def test_in_simulated_time_the_clock_waits_for_the_named_subscribers():
     finally:
         probe.close()
         proc.stop()
+
+
+def test_the_plant_reports_starting_until_its_gate_opens_then_ready_on_its_status_topic():
+    """~/status (drill_rig.transport.status): "starting" while the clock waits for a
+    joint_states subscriber, "ready" once the plant ticks, with its model."""
+    from sensor_msgs.msg import JointState
+
+    from drill_rig.transport.status import StatusWatcher
+
+    domain = domain_id(35)
+    proc = start_node("plant", ["--config", "torsional", "--sim-time", "--rate", str(RATE),
+                                "--ros-args", "-p", "wait_for_subscribers:=joint_states"],
+                      domain_id=domain)
+    probe = Probe(domain, name="test_probe_status")
+    try:
+        proc.wait_ready(WAIT)
+        watcher = StatusWatcher(probe.node, ["/plant"])
+        assert watcher.wait(["/plant"], "starting", probe.spin_for, WAIT) == []
+        probe.spin_for(1.0)
+        assert watcher.state("/plant") == "starting"
+        probe.sub(interface.JOINT_STATES, JointState)
+        assert watcher.wait(["/plant"], "ready", probe.spin_for, WAIT) == []
+        assert watcher.statuses["/plant"]["detail"]["model"] == "torsional"
+        probe.spin_until(lambda: bool(probe.msgs(interface.JOINT_STATES)), WAIT,
+                         "joint_states after ready")
+    finally:
+        probe.close()
+        proc.stop()
