@@ -168,15 +168,15 @@ class PlantNode(Node):
     def _declare_parameters(self, params: RigParameters, overrides: dict) -> dict:
         """Declare the rig's and the node's parameters; the node's values."""
         declare_rig_parameters(self, params)
-        self._rows = [NodeParam(r.name, overrides.get(r.name, r.default), r.description,
-                                r.minimum, r.exclusive_minimum, r.maximum, r.read_only)
-                      for r in PLANT_PARAMETERS]
-        declare_node_parameters(self, self._rows)
+        rows = [NodeParam(r.name, overrides.get(r.name, r.default), r.description,
+                          r.minimum, r.exclusive_minimum, r.maximum, r.read_only)
+                for r in PLANT_PARAMETERS]
+        declare_node_parameters(self, rows)
         unknown = unknown_overrides(self, _KNOWN)
         if unknown:
             raise ParameterError(f"unknown parameter {unknown[0]!r} (known: "
                                  f"{', '.join(_KNOWN)})")
-        return read_node_parameters(self, self._rows, source="plant parameters")
+        return read_node_parameters(self, rows, source="plant parameters")
 
     def _create_outputs(self) -> None:
         qos = interface.sensor_qos()

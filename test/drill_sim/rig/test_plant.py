@@ -12,7 +12,6 @@ from drill_sim import make_model, simulate
 from drill_sim.measure.sensors import quantize_angle
 from drill_sim.model.inputs import InputError
 from drill_sim.rig.plant import TRUE_STATE_NAMES, CommandRejected, RigPlant, map_state
-from drill_sim.simulate.simulator import Simulator
 
 OMEGA_U, OMEGA_L = TRUE_STATE_NAMES.index("omega_u"), TRUE_STATE_NAMES.index("omega_l")
 
@@ -131,13 +130,14 @@ def test_a_hold_stops_the_lower_disc_for_its_duration_and_a_kick_meanwhile_is_re
     """Figure 4.18c's perturbations: held for 0.5 s at 5 V the lower disc stands still
     (omega_l exactly 0) from the hold to its end, then slips again; a kick while held is
     refused; a kick afterwards adds its rad/s to omega_l at its time."""
-    plant = RigPlant(torsional_params, command_timeout=0.0)
-    plant.command(0.0, 5.0)
-    plant.advance(2000)
-    t_hold = plant.t
-    plant.hold(t_hold, 0.5)
-    plant.kick(t_hold + 0.1, 3.0)
-    s = plant.advance(1000, true_state=True)
+    plant, twin = (RigPlant(torsional_params, command_timeout=0.0) for _ in range(2))
+    for p in (plant, twin):                 # the same script: the same state
+        p.command(0.0, 5.0)
+        p.advance(2000)
+        t_hold = p.t
+        p.hold(t_hold, 0.5)
+        p.kick(t_hold + 0.1, 3.0)
+        s = p.advance(1000, true_state=True)
     w_l = s.true_state[:, OMEGA_L]
     held = s.t <= t_hold + 0.5 - 1e-9
     assert np.all(w_l[held] == 0.0) and np.all(s.stick_lower[held])
@@ -146,11 +146,6 @@ def test_a_hold_stops_the_lower_disc_for_its_duration_and_a_kick_meanwhile_is_re
                          "kick_lower = 3 rad/s rejected: the lower disc is held until "
                          f"t = {t_hold + 0.5:.3f} s"]
     t_kick = plant.t
-    twin = RigPlant(torsional_params, command_timeout=0.0)
-    twin.sim = Simulator(plant.model, y0=plant.sim.y, t0=plant.sim.t, keep_dense=False)
-    twin.set_rate(plant.rate)
-    twin._t_base = plant.t                  # the same tick times
-    twin.command(t_kick, 5.0)
     plant.kick(t_kick, 2.0)
     assert len(plant.advance(0)) == 0       # queued: nothing happens without a tick
     k, free = plant.advance(1, true_state=True), twin.advance(1, true_state=True)
