@@ -183,6 +183,7 @@ class PlantNode(Node):
         qos.depth = WRITER_QUEUE_DEPTH
         self.pubs = {topic: self.create_publisher(kind, topic, qos)
                      for topic, kind in _SENSOR_TOPICS}
+        self._reliable = list(self.pubs.values())   # the writers whose readers we wait for
         if self.sim_time:
             self.pubs[interface.CLOCK] = self.create_publisher(Clock, interface.CLOCK, 10)
         self.streams = PlantStreams(self.pubs)
@@ -215,7 +216,7 @@ class PlantNode(Node):
         self.gate = StartGate(gate if self.sim_time else {})
         self.schedule = TickSchedule(
             self.sim_time, own["real_time_factor"], followers,
-            lambda: wait_for_acks(self.pubs.values(), ACK_TIMEOUT_S),
+            lambda: wait_for_acks(self._reliable, ACK_TIMEOUT_S),
             lambda text: self.get_logger().warning(text, throttle_duration_sec=5.0))
 
     def _remake_timer(self) -> None:
@@ -272,7 +273,7 @@ class PlantNode(Node):
         """On shutdown (drill_rig.runner): say so, then wait, at most
         CLOSE_ACK_TIMEOUT_S in all, until every subscriber has what was published."""
         self.status.set("stopping")
-        wait_for_acks(self.pubs.values(), CLOSE_ACK_TIMEOUT_S, shared=True)
+        wait_for_acks(self._reliable, CLOSE_ACK_TIMEOUT_S, shared=True)
 
     # ------------------------------------------------------------------ services
     def _on_reset(self, request, response):
