@@ -1,5 +1,7 @@
-"""The filter node: velocities as the rig computes them (differentiation + causal
-200 rad/s low-pass, section 3.1), 5 Hz LVDT low-pass and r; the stamps' sample grid."""
+"""The filter node: serialized samples of any layout in and out of drill_sim.rig.filter
+(velocities as the rig computes them, 5 Hz LVDT low-pass and r), its parameters, its
+status, and the node over DDS beside the plant. The sample grid, gaps and the filters'
+response are tested without ROS in test/drill_sim/rig/test_filter.py."""
 
 from __future__ import annotations
 
@@ -13,27 +15,11 @@ pytest.importorskip("rclpy")
 from ros_harness import Probe, domain_id, stamp_s  # noqa: E402
 
 from drill_rig import interface  # noqa: E402
-from drill_rig.nodes.filter import FilterNode, Sampling  # noqa: E402
+from drill_rig.nodes.filter import FilterNode  # noqa: E402
 from drill_rig.processes import ProcessGroup  # noqa: E402
 from drill_sim.measure.signals import LowPass, velocity_from_angle  # noqa: E402
 
 WAIT = 60.0
-
-
-def test_stamps_are_placed_on_the_sample_grid():
-    s = Sampling()
-    assert s.place(10.000) == ("pending", None)
-    assert s.place(10.001) == ("first", 1)
-    assert s.fs == 1000.0
-    assert s.place(10.002) == ("ok", 2)
-    assert s.place(10.002) == ("skip", None)          # duplicate
-    assert s.place(10.0015) == ("skip", None)         # out of order
-    assert s.place(10.005) == ("gap", 5)              # two samples lost
-    assert s.place(10.0063) == ("pending", None)      # off the grid: a new stream
-    assert s.place(10.0073) == ("first", 1)
-    assert s.place(2.0)[0] == "pending"               # far back: a bag played again
-    fixed = Sampling(500.0)
-    assert fixed.place(3.0) == ("new", 0) and fixed.place(3.002) == ("ok", 1)
 
 
 def _joint(t, qu, ql, names=interface.JOINTS):
@@ -67,23 +53,8 @@ def node():
     try:
         yield f, out
     finally:
-        f.node.destroy_node()
+        f.destroy_node()
         rclpy.shutdown()
-
-
-def test_in_chunks_the_node_gives_drill_sims_batch_velocities(node):
-    f, out = node
-    t = 5.0 + np.arange(600) * 1e-3
-    theta = 3.0 * t + 0.5 * np.sin(7.0 * t)
-    for k in range(t.size):
-        f._on_joint(_joint(t[k], theta[k], 2 * theta[k]))
-        if k % 37 == 0:
-            f.flush()
-    f.flush()
-    got = np.array(out)
-    assert np.allclose(got[:, 0], t)
-    assert np.allclose(got[:, 1], velocity_from_angle(t, theta), atol=1e-9)
-    assert np.allclose(got[:, 2], velocity_from_angle(t, 2 * theta), atol=1e-9)
 
 
 def test_serialized_inputs_of_any_layout_give_the_same_velocities_and_lvdt_values(node):
@@ -173,7 +144,11 @@ def _nan_joint(t: float) -> bytes:
     return serialize_message(_joint(t, math.nan, 0.0))
 
 
-def test_duplicates_are_skipped_and_gaps_restart_the_filters_with_one_warning(node):
+def test_bad_messages_are_skipped_with_one_warning_each(node):
+    """Through the node's input path (serialized messages): duplicates, gaps, foreign
+    names and NaN are each warned about once; the good samples are filtered."""
+    from rclpy.serialization import serialize_message
+
     f, out = node
     warnings = []
     f.log.warning = warnings.append
@@ -181,32 +156,46 @@ def test_duplicates_are_skipped_and_gaps_restart_the_filters_with_one_warning(no
     keep = np.ones(t.size, bool)
     keep[150:153] = False                              # three samples lost
     for k in np.flatnonzero(keep):
-        f._on_joint(_joint(t[k], 2.0 * t[k], 0.0))
-        if k in (10, 11, 200):
-            f._on_joint(_joint(t[k], 2.0 * t[k], 0.0))  # the same stamp again
-    f._on_joint(_joint(0.5, 1.0, 1.0, names=("a", "b")))
-    f._on_joint(_joint(0.5, math.nan, 1.0))
+        f._on_joint_raw(serialize_message(_joint(t[k], 2.0 * t[k], 0.0)))
+        if k in (10, 11, 200):                         # the same stamp again
+            f._on_joint_raw(serialize_message(_joint(t[k], 2.0 * t[k], 0.0)))
+    f._on_joint_raw(serialize_message(_joint(0.5, 1.0, 1.0, names=("a", "b"))))
+    f._on_joint_raw(serialize_message(_joint(0.5, math.nan, 1.0)))
+    f._on_joint_raw(b"\x00\x01\x00\x00\x01")
+    f._on_joint_raw(b"\x00\x01\x00\x00\x01")
     f.flush()
     got = np.array(out)
     assert got.shape[0] == keep.sum()
     assert np.allclose(got[:, 1], 2.0)                 # a ramp: 2 rad/s throughout
-    assert sum("duplicate or out-of-order" in w for w in warnings) == 1
-    assert sum("samples missing" in w for w in warnings) == 1
-    assert any("without positions" in w for w in warnings)
-    assert any("non-finite" in w for w in warnings)
+    assert f.n_in == keep.sum() + 3 + 4
+    for text in ("duplicate or out-of-order", "samples missing", "without positions",
+                 "non-finite", "not readable"):
+        assert sum(text in w for w in warnings) == 1, (text, warnings)
+
+
+def test_the_status_is_starting_until_both_outputs_are_matched(node):
+    f, _ = node
+    f._report_matches()
+    assert f.status.state == "starting"
+    f.pub_lateral.get_subscription_count = lambda: 1
+    f._report_matches()
+    assert f.status.state == "starting"
+    f.pub_joint.get_subscription_count = lambda: 2
+    f._report_matches()
+    assert f.status.state == "ready"
 
 
 def test_cut_offs_beyond_the_nyquist_frequency_are_refused(node):
     from rclpy.parameter import Parameter
 
     f, _ = node
-    result = f.node.set_parameters([Parameter("rate", value=100.0)])[0]
+    result = f.set_parameters([Parameter("rate", value=100.0)])[0]
     assert result.successful
-    result = f.node.set_parameters([Parameter("velocity_cutoff", value=400.0)])[0]
+    result = f.set_parameters([Parameter("velocity_cutoff", value=400.0)])[0]
     assert not result.successful and "'velocity_cutoff' = 400.0" in result.reason
-    result = f.node.set_parameters([Parameter("lvdt_cutoff", value=-5.0)])[0]
+    result = f.set_parameters([Parameter("lvdt_cutoff", value=-5.0)])[0]
     assert not result.successful
-    result = f.node.set_parameters([Parameter("no_such", value=1.0)])[0]
+    result = f.set_parameters([Parameter("no_such", value=1.0)])[0]
     assert not result.successful and "no_such" in result.reason
 
 
@@ -218,6 +207,8 @@ def test_over_dds_in_sim_time_the_filtered_signals_are_drill_sims(tmp_path):
     from geometry_msgs.msg import Vector3Stamped
     from sensor_msgs.msg import JointState
 
+    from drill_rig.transport.status import StatusWatcher
+
     domain = domain_id(32)
     with ProcessGroup(domain_id=domain) as group:
         filt = group.start("filter", ros_args=["-p", "use_sim_time:=true"])
@@ -228,7 +219,12 @@ def test_over_dds_in_sim_time_the_filtered_signals_are_drill_sims(tmp_path):
                           interface.TRUE_STATE, interface.LATERAL_FILTERED):
                 probe.sub(topic, JointState)
             probe.sub(interface.LATERAL_DISPLACEMENT, Vector3Stamped)
-            # the filter says when its outputs are matched (start_plants waits for it)
+            # the filter says on ~/status when its outputs are matched (start_plants
+            # waits for it), and logs it for people
+            watcher = StatusWatcher(probe.node, ["/filter"])
+            assert watcher.wait(["/filter"], "ready", probe.spin_for, WAIT) == []
+            assert watcher.statuses["/filter"]["detail"]["matched"] == {
+                interface.JOINT_STATES_FILTERED: 1, interface.LATERAL_FILTERED: 1}
             filt.wait_for_output(r"filter: outputs matched by 1 and 1 subscriber", WAIT)
             plant = group.start("plant", ["--config", "full", "--sim-time", "--rate", "500",
                                           "--real-time-factor", "4", "--command-timeout", "0"],
