@@ -49,7 +49,7 @@ def main(argv=None) -> int:
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64
 
-    from drill_rig.nodes.experiment import make_executor, start_plants
+    from drill_rig.experiment_cli import make_executor, start_plants
 
     ns = "/jitter"
     group = start_plants(args.config, [ns], sim_time=False, rate=args.rate)

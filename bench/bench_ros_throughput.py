@@ -6,7 +6,7 @@
 
 For each real-time factor (simulated seconds per wall second; 0 = unpaced: the plant runs
 as fast as the filter's output stamps let it) the recorder, filter and plant are started
-as separate processes in simulated time (``drill_rig.nodes.experiment.start_plants``), the plant
+as separate processes in simulated time (``drill_rig.experiment_cli.start_plants``), the plant
 is driven at 1 V (stick-slip, so every stream changes), and after ``--duration`` wall
 seconds everything is stopped by PID (plant first, recorder last, so the bag holds all
 that was published). Then, per sensor topic, the samples the plant/filter published
@@ -141,7 +141,7 @@ def run(factor: float, duration: float, rate: float, config: str, tmp: Path,
         true_state: bool = False) -> dict:
     import rclpy
 
-    from drill_rig.nodes.experiment import start_plants
+    from drill_rig.experiment_cli import start_plants
 
     ns = "/bench"
     bag = tmp / f"rtf{factor:g}"

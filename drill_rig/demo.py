@@ -154,27 +154,20 @@ def _fallback_branches(params, model_rows, th):
 
 def run_config(config: str, args, out: Path, diagram_future, log) -> dict:
     """One configuration: the experiment on two plants, CSV, plots, comparison."""
-    import rclpy
-
-    from drill_rig.nodes.experiment import (
-        NODE_PARAMETERS,
-        _check_config,
-        _dead_check,
-        run_node,
-        start_plants,
-    )
+    from drill_rig.experiment_cli import dead_check, run_sweep, start_plants
+    from drill_sim.experiment.controller import PARAMETERS, check_config
     from drill_sim.model.models import make_model
     from drill_sim.model.parameters import load_parameters
 
     params_rig = load_parameters(config)
-    node_params = {k: v for k, (v, _) in NODE_PARAMETERS.items()}
+    node_params = {k: v for k, (v, _) in PARAMETERS.items()}
     node_params.update(voltages=parse_voltages(args.voltages), directions=["up", "down"],
                        settle=args.settle, first_settle=args.first_settle,
                        record=args.record, record_low=args.record_low,
                        perturbation=args.perturb, namespaces=["/up", "/down"],
                        voltage_limit=float(params_rig.voltage_limit),
                        command_subscribers=1 if args.no_bag else 2)
-    checked = _check_config(node_params)
+    checked = check_config(node_params)
     plan = plan_sweep(checked["voltages"], checked["directions"], settle=args.settle,
                       record=args.record, record_low=args.record_low,
                       first_settle=args.first_settle, perturbation=checked["perturbation"])
@@ -187,12 +180,7 @@ def run_config(config: str, args, out: Path, diagram_future, log) -> dict:
                          bag=str(bag) if bag else None, rate=args.rate)
     try:
         t_started = time.monotonic()
-        context = rclpy.Context()
-        rclpy.init(context=context)
-        try:
-            rows, error = run_node(node_params, context=context, alive=_dead_check(group))
-        finally:
-            rclpy.shutdown(context=context)
+        rows, error = run_sweep(node_params, alive=dead_check(group))
     finally:
         group.stop_all()
     wall = time.monotonic() - t0

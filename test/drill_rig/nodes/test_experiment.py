@@ -1,4 +1,6 @@
-"""The experiment orchestrator on the real plant and filter (DDS, simulated time).
+"""The experiment node and its CLI on the real plant and filter (DDS, simulated time).
+
+The state machine itself is tested without ROS in test/drill_sim/experiment/test_controller.py.
 
 Each test runs in its own ROS domain (scripts/test's ROS_DOMAIN_ID + an offset) and
 stops every process it starts by PID.
@@ -12,7 +14,7 @@ import time
 import numpy as np
 import pytest
 
-from drill_rig.nodes.experiment import main, parse_args
+from drill_rig.experiment_cli import main, parse_args
 from drill_sim.experiment.sweep import SweepError, read_results_csv
 
 DOMAIN = str((int(os.environ.get("ROS_DOMAIN_ID", "42")) + 17) % 233)
@@ -102,9 +104,7 @@ def test_the_default_split_runs_one_direction_per_plant():
 def test_a_plant_that_dies_ends_the_run_with_an_error_naming_it(domain):
     """The plant is killed mid-sweep: the node reports the namespace within the stall
     timeout instead of waiting for ever; a plant that never comes is reported too."""
-    import rclpy
-
-    from drill_rig.nodes.experiment import run_node, start_plants
+    from drill_rig.experiment_cli import run_sweep, start_plants
 
     group = start_plants("torsional", ["/dying"], sim_time=True, rate=200.0)
     try:
@@ -112,27 +112,21 @@ def test_a_plant_that_dies_ends_the_run_with_an_error_naming_it(domain):
         killed = []
 
         def kill_after_start(node):
-            if not killed and node.runs[0].n_msgs > 200:
+            if not killed and node.runs[0].ctl.n_msgs > 200:
                 plant.stop(timeout=2.0)
                 killed.append(time.monotonic())
 
-        ctx = rclpy.Context()
-        rclpy.init(context=ctx)
-        try:
-            t0 = time.monotonic()
-            rows, error = run_node({"voltages": [1.0], "directions": ["up"],
-                                    "namespaces": ["/dying"], "stall_timeout": 3.0,
-                                    "first_settle": 200.0}, context=ctx,
-                                   progress=kill_after_start)
-            assert killed and time.monotonic() - t0 < 60
-            assert error is not None and "/dying" in error and "stopped" in error, error
-            assert rows == []
-            rows, error = run_node({"voltages": [1.0], "directions": ["up"],
-                                    "namespaces": ["/nobody"], "start_timeout": 2.0},
-                                   context=ctx)
-            assert rows == [] and "plant /nobody: no message" in error, error
-        finally:
-            rclpy.shutdown(context=ctx)
+        t0 = time.monotonic()
+        rows, error = run_sweep({"voltages": [1.0], "directions": ["up"],
+                                 "namespaces": ["/dying"], "stall_timeout": 3.0,
+                                 "first_settle": 200.0}, progress=kill_after_start)
+        assert killed and time.monotonic() - t0 < 60
+        assert error is not None and "/dying" in error and "stopped" in error, error
+        assert rows == []
+        rows, error = run_sweep({"voltages": [1.0], "directions": ["up"],
+                                 "namespaces": ["/nobody"], "start_timeout": 2.0})
+        assert rows == [] and "plant /nobody: no message" in error, error
+        assert "/nobody/filter status: none seen" in error
     finally:
         group.stop_all()
 
@@ -141,12 +135,11 @@ def test_parameters_are_checked_and_not_changed_mid_run(domain):
     import rclpy
     from rclpy.parameter import Parameter
 
-    from drill_rig.nodes.experiment import _node_class
+    from drill_rig.nodes.experiment import ExperimentNode as cls
 
     ctx = rclpy.Context()
     rclpy.init(context=ctx)
     try:
-        cls = _node_class()
         with pytest.raises(SweepError, match="frequency"):
             cls(parameter_overrides=[Parameter("frequency", value=3.0)], context=ctx)
         with pytest.raises(SweepError, match="outside"):
@@ -166,12 +159,13 @@ def test_parameters_are_checked_and_not_changed_mid_run(domain):
         for names, velocity in ((["upper_disc", "lower_disc"], [0.0, float("nan")]),
                                 (["upper_disc"], [1.0]), (["upper_disc", "lower_disc"], [])):
             run._on_joints(JointState(name=names, velocity=velocity))
-        assert run.n_bad == 3 and run.n_msgs == 0 and node.error is None
+        assert run.ctl.n_bad == 3 and run.ctl.n_msgs == 0 and node.error is None
         good = JointState(name=["upper_disc", "lower_disc"], velocity=[0.0, 1.0])
         good.header.stamp.sec = 5
         run._on_joints(good)
         # no plant subscribes to motor_voltage here: the run waits before its first command
-        assert run.n_msgs == 1 and run.phase == "wait" and node.error is None
+        assert run.ctl.n_msgs == 1 and run.ctl.phase == "wait" and node.error is None
+        assert node.status.state == "starting" and not node.finished
         node.destroy_node()
     finally:
         rclpy.shutdown(context=ctx)
