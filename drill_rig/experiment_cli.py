@@ -236,7 +236,7 @@ def start_plants(config: str, namespaces, sim_time: bool, bag: str | None = None
     ready. With several plants in simulated time each plant's ``/clock`` is remapped to
     ``<ns>/clock`` (for its plant, filter and recorder), so the plants' clocks do not mix.
     In simulated time each plant starts its clock once its filter, recorder and (with
-    ``experiment``, for run_node in this process) the experiment are matched; with a bag
+    ``experiment``, for run_sweep in this process) the experiment are matched; with a bag
     the plant starts only once the recorder is matched to the filter's outputs.
     ``true_state``: the plants also publish joint_states_true (publish_true_state).
     Returns the ProcessGroup (the caller stops it); on a start-up failure everything
