@@ -1,35 +1,54 @@
-"""The rig's ROS 2 interface: the topic table of ``drill_sim.io.topics`` plus QoS profiles.
+"""The rig's ROS 2 interface: the topic table of ``drill_sim.io.topics`` plus rclpy QoS.
 
+The names, message types, QoS (as plain data), fields and layouts are in the table;
+here the plain QoS becomes an rclpy ``QoSProfile`` (:func:`qos_profile`, :func:`qos`).
 All names are relative, so pushing a node into a namespace (``--ros-args -r __ns:=/rig2``)
 gives a second rig; ``/clock`` and ``/diagnostics`` are the only absolute names.
 """
 
 from __future__ import annotations
 
-from drill_sim.io.topics import *  # noqa: F403 -- the names, types and joints
-from drill_sim.io.topics import SENSOR_QUEUE_DEPTH
+from dataclasses import replace
+
+from drill_sim.io import topics as _topics
+from drill_sim.io.topics import *  # noqa: F403 -- the names, joints and the table
+
+
+def qos_profile(plain: _topics.QoS):
+    """The rclpy QoSProfile (KEEP_LAST) of a plain :class:`drill_sim.io.topics.QoS`."""
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=plain.depth,
+                      reliability=ReliabilityPolicy[plain.reliability.upper()],
+                      durability=DurabilityPolicy[plain.durability.upper()])
+
+
+def qos(topic: str):
+    """The QoSProfile of ``topic`` from the table (namespaced names by their last part,
+    topics not in the table as the sensor streams; see ``drill_sim.io.topics.find``)."""
+    return qos_profile(_topics.qos_of(topic))
+
+
+def queue_qos(topic: str, depth: int):
+    """The QoSProfile of ``topic`` for a node that takes or sends it in bursts (the
+    recorder, the player): a volatile topic gets a KEEP_LAST queue of at least ``depth``;
+    a transient-local one keeps its own depth (what a late joiner is promised)."""
+    plain = _topics.qos_of(topic)
+    if plain.durability == "volatile":
+        plain = replace(plain, depth=max(plain.depth, depth))
+    return qos_profile(plain)
 
 
 def sensor_qos():
-    """QoS of the sensor streams: reliable, KEEP_LAST with a deep queue (ros-notes.md)."""
-    from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
-
-    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=SENSOR_QUEUE_DEPTH,
-                      reliability=ReliabilityPolicy.RELIABLE)
+    """QoS of the sensor streams: reliable, KEEP_LAST with a deep queue."""
+    return qos_profile(_topics.SENSOR_QOS)
 
 
 def command_qos():
     """QoS of commands (voltage, perturbations): reliable, last 10."""
-    from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
-
-    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
-                      reliability=ReliabilityPolicy.RELIABLE)
+    return qos_profile(_topics.COMMAND_QOS)
 
 
 def event_qos():
-    """QoS of the experiment events: reliable, last 100 (a late recorder still gets them)."""
-    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-
-    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
-                      reliability=ReliabilityPolicy.RELIABLE,
-                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    """QoS of the experiment events: reliable, transient-local, last 100."""
+    return qos_profile(_topics.EVENT_QOS)

@@ -12,14 +12,21 @@ encapsulation header (0x00 0x01 = little endian, 0x00 0x00 = big endian, two opt
 bytes), then the fields, each aligned to its size relative to the end of that header; a
 string is a uint32 length that counts the terminating NUL, the characters and the NUL; a
 sequence is a uint32 count and its elements. No rclpy import here: bag readers share it.
+
+:func:`template` gives the template of a topic from its row of the topic table
+(``drill_sim.io.topics``, :attr:`~drill_sim.io.topics.Topic.layout`); a new layout is
+one entry of :data:`CODECS`.
 """
 
 from __future__ import annotations
 
+import functools
 import struct
 from dataclasses import dataclass
 
 import numpy as np
+
+from drill_sim.io import topics
 
 ENCAPSULATION_LE = b"\x00\x01\x00\x00"
 _HEAD = 4   # the encapsulation header; alignment counts from its end
@@ -194,6 +201,35 @@ def float64_template() -> Template:
     w = _Writer()
     w.slot("data", "<f8", 8)
     return Template(w)
+
+
+#: the byte template of each codec of the topic table (drill_sim.io.topics.Layout.codec)
+CODECS = {
+    "joint_state": lambda layout: joint_state_template(layout.names, layout.position,
+                                                       layout.velocity),
+    "vector3_stamped": lambda layout: vector3_stamped_template(),
+    "wrench_stamped": lambda layout: wrench_stamped_template(),
+    "float64": lambda layout: float64_template(),
+}
+
+
+@functools.cache
+def template(topic: str) -> Template:
+    """The byte template of the rig topic ``topic`` (a name of the topic table, e.g.
+    ``interface.JOINT_STATES``), built from its :class:`~drill_sim.io.topics.Layout`.
+
+    CdrError if the topic is not in the table or has no fixed layout."""
+    row = topics.TOPICS.get(topic)
+    if row is None:
+        raise CdrError(f"topic {topic!r} is not in the topic table (drill_sim.io.topics)")
+    if row.layout is None:
+        raise CdrError(f"topic {topic!r} ({row.msgtype}) has no fixed CDR layout")
+    try:
+        build = CODECS[row.layout.codec]
+    except KeyError:
+        raise CdrError(f"topic {topic!r}: no codec {row.layout.codec!r} "
+                       f"(known: {sorted(CODECS)})") from None
+    return build(row.layout)
 
 
 def stamps(t) -> tuple[np.ndarray, np.ndarray]:

@@ -25,12 +25,10 @@ from drill_sim.io.topics import STATUS, STATUS_STATES
 
 
 def status_qos():
-    """Latched: reliable, transient-local, the last message only."""
-    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+    """Latched: reliable, transient-local, the last message only (the topic table's row)."""
+    from drill_rig.interface import qos
 
-    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
-                      reliability=ReliabilityPolicy.RELIABLE,
-                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    return qos(STATUS)
 
 
 def status_topic(node_path: str) -> str:

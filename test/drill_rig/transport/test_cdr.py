@@ -140,3 +140,36 @@ def test_rosbags_reads_the_templates_as_bag_analysis_does():
                                               wrench=[[9.0, 0, 0, 0, 0, -1.0]])[0]
     w = store.deserialize_cdr(wr, "geometry_msgs/msg/WrenchStamped")
     assert (w.wrench.force.x, w.wrench.torque.z) == (9.0, -1.0)
+
+
+@pytest.mark.parametrize("row", [r for r in interface.TOPICS_TABLE if r.layout is not None],
+                         ids=lambda r: r.name)
+def test_the_template_of_each_table_topic_is_its_rclpy_message(row):
+    """cdr.template(topic) is built from the table's layout: what it encodes rclpy reads
+    as the topic's message type with the table's joint names, and serialises back."""
+    import importlib
+
+    pkg, sub, name = row.msgtype.split("/")
+    cls = getattr(importlib.import_module(f"{pkg}.{sub}"), name)
+    tpl = cdr.template(row.name)
+    assert tpl is cdr.template(row.name)                 # built once per topic
+    rng = np.random.default_rng(3)
+    values = {f: rng.normal(size=(2, *tpl.dtype[f].shape)) for f in tpl.fields
+              if f not in ("sec", "nanosec")}
+    sec, nsec = cdr.stamps([0.25, 3.5])
+    stamps = {"sec": sec, "nanosec": nsec} if "sec" in tpl.fields else {}
+    for k, data in enumerate(tpl.encode(**stamps, **values)):
+        msg = deserialize_message(data, cls)
+        _same(tpl, data, msg)
+        if row.layout.codec == "joint_state":
+            assert list(msg.name) == list(row.layout.names)
+            assert len(msg.position) == row.layout.position
+            assert len(msg.velocity) == row.layout.velocity
+            np.testing.assert_array_equal(msg.position, values["position"][k])
+
+
+def test_a_topic_without_a_fixed_layout_has_no_template():
+    with pytest.raises(cdr.CdrError, match="'experiment_event'.*no fixed CDR layout"):
+        cdr.template(interface.EXPERIMENT_EVENT)
+    with pytest.raises(cdr.CdrError, match="'nope' is not in the topic table"):
+        cdr.template("nope")

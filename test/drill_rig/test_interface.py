@@ -1,0 +1,47 @@
+"""drill_rig.interface: the rclpy QoS profiles come from the topic table's plain QoS."""
+
+import pytest
+
+from drill_rig import interface
+from drill_sim.io import topics
+
+rclpy = pytest.importorskip("rclpy")
+
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, ReliabilityPolicy  # noqa: E402
+
+
+def _plain(profile):
+    assert profile.history == HistoryPolicy.KEEP_LAST
+    return profile.depth, profile.reliability, profile.durability
+
+
+REL, BEST = ReliabilityPolicy.RELIABLE, ReliabilityPolicy.BEST_EFFORT
+VOL, LATCH = DurabilityPolicy.VOLATILE, DurabilityPolicy.TRANSIENT_LOCAL
+
+
+def test_the_named_profiles_are_what_the_nodes_had():
+    assert _plain(interface.sensor_qos()) == (1000, REL, VOL)
+    assert _plain(interface.command_qos()) == (10, REL, VOL)
+    assert _plain(interface.event_qos()) == (100, REL, LATCH)
+
+
+def test_every_row_of_the_table_has_its_profile():
+    for row in topics.TOPICS_TABLE:
+        assert _plain(interface.qos(row.name)) == (
+            row.qos.depth, REL if row.qos.reliability == "reliable" else BEST,
+            VOL if row.qos.durability == "volatile" else LATCH), row.name
+    assert _plain(interface.qos_profile(topics.QoS(3, "best_effort"))) == (3, BEST, VOL)
+    assert _plain(interface.qos("/rig2/not_a_rig_topic")) == (1000, REL, VOL)
+
+
+def test_a_queue_is_deepened_on_volatile_topics_only():
+    assert _plain(interface.queue_qos("/rig2/joint_states", 10_000)) == (10_000, REL, VOL)
+    assert _plain(interface.queue_qos(interface.CLOCK, 10_000)) == (10_000, REL, VOL)
+    assert _plain(interface.queue_qos("/rig2/experiment_event", 10_000)) == (100, REL, LATCH)
+    assert _plain(interface.queue_qos(interface.MOTOR_VOLTAGE, 5)) == (10, REL, VOL)
+
+
+def test_the_status_topic_is_latched_from_the_table():
+    from drill_rig.transport.status import status_qos
+
+    assert _plain(status_qos()) == (1, REL, LATCH)
