@@ -16,8 +16,9 @@ publishers first (until their number has been steady for 0.5 s).
 The run is bounded by the bag; it ends at its last message (Ctrl-C ends it early,
 cleanly) and prints how many messages it published.
 
-QoS: ``interface.sensor_qos()`` (reliable, deep KEEP_LAST) for every topic, the
-experiment's event QoS for its step events, so subscribers of the live rig match.
+QoS: the topic table's (``interface.queue_qos``: reliability and durability of the
+topic, topics not in the table as the sensor streams; a volatile topic's queue at least
+SENSOR_QUEUE_DEPTH deep), so subscribers of the live rig match.
 """
 
 from __future__ import annotations
@@ -29,13 +30,7 @@ import warnings
 
 from drill_rig import interface
 from drill_rig.cli import CommandParser
-from drill_sim.io.bags import (
-    NS_PER_S,
-    TOPIC_EXPERIMENT_EVENT,
-    BagError,
-    BagRecoveryWarning,
-    open_bag,
-)
+from drill_sim.io.bags import NS_PER_S, BagError, BagRecoveryWarning, open_bag
 
 DEFAULT_CLOCK_HZ = 100.0
 DEFAULT_WAIT_S = 3.0
@@ -94,13 +89,10 @@ def play(node, bag, rate: float, namespace: str = "", clock_hz: float = DEFAULT_
         chosen = [t for t in chosen if t in topics]
     pubs = {}
     for topic in chosen:
-        qos = interface.sensor_qos()
-        if topic.rsplit("/", 1)[-1] == TOPIC_EXPERIMENT_EVENT and hasattr(interface,
-                                                                          "event_qos"):
-            qos = interface.event_qos()
-        pubs[topic] = node.create_publisher(message_class(bag.topics[topic]),
-                                            target_topic(topic, namespace), qos)
-    clock_pub = node.create_publisher(Clock, interface.CLOCK, 10)
+        pubs[topic] = node.create_publisher(
+            message_class(bag.topics[topic]), target_topic(topic, namespace),
+            interface.queue_qos(topic, interface.SENSOR_QUEUE_DEPTH))
+    clock_pub = node.create_publisher(Clock, interface.CLOCK, interface.qos(interface.CLOCK))
     _wait_for_subscribers([*pubs.values(), clock_pub], wait, ok)
     counts = dict.fromkeys(chosen, 0)
     clock_step = int(NS_PER_S / clock_hz)

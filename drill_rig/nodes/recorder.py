@@ -11,19 +11,25 @@ reception from the messages' own stamps (see :class:`Recorder`; the header stamp
 the messages are the plant's simulation time either way). The bag folder is split every
 ``--split-duration`` seconds of log time into closed, indexed splits, so a killed recorder
 loses at most the split it was writing (and even that is mostly recovered by
-``bag_io.open_bag``).
+``drill_sim.io.bags.open_bag``).
 SIGINT/SIGTERM close the bag cleanly, after writing what was already queued (until
 nothing arrived for DRAIN_QUIET_S; a second signal closes at once). On exit it prints
 the number of messages received per topic (one JSON line ``recorder: counts {...}``),
 which benchmarks compare with what was published.
 
-Topics: by default ``interface.RECORDED_TOPICS`` relative to the node's namespace plus
-``/clock`` and ``/diagnostics``. Known rig topics are subscribed at once; other topics
-given with ``--topics`` are subscribed when they appear in the graph, with the type
-their publishers offer. QoS: ``interface.sensor_qos()`` (reliable KEEP_LAST, matching
-the rig's reliable publishers) with a deeper queue of RECORDER_QUEUE_DEPTH, so that the
-pause of a split rollover loses nothing. The node's parameters and timers are spun by an
-EventsExecutor between polls.
+Topics: by default ``interface.RECORDED_TOPICS`` (the rows of the topic table,
+``drill_sim.io.topics``, marked recorded: the relative ones in the node's namespace,
+``/clock`` and ``/diagnostics``). Topics of the table are subscribed at once with its
+message type; other topics given with ``--topics`` are subscribed when they appear in the
+graph, with the type their publishers offer. QoS: the table's (``interface.queue_qos``;
+topics not in it as the sensor streams) with a queue of at least RECORDER_QUEUE_DEPTH on
+the volatile ones, so that the pause of a split rollover loses nothing. The node's
+parameters and timers are spun by an EventsExecutor between polls.
+
+Status (``drill_rig.transport.status``, ``~/status``): "starting" once the node exists,
+"ready" once the bag is open and every reader has matched the publishers the graph
+shows on its topic (detail: the topics recorded, those still waiting for a type),
+"stopping" when it stops to close the bag.
 """
 
 from __future__ import annotations
@@ -41,7 +47,9 @@ import time
 from drill_rig import interface
 from drill_rig.cli import CommandParser
 from drill_rig.transport.raw_reader import RawReader
-from drill_sim.io.bags import TOPIC_TYPES, BagError, BagWriter, check_output_folder
+from drill_rig.transport.status import StatusPublisher
+from drill_sim.io import topics as table
+from drill_sim.io.bags import BagError, BagWriter, check_output_folder
 
 DEFAULT_SPLIT_DURATION_S = 60.0
 DISCOVERY_PERIOD_S = 0.5     # graph poll for topics of unknown type
@@ -50,9 +58,11 @@ DISCOVERY_PERIOD_S = 0.5     # graph poll for topics of unknown type
 DRAIN_QUIET_S = 1.0
 DRAIN_QUIET_SPINS = 25
 DRAIN_MAX_S = 10.0
-#: the recorder's own queue depth per topic (QoS otherwise as interface.sensor_qos()):
+#: the recorder's own queue depth per volatile topic (QoS otherwise the table's):
 #: 10 s of a 1 kHz stream, so a split rollover (~0.1 s) or a busy core loses nothing
 RECORDER_QUEUE_DEPTH = 10_000
+#: how often (s) the readers' matches are checked until the recorder is ready
+READY_CHECK_S = 0.1
 #: a poll takes at most this many messages per topic (bounds one pass of the loop)
 POLL_LIMIT = 2000
 #: wait for the node's own events (parameters, timers) when a poll found nothing, s
@@ -70,15 +80,19 @@ _CLOCK = struct.Struct("<iI")     # little-endian CDR (encapsulation 0x0001)
 _CLOCK_BE = struct.Struct(">iI")  # big-endian CDR (0x0000)
 
 
-#: the experiment's step events (drill_rig.nodes.experiment), so a bag can be cut into steps
-EXPERIMENT_EVENT = getattr(interface, "EXPERIMENT_EVENT", "experiment_event")
-
-
 def default_topics() -> list[str]:
-    """Relative rig topics and experiment events, plus the absolute /clock, /diagnostics."""
-    topics = [*interface.RECORDED_TOPICS, EXPERIMENT_EVENT, interface.CLOCK,
-              interface.DIAGNOSTICS]
-    return list(dict.fromkeys(topics))
+    """The topic table's recorded topics (relative rig topics, /clock, /diagnostics)."""
+    return list(interface.RECORDED_TOPICS)
+
+
+def known_type(*names: str) -> str | None:
+    """Message type of the first of ``names`` (as given, resolved) that is a rig topic of
+    the table, else None (the nodes' private topics are no rig topics)."""
+    for name in names:
+        row = table.TOPICS.get(name)
+        if row is not None and not row.private:
+            return row.msgtype
+    return None
 
 
 def message_class(msgtype: str):
@@ -142,8 +156,8 @@ class Recorder:
         # sim time: per stamped reader, (source ns of its last message, wall s it came)
         self._last_source: dict[int, tuple[int, float]] = {}
         self._held: list[tuple] = []     # unstamped messages waiting for the stamped
-        self.qos = interface.sensor_qos()
-        self.qos.depth = RECORDER_QUEUE_DEPTH
+        self.status = StatusPublisher(node)
+        self._ready_timer = None
         self.received: dict[str, int] = {}
         self.error: Exception | None = None
         self._readers: dict[str, RawReader] = {}
@@ -156,7 +170,7 @@ class Recorder:
             self._subscribe_clock_only()
         for name in topics:
             full = node.resolve_topic_name(name)
-            msgtype = TOPIC_TYPES.get(name) or TOPIC_TYPES.get(full)
+            msgtype = known_type(name, full)
             if msgtype is None:
                 self._pending.append(full)
             else:
@@ -164,8 +178,9 @@ class Recorder:
         self._timer = (node.create_timer(DISCOVERY_PERIOD_S, self._discover)
                        if self._pending else None)
 
-    def _reader(self, topic: str, msgtype: str, qos, kind: int) -> None:
-        reader = RawReader(self.node, message_class(msgtype), topic, qos)
+    def _reader(self, topic: str, msgtype: str, kind: int) -> None:
+        reader = RawReader(self.node, message_class(msgtype), topic,
+                           interface.queue_qos(topic, RECORDER_QUEUE_DEPTH))
         self._readers[topic] = reader
         self._takes.append((reader.take, topic, kind))
 
@@ -177,14 +192,29 @@ class Recorder:
         kind = (2 if topic == interface.CLOCK else
                 1 if (stamped_type(self.writer.store, msgtype)
                       and topic != interface.DIAGNOSTICS) else 0)
-        qos = self.qos
-        if topic.rsplit("/", 1)[-1] == EXPERIMENT_EVENT and hasattr(interface, "event_qos"):
-            qos = interface.event_qos()      # transient local: events sent before we joined
-        self._reader(topic, msgtype, qos, kind)
+        self._reader(topic, msgtype, kind)
 
     def _subscribe_clock_only(self) -> None:
         """Follow /clock for the log time without recording it."""
-        self._reader(interface.CLOCK, TOPIC_TYPES[interface.CLOCK], self.qos, 3)
+        self._reader(interface.CLOCK, table.TOPICS[interface.CLOCK].msgtype, 3)
+
+    def unmatched(self) -> list[str]:
+        """The topics on which the graph shows more publishers than the reader matched."""
+        count = self.node.count_publishers
+        return [topic for topic, reader in self._readers.items()
+                if reader.publisher_count() < count(topic)]
+
+    def report_ready(self) -> None:
+        """Report "ready" on the status topic once no reader lacks a match (checked every
+        READY_CHECK_S by the node's executor); call once the bag is open."""
+        if self._ready_timer is None:
+            self._ready_timer = self.node.create_timer(READY_CHECK_S, self._check_ready)
+
+    def _check_ready(self) -> None:
+        if self.unmatched():
+            return
+        self.status.set("ready", topics=sorted(self.received), waiting=list(self._pending))
+        self._ready_timer.cancel()
 
     def poll(self, limit: int = POLL_LIMIT, hold: bool = True) -> int:
         """Take up to ``limit`` queued messages per topic, write them in publication order;
@@ -287,8 +317,15 @@ class Recorder:
         if not self._pending and self._timer is not None:
             self._timer.cancel()
 
+    def stopping(self) -> None:
+        """Say "stopping" (and never "ready" after it): the bag is about to be closed."""
+        if self._ready_timer is not None:
+            self._ready_timer.cancel()
+        self.status.set("stopping")
+
     def stop(self) -> None:
-        """Stop receiving (destroy the readers)."""
+        """Stop receiving (destroy the readers), saying "stopping" first."""
+        self.stopping()
         for reader in self._readers.values():
             reader.destroy()
         self._readers.clear()
@@ -393,11 +430,13 @@ def main(argv=None) -> int:
         print(f"recorder: recording {len(recorder.received)} topics into {args.output}"
               + (f" (waiting for {', '.join(recorder._pending)})" if recorder._pending else ""),
               flush=True)
+        recorder.report_ready()
         ex = EventsExecutor()
         ex.add_node(node)
         try:
             spin(ex, recorder, lambda: not rclpy.ok() or recorder.error is not None
                  or bool(signals))
+            recorder.stopping()         # what is queued is written, then the bag closed
             drain(ex, recorder, lambda: len(signals) > 1)
         except (KeyboardInterrupt, ExternalShutdownException):
             pass

@@ -37,27 +37,8 @@ from pathlib import Path
 
 import numpy as np
 
-from drill_sim.io import topics as interface
+from drill_sim.io import topics
 from drill_sim.measure.sensors import R_BRAKE
-
-#: the experiment's step events (drill_rig.nodes.experiment; std_msgs/String with JSON)
-TOPIC_EXPERIMENT_EVENT = getattr(interface, "EXPERIMENT_EVENT", "experiment_event")
-#: message type of every topic the rig publishes (relative names, as in interface.py)
-TOPIC_TYPES = {
-    interface.MOTOR_VOLTAGE: "std_msgs/msg/Float64",
-    interface.APPLIED_VOLTAGE: "std_msgs/msg/Float64",
-    interface.HOLD_LOWER: "std_msgs/msg/Float64",
-    interface.KICK_LOWER: "std_msgs/msg/Float64",
-    interface.JOINT_STATES: "sensor_msgs/msg/JointState",
-    interface.TRUE_STATE: "sensor_msgs/msg/JointState",
-    interface.JOINT_STATES_FILTERED: "sensor_msgs/msg/JointState",
-    interface.LATERAL_FILTERED: "sensor_msgs/msg/JointState",
-    interface.LATERAL_DISPLACEMENT: "geometry_msgs/msg/Vector3Stamped",
-    interface.BRAKE_FORCE: "geometry_msgs/msg/WrenchStamped",
-    TOPIC_EXPERIMENT_EVENT: "std_msgs/msg/String",
-    interface.CLOCK: "rosgraph_msgs/msg/Clock",
-    interface.DIAGNOSTICS: "diagnostic_msgs/msg/DiagnosticArray",
-}
 
 METADATA = "metadata.yaml"
 NS_PER_S = 1_000_000_000
@@ -837,39 +818,59 @@ def _joint_index(names, wanted: str, topic: str) -> int:
         raise BagError(f"topic {topic!r}: no joint {wanted!r} in names {list(names)!r}") from None
 
 
-def read_record(path, namespace: str = "") -> RigRecord:
-    """The rig's record from a bag folder (see :class:`RigRecord`).
+# The record from the topic table: the time base gives t and its own record fields, the
+# voltages (no header) give u, every other topic with record fields is a sampled stream
+# held on t. A new signal in the record is a Field(record=...) of its topic's row and a
+# RigRecord attribute.
+#: the record's time base: its header stamps are t (simulation time)
+_TIME_BASE = topics.JOINT_STATES
+#: u from the first of these that has messages: what the amplifier applied, else what
+#: was sent to it
+_VOLTAGES = (topics.APPLIED_VOLTAGE, topics.MOTOR_VOLTAGE)
+#: the sampled streams, in table order
+_STREAMS = tuple(row.name for row in topics.TOPICS_TABLE
+                 if row.name not in (_TIME_BASE, *_VOLTAGES)
+                 and any(f.record for f in row.fields))
 
-    Needs joint_states and applied_voltage or motor_voltage in ``namespace``; BagError
-    names the missing topics (and lists the ones present). The voltages have no header:
-    each is placed at the stamp of the joint_states message received just before it
-    (see VOLTAGE_MATCH_S), else via its log time mapped through the log times of
-    joint_states, so the record is right whether the recorder ran on simulated or wall
-    time.
-    """
-    bag = open_bag(path)
-    name = {key: topic_name(key, namespace) for key in TOPIC_TYPES}
-    js = name[interface.JOINT_STATES]
-    voltage_topics = [name[interface.APPLIED_VOLTAGE], name[interface.MOTOR_VOLTAGE]]
+
+#: the columns of a topic without messages
+_NO_MESSAGES = np.empty((0, 3))
+
+
+def _rig_names(namespace: str) -> dict[str, str]:
+    """The absolute topic in ``namespace`` of every rig topic of the table (the nodes'
+    private topics aside), by table name."""
+    return {row.name: topic_name(row.name, namespace) for row in topics.TOPICS_TABLE
+            if not row.private}
+
+
+def _record_fields(key: str) -> list[topics.Field]:
+    return [f for f in topics.TOPICS[key].fields if f.record]
+
+
+def _check_topics(bag: Bag, path, name: dict[str, str]) -> None:
+    """BagError unless the bag has the time base and a voltage, and every rig topic in it
+    has the table's message type."""
+    js, volts = name[_TIME_BASE], [name[v] for v in _VOLTAGES]
     missing = [js] if js not in bag.topics else []
-    if not any(v in bag.topics for v in voltage_topics):
-        missing.append(" or ".join(voltage_topics))
+    if not any(v in bag.topics for v in volts):
+        missing.append(" or ".join(volts))
     if missing:
         raise BagError(f"bag {str(path)!r}: missing topic(s) {', '.join(missing)}; "
                        f"it has {sorted(bag.topics) or 'no topics'}")
-    for topic in bag.topics:
-        if topic in name.values():
-            key = next(k for k, v in name.items() if v == topic)
-            if bag.topics[topic] != TOPIC_TYPES[key]:
-                raise BagError(f"bag {str(path)!r}: topic {topic!r} has type "
-                               f"{bag.topics[topic]!r}, expected {TOPIC_TYPES[key]!r}")
+    expected = {topic: topics.TOPICS[key].msgtype for key, topic in name.items()}
+    for topic, msgtype in bag.topics.items():
+        if topic in expected and msgtype != expected[topic]:
+            raise BagError(f"bag {str(path)!r}: topic {topic!r} has type "
+                           f"{msgtype!r}, expected {expected[topic]!r}")
 
-    wanted = [js, *voltage_topics, name[interface.LATERAL_DISPLACEMENT],
-              name[interface.BRAKE_FORCE], name[interface.JOINT_STATES_FILTERED],
-              name[interface.LATERAL_FILTERED]]
+
+def _take_messages(bag: Bag, wanted: list[str], js: str, volts: list[str]):
+    """The serialized messages of the ``wanted`` topics, as topic -> (log times in ns,
+    datas), and per voltage topic the index of the joint_states message received just
+    before each of its messages (-1: none)."""
     raw: dict[str, tuple[list, list]] = {topic: ([], []) for topic in wanted}
-    # per voltage message, the joint_states message received just before it (-1: none)
-    after_js: dict[str, list[int]] = {topic: [] for topic in voltage_topics}
+    after_js: dict[str, list[int]] = {topic: [] for topic in volts}
     n_js = 0
     for topic, _, log_ns, data in bag.messages(wanted):
         raw[topic][0].append(log_ns)
@@ -878,99 +879,112 @@ def read_record(path, namespace: str = "") -> RigRecord:
             n_js += 1
         elif topic in after_js:
             after_js[topic].append(n_js - 1)
-    store = bag.store
-    cols: dict[str, list | np.ndarray] = {}
-    logs, datas = raw[js]
-    log_js = logs
-    if datas:
-        first = store.deserialize_cdr(datas[0], TOPIC_TYPES[interface.JOINT_STATES])
-        iu = _joint_index(first.name, interface.JOINTS[0], js)
-        il = _joint_index(first.name, interface.JOINTS[1], js)
-        cols[js] = _columns(store, "sensor_msgs/msg/JointState", datas,
-                            ["stamp", ("position", iu), ("position", il)], js)
-    for topic in voltage_topics:
-        logs, datas = raw[topic]
-        if datas:
-            values = _columns(store, "std_msgs/msg/Float64", datas, ["data"], topic)
-            cols[topic] = np.column_stack([np.asarray(logs, dtype=float) / NS_PER_S,
-                                           values[:, 0]])
-    topic = name[interface.LATERAL_DISPLACEMENT]
-    if raw[topic][1]:
-        cols[topic] = _columns(store, "geometry_msgs/msg/Vector3Stamped", raw[topic][1],
-                               ["stamp", "vector.x", "vector.y"], topic)
-    topic = name[interface.BRAKE_FORCE]
-    if raw[topic][1]:
-        cols[topic] = _columns(store, "geometry_msgs/msg/WrenchStamped", raw[topic][1],
-                               ["stamp", "wrench.force.x"], topic)
-    topic = name[interface.JOINT_STATES_FILTERED]
-    if raw[topic][1]:
-        first = store.deserialize_cdr(raw[topic][1][0], "sensor_msgs/msg/JointState")
-        fu = _joint_index(first.name, interface.JOINTS[0], topic)
-        fl = _joint_index(first.name, interface.JOINTS[1], topic)
-        cols[topic] = _columns(store, "sensor_msgs/msg/JointState", raw[topic][1],
-                               ["stamp", ("velocity", fu), ("velocity", fl)], topic)
-    topic = name[interface.LATERAL_FILTERED]
-    if raw[topic][1]:
-        first = store.deserialize_cdr(raw[topic][1][0], "sensor_msgs/msg/JointState")
-        ir = _joint_index(first.name, interface.LATERAL_FILTERED_NAMES[2], topic)
-        cols[topic] = _columns(store, "sensor_msgs/msg/JointState", raw[topic][1],
-                               ["stamp", ("position", ir)], topic)
-    cols = {topic: cols.get(topic, []) for topic in wanted}
-    if not len(cols[js]):
-        raise BagError(f"bag {str(path)!r}: topic {js!r} has no readable messages")
-    arr = {k: np.asarray(v, dtype=float) if len(v) else np.empty((0, 3))
-           for k, v in cols.items()}
-    order = np.argsort(arr[js][:, 0], kind="stable")
-    t = arr[js][order, 0]
-    # log time -> stamp time, from joint_states (identity under sim time; wall -> sim else)
-    log_s = np.asarray(log_js, dtype=float)[order] / NS_PER_S
-    lo = np.argsort(log_s, kind="stable")
+    return raw, after_js
 
-    same_base = log_s.size < 2 or float(np.median(np.abs(log_s - t))) < SAME_TIME_BASE_S
 
-    def on_stamp_time(log_t: np.ndarray) -> np.ndarray:
-        if same_base:
+def _field_columns(store, key: str, topic: str, datas: list, stamp: bool = True
+                   ) -> np.ndarray:
+    """(n, k) array of the record fields of row ``key`` in the n messages ``datas`` of
+    ``topic``, after the header stamp (s) if ``stamp``; (0, 3) without messages. The
+    joints of a JointState field are looked up in the names of the first message."""
+    if not datas:
+        return _NO_MESSAGES
+    row = topics.TOPICS[key]
+    paths = [f.path for f in _record_fields(key)]
+    if any(isinstance(p, tuple) for p in paths):
+        names = store.deserialize_cdr(datas[0], row.msgtype).name
+        paths = [(p[0], _joint_index(names, p[1], topic)) if isinstance(p, tuple) else p
+                 for p in paths]
+    return _columns(store, row.msgtype, datas, ["stamp", *paths] if stamp else paths, topic)
+
+
+class _TimeBase:
+    """joint_states as the record's clock: ``received`` its stamps (s) in the order they
+    were written, ``t`` sorted (``order`` sorts them), and the map from log time to
+    stamp time (the identity under simulated time; wall -> simulated time otherwise)."""
+
+    def __init__(self, stamps: np.ndarray, log_ns: list[int]) -> None:
+        self.received = stamps
+        self.order = np.argsort(stamps, kind="stable")
+        self.t = stamps[self.order]
+        log_s = np.asarray(log_ns, dtype=float)[self.order] / NS_PER_S
+        lo = np.argsort(log_s, kind="stable")
+        self._log, self._stamp = log_s[lo], self.t[lo]
+        self.same_base = (log_s.size < 2
+                          or float(np.median(np.abs(log_s - self.t))) < SAME_TIME_BASE_S)
+
+    def on_stamp_time(self, log_t: np.ndarray) -> np.ndarray:
+        if self.same_base:
             return log_t
         # extrapolate beyond the joint_states span at unit slope
-        inside = np.clip(log_t, log_s[lo][0], log_s[lo][-1])
-        return np.interp(inside, log_s[lo], t[lo]) + (log_t - inside)
+        inside = np.clip(log_t, self._log[0], self._log[-1])
+        return np.interp(inside, self._log, self._stamp) + (log_t - inside)
 
-    stamps_received = arr[js][:, 0]      # in the order they were written
-
-    def voltage_times(topic: str, delay: float) -> np.ndarray:
+    def voltage_times(self, log_ns: list[int], after_js: list[int], delay: float
+                      ) -> np.ndarray:
         """Stamp time of each voltage message: the stamp of the joint_states message
         received just before it (the plant publishes applied_voltage right after the
         joint_states of the same tick), plus ``delay``; from the log time where there is
         none, or where that is more than VOLTAGE_MATCH_S later (a gap in joint_states).
         The log time alone is as coarse as the /clock period under simulated time."""
-        by_log = on_stamp_time(arr[topic][:, 0])
-        idx = np.asarray(after_js[topic], dtype=int)
-        by_js = np.where(idx >= 0, stamps_received[np.clip(idx, 0, None)] + delay, by_log)
+        by_log = self.on_stamp_time(np.asarray(log_ns, dtype=float) / NS_PER_S)
+        idx = np.asarray(after_js, dtype=int)
+        by_js = np.where(idx >= 0, self.received[np.clip(idx, 0, None)] + delay, by_log)
         return np.where(by_log - by_js > VOLTAGE_MATCH_S, by_log, by_js)
 
-    applied = name[interface.APPLIED_VOLTAGE]
-    if arr[applied].size:
-        u = _hold(voltage_times(applied, 0.0), arr[applied][:, 1], t)
-    elif arr[voltage_topics[1]].size:
-        # a command received after the stamp-t tick is applied from the next tick on
-        mv = voltage_times(voltage_topics[1], 1e-9)
-        u = _hold(mv, arr[voltage_topics[1]][:, 1], t, before=0.0)
-    else:
-        raise BagError(f"bag {str(path)!r}: topics {voltage_topics} have no readable messages")
 
-    def held(topic: str, column: int):
-        a = arr[topic]
-        if not a.size:
-            return None
-        return _hold(a[:, 0], a[:, column], t, max_gap=_stream_gap(a[:, 0]))
+def _voltage(path, store, base: _TimeBase, raw: dict, after_js: dict, volts: list[str]
+             ) -> np.ndarray:
+    """u at base.t: a zero-order hold of applied_voltage; else of motor_voltage, a
+    command received after the stamp-t tick applied from the next tick on, 0 V before."""
+    for key, topic, delay, before in zip(_VOLTAGES, volts, (0.0, 1e-9), (None, 0.0)):
+        logs, datas = raw[topic]
+        values = _field_columns(store, key, topic, datas, stamp=False)
+        if values.size:
+            return _hold(base.voltage_times(logs, after_js[topic], delay), values[:, 0],
+                         base.t, before=before)
+    raise BagError(f"bag {str(path)!r}: topics {volts} have no readable messages")
 
-    lat = name[interface.LATERAL_DISPLACEMENT]
-    jf = name[interface.JOINT_STATES_FILTERED]
-    return RigRecord(
-        t=t, u=u, theta_u=arr[js][order, 1], theta_l=arr[js][order, 2],
-        x0=held(lat, 1), y0=held(lat, 2), brake_force=held(name[interface.BRAKE_FORCE], 1),
-        omega_u=held(jf, 1), omega_l=held(jf, 2), r=held(name[interface.LATERAL_FILTERED], 1),
-        notes=tuple(bag.notes))
+
+def _held_streams(store, base: _TimeBase, raw: dict, name: dict[str, str]) -> dict:
+    """The record fields of the sampled streams at base.t (RigRecord attribute -> array,
+    None where a stream has no messages), NaN where a stream does not cover t."""
+    out: dict[str, np.ndarray | None] = {}
+    for key in _STREAMS:
+        topic = name[key]
+        a = _field_columns(store, key, topic, raw[topic][1])
+        gap = _stream_gap(a[:, 0]) if a.size else None
+        for j, f in enumerate(_record_fields(key), start=1):
+            out[f.record] = (_hold(a[:, 0], a[:, j], base.t, max_gap=gap) if a.size
+                             else None)
+    return out
+
+
+def read_record(path, namespace: str = "") -> RigRecord:
+    """The rig's record from a bag folder (see :class:`RigRecord`).
+
+    Needs joint_states and applied_voltage or motor_voltage in ``namespace``; BagError
+    names the missing topics (and lists the ones present). The voltages have no header:
+    each is placed at the stamp of the joint_states message received just before it
+    (see VOLTAGE_MATCH_S), else via its log time mapped through the log times of
+    joint_states, so the record is right whether the recorder ran on simulated or wall
+    time. Which topic fills which attribute is the topic table's (Field.record).
+    """
+    bag = open_bag(path)
+    name = _rig_names(namespace)
+    _check_topics(bag, path, name)
+    js, volts = name[_TIME_BASE], [name[v] for v in _VOLTAGES]
+    raw, after_js = _take_messages(bag, [js, *volts, *(name[s] for s in _STREAMS)], js,
+                                   volts)
+    store = bag.store
+    stamped = _field_columns(store, _TIME_BASE, js, raw[js][1])
+    if not stamped.size:
+        raise BagError(f"bag {str(path)!r}: topic {js!r} has no readable messages")
+    base = _TimeBase(stamped[:, 0], raw[js][0])
+    own = {f.record: stamped[base.order, j]
+           for j, f in enumerate(_record_fields(_TIME_BASE), start=1)}
+    return RigRecord(t=base.t, u=_voltage(path, store, base, raw, after_js, volts), **own,
+                     **_held_streams(store, base, raw, name), notes=tuple(bag.notes))
 
 
 def read_events(path, namespace: str = "") -> list[dict]:
@@ -979,7 +993,7 @@ def read_events(path, namespace: str = "") -> list[dict]:
     import json
 
     bag = open_bag(path)
-    topic = topic_name(TOPIC_EXPERIMENT_EVENT, namespace)
+    topic = topic_name(topics.EXPERIMENT_EVENT, namespace)
     if topic not in bag.topics:
         return []
     events = []
@@ -1017,55 +1031,55 @@ def write_record(path, record: RigRecord, namespace: str = "",
         raise BagError("record.omega_u and record.omega_l must both be given or both None")
     if (record.x0 is None) != (record.y0 is None):
         raise BagError("record.x0 and record.y0 must both be given or both None")
-    name = {key: topic_name(key, namespace) for key in TOPIC_TYPES}
-    used = [interface.JOINT_STATES, interface.APPLIED_VOLTAGE]
+    name = _rig_names(namespace)
+    used = [topics.JOINT_STATES, topics.APPLIED_VOLTAGE]
     if record.x0 is not None:
-        used.append(interface.LATERAL_DISPLACEMENT)
+        used.append(topics.LATERAL_DISPLACEMENT)
     if record.brake_force is not None:
-        used.append(interface.BRAKE_FORCE)
+        used.append(topics.BRAKE_FORCE)
     if record.omega_l is not None:
-        used.append(interface.JOINT_STATES_FILTERED)
+        used.append(topics.JOINT_STATES_FILTERED)
     if record.r is not None:
-        used.append(interface.LATERAL_FILTERED)
+        used.append(topics.LATERAL_FILTERED)
     if clock_period is not None:
-        used.append(interface.CLOCK)
+        used.append(topics.CLOCK)
     u = np.asarray(record.u, dtype=float)
     changes = np.flatnonzero(np.r_[True, u[1:] != u[:-1]])
     next_clock = t[0] if n else 0.0
     with BagWriter(path, split_duration=split_duration, compress=compress) as bag:
         store = bag.store
         for key in used:
-            bag.add_topic(name[key], TOPIC_TYPES[key])
+            bag.add_topic(name[key], topics.TOPICS[key].msgtype)
         change_set = set(changes.tolist())
         for k in range(n):
             tk = float(t[k])
             ns = int(round(tk * NS_PER_S))
             if clock_period is not None and tk >= next_clock:
-                bag.write_msg(name[interface.CLOCK], ns, clock(store, tk))
+                bag.write_msg(name[topics.CLOCK], ns, clock(store, tk))
                 next_clock = tk + clock_period
-            bag.write_msg(name[interface.JOINT_STATES], ns, joint_state(
-                store, tk, interface.JOINTS, (record.theta_u[k], record.theta_l[k])))
+            bag.write_msg(name[topics.JOINT_STATES], ns, joint_state(
+                store, tk, topics.JOINTS, (record.theta_u[k], record.theta_l[k])))
             if k in change_set:     # after joint_states of the same tick, as the plant
-                bag.write_msg(name[interface.APPLIED_VOLTAGE], ns, float64(store, u[k]))
+                bag.write_msg(name[topics.APPLIED_VOLTAGE], ns, float64(store, u[k]))
             if record.x0 is not None:
-                bag.write_msg(name[interface.LATERAL_DISPLACEMENT], ns,
+                bag.write_msg(name[topics.LATERAL_DISPLACEMENT], ns,
                               vector3_stamped(store, tk, record.x0[k], record.y0[k]))
             if record.brake_force is not None:
-                bag.write_msg(name[interface.BRAKE_FORCE], ns, wrench_stamped(
+                bag.write_msg(name[topics.BRAKE_FORCE], ns, wrench_stamped(
                     store, tk, record.brake_force[k], record.brake_force[k] * R_BRAKE))
             if record.omega_l is not None:
-                bag.write_msg(name[interface.JOINT_STATES_FILTERED], ns, joint_state(
-                    store, tk, interface.JOINTS, (record.theta_u[k], record.theta_l[k]),
+                bag.write_msg(name[topics.JOINT_STATES_FILTERED], ns, joint_state(
+                    store, tk, topics.JOINTS, (record.theta_u[k], record.theta_l[k]),
                     (record.omega_u[k], record.omega_l[k])))
             if record.r is not None:
                 x0 = record.x0[k] if record.x0 is not None else np.nan
                 y0 = record.y0[k] if record.y0 is not None else np.nan
-                bag.write_msg(name[interface.LATERAL_FILTERED], ns, joint_state(
-                    store, tk, interface.LATERAL_FILTERED_NAMES, (x0, y0, record.r[k])))
+                bag.write_msg(name[topics.LATERAL_FILTERED], ns, joint_state(
+                    store, tk, topics.LATERAL_FILTERED_NAMES, (x0, y0, record.r[k])))
         counts = dict(bag.counts)
     return counts
 
 
-__all__ = ["BagError", "BagRecoveryWarning", "BagWriter", "Bag", "RigRecord", "TOPIC_TYPES",
+__all__ = ["BagError", "BagRecoveryWarning", "BagWriter", "Bag", "RigRecord",
            "open_bag", "read_record", "read_events", "write_record", "check_output_folder",
            "topic_name", "typestore"]

@@ -268,3 +268,49 @@ def test_in_simulated_time_log_times_are_the_stamps_and_each_voltage_gets_its_ti
     r = read_record(bag, namespace=ns.strip("/"))
     np.testing.assert_allclose(r.t, t, atol=1e-9)
     np.testing.assert_array_equal(r.u, np.arange(n) * 1e-3)
+
+
+def test_the_recorder_says_ready_once_its_readers_matched_and_stopping_when_it_closes(
+        ros, domain_id, tmp_path):
+    """~/status (drill_rig.transport.status): "ready" with the recorded topics once the
+    bag is open and the reader of a topic that has a publisher matched it; "stopping"
+    after a stop signal, while it writes what is queued and closes the bag."""
+    from rclpy.executors import SingleThreadedExecutor
+    from sensor_msgs.msg import JointState
+
+    from drill_rig.transport.status import StatusWatcher
+
+    rclpy, ctx, node = ros
+    pub = node.create_publisher(JointState, f"/strec/{interface.JOINT_STATES}",
+                                interface.sensor_qos())
+    path = "/strec/drill_rig_recorder"
+    watcher = StatusWatcher(node, [path])
+    ex = SingleThreadedExecutor(context=ctx)
+    ex.add_node(node)
+    bag = tmp_path / "status"
+    rec = start_node("recorder", ["--output", bag, "--namespace", "strec"],
+                     domain_id=domain_id, ready=READY)
+    try:
+        rec.wait_ready(timeout=30)
+        alive = lambda: rec.popen.poll() is None  # noqa: E731
+        assert watcher.wait([path], "ready", lambda s: ex.spin_once(timeout_sec=s),
+                            timeout=30, alive=alive) == []
+        detail = watcher.statuses[path]["detail"]
+        assert detail["waiting"] == []
+        assert detail["topics"] == sorted(
+            name if name.startswith("/") else f"/strec/{name}"
+            for name in interface.RECORDED_TOPICS)
+        deadline = time.monotonic() + 10
+        while pub.get_subscription_count() == 0:       # the match is seen from both ends
+            assert time.monotonic() < deadline
+            time.sleep(0.05)
+        rec.send(signal.SIGINT)
+        assert watcher.wait([path], "stopping", lambda s: ex.spin_once(timeout_sec=s),
+                            timeout=20, alive=alive) == []
+        rec.popen.wait(timeout=20)
+    finally:
+        code = rec.stop()
+        ex.remove_node(node)
+        node.destroy_publisher(pub)
+    assert code == 0, rec.output()
+    assert (bag / "metadata.yaml").is_file()

@@ -223,6 +223,43 @@ def test_missing_topics_are_named(tmp_path):
         read_record(path, namespace="rig2")
 
 
+def test_a_rig_topic_of_another_type_than_the_tables_is_named(tmp_path):
+    path = tmp_path / "badtype"
+    with BagWriter(path) as bag:
+        bag.add_topic("/rig2/joint_states", "sensor_msgs/msg/JointState")
+        bag.add_topic("/rig2/applied_voltage", "std_msgs/msg/Float64")
+        bag.add_topic("/rig2/brake_force", "std_msgs/msg/Float64")
+        bag.add_topic("/brake_force", "std_msgs/msg/Float64")   # not in the rig's namespace
+    with pytest.raises(BagError, match=r"topic '/rig2/brake_force' has type "
+                       r"'std_msgs/msg/Float64', expected 'geometry_msgs/msg/WrenchStamped'"):
+        read_record(path, namespace="rig2")
+
+
+def test_a_namespaced_record_reads_back_and_the_events_come_in_order(tmp_path):
+    import json
+
+    from drill_sim.io.bags import read_events
+
+    path = tmp_path / "ns"
+    rec = make_record(n=500, lateral=False)
+    counts = write_record(path, rec, namespace="rig4")
+    assert sorted(counts) == ["/rig4/applied_voltage", "/rig4/joint_states",
+                              "/rig4/joint_states_filtered"]
+    back = read_record(path, namespace="rig4")
+    np.testing.assert_array_equal(back.omega_l, rec.omega_l)
+    assert back.x0 is None and back.r is None and back.brake_force is None
+    events = tmp_path / "events"
+    with BagWriter(events) as bag:
+        bag.add_topic("/rig4/experiment_event", "std_msgs/msg/String")
+        string = bag.store.types["std_msgs/msg/String"]
+        for k, ev in enumerate(("step_start", "step_end", "done")):
+            bag.write_msg("/rig4/experiment_event", k * 10**9,
+                          string(data=json.dumps({"event": ev, "step": k})))
+    assert [e["event"] for e in read_events(events, namespace="rig4")] == [
+        "step_start", "step_end", "done"]
+    assert read_events(events) == []
+
+
 def test_an_existing_or_unwritable_bag_folder_is_refused_and_left_alone(tmp_path):
     existing = tmp_path / "old"
     existing.mkdir()
