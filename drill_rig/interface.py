@@ -8,6 +8,7 @@ gives a second rig; ``/clock`` and ``/diagnostics`` are the only absolute names.
 
 from __future__ import annotations
 
+import importlib
 from dataclasses import replace
 
 from drill_sim.io import topics as _topics
@@ -37,6 +38,25 @@ def queue_qos(topic: str, depth: int):
     if plain.durability == "volatile":
         plain = replace(plain, depth=max(plain.depth, depth))
     return qos_profile(plain)
+
+
+def message_class(msgtype: str):
+    """'sensor_msgs/msg/JointState' -> the rclpy message class (ValueError naming the
+    type if this Python has no such message package)."""
+    try:
+        pkg, sub, name = msgtype.split("/")
+        return getattr(importlib.import_module(f"{pkg}.{sub}"), name)
+    except (ValueError, ImportError, AttributeError):
+        raise ValueError(f"message type {msgtype!r} is not available in this Python") from None
+
+
+def topic_class(topic: str):
+    """The rclpy message class of the rig topic ``topic`` (namespaced names by their last
+    part); ValueError naming it if it is not in the table."""
+    row = _topics.find(topic)
+    if row is None:
+        raise ValueError(f"topic {topic!r} is not in the topic table (drill_sim.io.topics)")
+    return message_class(row.msgtype)
 
 
 def sensor_qos():

@@ -78,8 +78,6 @@ def play(node, bag, rate: float, namespace: str = "", clock_hz: float = DEFAULT_
     subscriber counts of the publishers have been steady for DISCOVERY_STEADY_S."""
     from rosgraph_msgs.msg import Clock
 
-    from drill_rig.nodes.recorder import message_class
-
     chosen = [t for t in bag.topics if t != interface.CLOCK]
     if topics is not None:
         unknown = [t for t in topics if t not in bag.topics]
@@ -90,7 +88,7 @@ def play(node, bag, rate: float, namespace: str = "", clock_hz: float = DEFAULT_
     pubs = {}
     for topic in chosen:
         pubs[topic] = node.create_publisher(
-            message_class(bag.topics[topic]), target_topic(topic, namespace),
+            interface.message_class(bag.topics[topic]), target_topic(topic, namespace),
             interface.queue_qos(topic, interface.SENSOR_QUEUE_DEPTH))
     clock_pub = node.create_publisher(Clock, interface.CLOCK, interface.qos(interface.CLOCK))
     _wait_for_subscribers([*pubs.values(), clock_pub], wait, ok)

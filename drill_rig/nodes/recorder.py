@@ -36,7 +36,6 @@ from __future__ import annotations
 
 import argparse
 import bisect
-import importlib
 import json
 import operator
 import signal
@@ -96,12 +95,12 @@ def known_type(*names: str) -> str | None:
 
 
 def message_class(msgtype: str):
-    """'sensor_msgs/msg/JointState' -> the rclpy message class."""
+    """'sensor_msgs/msg/JointState' -> the rclpy message class (BagError if unavailable:
+    the topic is not recorded)."""
     try:
-        pkg, sub, name = msgtype.split("/")
-        return getattr(importlib.import_module(f"{pkg}.{sub}"), name)
-    except (ValueError, ImportError, AttributeError):
-        raise BagError(f"message type {msgtype!r} is not available in this Python") from None
+        return interface.message_class(msgtype)
+    except ValueError as err:
+        raise BagError(str(err)) from None
 
 
 def clock_ns(data: bytes) -> int:
@@ -156,7 +155,6 @@ class Recorder:
         # sim time: per stamped reader, (source ns of its last message, wall s it came)
         self._last_source: dict[int, tuple[int, float]] = {}
         self._held: list[tuple] = []     # unstamped messages waiting for the stamped
-        self.status = StatusPublisher(node)
         self._ready_timer = None
         self.received: dict[str, int] = {}
         self.error: Exception | None = None
@@ -177,6 +175,7 @@ class Recorder:
                 self._subscribe(full, msgtype)
         self._timer = (node.create_timer(DISCOVERY_PERIOD_S, self._discover)
                        if self._pending else None)
+        self.status = StatusPublisher(node)       # "starting": the readers exist
 
     def _reader(self, topic: str, msgtype: str, kind: int) -> None:
         reader = RawReader(self.node, message_class(msgtype), topic,
@@ -199,10 +198,17 @@ class Recorder:
         self._reader(interface.CLOCK, table.TOPICS[interface.CLOCK].msgtype, 3)
 
     def unmatched(self) -> list[str]:
-        """The topics on which the graph shows more publishers than the reader matched."""
-        count = self.node.count_publishers
+        """The topics on which the graph shows more publishers than the reader matched
+        (counting only publishers whose QoS the reader can match: a best-effort
+        publisher never matches a reliable reader)."""
+        from rclpy.qos import QoSCompatibility, qos_check_compatible
+
+        def offered(topic: str, qos) -> int:
+            return sum(qos_check_compatible(info.qos_profile, qos)[0] != QoSCompatibility.ERROR
+                       for info in self.node.get_publishers_info_by_topic(topic))
+
         return [topic for topic, reader in self._readers.items()
-                if reader.publisher_count() < count(topic)]
+                if reader.publisher_count() < offered(topic, reader.qos)]
 
     def report_ready(self) -> None:
         """Report "ready" on the status topic once no reader lacks a match (checked every

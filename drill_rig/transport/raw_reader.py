@@ -14,6 +14,9 @@ timestamp of the publish call and the DDS reception time, both wall clock, ns),
         ...
     reader.destroy()
 
+:meth:`RawReader.for_topic` takes the message class and QoS from the topic table
+(``drill_sim.io.topics``).
+
 Measured here (bench/bench_ros_throughput.py prints the CPU per process): the recorder's
 main thread spent ~20 us per message through EventsExecutor callbacks, ~10 us polling
 (most of the rest is the rmw take itself, ~7 us, the same through rclpy or ctypes).
@@ -35,10 +38,23 @@ class RawReader:
 
         check_is_valid_msg_type(msg_class)          # loads the type support
         self.msg_class = msg_class
+        self.qos = qos
         with node.handle:
             self.handle = _rclpy.Subscription(node.handle, msg_class, topic,
                                               qos.get_c_qos_profile(), None)
         self.topic = self.handle.get_topic_name()
+
+    @classmethod
+    def for_topic(cls, node, topic: str, depth: int | None = None) -> RawReader:
+        """A reader on the rig topic ``topic`` (a name of the topic table, relative names
+        in the node's namespace) with the table's message class and QoS; ``depth``
+        replaces the table's KEEP_LAST depth (1: :meth:`take_latest` only)."""
+        from drill_rig import interface
+
+        qos = interface.qos(topic)
+        if depth is not None:
+            qos.depth = depth
+        return cls(node, interface.topic_class(topic), topic, qos)
 
     def publisher_count(self) -> int:
         """Publishers matched on the topic."""

@@ -188,7 +188,15 @@ class BagWriter:
     def __exit__(self, *exc) -> None:
         self.close()
 
-    def add_topic(self, topic: str, msgtype: str) -> None:
+    def add_topic(self, topic: str, msgtype: str | None = None) -> None:
+        """Add ``topic`` of ``msgtype``; by default its type in the topic table (a rig
+        topic by its name or, namespaced, its last part; BagError for another topic)."""
+        if msgtype is None:
+            row = topics.find(topic)
+            if row is None:
+                raise BagError(f"topic {topic!r} is not in the topic table "
+                               f"(drill_sim.io.topics): give its message type")
+            msgtype = row.msgtype
         if topic in self.topics:
             if self.topics[topic] != msgtype:
                 raise BagError(f"topic {topic!r} already added with type "

@@ -45,3 +45,16 @@ def test_the_status_topic_is_latched_from_the_table():
     from drill_rig.transport.status import status_qos
 
     assert _plain(status_qos()) == (1, REL, LATCH)
+
+
+def test_message_classes_come_from_the_table():
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import String
+
+    assert interface.topic_class("/rig2/joint_states_filtered") is JointState
+    assert interface.topic_class(interface.EXPERIMENT_EVENT) is String
+    assert interface.message_class("std_msgs/msg/String") is String
+    with pytest.raises(ValueError, match="'no_msgs/msg/X' is not available"):
+        interface.message_class("no_msgs/msg/X")
+    with pytest.raises(ValueError, match="'/rig2/nope' is not in the topic table"):
+        interface.topic_class("/rig2/nope")

@@ -97,3 +97,28 @@ def test_a_depth_one_reader_keeps_only_the_newest_message(ros):
     finally:
         reader.destroy()
         node.destroy_publisher(pub)
+
+
+def test_a_reader_for_a_table_topic_has_its_type_and_qos(ros):
+    from drill_rig.transport.raw_reader import RawReader
+
+    _, _, node = ros
+    pub = node.create_publisher(interface.topic_class(interface.EXPERIMENT_EVENT),
+                                "/rawns/" + interface.EXPERIMENT_EVENT,
+                                interface.qos(interface.EXPERIMENT_EVENT))
+    pub.publish(pub.msg_type(data="sent before the reader existed"))
+    reader = RawReader.for_topic(node, "/rawns/" + interface.EXPERIMENT_EVENT)
+    latest = RawReader.for_topic(node, interface.APPLIED_VOLTAGE, depth=1)
+    try:
+        assert latest.topic == "/applied_voltage"
+        _wait(lambda: reader.publisher_count() == 1)
+        got = []          # transient local, as the table says: the late reader gets it
+        _wait(lambda: got.extend(reader.take()) or got)
+        from rclpy.serialization import deserialize_message
+
+        assert deserialize_message(got[0][2], pub.msg_type).data == \
+            "sent before the reader existed"
+    finally:
+        reader.destroy()
+        latest.destroy()
+        node.destroy_publisher(pub)

@@ -223,6 +223,20 @@ def test_missing_topics_are_named(tmp_path):
         read_record(path, namespace="rig2")
 
 
+def test_a_rig_topic_is_added_with_the_tables_type_unless_one_is_given(tmp_path):
+    with BagWriter(tmp_path / "typed") as bag:
+        bag.add_topic("/rig2/lateral_displacement")
+        bag.add_topic("/clock")
+        bag.add_topic("/rig2/custom", "std_msgs/msg/String")
+        with pytest.raises(BagError, match="'/rig2/custom2' is not in the topic table"):
+            bag.add_topic("/rig2/custom2")
+        with pytest.raises(BagError, match="already added with type"):
+            bag.add_topic("/clock", "std_msgs/msg/Float64")
+    assert bag.topics == {"/rig2/lateral_displacement": "geometry_msgs/msg/Vector3Stamped",
+                          "/clock": "rosgraph_msgs/msg/Clock",
+                          "/rig2/custom": "std_msgs/msg/String"}
+
+
 def test_a_rig_topic_of_another_type_than_the_tables_is_named(tmp_path):
     path = tmp_path / "badtype"
     with BagWriter(path) as bag:
