@@ -58,3 +58,26 @@ def test_message_classes_come_from_the_table():
         interface.message_class("no_msgs/msg/X")
     with pytest.raises(ValueError, match="'/rig2/nope' is not in the topic table"):
         interface.topic_class("/rig2/nope")
+
+
+def test_a_new_topic_is_one_table_row(monkeypatch, tmp_path):
+    """The recipe "add a topic": a row (here a motor current with the Float64 codec) and
+    its QoS, message class, CDR template and bag type follow, with nothing else edited."""
+    from rclpy.serialization import deserialize_message
+    from std_msgs.msg import Float64
+
+    from drill_rig.transport import cdr
+    from drill_sim.io.bags import BagWriter, open_bag
+
+    row = topics.Topic("motor_current_test", "std_msgs/msg/Float64", topics.SENSOR_QOS,
+                       "plant", "the motor current",
+                       (topics.Field("data", "A", "motor current"),), topics.Layout("float64"))
+    monkeypatch.setitem(topics.TOPICS, row.name, row)
+    assert _plain(interface.qos("/rig2/" + row.name)) == (1000, REL, VOL)
+    assert interface.topic_class(row.name) is Float64
+    data = cdr.template(row.name).encode(data=[1.25, -2.5])
+    assert [deserialize_message(d, Float64).data for d in data] == [1.25, -2.5]
+    with BagWriter(tmp_path / "bag") as bag:
+        bag.add_topic("/rig2/" + row.name)
+        bag.write("/rig2/" + row.name, 0, data[0])
+    assert open_bag(tmp_path / "bag").topics == {"/rig2/" + row.name: "std_msgs/msg/Float64"}
