@@ -245,3 +245,12 @@ RECORDED_TOPICS = tuple(row.name for row in TOPICS_TABLE if row.recorded)
 RESET = "reset"
 #: std_srvs/SetBool: data=True fixes the x/y constraints, False releases them (fig. 5.22)
 SET_LATERAL_FIXED = "set_lateral_fixed"
+
+__all__ = ["Topic", "QoS", "Field", "Layout", "TOPICS_TABLE", "TOPICS", "find", "qos_of",
+           "APPLIED_VOLTAGE", "BRAKE_FORCE", "CLOCK", "COMMAND_QOS", "DEFAULT_QOS",
+           "DIAGNOSTICS", "DURABILITIES", "EVENT_QOS", "EXPERIMENT_EVENT",
+           "EXPERIMENT_PROGRESS", "HOLD_LOWER", "JOINTS", "JOINT_STATES",
+           "JOINT_STATES_FILTERED", "KICK_LOWER", "LATCHED_QOS", "LATERAL_DISPLACEMENT",
+           "LATERAL_FILTERED", "LATERAL_FILTERED_NAMES", "LATERAL_JOINTS", "MOTOR_VOLTAGE",
+           "RECORDED_TOPICS", "RELIABILITIES", "RESET", "SENSOR_QOS", "SENSOR_QUEUE_DEPTH",
+           "SET_LATERAL_FIXED", "STATUS", "STATUS_STATES", "TRUE_STATE"]
