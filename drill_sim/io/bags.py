@@ -943,14 +943,18 @@ class _TimeBase:
 
 def _voltage(path, store, base: _TimeBase, raw: dict, after_js: dict, volts: list[str]
              ) -> np.ndarray:
-    """u at base.t: a zero-order hold of applied_voltage; else of motor_voltage, a
-    command received after the stamp-t tick applied from the next tick on, 0 V before."""
-    for key, topic, delay, before in zip(_VOLTAGES, volts, (0.0, 1e-9), (None, 0.0)):
-        logs, datas = raw[topic]
-        values = _field_columns(store, key, topic, datas, stamp=False)
-        if values.size:
-            return _hold(base.voltage_times(logs, after_js[topic], delay), values[:, 0],
-                         base.t, before=before)
+    """u at base.t: a zero-order hold of applied_voltage; else of motor_voltage, 0 V
+    before the first command."""
+    applied, commanded = volts
+    values = _field_columns(store, _VOLTAGES[0], applied, raw[applied][1], stamp=False)
+    if values.size:
+        times = base.voltage_times(raw[applied][0], after_js[applied], 0.0)
+        return _hold(times, values[:, 0], base.t)
+    values = _field_columns(store, _VOLTAGES[1], commanded, raw[commanded][1], stamp=False)
+    if values.size:
+        # a command received after the stamp-t tick is applied from the next tick on
+        times = base.voltage_times(raw[commanded][0], after_js[commanded], 1e-9)
+        return _hold(times, values[:, 0], base.t, before=0.0)
     raise BagError(f"bag {str(path)!r}: topics {volts} have no readable messages")
 
 
