@@ -25,7 +25,6 @@ import argparse
 import sys
 
 import numpy as np
-from geometry_msgs.msg import Vector3Stamped
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
@@ -93,23 +92,26 @@ class FilterNode(Node):
         self.settings = self._declare_parameters(overrides or {})
         self.core = RigFilter(_core_settings(self.settings),
                               warn=lambda text: self.log.warning(text))
-        qos = interface.sensor_qos()          # output: deep too, bursts of a flush
-        qos.depth = INPUT_QUEUE_DEPTH
-        self.pub_joint = self.create_publisher(JointState, interface.JOINT_STATES_FILTERED,
-                                               qos)
-        self.pub_lateral = self.create_publisher(JointState, interface.LATERAL_FILTERED, qos)
+        # outputs deep too: a flush sends bursts
+        self.pub_joint = self.create_publisher(
+            JointState, interface.JOINT_STATES_FILTERED,
+            interface.queue_qos(interface.JOINT_STATES_FILTERED, INPUT_QUEUE_DEPTH))
+        self.pub_lateral = self.create_publisher(
+            JointState, interface.LATERAL_FILTERED,
+            interface.queue_qos(interface.LATERAL_FILTERED, INPUT_QUEUE_DEPTH))
         # serialized bytes straight to the rcl publishers (no rclpy Publisher.publish)
         self._publish_joint = self.pub_joint.handle.publish_raw
         self._publish_lateral = self.pub_lateral.handle.publish_raw
         # the layouts the plant sends, and ours
-        self._in_joint = cdr.joint_state_template(interface.JOINTS, 2)
-        self._in_lateral = cdr.vector3_stamped_template()
-        self._out_joint = cdr.joint_state_template(interface.JOINTS, 2, 2)
-        self._out_lateral = cdr.joint_state_template(interface.LATERAL_FILTERED_NAMES, 3)
+        self._in_joint = cdr.template(interface.JOINT_STATES)
+        self._in_lateral = cdr.template(interface.LATERAL_DISPLACEMENT)
+        self._out_joint = cdr.template(interface.JOINT_STATES_FILTERED)
+        self._out_lateral = cdr.template(interface.LATERAL_FILTERED)
         # polled, not dispatched: (reader, one message, a poll's messages at once)
-        self._inputs = ((RawReader(self, JointState, interface.JOINT_STATES, qos),
+        self._inputs = ((RawReader.for_topic(self, interface.JOINT_STATES, INPUT_QUEUE_DEPTH),
                          self._on_joint_raw, self._joint_block),
-                        (RawReader(self, Vector3Stamped, interface.LATERAL_DISPLACEMENT, qos),
+                        (RawReader.for_topic(self, interface.LATERAL_DISPLACEMENT,
+                                             INPUT_QUEUE_DEPTH),
                          self._on_lateral_raw, self._lateral_block))
         self._warned: set[str] = set()
         self.n_in = 0

@@ -179,9 +179,8 @@ class PlantNode(Node):
         return read_node_parameters(self, rows, source="plant parameters")
 
     def _create_outputs(self) -> None:
-        qos = interface.sensor_qos()
-        qos.depth = WRITER_QUEUE_DEPTH
-        self.pubs = {topic: self.create_publisher(kind, topic, qos)
+        self.pubs = {topic: self.create_publisher(
+                         kind, topic, interface.queue_qos(topic, WRITER_QUEUE_DEPTH))
                      for topic, kind in _SENSOR_TOPICS}
         self._reliable = list(self.pubs.values())   # the writers whose readers we wait for
         if self.sim_time:
@@ -192,8 +191,7 @@ class PlantNode(Node):
     def _create_inputs(self) -> None:
         # commands are taken between batches of ticks (not executor callbacks): a timer
         # callback may run many ticks, and a command must act at the tick it arrived for
-        qos = interface.command_qos()
-        self._commands = [(RawReader(self, Float64, topic, qos), queue) for topic, queue in (
+        self._commands = [(RawReader.for_topic(self, topic), queue) for topic, queue in (
             (interface.MOTOR_VOLTAGE, self.rig.command), (interface.HOLD_LOWER, self.rig.hold),
             (interface.KICK_LOWER, self.rig.kick))]
         self.create_service(Trigger, interface.RESET, self._on_reset)
@@ -204,9 +202,8 @@ class PlantNode(Node):
         peers = {topic: pub.get_subscription_count for topic, pub in self.pubs.items()
                  if topic != interface.CLOCK}
         if self.sim_time:
-            qos = interface.sensor_qos()
-            qos.depth = 1                    # only the newest stamp matters
-            readers = {topic: RawReader(self, JointState, topic, qos) for topic in
+            # only the newest stamp matters: depth 1
+            readers = {topic: RawReader.for_topic(self, topic, depth=1) for topic in
                        (t.strip() for t in own["pace_topic"].split(",")) if topic}
             peers.update({topic: r.publisher_count for topic, r in readers.items()})
             followers = Followers(list(readers.values()), own["max_ahead"],

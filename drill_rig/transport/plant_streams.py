@@ -72,12 +72,11 @@ class PlantStreams:
         self.pubs = publishers
         self._clock = publishers.get(interface.CLOCK)
         self._clock_next = 0.0
-        self._joint = cdr.joint_state_template(interface.JOINTS, 2)
-        self._lateral = cdr.vector3_stamped_template()
-        self._brake = cdr.wrench_stamped_template()
-        self._true = cdr.joint_state_template(interface.JOINTS + interface.LATERAL_JOINTS,
-                                              4, 4)
-        self._applied = cdr.float64_template()
+        self._joint = cdr.template(interface.JOINT_STATES)
+        self._lateral = cdr.template(interface.LATERAL_DISPLACEMENT)
+        self._brake = cdr.template(interface.BRAKE_FORCE)
+        self._true = cdr.template(interface.TRUE_STATE)
+        self._applied = cdr.template(interface.APPLIED_VOLTAGE)
         self.applied = ChangeKeepAlive(publishers[interface.APPLIED_VOLTAGE]
                                        .get_subscription_count)
 
