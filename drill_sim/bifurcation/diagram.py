@@ -16,18 +16,15 @@ Labels follow figures 4.9 and 5.6: Hopf points B, C, F, G, ...; the other points
 friction- and coupling-induced branches D, E, H, ... in order of the parameter;
 periodic branches p1, p2, ... in the order found.
 
-``drill-sim bifurcation`` (:func:`run_cli`) writes :meth:`Diagram.to_dict` as JSON and
-the plot of :mod:`drill_sim.bifurcation.plot`.
+``drill-sim bifurcation`` (:mod:`drill_sim.cli.bifurcation`) writes :meth:`Diagram.to_dict`
+as JSON and the plot of :mod:`drill_sim.bifurcation.plot`.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import json
 import math
-import sys
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 
@@ -36,7 +33,6 @@ from drill_sim.equilibria.branches import (
     BranchError,
     EquilibriumAnalysis,
     check_parameter,
-    continuable_parameters,
     parameter_branches,
     voltage_branches,
 )
@@ -741,16 +737,6 @@ def compute_diagram(params: RigParameters, parameter: str = "u",
 
 
 # ------------------------------------------------------------------ CLI
-def _float(text, what):
-    try:
-        v = float(text)
-    except (TypeError, ValueError):
-        raise DiagramError(f"{what} {text!r} is not a number") from None
-    if not math.isfinite(v):
-        raise DiagramError(f"{what} {text!r} is not a finite number")
-    return v
-
-
 def parse_variant(text: str) -> dict:
     """``NAME=VALUE[,NAME=VALUE]`` -> overrides (validated names, YAML values)."""
     out = {}
@@ -787,88 +773,3 @@ def summary(diagram: Diagram) -> list[str]:
                      f"{job['points']} points, {job['runs']} flow runs, "
                      f"{job['seconds']:.1f} s wall, {job['cpu']:.1f} s CPU")
     return lines
-
-
-def _print_progress(job: PeriodicJob, r: JobResult) -> None:
-    """One line per finished periodic start on stdout (a long diagram shows how far it
-    got; stderr stays for the one-line errors)."""
-    what = ("skipped" if r.skipped else "failed" if r.error else "no start" if r.no_start
-            else f"{len(r.result.branches)} segments, "
-                 f"{sum(len(b.points) for b in r.result.branches)} points")
-    text = job.text if job.kind == "hopf" else f"orbit simulated at {job.text}"
-    print(f"periodic start from the {text}: {what}, {r.runs} flow runs, "
-          f"{r.seconds:.1f} s wall, {r.cpu:.1f} s CPU", flush=True)
-
-
-def run_cli(args, params: RigParameters) -> int:
-    """``drill-sim bifurcation``: compute, print a summary, write JSON and the plot."""
-    from drill_sim.periodic.branches import ShootingError
-
-    if args.range is None or len(args.range) != 2:
-        raise DiagramError("--range needs two numbers A B")
-    a, b = (_float(v, "--range") for v in args.range)
-    u = _float(args.voltage, "--voltage") if args.voltage is not None else None
-    parameter = args.parameter or "u"
-    for path, what in ((args.json, "--json"), (args.plot, "--plot")):
-        if path and not Path(path).resolve().parent.is_dir():
-            raise DiagramError(f"{what} {path!r}: folder does not exist")
-    variants = [parse_variant(v) for v in args.variant or []]
-    stability = None
-    if args.map:
-        name = args.map[0]
-        if name not in continuable_parameters() or name == "u":
-            raise DiagramError(f"--map: unknown parameter {name!r} (valid: "
-                               f"{', '.join(continuable_parameters()[1:])})")
-        m_lo, m_hi = _float(args.map[1], "--map A"), _float(args.map[2], "--map B")
-        if parameter != "u":
-            raise DiagramError("--map needs --parameter u (the map is NAME against u)")
-    periodic = not getattr(args, "equilibria_only", False)
-    try:
-        strict = bool(getattr(args, "strict", False))
-        starts = tuple(_float(v, "--start-at") for v in getattr(args, "start_at", None) or [])
-        workers = getattr(args, "workers", 1)
-        if not (isinstance(workers, int) and workers >= 1):
-            raise DiagramError(f"--workers {workers!r}: need a whole number >= 1")
-        diagram = compute_diagram(params, parameter, (a, b), u=u, periodic=periodic,
-                                  strict=strict, starts=starts, workers=workers,
-                                  progress=_print_progress)
-        variant_diagrams = []
-        for ov in variants:
-            merged = params.as_dict()
-            merged.update(ov)
-            from drill_sim.model.parameters import parameters_from_mapping
-            vp = parameters_from_mapping(merged, source=f"--variant {ov}")
-            variant_diagrams.append((ov, compute_diagram(vp, parameter, (a, b), u=u,
-                                                         periodic=periodic, strict=strict)))
-        if args.map:
-            from drill_sim.bifurcation.stability_map import stability_map
-            stability = stability_map(params, name, (m_lo, m_hi), (a, b))
-    except ShootingError as exc:
-        raise DiagramError(f"shooting failed: {exc}") from None
-    for line in summary(diagram):
-        print(line)
-    for ov, d in variant_diagrams:
-        print(f"variant {ov}:")
-        for line in summary(d)[1:]:
-            print(line)
-    for msg in diagram.messages:
-        if "not computed" in msg:
-            print(f"drill-sim: warning: {msg}", file=sys.stderr)
-    if diagram.messages:
-        print(f"  {len(diagram.messages)} notes on how the branches ended"
-              + (" (in the JSON's messages)" if args.json else ""))
-    if args.json:
-        doc = diagram.to_dict()
-        doc["variants"] = [{"set": ov, "diagram": d.to_dict()} for ov, d in variant_diagrams]
-        if stability is not None:
-            doc["map"] = stability.to_dict()
-        Path(args.json).write_text(json.dumps(doc, indent=1))
-        print(f"wrote {args.json}")
-    if args.plot:
-        from drill_sim.bifurcation.plot import plot_diagram
-        plot_diagram(diagram, args.plot,
-                     variants=[(", ".join(f"{k}={v}" for k, v in ov.items()), d)
-                               for ov, d in variant_diagrams] or None,
-                     stability=stability)
-        print(f"wrote {args.plot}")
-    return 0

@@ -1,4 +1,4 @@
-"""The main job for now: both configurations at a few voltages, CSVs and plots.
+"""``drill-sim demo``: both configurations at a few voltages, CSVs and plots.
 
 Voltages chosen to show each regime of figure 4.9 / 5.6 from rest: stuck
 below u_Ep (4.7), stick-slip, and steady rotation above fold E.
@@ -6,11 +6,13 @@ below u_Ep (4.7), stick-slip, and steady rotation above fold E.
 
 from __future__ import annotations
 
+import argparse
 import time
 from pathlib import Path
 
 import numpy as np
 
+from drill_sim.cli.common import add_set, overrides, parse_positive
 from drill_sim.io.plotting import plot_time_series
 from drill_sim.io.tables import truth_table, write_csv
 from drill_sim.measure.steady_state import classify
@@ -19,6 +21,23 @@ from drill_sim.model.parameters import RigParameters, load_parameters
 from drill_sim.simulate.simulator import simulate
 
 DEMO_VOLTAGES = (0.1, 1.0, 3.0, 5.0)   # V: stuck, stick-slip, stick-slip (coexisting), steady
+
+
+def add_parser(sub) -> None:
+    demo = sub.add_parser("demo", help="simulate both configurations at a few voltages")
+    demo.add_argument("--config", action="append",
+                      help="configuration(s) to run (repeatable; default: torsional and full)")
+    add_set(demo, "override a parameter in every configuration (repeatable)")
+    demo.add_argument("--output-dir", default=None, help="folder for CSVs and plots")
+    demo.add_argument("--duration", default="100", help="simulated time per run, s")
+    demo.set_defaults(run=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    sets = overrides(args)
+    configs = [load_parameters(c, sets) for c in (args.config or ["torsional", "full"])]
+    duration = parse_positive(args.duration, "--duration", "s")
+    return run_demo(args.output_dir, duration, configs=configs)
 
 
 def run_demo(output_dir: str | None, duration: float = 100.0, rate: float = 100.0,

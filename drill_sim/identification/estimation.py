@@ -47,7 +47,6 @@ recovered against the true values, R^2 and the time of each stage.
 
 from __future__ import annotations
 
-import json
 import math
 import time
 from dataclasses import dataclass, field
@@ -66,13 +65,12 @@ from drill_sim.identification.stages import (
     EstimationError,
     Stage,
     allowed_names,
-    carry_over,
     signals_for,
     simulate_upper,
     stage_parameters,
 )
 from drill_sim.model.inputs import InputError, VoltageSchedule
-from drill_sim.model.parameters import ParameterError, RigParameters, to_yaml
+from drill_sim.model.parameters import ParameterError, RigParameters
 
 MIN_DURATION_S = 2.0          # shortest record worth fitting (a few upper time constants)
 MIN_SAMPLES_PER_PARAMETER = 20
@@ -690,82 +688,6 @@ def plot_fit(result: FitResult, path: str | Path) -> None:
     plt.close(fig)
 
 
-# --------------------------------------------------------------------------- CLI
-def _positive(text, what):
-    from drill_sim.cli import CliError, _float
-
-    v = _float(text, what)
-    if v <= 0:
-        raise CliError(f"{what} {text!r} must be > 0")
-    return v
-
-
-def _load_record(path: str, is_bag: bool, namespace: str) -> Record:
-    if is_bag:
-        return read_record_bag(path, namespace)
-    return read_record_csv(path)
-
-
-def run_cli(args, params: RigParameters) -> int:
-    """``drill-sim estimate``: fit, write the YAML (only if converged), JSON and plot."""
-    import sys
-
-    from drill_sim.cli import CliError, _float
-
-    for opt in ("output", "json", "plot"):
-        value = getattr(args, opt, None)
-        if value and not Path(value).parent.exists():
-            raise CliError(f"--{opt} {value!r}: folder {str(Path(value).parent)!r} does not "
-                           "exist")
-    fit_rate = _positive(getattr(args, "rate", None) or str(DEFAULT_FIT_RATE_HZ), "--rate")
-    r2_min = None
-    if getattr(args, "r2_min", None):
-        r2_min = _float(args.r2_min, "--r2-min")
-        if not 0 < r2_min <= 1:
-            raise CliError(f"--r2-min {args.r2_min!r} must lie in (0, 1]")
-    max_iter = int(_positive(getattr(args, "max_iter", None) or str(DEFAULT_MAX_ITERATIONS),
-                             "--max-iter"))
-    namespace = getattr(args, "namespace", "") or ""
-    if getattr(args, "carry", None):
-        from drill_sim.model.parameters import load_parameters
-
-        if not args.stage:
-            raise CliError("--carry needs --stage: it takes what the stages before it "
-                           "estimated")
-        params = carry_over(load_parameters(args.carry), params, args.stage)
-    try:
-        problem = make_problem(params, args.stage, args.free, getattr(args, "fix", None))
-        record = _load_record(args.bag or args.csv, bool(args.bag), namespace)
-        result = fit(record, params, fit_rate=fit_rate, r2_min=r2_min,
-                     max_iterations=max_iter, problem=problem)
-        if getattr(args, "validate", None):
-            vpath = args.validate
-            validate(result, _load_record(vpath, Path(vpath).is_dir(), namespace), fit_rate)
-    except EstimationError as exc:
-        raise CliError(str(exc)) from None
-    report = result.report()
-    if args.json:
-        Path(args.json).write_text(json.dumps(report, indent=2) + "\n")
-    if args.plot:
-        plot_fit(result, args.plot)
-    for n in problem.free:
-        print(f"{n} = {result.values[n]:.6g} +- {result.std_errors[n]:.2g} "
-              f"(start {result.start_values[n]:.6g})")
-    print("R^2 " + ", ".join(f"{s} = {v:.6f}" for s, v in result.r2.items())
-          + (" ; validation " + ", ".join(f"{s} = {v:.6f}" for s, v in
-                                          result.validation_r2.items())
-             if result.validation_r2 else "")
-          + f" ; {result.nfev} iterations, {result.elapsed_s:.1f} s")
-    if not result.converged:
-        print("drill-sim: error: the fit did not converge: " + "; ".join(result.reasons)
-              + f"; {args.output} not written", file=sys.stderr)
-        return 2
-    Path(args.output).write_text(to_yaml(result.parameters))
-    print(f"wrote {args.output}" + (f", {args.json}" if args.json else "")
-          + (f", {args.plot}" if args.plot else ""))
-    return 0
-
-
 __all__ = ["Record", "record_from_columns", "read_record_csv", "read_record_bag",
            "check_record", "r_squared", "Problem", "make_problem", "simulate_signals",
-           "FitResult", "fit", "validate", "plot_fit", "run_cli", "EstimationError"]
+           "FitResult", "fit", "validate", "plot_fit", "EstimationError"]

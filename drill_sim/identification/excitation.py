@@ -176,33 +176,5 @@ def excitation_order(t, u, lag: float = PE_LAG_S, order: int = PE_ORDER,
     return int(np.count_nonzero(ev > rtol * ev[0]))
 
 
-# ---------------------------------------------------------------------- CLI
-def run_cli(args) -> int:
-    """``drill-sim excitation --kind K --duration S [--seed N] --output FILE.csv``."""
-    from drill_sim.cli import CliError, _float
-
-    duration = _float(args.duration, "--duration")
-    if duration <= 0:
-        raise CliError(f"--duration {args.duration!r} must be > 0 s")
-    try:
-        seed = int(args.seed)
-    except ValueError:
-        raise CliError(f"--seed {args.seed!r} is not an integer") from None
-    if seed < 0:
-        raise CliError(f"--seed {args.seed!r} must be >= 0")
-    amplitude = _float(getattr(args, "amplitude", "5") or "5", "--amplitude")
-    if amplitude <= 0:
-        raise CliError(f"--amplitude {args.amplitude!r} must be > 0 V")
-    out = Path(args.output)
-    if not out.parent.exists():
-        raise CliError(f"--output {args.output!r}: folder {str(out.parent)!r} does not exist")
-    exc = make_excitation(args.kind, duration, seed, amplitude)
-    write_excitation(out, exc)
-    print(f"wrote {out} ({exc.kind}, {exc.t.size} levels over {duration:g} s, u in "
-          f"[{exc.u.min():.3f}, {exc.u.max():.3f}] V, persistently exciting of order "
-          f"{excitation_order(exc.t, exc.u)} of {PE_ORDER})")
-    return 0
-
-
 __all__ = ["Excitation", "quasi_random", "validation", "make_excitation", "write_excitation",
-           "excitation_spectrum", "excitation_order", "KINDS", "run_cli"]
+           "excitation_spectrum", "excitation_order", "KINDS"]

@@ -1,0 +1,50 @@
+"""``drill-sim excitation``: an excitation voltage of figure 3.13 as a CSV ``t,u``."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from drill_sim.cli.common import CliError, check_folder, parse_positive
+from drill_sim.identification.excitation import (
+    KINDS,
+    PE_ORDER,
+    excitation_order,
+    make_excitation,
+    write_excitation,
+)
+
+
+def add_parser(sub) -> None:
+    exc = sub.add_parser("excitation", help="excitation voltage signal (figure 3.13), CSV t,u")
+    exc.add_argument("--kind", choices=KINDS, required=True)
+    exc.add_argument("--duration", required=True, help="s")
+    exc.add_argument("--seed", default="0", help="random seed (default 0)")
+    exc.add_argument("--amplitude", default="5", help="largest |u|, V (default 5, the "
+                                                      "amplifier range)")
+    exc.add_argument("--output", required=True, help="CSV file to write (columns t,u)")
+    exc.set_defaults(run=run)
+
+
+def _seed(text: str) -> int:
+    try:
+        seed = int(text)
+    except ValueError:
+        raise CliError(f"--seed {text!r} is not an integer") from None
+    if seed < 0:
+        raise CliError(f"--seed {text!r} must be >= 0")
+    return seed
+
+
+def run(args: argparse.Namespace) -> int:
+    duration = parse_positive(args.duration, "--duration", "s")
+    seed = _seed(args.seed)
+    amplitude = parse_positive(args.amplitude or "5", "--amplitude", "V")
+    check_folder(args.output, "--output")
+    out = Path(args.output)
+    exc = make_excitation(args.kind, duration, seed, amplitude)
+    write_excitation(out, exc)
+    print(f"wrote {out} ({exc.kind}, {exc.t.size} levels over {duration:g} s, u in "
+          f"[{exc.u.min():.3f}, {exc.u.max():.3f}] V, persistently exciting of order "
+          f"{excitation_order(exc.t, exc.u)} of {PE_ORDER})")
+    return 0
