@@ -20,7 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from drill_sim.model.models import RigModel
-from drill_sim.periodic.shooting import SHOOTING_RTOL, Flow, free_indices
+from drill_sim.periodic.flow import SHOOTING_RTOL, Flow, free_indices
 
 
 @dataclass

@@ -59,18 +59,8 @@ import numpy as np
 from drill_sim.continuation import ContinuationSettings, ConvergenceError, EvaluationError, newton
 from drill_sim.model.models import RigModel
 from drill_sim.periodic.floquet import Monodromy
-from drill_sim.periodic.shooting import (
-    FD_STEP,
-    SHOOTING_RTOL,
-    Flow,
-    OrbitProfile,
-    PeriodicOrbit,
-    Run,
-    ShootingError,
-    check_converged,
-    free_indices,
-    orbit_profile,
-)
+from drill_sim.periodic.flow import FD_STEP, SHOOTING_RTOL, Flow, Run, ShootingError, free_indices
+from drill_sim.periodic.orbit import OrbitProfile, PeriodicOrbit, check_converged, orbit_profile
 from drill_sim.simulate.simulator import SimulationError
 
 __all__ = ["MultiRun", "MultipleShootingOrbit", "MultipleShootingProblem", "ShootingError",

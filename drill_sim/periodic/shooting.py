@@ -1,7 +1,8 @@
 """Periodic orbits of the event-aware flow by shooting (thesis section 2.2.2).
 
 The flow is the simulator's (:class:`drill_sim.simulate.simulator.Simulator`, exact stick phases)
-at a constant voltage, run at a tight tolerance (``SHOOTING_RTOL``). Two formulations:
+at a constant voltage, run at a tight tolerance (``SHOOTING_RTOL``; :mod:`drill_sim.periodic.flow`).
+Two formulations:
 
 * **Stick-onset section** (stick-slip orbits, methods-notes): the Poincare section is the
   instant the lower disc sticks (omega_l reaches 0 and the holding torque lies in
@@ -29,7 +30,6 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -39,127 +39,25 @@ from drill_sim.continuation import (
     EvaluationError,
     newton,
 )
-from drill_sim.model.inputs import Voltage
 from drill_sim.model.models import RigModel
-from drill_sim.simulate.simulator import SimulationError, Simulator
+from drill_sim.periodic import multiple_shooting as ms
+from drill_sim.periodic.flow import (
+    FD_STEP,
+    SHOOTING_RTOL,
+    Flow,
+    Run,
+    ShootingError,
+    analysis_voltage,
+    free_indices,
+)
+from drill_sim.periodic.orbit import OrbitProfile, PeriodicOrbit, check_converged, orbit_profile
 
-#: tolerance of the shooting runs: finite differences with steps ~1e-6 then carry ~4 digits
-SHOOTING_RTOL = 1e-10
-#: relative finite-difference step (times the model's state scale)
-FD_STEP = 1e-6
-
-
-class ShootingError(RuntimeError):
-    """A periodic orbit could not be computed; the message says at which parameter value,
-    in which iteration, with which residual, and what failed."""
-
-
-def analysis_voltage(u: float) -> Voltage:
-    """Constant voltage without the amplifier's saturation: the bifurcation analysis
-    studies the model (4.1)/(5.1) itself, e.g. up to 12 V (figure 5.6)."""
-    return Voltage("constant", constant=float(u), limit=math.inf)
-
-
-@dataclass
-class Run:
-    """One run of the flow from ``y0``: final state, elapsed time (s), events (t, kind)
-    relative to the start, and the simulator (dense output when asked for)."""
-
-    y0: np.ndarray
-    y: np.ndarray
-    T: float
-    events: tuple
-    simulator: Simulator
-
-    @property
-    def signature(self) -> tuple:
-        """The event kinds in order: the orbit's mode sequence."""
-        return tuple(kind for _, kind in self.events)
-
-
-class Flow:
-    """The event-aware flow of ``model`` at the constant voltage ``u`` (V)."""
-
-    _all_runs = 0        #: runs of every Flow in this process (see :meth:`total_runs`)
-
-    @classmethod
-    def total_runs(cls) -> int:
-        """Flow runs (run / to_section calls) of all flows in this process so far."""
-        return cls._all_runs
-
-    def __init__(self, model: RigModel, u: float, rtol: float = SHOOTING_RTOL,
-                 method: str = "DOP853", max_step: float = 1.0):
-        self.model = model
-        self.u = float(u)
-        self.voltage = analysis_voltage(u)
-        self.rtol = rtol
-        self.method = method
-        self.max_step = max_step
-        self.n_runs = 0
-
-    def simulator(self, y0, dense: bool = False) -> Simulator:
-        return Simulator(self.model, y0=np.asarray(y0, float), rtol=self.rtol,
-                         keep_dense=dense, method=self.method, max_step=self.max_step)
-
-    def _finish(self, sim, y0, t0=0.0) -> Run:
-        ev = tuple((e.t - t0, e.kind) for e in sim.events
-                   if e.kind.startswith(("stick_", "slip_", "reverse_")))
-        return Run(np.asarray(y0, float), sim.y.copy(), sim.t - t0, ev, sim)
-
-    def run(self, y0, T: float, dense: bool = False) -> Run:
-        """Flow over the fixed time T (s)."""
-        self.n_runs += 1
-        Flow._all_runs += 1
-        sim = self.simulator(y0, dense)
-        try:
-            sim.advance(float(T), self.voltage)
-        except SimulationError as exc:
-            raise EvaluationError(f"simulation failed at u = {self.u!r} V: {exc}") from exc
-        return self._finish(sim, y0)
-
-    def to_section(self, y0, returns: int = 1, t_max: float = 100.0,
-                   dense: bool = False, kind: str = "stick_lower") -> Run:
-        """Flow until the ``returns``-th event ``kind`` (default: the lower disc sticks).
-
-        Raises EvaluationError if it does not happen within t_max seconds."""
-        self.n_runs += 1
-        Flow._all_runs += 1
-        sim = self.simulator(y0, dense)
-        sim.stop_events = frozenset({kind})
-        count = 0
-        try:
-            while count < returns:
-                ev = sim.advance(float(t_max), self.voltage)
-                if ev is None:
-                    raise EvaluationError(
-                        f"the orbit from {np.round(np.asarray(y0), 6).tolist()} does not reach "
-                        f"the section ({kind} number {count + 1}) within {t_max:.4g} s at "
-                        f"u = {self.u!r} V")
-                count += 1
-        except SimulationError as exc:
-            raise EvaluationError(f"simulation failed at u = {self.u!r} V: {exc}") from exc
-        return self._finish(sim, y0)
-
-    def field(self, y) -> np.ndarray:
-        """dy/dt at y in the mode the simulator picks there (stick decided from the
-        holding torques when a speed is exactly 0)."""
-        sim = self.simulator(y)
-        sim.advance(sim.t, self.voltage)           # resolves the mode, integrates nothing
-        m = sim.mode
-        return np.array(self.model.rhs(np.asarray(y, float).tolist(), self.u, m.s_u, m.s_l,
-                                       m.fixed))
-
-
-def free_indices(model: RigModel, stick: bool) -> np.ndarray:
-    """State entries that are unknowns: all but theta_u (cyclic), omega_l on the
-    stick-onset section (it is 0 there), and the lateral states when they are locked."""
-    drop = {model.THETA_U}
-    if stick:
-        drop.add(model.OMEGA_L)
-    if model.has_lateral and model.params.lateral_fixed:
-        drop.update(model.LATERAL)
-    drop.update(getattr(model, "frozen", ()))   # states a model declares constant
-    return np.array([i for i in range(model.n) if i not in drop], int)
+# the flow and orbit types are defined in .flow and .orbit (so that multiple shooting and
+# the monodromy need not import this module) and are part of this module's interface
+__all__ = ["FD_STEP", "SHOOTING_RTOL", "Flow", "OrbitProfile", "PeriodProblem",
+           "PeriodicOrbit", "Run", "ShootingError", "StickOnsetProblem", "analysis_voltage",
+           "check_converged", "describe", "find_periodic_orbit", "free_indices",
+           "make_problem", "orbit_profile"]
 
 
 def _fd_steps(model: RigModel, values: np.ndarray, idx: np.ndarray) -> np.ndarray:
@@ -361,88 +259,6 @@ class PeriodProblem(_Base):
 
 
 # ---------------------------------------------------------------------- one orbit
-@dataclass
-class OrbitProfile:
-    """Extremes of one period of an orbit, sampled on the dense output."""
-
-    omega_l_max: float
-    omega_l_min: float
-    r_max: float
-    r_min: float
-    stick: bool
-    stick_duration: float       #: s, total lower-disc stick time in one period
-    amplitude: float            #: (max - min) of omega_l, rad/s
-    sub_period: int             #: k > 1 if the orbit already closes after T / k
-    #: scaled distance (reduced coordinates) between the state at T / 2 and y0, relative
-    #: to the orbit's size; NaN without ``idx``. ~0: a period-T/2 orbit run twice
-    half_gap: float = math.nan
-
-
-def orbit_profile(flow: Flow, y0, T: float, samples: int = 2001,
-                  idx: np.ndarray | None = None) -> OrbitProfile:
-    """Run one period T from y0 with dense output and measure it; ``sub_period`` > 1
-    when the orbit returns to y0 (reduced coordinates ``idx``) already at T / k."""
-    run = flow.run(y0, T, dense=True)
-    t = np.linspace(0.0, run.T, samples)
-    Y, _ = run.simulator.sample(t)
-    m = flow.model
-    w = Y[:, m.OMEGA_L]
-    if m.has_lateral:
-        r = np.hypot(Y[:, m.X], Y[:, m.Y])
-    else:
-        r = np.zeros_like(w)
-    stick_t = 0.0
-    start = None
-    for te, kind in run.events:
-        if kind == "stick_lower":
-            start = te
-        elif kind == "slip_lower" and start is not None:
-            stick_t += te - start
-            start = None
-    if start is not None:
-        stick_t += run.T - start
-    if run.events and run.events[0][1] == "slip_lower" and y0[m.OMEGA_L] == 0.0:
-        stick_t += run.events[0][0]
-    sub = 1
-    half_gap = math.nan
-    if idx is not None:
-        sc = m.state_scale()[idx]
-        d = np.linalg.norm((Y[:, idx] - np.asarray(y0)[idx]) / sc, axis=1)
-        size = float(np.max(d)) or 1.0
-        if samples % 2:
-            half_gap = float(d[samples // 2]) / size       # t[samples // 2] = T / 2
-        for k in range(6, 1, -1):
-            i = int(round(samples / k))
-            if i < samples - 1 and d[i - 3:i + 4].min() < 1e-4 * size:
-                sub = k
-                break
-    stuck = bool(np.any(w == 0.0)) or stick_t > 0 or "stick_lower" in run.signature
-    return OrbitProfile(float(w.max()), float(w.min()), float(r.max()), float(r.min()),
-                        stuck, stick_t, float(w.max() - w.min()), sub, half_gap)
-
-
-@dataclass
-class PeriodicOrbit:
-    """A converged periodic orbit at parameter value ``p``.
-
-    ``state``: full state at the orbit's start (stick onset, or the shooting point);
-    ``multipliers``: Floquet multipliers in the reduced state (theta_u left out), the
-    trivial 1 included; ``nontrivial``: without it; ``stable``: all nontrivial inside the
-    unit circle."""
-
-    p: float
-    state: np.ndarray
-    period: float
-    section: str                #: "stick_onset" | "period"
-    multipliers: np.ndarray
-    nontrivial: np.ndarray
-    stable: bool
-    profile: OrbitProfile
-    signature: tuple
-    iterations: int
-    residual: float
-    consistent: bool = True     #: the finite-difference runs kept the event sequence
-    jacobian: np.ndarray | None = field(default=None, repr=False)
 
 
 def make_problem(model: RigModel, flow_at, state, period: float, section: str,
@@ -488,8 +304,6 @@ def find_periodic_orbit(model: RigModel, u: float, state, period: float | None =
     segments_for(G) segments, for an accurate monodromy). Raises
     ShootingError with the voltage, the iteration, the residual and what failed."""
     if segments != 1:
-        from drill_sim.periodic import multiple_shooting as ms
-
         kw = dict(section=section, rtol=rtol, max_iter=max_iter, tol=tol,
                   check_minimal=check_minimal)
         if segments != "auto":
@@ -553,19 +367,3 @@ def find_periodic_orbit(model: RigModel, u: float, state, period: float | None =
     orbit = describe(prob, X, J, info, it)
     orbit.residual = float(np.linalg.norm(F))
     return check_converged(orbit, section, where, check_minimal, "shooting")
-
-
-def check_converged(orbit: PeriodicOrbit, section: str, where: str, check_minimal: bool,
-                    method: str) -> PeriodicOrbit:
-    """The checks after Newton converged (single or multiple shooting): a minimal period
-    (section 2.2.2) and, on the period section, an orbit rather than an equilibrium;
-    ShootingError naming ``method`` and ``where`` otherwise."""
-    if check_minimal and orbit.profile.sub_period > 1:
-        raise ShootingError(f"{method} at {where} converged to an orbit of period "
-                            f"{orbit.period:.6g} s that already closes after T/"
-                            f"{orbit.profile.sub_period}: not a minimal period")
-    if section == "period" and orbit.profile.amplitude < 1e-6:
-        raise ShootingError(f"{method} at {where} converged to an equilibrium "
-                            f"(omega_l amplitude {orbit.profile.amplitude:.3g} rad/s), "
-                            "not a periodic orbit")
-    return orbit
