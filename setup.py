@@ -26,8 +26,11 @@ setup(
         (f"share/{PACKAGE}/launch", glob("launch/*.launch.py")),
     ],
     python_requires=">=3.10",
-    install_requires=["numpy", "scipy", "pyyaml", "matplotlib", "rosbags"],
-    extras_require={"dev": ["pytest", "ruff"]},
+    # no ROS wheel: drill_sim runs without ROS; mcap: drill_sim.io.bags reads bags with it
+    install_requires=["numpy", "scipy", "pyyaml", "matplotlib", "rosbags", "mcap"],
+    # import-linter: the layering contract of .importlinter (scripts/test runs lint-imports);
+    # grimp, its import graph, is used directly by test/test_layering.py
+    extras_require={"dev": ["pytest", "ruff", "import-linter", "grimp"]},
     zip_safe=True,
     entry_points={
         "console_scripts": [
