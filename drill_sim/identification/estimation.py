@@ -492,73 +492,76 @@ def _apply(problem: Problem, values: dict) -> RigParameters:
     return start.replace(**changes)
 
 
-def fit(record: Record, start: RigParameters, stage: str | None = None, free=None, fix=None,
-        fit_rate: float = DEFAULT_FIT_RATE_HZ, rtol: float = DEFAULT_RTOL,
-        r2_min: float | None = None, max_iterations: int = DEFAULT_MAX_ITERATIONS,
-        problem: Problem | None = None) -> FitResult:
-    """Nonlinear least squares of the stage's model against ``record`` (section 3.3.1).
+class _Residuals:
+    """The weighted residual (simulated - measured) / std(measured) of ``problem`` on the
+    data ``d`` as a function of the scaled free parameters x = p / scale, the penalty
+    ``_PENALTY`` per sample where a parameter set is unusable; ``counters`` sums the
+    simulation time, the evaluations and the failures over all instances."""
 
-    Free parameters are scaled by their start values (x = p / |p_start|) and bounded
-    by physical positivity; the residual is (simulated - measured) / std(measured) per
-    signal, at ``fit_rate`` Hz. ``r2_min``: the R^2 every signal must reach (default
-    :data:`DEFAULT_R2_MIN` per signal). Returns a :class:`FitResult`; check ``converged``.
-    """
-    from scipy.optimize import least_squares
+    def __init__(self, problem: Problem, d: _Data, scale: np.ndarray, rtol: float,
+                 counters: dict):
+        self.problem, self.d, self.scale, self.rtol = problem, d, scale, rtol
+        self.counters = counters
+        self.sigma = {s: float(np.std(d.measured[s])) for s in problem.signals}
+        self.size = sum(d.measured[s].size for s in problem.signals)
 
-    t_begin = time.perf_counter()
-    problem = problem or make_problem(start, stage, free, fix)
-    check_record(record, problem.signals, len(problem.free))
-    data = _prepare(record, problem, fit_rate)
-    names = problem.free
-    p0 = np.array([getattr(start, n) for n in names], dtype=float)
+    def __call__(self, x) -> np.ndarray:
+        problem, d, counters = self.problem, self.d, self.counters
+        values = dict(zip(problem.free, (x * self.scale).tolist()))
+        t0 = time.perf_counter()
+        try:
+            params = _apply(problem, values)
+            sim = simulate_signals(params, problem, d, self.rtol)
+        except (ParameterError, InputError, ArithmeticError, ValueError) as exc:
+            counters["failed"] += 1
+            counters["last_failure"] = str(exc)
+            return np.full(self.size, _PENALTY)
+        finally:
+            counters["simulate_s"] += time.perf_counter() - t0
+            counters["evaluations"] += 1
+        res = np.concatenate([(sim[s] - d.measured[s]) / self.sigma[s]
+                              for s in problem.signals])
+        return np.where(np.isfinite(res), res, _PENALTY)
+
+
+def _scaling(names, p0: np.ndarray):
+    """Scales (|start|, or a typical value for a start of 0) and the scaled bounds:
+    positive parameters above 1/1000 of their start, the friction levels and damping
+    >= 0, the asymmetries dT_su, db_u signed."""
     scale = np.array([abs(v) if v != 0 else TYPICAL.get(n, 1.0) for n, v in zip(names, p0)])
-    # scaled bounds: positive parameters above 1/1000 of their start, the friction
-    # levels and damping >= 0, the asymmetries dT_su, db_u signed
     lower = np.array([1e-3 if n in POSITIVE else (-np.inf if n in ("dT_su", "db_u") else 0.0)
                       for n in names])
     upper = np.full(len(names), np.inf)
-    x0 = np.clip(p0 / scale, lower, upper)
-    counters = {"simulate_s": 0.0, "evaluations": 0, "failed": 0}
+    return scale, lower, upper
 
-    def make_residuals(d: _Data):
-        sigma = {s: float(np.std(d.measured[s])) for s in problem.signals}
-        n_res = sum(d.measured[s].size for s in problem.signals)
 
-        def residuals(x):
-            values = dict(zip(names, (x * scale).tolist()))
-            t0 = time.perf_counter()
-            try:
-                params = _apply(problem, values)
-                sim = simulate_signals(params, problem, d, rtol)
-            except (ParameterError, InputError, ArithmeticError, ValueError) as exc:
-                counters["failed"] += 1
-                counters["last_failure"] = str(exc)
-                return np.full(n_res, _PENALTY)
-            finally:
-                counters["simulate_s"] += time.perf_counter() - t0
-                counters["evaluations"] += 1
-            res = np.concatenate([(sim[s] - d.measured[s]) / sigma[s]
-                                  for s in problem.signals])
-            return np.where(np.isfinite(res), res, _PENALTY)
+def _horizons(t: np.ndarray) -> list[float]:
+    """Fitting horizons (s) before the whole record: 10 s, 20 s, ... while shorter than
+    the record by more than a quarter of the horizon."""
+    horizons = []
+    h = HORIZON_START_S
+    while t[0] + h < t[-1] - 0.25 * h:
+        horizons.append(h)
+        h *= 2.0
+    return horizons
 
-        return residuals, n_res
+
+def _least_squares(record: Record, problem: Problem, data: _Data, fit_rate: float, x0, scale,
+                   bounds, rtol: float, max_iterations: int, counters: dict):
+    """The optimum (scipy's OptimizeResult) on ``data`` (the whole record at ``fit_rate``)
+    and the evaluations it took there: growing horizons first, then restarts while they
+    lower the cost."""
+    from scipy.optimize import least_squares
 
     def solve(d: _Data, x_start, budget: int):
-        fun, _ = make_residuals(d)
-        return least_squares(fun, x_start, bounds=(lower, upper), method="trf", x_scale=1.0,
-                             diff_step=1e-4, ftol=1e-10, xtol=1e-8, gtol=1e-10,
-                             max_nfev=budget)
+        return least_squares(_Residuals(problem, d, scale, rtol, counters), x_start,
+                             bounds=bounds, method="trf", x_scale=1.0, diff_step=1e-4,
+                             ftol=1e-10, xtol=1e-8, gtol=1e-10, max_nfev=budget)
 
-    t_fit = time.perf_counter()
     # growing horizons: the simulation-error cost of a long record is rugged far from the
     # optimum (stick-slip shifts accumulate), so fit the first 10 s, then 20 s, ... and
     # start each from the last
-    horizons = []
-    h = HORIZON_START_S
-    while record.t[0] + h < record.t[-1] - 0.25 * h:
-        horizons.append(h)
-        h *= 2.0
-    for h in horizons:
+    for h in _horizons(record.t):
         part = _prepare(_truncate(record, record.t[0] + h), problem, fit_rate)
         x0 = solve(part, x0, max_iterations).x
     sol = solve(data, x0, max_iterations)
@@ -575,7 +578,99 @@ def fit(record: Record, start: RigParameters, stage: str | None = None, free=Non
             sol = again
         if not improved:
             break
-    n_res = make_residuals(data)[1]
+    return sol, nfev
+
+
+@dataclass
+class _Statistics:
+    """Standard errors s^2 (J^T J)^-1 at the optimum, from the scaled Jacobian back to SI:
+    covariance, standard errors, correlation, condition number of the scaled J^T J."""
+
+    cov: np.ndarray
+    std: np.ndarray
+    corr: np.ndarray
+    cond: float
+
+
+def _statistics(jac: np.ndarray, cost: float, n_res: int, scale: np.ndarray) -> _Statistics:
+    dof = max(n_res - scale.size, 1)
+    s2 = cost / dof
+    _, sv, Vt = np.linalg.svd(jac, full_matrices=False)
+    cond = float((sv[0] / sv[-1]) ** 2) if sv[-1] > 0 else math.inf
+    inv = (Vt.T / np.where(sv > 0, sv, np.inf) ** 2) @ Vt
+    cov = s2 * inv * np.outer(scale, scale)
+    std = np.sqrt(np.clip(np.diag(cov), 0.0, None))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        corr = cov / np.outer(std, std)
+    return _Statistics(cov, std, corr, cond)
+
+
+def _identifiability(names, stats: _Statistics, scale: np.ndarray) -> list[str]:
+    """Reasons the data do not determine the parameters: strongly correlated pairs that
+    are also poorly determined (a well determined pair may be correlated: k_theta and J_A
+    are, at 1e-5 relative error), an ill-conditioned J^T J, large standard errors."""
+    reasons = []
+    corr = stats.corr
+    rel_std = stats.std / scale
+    off = np.abs(np.nan_to_num(corr, nan=1.0) - np.eye(len(names)))
+    pairs = [(i, j) for i in range(len(names)) for j in range(i + 1, len(names))
+             if off[i, j] > CORRELATION_MAX
+             and max(rel_std[i], rel_std[j]) > RELATIVE_STD_CORRELATED]
+    if stats.cond > CONDITION_MAX or pairs:
+        i, j = max(pairs, key=lambda ij: off[ij]) if pairs else \
+            np.unravel_index(np.argmax(off), off.shape)
+        pair = f"{names[i]} and {names[j]} (correlation {corr[i, j]:.6f})" if i != j \
+            else names[i]
+        reasons.append(f"the data cannot tell the parameters apart: {pair}, condition "
+                       f"number of J^T J {stats.cond:.3g}; fix one of them (--fix)")
+    loose = [n for n, r in zip(names, rel_std) if not r <= RELATIVE_STD_MAX]
+    if loose:
+        reasons.append("the data do not determine " + ", ".join(
+            f"{n} (std error {s:.3g}, {100 * r:.0f} % of its scale)"
+            for n, s, r in zip(names, stats.std.tolist(), rel_std) if n in loose))
+    return reasons
+
+
+def _solver_reasons(sol, names, values: dict, max_iterations: int) -> list[str]:
+    """Reasons from the solver's end: the iteration limit, a failure, bounds reached."""
+    reasons = []
+    if sol.status == 0:
+        reasons.append(f"the iteration limit ({max_iterations} evaluations) was reached "
+                       f"before convergence")
+    elif sol.status < 0:
+        reasons.append(f"least_squares failed: {sol.message}")
+    on_bound = [n for n, a in zip(names, sol.active_mask) if a != 0]
+    if on_bound:
+        reasons.append(f"parameter(s) {', '.join(on_bound)} ended on a bound "
+                       f"({', '.join(f'{n} = {values[n]:.4g}' for n in on_bound)})")
+    return reasons
+
+
+def fit(record: Record, start: RigParameters, stage: str | None = None, free=None, fix=None,
+        fit_rate: float = DEFAULT_FIT_RATE_HZ, rtol: float = DEFAULT_RTOL,
+        r2_min: float | None = None, max_iterations: int = DEFAULT_MAX_ITERATIONS,
+        problem: Problem | None = None) -> FitResult:
+    """Nonlinear least squares of the stage's model against ``record`` (section 3.3.1).
+
+    Free parameters are scaled by their start values (x = p / |p_start|) and bounded
+    by physical positivity; the residual is (simulated - measured) / std(measured) per
+    signal, at ``fit_rate`` Hz. ``r2_min``: the R^2 every signal must reach (default
+    :data:`DEFAULT_R2_MIN` per signal). Returns a :class:`FitResult`; check ``converged``.
+    """
+    t_begin = time.perf_counter()
+    problem = problem or make_problem(start, stage, free, fix)
+    check_record(record, problem.signals, len(problem.free))
+    data = _prepare(record, problem, fit_rate)
+    names = problem.free
+    p0 = np.array([getattr(start, n) for n in names], dtype=float)
+    scale, lower, upper = _scaling(names, p0)
+    x0 = np.clip(p0 / scale, lower, upper)
+    counters = {"simulate_s": 0.0, "evaluations": 0, "failed": 0}
+
+    t_fit = time.perf_counter()
+    sol, nfev = _least_squares(record, problem, data, fit_rate, x0, scale, (lower, upper),
+                               rtol, max_iterations, counters)
+    n_res = sum(data.measured[s].size for s in problem.signals)
     fit_s = time.perf_counter() - t_fit
     values = dict(zip(names, (sol.x * scale).tolist()))
     reasons = []
@@ -588,46 +683,9 @@ def fit(record: Record, start: RigParameters, stage: str | None = None, free=Non
     r2 = {s: r_squared(data.measured[s], sim[s]) for s in problem.signals}
     index = {s: float(np.sum((sim[s] - data.measured[s]) ** 2)) for s in problem.signals}
     cost = float(np.sum(sol.fun ** 2))
-    # standard errors s^2 (J^T J)^-1, in the scaled variables then back to SI
-    J = sol.jac
-    dof = max(n_res - len(names), 1)
-    s2 = cost / dof
-    U, sv, Vt = np.linalg.svd(J, full_matrices=False)
-    cond = float((sv[0] / sv[-1]) ** 2) if sv[-1] > 0 else math.inf
-    inv = (Vt.T / np.where(sv > 0, sv, np.inf) ** 2) @ Vt
-    cov = s2 * inv * np.outer(scale, scale)
-    std = np.sqrt(np.clip(np.diag(cov), 0.0, None))
-    with np.errstate(invalid="ignore", divide="ignore"):
-        corr = cov / np.outer(std, std)
-    std_errors = dict(zip(names, std.tolist()))
-    if sol.status == 0:
-        reasons.append(f"the iteration limit ({max_iterations} evaluations) was reached "
-                       f"before convergence")
-    elif sol.status < 0:
-        reasons.append(f"least_squares failed: {sol.message}")
-    on_bound = [n for n, a in zip(names, sol.active_mask) if a != 0]
-    if on_bound:
-        reasons.append(f"parameter(s) {', '.join(on_bound)} ended on a bound "
-                       f"({', '.join(f'{n} = {values[n]:.4g}' for n in on_bound)})")
-    # identifiability: strongly correlated pairs that are also poorly determined (a well
-    # determined pair may be correlated: k_theta and J_A are, at 1e-5 relative error)
-    rel_std = std / scale
-    off = np.abs(np.nan_to_num(corr, nan=1.0) - np.eye(len(names)))
-    pairs = [(i, j) for i in range(len(names)) for j in range(i + 1, len(names))
-             if off[i, j] > CORRELATION_MAX
-             and max(rel_std[i], rel_std[j]) > RELATIVE_STD_CORRELATED]
-    if cond > CONDITION_MAX or pairs:
-        i, j = max(pairs, key=lambda ij: off[ij]) if pairs else \
-            np.unravel_index(np.argmax(off), off.shape)
-        pair = f"{names[i]} and {names[j]} (correlation {corr[i, j]:.6f})" if i != j \
-            else names[i]
-        reasons.append(f"the data cannot tell the parameters apart: {pair}, condition "
-                       f"number of J^T J {cond:.3g}; fix one of them (--fix)")
-    loose = [n for n, r in zip(names, rel_std) if not r <= RELATIVE_STD_MAX]
-    if loose:
-        reasons.append("the data do not determine " + ", ".join(
-            f"{n} (std error {std_errors[n]:.3g}, {100 * r:.0f} % of its scale)"
-            for n, r in zip(names, rel_std) if n in loose))
+    stats = _statistics(sol.jac, cost, n_res, scale)
+    reasons += _solver_reasons(sol, names, values, max_iterations)
+    reasons += _identifiability(names, stats, scale)
     for s in problem.signals:
         need = DEFAULT_R2_MIN[s] if r2_min is None else r2_min
         if not r2[s] >= need:
@@ -635,12 +693,13 @@ def fit(record: Record, start: RigParameters, stage: str | None = None, free=Non
     if counters["failed"] and cost >= _PENALTY ** 2:
         reasons.append(f"every simulation failed: {counters.get('last_failure')}")
     return FitResult(
-        problem=problem, parameters=fitted, values=values, std_errors=std_errors,
+        problem=problem, parameters=fitted, values=values,
+        std_errors=dict(zip(names, stats.std.tolist())),
         start_values=dict(zip(names, p0.tolist())), r2=r2, cost=cost, index=index,
         converged=not reasons, reasons=reasons, status=int(sol.status), message=sol.message,
         nfev=nfev, n_samples=int(data.t.size), elapsed_s=time.perf_counter() - t_begin,
         correlation=[[None if not np.isfinite(c) else round(float(c), 6) for c in row]
-                     for row in corr],
+                     for row in stats.corr],
         times={"fit_s": fit_s, "simulate_s": counters["simulate_s"],
                "simulations": counters["evaluations"]},
         data=data, simulated=sim)
