@@ -21,12 +21,28 @@ ROS = ("rclpy", "std_msgs", "sensor_msgs", "geometry_msgs", "rosgraph_msgs",
        "diagnostic_msgs", "std_srvs", "builtin_interfaces", "rcl_interfaces")
 
 
-def lint_imports(cwd: Path) -> subprocess.CompletedProcess:
+def env_with_path(path: Path) -> dict:
+    """The environment with PYTHONPATH ``path``, without the ROS wheels' bootstrap
+    variables (stale ones from another python break this one)."""
     env = {k: v for k, v in os.environ.items()
            if k not in ("_ROS_WHEELS_BOOTSTRAP_COMPLETE", "LD_LIBRARY_PATH")}
-    env["PYTHONPATH"] = str(cwd)
-    return subprocess.run([str(LINT_IMPORTS), "--no-cache", "--no-logo"], cwd=cwd, env=env,
-                          capture_output=True, text=True, timeout=120)
+    env["PYTHONPATH"] = str(path)
+    return env
+
+
+def lint_imports(cwd: Path) -> subprocess.CompletedProcess:
+    return subprocess.run([str(LINT_IMPORTS), "--no-cache", "--no-logo"], cwd=cwd,
+                          env=env_with_path(cwd), capture_output=True, text=True, timeout=120)
+
+
+@pytest.fixture
+def tree_copy(tmp_path) -> Path:
+    """A copy of the drill_sim tree and .importlinter that keeps the contract."""
+    shutil.copytree(Path(drill_sim.__file__).parent, tmp_path / "drill_sim",
+                    ignore=shutil.ignore_patterns("__pycache__"))
+    shutil.copy(ROOT / ".importlinter", tmp_path / ".importlinter")
+    assert lint_imports(tmp_path).returncode == 0
+    return tmp_path
 
 
 def contracts() -> configparser.ConfigParser:
@@ -72,31 +88,30 @@ VIOLATIONS = {
     "cli": ("simulate/_violation.py", "from drill_sim.cli.common import parse_float\n",
             ["Library modules do not import the command line", "drill_sim.simulate._violation",
              "drill_sim.cli.common"]),
+    "argparse": ("equilibria/_violation.py",
+                 "import argparse\n\n\ndef solve(args: argparse.Namespace):\n"
+                 "    return getattr(args, 'voltage', None)\n",
+                 ["Library modules do not import the command line",
+                  "drill_sim.equilibria._violation", "argparse"]),
 }
 
 
 @pytest.mark.parametrize("kind", sorted(VIOLATIONS))
-def test_the_contract_fails_on_a_core_module_importing_ros_drill_rig_or_the_cli(tmp_path,
+def test_the_contract_fails_on_a_core_module_importing_ros_drill_rig_or_the_cli(tree_copy,
                                                                                kind):
-    shutil.copytree(Path(drill_sim.__file__).parent, tmp_path / "drill_sim",
-                    ignore=shutil.ignore_patterns("__pycache__"))
-    shutil.copy(ROOT / ".importlinter", tmp_path / ".importlinter")
+    """Also on one that parses a command line itself (argparse)."""
     path, text, fragments = VIOLATIONS[kind]
-    assert lint_imports(tmp_path).returncode == 0      # the copy itself is clean
-    (tmp_path / "drill_sim" / path).write_text(text)
-    proc = lint_imports(tmp_path)
+    (tree_copy / "drill_sim" / path).write_text(text)
+    proc = lint_imports(tree_copy)
     assert proc.returncode != 0
     for fragment in fragments:
         assert fragment in proc.stdout, proc.stdout
 
 
-def test_the_layers_contract_fails_on_an_import_upwards(tmp_path):
-    shutil.copytree(Path(drill_sim.__file__).parent, tmp_path / "drill_sim",
-                    ignore=shutil.ignore_patterns("__pycache__"))
-    shutil.copy(ROOT / ".importlinter", tmp_path / ".importlinter")
-    (tmp_path / "drill_sim" / "model" / "_violation.py").write_text(
+def test_the_layers_contract_fails_on_an_import_upwards(tree_copy):
+    (tree_copy / "drill_sim" / "model" / "_violation.py").write_text(
         "from drill_sim.simulate.simulator import simulate\n")
-    proc = lint_imports(tmp_path)
+    proc = lint_imports(tree_copy)
     assert proc.returncode != 0
     assert "drill_sim.model is not allowed to import drill_sim.simulate" in proc.stdout
     assert "drill_sim.model._violation -> drill_sim.simulate.simulator" in proc.stdout
@@ -189,11 +204,9 @@ print(len(names), "modules;", "loaded:", ",".join(loaded) or "none")
 
 
 def test_importing_every_drill_sim_module_pulls_in_no_ros():
-    env = {k: v for k, v in os.environ.items()
-           if k not in ("_ROS_WHEELS_BOOTSTRAP_COMPLETE", "LD_LIBRARY_PATH")}
-    env["PYTHONPATH"] = str(ROOT)
     proc = subprocess.run([sys.executable, "-c", NO_ROS_SCRIPT, ",".join(("drill_rig",) + ROS)],
-                          cwd=ROOT, env=env, capture_output=True, text=True, timeout=120)
+                          cwd=ROOT, env=env_with_path(ROOT), capture_output=True, text=True,
+                          timeout=120)
     assert proc.returncode == 0, proc.stderr
     count, _, loaded = proc.stdout.strip().partition(" modules; loaded: ")
     # every file but drill_sim/__init__.py and __main__.py is one module of the walk
