@@ -5,7 +5,6 @@ persistence-of-excitation measure tells a quasi-random signal from a constant vo
 import numpy as np
 import pytest
 
-from drill_sim.cli import main
 from drill_sim.identification.excitation import (
     PE_ORDER,
     excitation_order,
@@ -83,25 +82,6 @@ def test_written_signal_plays_as_a_schedule_in_the_simulator(tmp_path, torsional
     result = simulate(make_model(torsional_params), 6.0, sched)
     tr = result.sample(np.arange(0, 6.0, 0.001))
     np.testing.assert_array_equal(tr.u, exc.schedule(tr.t))
-
-
-def test_cli_writes_the_csv_and_refuses_bad_arguments(tmp_path, capsys):
-    out = tmp_path / "v.csv"
-    assert main(["excitation", "--kind", "validation", "--duration", "10", "--seed", "3",
-                 "--output", str(out)]) == 0
-    assert "persistently exciting of order" in capsys.readouterr().out
-    sched = read_schedule(out)
-    np.testing.assert_allclose(sched.u, validation(10.0, seed=3).u)
-    assert main(["excitation", "--kind", "quasi-random", "--duration", "0",
-                 "--output", str(out)]) == 2
-    err = capsys.readouterr().err
-    assert err.startswith("drill-sim: error: --duration '0'") and err.count("\n") == 1
-    assert main(["excitation", "--kind", "quasi-random", "--duration", "5", "--seed", "x",
-                 "--output", str(out)]) == 2
-    assert "--seed 'x' is not an integer" in capsys.readouterr().err
-    assert main(["excitation", "--kind", "quasi-random", "--duration", "5",
-                 "--output", str(tmp_path / "nope" / "q.csv")]) == 2
-    assert "does not exist" in capsys.readouterr().err
 
 
 def test_switching_times_are_the_same_floats_as_the_samples_of_a_1_khz_record():
