@@ -117,6 +117,13 @@ def test_the_layers_contract_fails_on_an_import_upwards(tree_copy):
     assert "drill_sim.model._violation -> drill_sim.simulate.simulator" in proc.stdout
 
 
+def test_the_package_itself_does_not_import_the_cli():
+    """The no-cli contract names the subpackages; drill_sim/__init__.py is checked here."""
+    graph = grimp.build_graph("drill_sim", cache_dir=None)
+    imported = graph.find_modules_directly_imported_by("drill_sim")
+    assert imported and not [m for m in imported if m.startswith("drill_sim.cli")], imported
+
+
 def import_cycles(graph) -> list[list[str]]:
     """The strongly connected components of more than one module (Tarjan, iterative)."""
     modules = sorted(graph.modules)
