@@ -136,7 +136,7 @@ def _fallback_branches(params, model_rows, th):
     the same plan (simulate_plan, up sweep) as a periodic branch."""
     import numpy as np
 
-    from drill_sim.bifurcation.results import Branch, BranchPoint
+    from drill_sim.continuation.results import Branch, BranchPoint
     from drill_sim.equilibria.points import equilibria
 
     pts = []

@@ -166,8 +166,10 @@ def import_cycles(graph) -> list[list[str]]:
 
 
 def test_no_import_cycle_among_the_drill_sim_modules():
-    """grimp sees the imports inside functions too, so a cycle cannot hide there."""
-    graph = grimp.build_graph("drill_sim", cache_dir=None)
+    """grimp sees the imports inside functions too, so a cycle cannot hide there; imports
+    made only for type annotations (under ``if TYPE_CHECKING:``) never run and do not
+    count."""
+    graph = grimp.build_graph("drill_sim", cache_dir=None, exclude_type_checking_imports=True)
     cycles = import_cycles(graph)
     described = []
     for component in cycles:

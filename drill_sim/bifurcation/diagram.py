@@ -28,8 +28,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from drill_sim.bifurcation import types as bifurcation_types
-from drill_sim.bifurcation.results import Bifurcation, Branch, BranchPoint
+from drill_sim.continuation import bifurcation_types
+from drill_sim.continuation.results import Bifurcation, Branch, BranchPoint
 from drill_sim.equilibria.branches import (
     BranchError,
     EquilibriumAnalysis,
@@ -620,7 +620,8 @@ def _label(bifs: list[Bifurcation], hopf_before: int = 0) -> None:
     """Letters as in figures 4.9/5.6: Hopf points B, C, F, G, ... (``hopf_before``: Hopf
     points below the range, so a partial diagram keeps the letters); discontinuous folds
     D, E, then smooth folds of periodic branches H, ...; the rest numbered (PD1, ...).
-    Each type's rank and prefix are registered in :mod:`drill_sim.bifurcation.types`."""
+    Each type's rank and prefix are registered in
+    :mod:`drill_sim.continuation.bifurcation_types`."""
     hopf = iter(HOPF_LETTERS[hopf_before:])
     other = iter(OTHER_LETTERS)
     counts: dict[str, int] = {}

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from drill_sim.bifurcation.types import marker_of
+from drill_sim.continuation.bifurcation_types import marker_of
 from drill_sim.io.plotting import _pyplot
 
 VARIANT_COLORS = ("0.55", "tab:blue", "tab:green", "tab:orange", "tab:purple", "tab:cyan")
@@ -176,7 +176,7 @@ class _Window:
     """The part of a diagram inside x0 <= p <= x1 (for the inset)."""
 
     def __init__(self, diagram, x0, x1):
-        from drill_sim.bifurcation.results import Branch
+        from drill_sim.continuation.results import Branch
 
         self.branches = []
         for b in diagram.branches:

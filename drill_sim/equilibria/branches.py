@@ -27,7 +27,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.optimize import brentq
 
-from drill_sim.continuation import ContinuationSettings, ConvergenceError, continue_branch
+from drill_sim.continuation.engine import ContinuationSettings, ConvergenceError, continue_branch
 from drill_sim.equilibria.hopf import HopfData, lyapunov_coefficient
 from drill_sim.equilibria.points import equilibria, whirl_denominator, whirl_torque
 from drill_sim.equilibria.stability import (
@@ -233,7 +233,7 @@ def find_events(curve: _Curve, samples: EquilibriumCurve,
     right half-plane changes the counts by (-2, +2): no bifurcation.
 
     ``tests``: further bifurcation types with a test on equilibrium curves (objects with
-    ``name``, ``curve_test`` and ``record`` as :class:`drill_sim.bifurcation.types.
+    ``name``, ``curve_test`` and ``record`` as :class:`drill_sim.continuation.bifurcation_types.
     BifurcationType`; the diagram passes the registered ones), located by Brent.
     """
     sig = _signature(samples.eigenvalues)

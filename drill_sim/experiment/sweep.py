@@ -464,8 +464,8 @@ def plot_experiment(rows, path: str | Path, diagram=None, branches=None, title: 
 
     ``diagram``: a ``drill_sim.bifurcation.diagram.Diagram``; the plot is then drawn by
     ``drill_sim.bifurcation.plot.plot_diagram`` with these rows overlaid. ``branches``:
-    a list of ``drill_sim.bifurcation.results.Branch`` drawn under the points instead (stable solid,
-    unstable dashed) -- the fallback when no diagram is computed.
+    a list of ``drill_sim.continuation.results.Branch`` drawn under the points instead (stable
+    solid, unstable dashed) -- the fallback when no diagram is computed.
     """
     rows = list(rows)
     if diagram is not None:

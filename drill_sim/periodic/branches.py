@@ -28,7 +28,7 @@ Along a branch (each *signature*, i.e. event sequence, separately):
   (docs/periodic-orbits.md).
 
 The test functions of fold, period doubling and Neimark-Sacker points and what each
-records are declared once, with the other types, in :mod:`drill_sim.bifurcation.types`.
+records are declared once, with the other types, in :mod:`drill_sim.continuation.bifurcation_types`.
 """
 
 from __future__ import annotations
@@ -39,9 +39,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from drill_sim.bifurcation import types as bifurcation_types
-from drill_sim.bifurcation.results import Bifurcation, Branch, BranchPoint
-from drill_sim.continuation import (
+from drill_sim.continuation import bifurcation_types
+from drill_sim.continuation.engine import (
     BranchSwitchError,
     ContinuationSettings,
     ConvergenceError,
@@ -51,6 +50,7 @@ from drill_sim.continuation import (
     null_vector,
     switch_branch,
 )
+from drill_sim.continuation.results import Bifurcation, Branch, BranchPoint
 from drill_sim.model.models import make_model
 from drill_sim.model.parameters import RigParameters
 from drill_sim.periodic.shooting import (
@@ -355,7 +355,7 @@ class _Wrapped:
 
     def tests(self, X, J, info, data):
         """The test functions of the registered periodic bifurcation types
-        (:mod:`drill_sim.bifurcation.types`)."""
+        (:mod:`drill_sim.continuation.bifurcation_types`)."""
         return bifurcation_types.periodic_tests(self.p, X, J, info, data)
 
     def max_step(self, point) -> float:
@@ -581,7 +581,7 @@ def _near_grazing(prob, point) -> bool:
 
 def _record_zero(sys, prob, z, bi, out, settings, direction, p_range, depth):
     """Record a located zero of a test function as the bifurcation its registered type
-    says (:func:`drill_sim.bifurcation.types.record_fields`); at a period doubling,
+    says (:func:`drill_sim.continuation.bifurcation_types.record_fields`); at a period doubling,
     switch onto the doubled branch."""
     pt = z.point
     fields = bifurcation_types.record_fields(z.name, pt, _where(sys, pt.p))

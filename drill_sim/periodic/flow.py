@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from drill_sim.continuation import EvaluationError
+from drill_sim.continuation.engine import EvaluationError
 from drill_sim.model.inputs import Voltage
 from drill_sim.model.models import RigModel
 from drill_sim.simulate.simulator import SimulationError, Simulator

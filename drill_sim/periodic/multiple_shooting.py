@@ -56,7 +56,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from drill_sim.continuation import ContinuationSettings, ConvergenceError, EvaluationError, newton
+from drill_sim.continuation.engine import (
+    ContinuationSettings,
+    ConvergenceError,
+    EvaluationError,
+    newton,
+)
 from drill_sim.model.models import RigModel
 from drill_sim.periodic.floquet import Monodromy
 from drill_sim.periodic.flow import FD_STEP, SHOOTING_RTOL, Flow, Run, ShootingError, free_indices

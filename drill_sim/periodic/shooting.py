@@ -33,7 +33,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from drill_sim.continuation import (
+from drill_sim.continuation.engine import (
     ContinuationSettings,
     ConvergenceError,
     EvaluationError,

@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from drill_sim.bifurcation.results import Branch, BranchPoint
+from drill_sim.continuation.results import Branch, BranchPoint
 from drill_sim.experiment.sweep import (
     CSV_COLUMNS,
     LOW_VOLTAGE,

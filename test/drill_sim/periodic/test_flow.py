@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from drill_sim import make_model
-from drill_sim.continuation import EvaluationError
+from drill_sim.continuation.engine import EvaluationError
 from drill_sim.periodic.flow import SHOOTING_RTOL, Flow, analysis_voltage, free_indices
 
 

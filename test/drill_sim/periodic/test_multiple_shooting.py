@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from known_models import HopfNormalForm, RepellingCycle
 
-from drill_sim.continuation import ContinuationSettings, continue_branch
+from drill_sim.continuation.engine import ContinuationSettings, continue_branch
 from drill_sim.periodic.floquet import Monodromy
 from drill_sim.periodic.multiple_shooting import (
     MultipleShootingProblem,

@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from drill_sim.continuation import (
+from drill_sim.continuation.engine import (
     BranchSwitchError,
     ContinuationSettings,
     ConvergenceError,

@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from drill_sim.bifurcation import types as bifurcation_types
+from drill_sim.continuation import bifurcation_types
 
 BRANCH_KINDS = ("equilibrium", "periodic")
 
@@ -98,7 +98,7 @@ class Branch:
 class Bifurcation:
     """A located bifurcation point at parameter value ``p``.
 
-    ``type``: a name registered in :mod:`drill_sim.bifurcation.types`; ``subtype``
+    ``type``: a name registered in :mod:`drill_sim.continuation.bifurcation_types`; ``subtype``
     refines it, e.g. hopf: "subcritical" | "supercritical" | "degenerate"."""
 
     type: str

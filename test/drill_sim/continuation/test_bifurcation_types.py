@@ -5,10 +5,10 @@ import json
 import numpy as np
 import pytest
 
-from drill_sim.bifurcation import types
 from drill_sim.bifurcation.diagram import compute_diagram
 from drill_sim.bifurcation.plot import _draw, plot_diagram
-from drill_sim.bifurcation.results import Bifurcation
+from drill_sim.continuation import bifurcation_types as types
+from drill_sim.continuation.results import Bifurcation
 from drill_sim.io.plotting import _pyplot
 
 
