@@ -412,8 +412,8 @@ def main(argv=None) -> int:
         overrides["config"] = args.config
     if args.sim_time or any("sim_time:=true" in a.lower() for a in ros_args):
         use_profile()      # unpaced sim time waits for acknowledgements: fast heartbeats
-    # the events executor: the pace subscription (one message per filtered sample) through
-    # the single-threaded executor held the plant at ~0.8x real time (bench/bench_plant.py)
+    # the events executor: the pace subscription delivers one message per filtered sample,
+    # more than the single-threaded executor dispatches at simulated-time rates
     return run_node(lambda: PlantNode(params, overrides), "drill_rig_plant", ros_args,
                     executor="events")
 

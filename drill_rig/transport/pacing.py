@@ -30,7 +30,7 @@ BATCH_WALL_S = 0.02   # a timer callback works at most this long before yielding
 CHUNK_WALL_S = 0.01   # paced: the ticks of this much wall time per batch
 ACK_BATCH = 200       # unpaced: ticks per batch (the pace is checked between batches)
 #: unpaced: ticks published between waits for the acknowledgements (far below the
-#: writers' queue depth; a wait per batch stalled the plant ~15 % of the time at 5x)
+#: writers' queue depth, and rare enough that the waits do not dominate the batches)
 ACK_EVERY = 1000
 MAX_LAG_S = 0.5       # paced: further behind than this (scaled by the factor), drop the lag
 PACE_STALL_S = 2.0    # wall s without progress of a follower before going on alone

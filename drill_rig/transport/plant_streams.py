@@ -23,8 +23,8 @@ import numpy as np
 from drill_rig import interface
 from drill_rig.transport import cdr
 
-#: applied_voltage is published when it changes and at least this often (plant s): one
-#: message per tick would be a seventh of a tick's messages for a value constant for seconds
+#: applied_voltage is published when it changes and at least this often (plant s): it is
+#: constant for seconds, and the zero-order hold of the readers keeps every tick's value
 APPLIED_KEEPALIVE_S = 0.1
 CLOCK_HZ = 100.0      # /clock messages per second of plant time in simulated-time mode
 _CLOCK_CDR = struct.Struct("<4siI")   # rosgraph_msgs/Clock: encapsulation, sec, nanosec

@@ -17,9 +17,8 @@ timestamp of the publish call and the DDS reception time, both wall clock, ns),
 :meth:`RawReader.for_topic` takes the message class and QoS from the topic table
 (``drill_sim.io.topics``).
 
-Measured here (bench/bench_ros_throughput.py prints the CPU per process): the recorder's
-main thread spent ~20 us per message through EventsExecutor callbacks, ~10 us polling
-(most of the rest is the rmw take itself, ~7 us, the same through rclpy or ctypes).
+Polling costs about half the CPU per message of an executor callback
+(``bench/bench_ros_throughput.py --threads`` prints the CPU per process and thread).
 """
 
 from __future__ import annotations

@@ -195,20 +195,13 @@ def default_periodic_settings(model: str = "torsional"):
 
     For the full model the cascade is followed from the first period doubling of each
     branch only (p4 folds back and forth through four PDs between 8.74 and 8.84 V; the
-    later ones are located and listed, not switched onto), and the step grows after up
-    to 5 corrector iterations (of at most 8): 120 points of its p4 then reach 9.104 V
-    instead of 8.931 V (past the same folds and period doublings, located to 1e-7 V;
-    ``bench/bench_full_periodic.py --range 8.72 12 --max-points 120`` with and without
-    ``--easy 5 --max-iter 8``: 2931 flow runs instead of 2354 for the longer arc). The torsional
-    diagram keeps 4 of 7: with the longer steps its p2 has so few points that the
-    orbit simulated at 0.93 V is no longer recognised as lying on it (period
-    interpolated along the branch, 1 %) and is continued again as a branch of its own.
-
-    The full model's shooting runs use rtol ``FULL_RTOL`` (1e-8) instead of 1e-10: a run
-    of its orbits takes about 0.6 of the time, and the cascade is the same to the digits
-    printed (``bench/bench_full_periodic.py --range 8.72 8.755 --doublings 3 --easy 5
-    --max-iter 8 --rtol 1e-8`` and ``--rtol 1e-10``: period doublings at 8.7450005,
-    8.7489304, 8.7497886 V, periods to 1e-8 s, the same 1310 flow runs)."""
+    later ones are located and listed, not switched onto), the step grows after up to 5
+    corrector iterations (of at most 8), so one segment covers the cascade and its folds,
+    and the shooting runs use rtol ``FULL_RTOL`` (1e-8), which locates the same period
+    doublings as 1e-10 to 1e-7 V in less time (docs/performance.md;
+    ``bench/bench_full_periodic.py`` compares the settings). The torsional diagram keeps
+    the default steps: with longer ones its p2 has so few points that the orbit simulated
+    at 0.93 V is no longer recognised as lying on it and is continued again."""
     from drill_sim.periodic.branches import PeriodicSettings
 
     longer = ({"easy": 5, "max_iter": 8, "doublings_per_branch": 1, "rtol": FULL_RTOL}

@@ -379,8 +379,8 @@ def _simulate_levels(model, schedule: VoltageSchedule, t0: float, t1: float, y0,
     constant level at a time (as the ROS plant drives it).
 
     Same phases and events; each phase sees a constant voltage, so the right-hand
-    side does not look the level up in the schedule at every call (which took about
-    70 % of a schedule run's time).
+    side does not look the level up in the schedule at every call (a look-up per call
+    would dominate the run).
     """
     from drill_sim.model.inputs import Voltage
     from drill_sim.simulate.simulator import SimulationResult, Simulator

@@ -1,7 +1,7 @@
 """Period and extremes of a simulated stick-slip limit cycle, from the event log.
 
 For an orbit with a stick phase the stick onsets of the lower disc are a
-Poincare section (methods-notes): the period is the time between the last
+Poincare section (docs/periodic-orbits.md): the period is the time between the last
 two, located by the simulator to its event tolerance, and the extremes of
 omega_l over that last period are refined on the dense output.
 """

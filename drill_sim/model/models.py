@@ -1,7 +1,7 @@
 """The two rig models: torsional (4.1) and torsional + lateral (5.1).
 
 Both are written with the lower-disc speed omega_l = omega_u + d(alpha)/dt as
-a state instead of d(alpha)/dt (equivalent, model-notes), plus theta_u so the
+a state instead of d(alpha)/dt (equivalent, docs/model.md), plus theta_u so the
 encoders can be simulated:
 
 * :class:`TorsionalModel` (4.1), state ``[theta_u, alpha, omega_u, omega_l]``::
@@ -23,7 +23,7 @@ encoders can be simulated:
 
 A *mode* says which discs stick: ``s_u``/``s_l`` are +1/-1 (slipping with
 that sign) or 0 (stuck: the speed is exactly 0 and the friction torque is
-the holding torque, the unknown of the constrained dynamics, model-notes).
+the holding torque, the unknown of the constrained dynamics, docs/thesis-reading.md).
 ``fixed`` says whether the lateral constraints are locked.
 """
 
@@ -222,7 +222,7 @@ class FullModel(RigModel):
 
     def lower_holding_torque(self, y, u, s_u, fixed=False, xp=math):
         """Friction torque that keeps omega_l = 0, from the mass-matrix system with
-        T_fl as unknown and d(omega_l)/dt = 0 as extra equation (model-notes)."""
+        T_fl as unknown and d(omega_l)/dt = 0 as extra equation (docs/simulation.md)."""
         return self._acc(y, u, s_u, 0, fixed, xp)[5]
 
     def rhs(self, y, u, s_u, s_l, fixed=False) -> tuple:

@@ -4,12 +4,12 @@ Finite differences of the event-aware flow (thesis 2.2.2, after Leine et al. 199
 orbit is started at a point of a slip phase, each coordinate perturbed in turn, every run
 integrated over the same period T, and column j of the monodromy matrix is
 (x_T,j - x_T) / xi. The perturbed runs must pass through the same event sequence as the
-orbit (methods-notes): if one does not (near a grazing), the step is reduced, then the
+orbit (docs/periodic-orbits.md): if one does not (near a grazing), the step is reduced, then the
 matrix is returned with ``consistent = False`` and a message saying which run differed.
 
 For an autonomous orbit one multiplier is 1 (eigenvector f(x0), thesis 2.2.2); an orbit
 with a stick phase of the lower disc has a multiplier 0, because entering stick the
-saltation matrix S = I + (f+ - f-) grad h^T / (grad h^T f-) (methods-notes) maps onto a
+saltation matrix S = I + (f+ - f-) grad h^T / (grad h^T f-) (docs/periodic-orbits.md) maps onto a
 space of one dimension less.
 """
 
@@ -44,7 +44,7 @@ class Monodromy:
 
 def saltation_matrix(f_minus, f_plus, grad_h) -> np.ndarray:
     """S = I + (f+ - f-) grad_h^T / (grad_h^T f-) at an event on h(x) = 0 with no state
-    reset (methods-notes; Leine & Nijmeijer 2004)."""
+    reset (Leine & Nijmeijer 2004; docs/periodic-orbits.md)."""
     fm, fp, g = (np.asarray(v, float) for v in (f_minus, f_plus, grad_h))
     den = float(g @ fm)
     if den == 0.0:

@@ -4,7 +4,7 @@ The flow is the simulator's (:class:`drill_sim.simulate.simulator.Simulator`, ex
 at a constant voltage, run at a tight tolerance (``SHOOTING_RTOL``; :mod:`drill_sim.periodic.flow`).
 Two formulations:
 
-* **Stick-onset section** (stick-slip orbits, methods-notes): the Poincare section is the
+* **Stick-onset section** (stick-slip orbits, docs/periodic-orbits.md): the Poincare section is the
   instant the lower disc sticks (omega_l reaches 0 and the holding torque lies in
   [-T_sl, T_sl]). There omega_l = 0 and theta_u is cyclic, so the return map P acts on the
   n - 2 remaining coordinates z; the orbit is a fixed point of P^k (k = ``returns``; the

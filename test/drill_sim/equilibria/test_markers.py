@@ -10,7 +10,7 @@ from drill_sim.equilibria.markers import critical_speed, d_min, markers, voltage
 
 def test_torsional_markers_match_the_printed_values(torsional_params):
     m = markers(torsional_params)
-    assert m.u_Ep == pytest.approx(0.1509, abs=5e-5)          # (4.7), model-notes
+    assert m.u_Ep == pytest.approx(0.1509, abs=5e-5)          # (4.7), thesis section 4.2.1
     assert m.d_min == pytest.approx(-0.00124, abs=5e-6)       # (4.21)
     # (4.30) are the Hopf points B and C of figure 4.9: 0.1849 V and 1.6865 V
     assert m.u_s1 == pytest.approx(0.1849, rel=2e-3)

@@ -126,8 +126,9 @@ def test_runs_are_deterministic(torsional):
 
 
 def test_mass_on_a_belt_has_the_analytic_stick_slip_period():
-    """methods-notes: a huge upper inertia turns the upper disc into a belt at v_b;
-    a Stribeck velocity of 1e-9 rad/s makes the law a static/Coulomb jump."""
+    """A known answer (the mass on a belt, Leine & Nijmeijer 2004): a huge upper inertia
+    turns the upper disc into a belt at v_b; a Stribeck velocity of 1e-9 rad/s makes the
+    law a static/Coulomb jump."""
     v_b = 1.0
     p = load_parameters("torsional").replace(J_u=1e9, J_A=0.05, k_theta=0.2, T_sl=0.3,
                                              T_cl=0.1, b_l=0.0, omega_sl=1e-9, delta_sl=2.0)
