@@ -21,7 +21,6 @@ class _Params:
 
 
 class _Known:
-    integrator = "DOP853"
     closed_form_stick = False
     has_lateral = False
     state_names = ("theta_u", "alpha", "omega_u", "omega_l")

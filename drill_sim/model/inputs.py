@@ -194,48 +194,110 @@ class Voltage:
 
 
 # ---------------------------------------------------------------- perturbations
+class Perturbation:
+    """An experiment's perturbation: at its time ``t`` it changes the simulator's state.
+
+    The simulator (``Simulator.apply``) calls :meth:`perturb` at ``t`` and then lets
+    the discs re-decide stick or slip; a perturbation that lasts gives its
+    :meth:`end_time`, where :meth:`finish` runs. ``perturb`` works through the
+    simulator's public state: ``sim.model``, ``sim.y`` (the state, settable),
+    ``sim.fixed`` (x/y constraints locked), ``sim.held`` (lower disc held still),
+    ``sim.record(kind, detail)`` (an entry in the run's events). A new
+    perturbation is one subclass (a frozen dataclass with a ``t`` field).
+    """
+
+    t: float
+    #: needs the full model (acts on the lateral constraints)
+    needs_lateral = False
+
+    def check(self) -> None:
+        """Raise InputError naming a bad value of the perturbation's own fields."""
+
+    def perturb(self, sim) -> None:
+        raise NotImplementedError  # pragma: no cover
+
+    def end_time(self) -> float | None:
+        """Time at which :meth:`finish` runs, or None for an instantaneous perturbation."""
+        return None
+
+    def finish(self, sim, voltage) -> None:
+        """End of a lasting perturbation (at :meth:`end_time`)."""
+
+
 @dataclass(frozen=True)
-class Hold:
+class Hold(Perturbation):
     """Hold the lower disc still from ``t`` for ``duration`` seconds (figure 4.18c)."""
 
     t: float
     duration: float
 
+    def check(self) -> None:
+        if not (math.isfinite(self.duration) and self.duration > 0):
+            raise InputError(f"hold duration {self.duration!r} s must be a positive number")
+
+    def perturb(self, sim) -> None:
+        sim.y = sim.model.velocity_jump_lower(sim.y, 0.0, sim.fixed)
+        sim.held = True
+        sim.record("hold_start", self.duration)
+
+    def end_time(self) -> float:
+        return self.t + self.duration
+
+    def finish(self, sim, voltage) -> None:
+        sim.release_hold(voltage)
+
 
 @dataclass(frozen=True)
-class Kick:
+class Kick(Perturbation):
     """Change the lower-disc speed by ``delta_omega`` rad/s at ``t`` (a push)."""
 
     t: float
     delta_omega: float
 
+    def check(self) -> None:
+        if not math.isfinite(self.delta_omega):
+            raise InputError(f"kick {self.delta_omega!r} rad/s is not a finite number")
+
+    def perturb(self, sim) -> None:
+        m = sim.model
+        sim.y = m.velocity_jump_lower(sim.y, sim.y[m.OMEGA_L] + self.delta_omega, sim.fixed)
+        sim.record("kick", self.delta_omega)
+
 
 @dataclass(frozen=True)
-class ReleaseLateral:
+class ReleaseLateral(Perturbation):
     """Release the x/y constraints at ``t`` (figure 5.22, t1)."""
 
     t: float
+    needs_lateral = True
+
+    def perturb(self, sim) -> None:
+        sim.fixed = False
+        sim.record("release_lateral")
 
 
 @dataclass(frozen=True)
-class FixLateral:
+class FixLateral(Perturbation):
     """Fix the x/y constraints at ``t`` (figure 5.22, t3): the disc is re-centred."""
 
     t: float
+    needs_lateral = True
 
-
-Perturbation = Hold | Kick | ReleaseLateral | FixLateral
+    def perturb(self, sim) -> None:
+        if not sim.fixed:
+            sim.y = sim.model.fix_lateral(sim.y)
+        sim.fixed = True
+        sim.record("fix_lateral")
 
 
 def check_perturbation(p, t0: float, has_lateral: bool) -> None:
-    if not isinstance(p, (Hold, Kick, ReleaseLateral, FixLateral)):
+    """Raise InputError if ``p`` is not a perturbation, is before ``t0`` or does not fit
+    the model (a lateral perturbation on the torsional model)."""
+    if not isinstance(p, Perturbation):
         raise InputError(f"unknown perturbation {p!r}")
     if not math.isfinite(p.t) or p.t < t0:
         raise InputError(f"perturbation {p!r}: time must be finite and >= {t0!r} s")
-    if isinstance(p, Hold) and not (math.isfinite(p.duration) and p.duration > 0):
-        raise InputError(f"hold duration {p.duration!r} s must be a positive number")
-    if isinstance(p, Kick) and not math.isfinite(p.delta_omega):
-        raise InputError(f"kick {p.delta_omega!r} rad/s is not a finite number")
-    if isinstance(p, (ReleaseLateral, FixLateral)) and not has_lateral:
+    p.check()
+    if p.needs_lateral and not has_lateral:
         raise InputError(f"{type(p).__name__} needs the full model (model: full); the "
                          "torsional model has no lateral motion")

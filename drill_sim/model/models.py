@@ -61,7 +61,6 @@ class RigModel:
     """Common part of both models: parameters, friction laws, holding torques."""
 
     name = "rig"
-    integrator = "DOP853"       # default Runge-Kutta pair of the simulator (drill_sim.simulate.rk)
     closed_form_stick = False   # lower-stick phases solved exactly (drill_sim.simulate.stick_phase)
     state_names: tuple[str, ...] = ()
     has_lateral = False
@@ -110,7 +109,6 @@ class TorsionalModel(RigModel):
     """Model (4.1): lower disc laterally fixed; 4 states."""
 
     name = "torsional"
-    integrator = "RK45"
     closed_form_stick = True
     state_names = ("theta_u", "alpha", "omega_u", "omega_l")
     OMEGA_U = 2
@@ -169,7 +167,6 @@ class FullModel(RigModel):
     """Model (5.1): torsional + lateral, co-rotating frame; 8 states."""
 
     name = "full"
-    integrator = "DOP853"
     has_lateral = True
     state_names = ("theta_u", "alpha", "x", "y", "omega_u", "omega_l", "xdot", "ydot")
     X, Y, OMEGA_U, OMEGA_L, XDOT, YDOT = 2, 3, 4, 5, 6, 7

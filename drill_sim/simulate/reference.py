@@ -37,23 +37,23 @@ class ReferenceSimulator(Simulator):
             self.t = t_end
             self._close_segment()
             return None
-        checks = self._event_checks()
-        events, meta = [], []
-        for disc, kind, idx, s in checks:
-            if kind == "speed":
-                def g(t, y, i=idx, s=s):
-                    return s * y[i]
-                g.terminal, g.direction = True, -1
-                events.append(g)
-                meta.append((disc, "speed", 0))
-            else:
-                lo, hi = self._interval(disc)
-                for bound, sign in ((hi, 1), (lo, -1)):
-                    def g(t, y, b=bound, sg=sign, disc=disc):
-                        return sg * (b - self._holding(disc, y, voltage.value(t)))
+        events, meta = [], []      # solve_ivp event functions; (event, detail) of each
+        for ev in self._event_checks(voltage):
+            if ev.kind == "stick":
+                for bound, sign in ((ev.hi, 1), (ev.lo, -1)):
+                    def g(t, y, b=bound, sg=sign, c=ev.contact):
+                        return sg * (b - c.holding(y, voltage.value(t)))
                     g.terminal, g.direction = True, -1
                     events.append(g)
-                    meta.append((disc, "release", sign))
+                    meta.append((ev, sign))
+            else:
+                # speed and user events; every user crossing ends the solve_ivp call so
+                # that it is recorded in order (the phase then continues)
+                def g(t, y, ev=ev):
+                    return ev(t, y)
+                g.terminal, g.direction = True, ev.direction
+                events.append(g)
+                meta.append((ev, 0))
         sol = solve_ivp(fun, (t, t_end), y, method=self.ivp_method, rtol=self.rtol, atol=self.atol,
                         max_step=self.max_step, events=events or None, dense_output=True)
         if sol.status < 0:
@@ -66,17 +66,23 @@ class ReferenceSimulator(Simulator):
         if sol.status == 1:
             hits = [(float(te[0]), k) for k, te in enumerate(sol.t_events) if te.size]
             t_ev, k = min(hits)
-            disc, kind, sign = meta[k]
-            if kind == "release":
+            ev, detail = meta[k]
+            if ev.kind != "speed":
                 # step to the far side of the crossing, as the fast integrator does
                 g = events[k]
+                side = 1.0
+                if ev.kind == "user":
+                    # +1 rising, -1 falling: the sign of g just before the event, reversed
+                    t_prev = float(sol.t[-2]) if sol.t.size > 1 else t
+                    side = 1.0 if g(t_prev, sol.sol(t_prev)) > 0 else -1.0
+                    detail = -side
                 dt = self.event_tol
-                while g(t_ev, sol.sol(t_ev)) > 0 and t_ev < t_stop:
+                while side * g(t_ev, sol.sol(t_ev)) > 0 and t_ev < t_stop:
                     t_ev = min(t_stop, t_ev + dt)
                     dt *= 2
             self.t, self.y = t_ev, np.array(sol.sol(t_ev), dtype=float)
             self._close_segment()
-            return (t_ev, disc, kind, sign)
+            return (t_ev, ev, detail)
         self.t, self.y = t_end, np.array(sol.y[:, -1], dtype=float)
         self._close_segment()
         return None

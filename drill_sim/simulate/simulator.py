@@ -3,11 +3,11 @@
 The flow is split into *phases* of constant mode (which disc sticks, whether
 the x/y constraints are locked). Within a phase the vector field is smooth
 and is integrated by a lean embedded Runge-Kutta pair of :mod:`drill_sim.simulate.rk`
-(DOP853 or Dormand-Prince 5(4), the model's choice); a stuck disc's speed is
+(DOP853 or Dormand-Prince 5(4), an option of the simulator); a stuck disc's speed is
 held at exactly 0 and its friction torque is the holding torque of the
 constrained dynamics. The torsional model's lower-stick phases are linear and
 are solved in closed form (:mod:`drill_sim.simulate.stick_phase`). A phase ends at an event, located
-on the step's dense output to ``event_tol`` seconds (methods-notes):
+on the step's dense output to ``event_tol`` seconds (docs/simulation.md):
 
 * slip -> stick: the speed reaches 0 and the holding torque lies in the stick
   interval; slip -> slip of the other sign if it does not;
@@ -15,7 +15,13 @@ on the step's dense output to ``event_tol`` seconds (methods-notes):
   just past the crossing, so the new slip phase starts with the net torque
   pointing the right way and cannot re-stick spuriously);
 * time events: schedule breakpoints, perturbations (hold, kick, release or fix
-  the lateral constraints), the end of the run.
+  the lateral constraints), the end of the run;
+* user events: functions g(t, y) with ``terminal`` and ``direction`` as for
+  ``solve_ivp`` (:mod:`drill_sim.simulate.events`), located the same way.
+
+The two frictional contacts (upper and lower disc) are :class:`Contact` records
+looped over; the switching surfaces of each phase are event objects of
+:mod:`drill_sim.simulate.events`.
 
 Velocity events are also found when the speed dips through 0 and back within
 one step (turning-point check on the interpolant), so short reversals and
@@ -29,28 +35,38 @@ step for callers that get their voltage as they go (the ROS plant).
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 
 from drill_sim.model.friction import brake_torque
-from drill_sim.model.inputs import (
-    FixLateral,
-    Hold,
-    InputError,
-    Kick,
-    ReleaseLateral,
-    Voltage,
-    check_perturbation,
-)
+from drill_sim.model.inputs import InputError, Perturbation, Voltage, check_perturbation
 from drill_sim.model.models import RigModel
 from drill_sim.simulate import rk
+from drill_sim.simulate.events import (
+    EventFunction,
+    ScheduledEvent,
+    SpeedZero,
+    StickLimit,
+    as_event,
+)
 from drill_sim.simulate.roots import brent_root
 from drill_sim.simulate.stick_phase import TorsionalStickPhase
 
 # Default relative tolerance: the stick-slip period and peak speed at 3 V then agree
 # with a rtol-1e-10 reference to a few 1e-6 (bench/accuracy_sweep.py), far inside 1e-4.
 DEFAULT_RTOL = 1e-5
+
+#: Runge-Kutta pair per model name, else DOP853: RK45 for the 4-state torsional model,
+#: whose cheap right-hand side favours few stage combinations; DOP853 for the 8-state
+#: full model, whose lateral oscillation favours large high-order steps.
+DEFAULT_METHODS = {"torsional": "RK45"}
+
+
+def default_method(model) -> str:
+    """The simulator's default Runge-Kutta pair for ``model`` (see DEFAULT_METHODS)."""
+    return DEFAULT_METHODS.get(getattr(model, "name", None), "DOP853")
 
 
 class SimulationError(RuntimeError):
@@ -66,6 +82,25 @@ class Event:
     t: float
     kind: str
     detail: float = 0.0
+
+
+@dataclass(eq=False)
+class Contact:
+    """A frictional contact: a disc on its friction law.
+
+    ``speed`` is the state index of its speed, ``law`` its friction law (``lo``,
+    ``hi``: the stick interval, N m), ``holding(y, u)`` the friction torque that keeps
+    it at rest (N m), ``holdable`` whether a perturbation can hold it still (Hold),
+    ``sign`` its mode: +1/-1 slipping with that sign, 0 stuck. ``name`` names its
+    events (``stick_<name>``, ``slip_<name>``, ``reverse_<name>``).
+    """
+
+    name: str
+    speed: int
+    law: object
+    holding: Callable
+    holdable: bool = False
+    sign: int = 0
 
 
 @dataclass(frozen=True)
@@ -171,17 +206,17 @@ class Simulator:
 
     Parameters follow ``scipy.integrate.solve_ivp``: ``rtol`` and ``atol``
     (absolute, per state or scalar; default ``rtol * model.state_scale()``),
-    ``max_step`` (s), ``method`` ("RK45" or "DOP853"; default the model's
-    ``integrator``: RK45 for the 4-state torsional model, whose cheap right-hand
-    side favours few stage combinations, DOP853 for the 8-state full model,
-    whose lateral oscillation favours large high-order steps). ``event_tol`` is
-    the accuracy of event times (s).
+    ``max_step`` (s), ``method`` ("RK45" or "DOP853"; default
+    :func:`default_method`: RK45 for the torsional model, DOP853 otherwise).
+    ``event_tol`` is the accuracy of event times (s). ``events``: user events
+    (:mod:`drill_sim.simulate.events`), recorded in ``events`` under their names;
+    a terminal one ends :meth:`advance` as ``stop_events`` do.
     """
 
     def __init__(self, model: RigModel, y0=None, t0: float = 0.0, rtol: float = DEFAULT_RTOL,
                  atol=None, max_step: float = 1.0, event_tol: float = 1e-12,
                  lateral_fixed: bool | None = None, keep_dense: bool = True,
-                 method: str | None = None):
+                 method: str | None = None, events=()):
         self.model = model
         self.n = model.n
         y = model.rest_state() if y0 is None else np.array(y0, dtype=float)
@@ -204,9 +239,17 @@ class Simulator:
             y[list(model.LATERAL)] = 0.0
         self.fixed = bool(lateral_fixed)
         self.held = False
-        self.s_u = self._sign(y[model.OMEGA_U])
-        self.s_l = self._sign(y[model.OMEGA_L])
-        method = method or model.integrator
+        upper = Contact("upper", model.OMEGA_U, model.upper,
+                        lambda y, u: model.upper_holding_torque(y[model.ALPHA], u))
+        # the lower disc's holding torque depends on the upper disc's mode (5.1)
+        lower = Contact("lower", model.OMEGA_L, model.lower,
+                        lambda y, u: model.lower_holding_torque(y, u, upper.sign, self.fixed),
+                        holdable=True)
+        self.contacts = (upper, lower)
+        for c in self.contacts:
+            c.sign = self._sign(y[c.speed])
+        self.user_events: tuple[EventFunction, ...] = tuple(as_event(g) for g in events)
+        method = method or default_method(model)
         if method not in rk.METHODS:
             raise InputError(f"unknown integration method {method!r} "
                              f"(choose {', '.join(rk.METHODS)})")
@@ -225,7 +268,8 @@ class Simulator:
         self._hold_end_t: float | None = None
         self._err_old = 1e-4
         #: event kinds that end advance() early (e.g. {"stick_lower"}: a Poincare section
-        #: at the stick onset); advance() then returns the event, see ``stopped``
+        #: at the stick onset): the built-in events of these kinds become terminal;
+        #: advance() then returns the event, see ``stopped``
         self.stop_events: frozenset = frozenset()
         self.stopped: Event | None = None
 
@@ -235,24 +279,30 @@ class Simulator:
         return 1 if v > 0 else (-1 if v < 0 else 0)
 
     @property
+    def s_u(self) -> int:
+        """Mode of the upper disc: +1/-1 slipping with that sign, 0 stuck."""
+        return self.contacts[0].sign
+
+    @property
+    def s_l(self) -> int:
+        """Mode of the lower disc: +1/-1 slipping with that sign, 0 stuck."""
+        return self.contacts[1].sign
+
+    @property
     def mode(self) -> Mode:
-        return Mode(self.s_u, self.s_l, self.fixed, self.held)
+        return Mode(self.contacts[0].sign, self.contacts[1].sign, self.fixed, self.held)
 
-    def _holding(self, disc: str, y, u, s_u=None):
-        m = self.model
-        if disc == "upper":
-            return m.upper_holding_torque(y[m.ALPHA], u)
-        return m.lower_holding_torque(y, u, self.s_u if s_u is None else s_u, self.fixed)
+    def record(self, kind: str, detail=0.0) -> Event:
+        """Add an entry to the run's events at the current time (used by perturbations)."""
+        ev = Event(self.t, kind, detail)
+        self.events.append(ev)
+        return ev
 
-    def _interval(self, disc: str):
-        f = self.model.upper if disc == "upper" else self.model.lower
-        return f.lo, f.hi
-
-    def _decide(self, disc: str, y, u, current: int) -> int:
-        """Mode of a disc whose speed is exactly 0: stick if the holding torque
+    def _decide(self, c: Contact, y, u, current: int) -> int:
+        """Mode of a contact whose speed is exactly 0: stick if the holding torque
         fits the stick interval, else slip towards the net torque."""
-        T = self._holding(disc, y, u)
-        lo, hi = self._interval(disc)
+        T = c.holding(y, u)
+        lo, hi = c.law.lo, c.law.hi
         tol = 1e-12 * max(1.0, abs(hi), abs(lo))
         if current > 0 and T >= hi - tol:
             return 1          # just released upwards: keep going
@@ -262,29 +312,27 @@ class Simulator:
             return 0
         return 1 if T > hi else -1
 
-    def _resolve(self, u, forced: dict | None = None):
-        """Make every disc at rest consistent with its holding torque."""
-        forced = forced or {}
-        m = self.model
+    def _resolve(self, u, forced: tuple[Contact, int] | None = None):
+        """Make every contact at rest consistent with its holding torque; ``forced``:
+        (contact, sign) whose mode was just decided by an event."""
         y = self.y
-        for disc, idx in (("upper", m.OMEGA_U), ("lower", m.OMEGA_L)):
-            attr = "s_u" if disc == "upper" else "s_l"
-            if disc in forced:
-                setattr(self, attr, forced[disc])
+        for c in self.contacts:
+            if forced is not None and c is forced[0]:
+                c.sign = forced[1]
                 continue
-            if disc == "lower" and self.held:
-                self.s_l = 0
+            if c.holdable and self.held:
+                c.sign = 0
                 continue
-            if y[idx] != 0.0:
-                setattr(self, attr, self._sign(y[idx]))
+            if y[c.speed] != 0.0:
+                c.sign = self._sign(y[c.speed])
                 continue
-            new = self._decide(disc, y, u, getattr(self, attr))
-            old = getattr(self, attr)
+            old = c.sign
+            new = self._decide(c, y, u, old)
             if new != old:
-                kind = (f"stick_{disc}" if new == 0 else
-                        (f"slip_{disc}" if old == 0 else f"reverse_{disc}"))
+                kind = (f"stick_{c.name}" if new == 0 else
+                        (f"slip_{c.name}" if old == 0 else f"reverse_{c.name}"))
                 self.events.append(Event(self.t, kind, float(new)))
-            setattr(self, attr, new)
+            c.sign = new
 
     def _phase_function(self, voltage: Voltage):
         m = self.model
@@ -307,28 +355,31 @@ class Simulator:
         return fun
 
     # ------------------------------------------------------------------ events
-    def _event_checks(self):
-        """Switching surfaces of the current mode: (disc, kind, state index, sign).
-
-        'speed': a slipping disc, event when s * omega reaches 0; 'hold': a stuck disc
-        (not held by a perturbation), event when its holding torque leaves the stick
-        interval.
-        """
-        m = self.model
-        checks = []
-        for disc, idx, s in (("upper", m.OMEGA_U, self.s_u), ("lower", m.OMEGA_L, self.s_l)):
-            if s != 0:
-                checks.append((disc, "speed", idx, s))
-            elif not (disc == "lower" and self.held):
-                checks.append((disc, "hold", idx, 0))
+    def _event_checks(self, voltage: Voltage) -> list[EventFunction]:
+        """Events of the current mode: a slipping contact's speed reaching 0
+        (SpeedZero), a stuck contact's holding torque leaving its stick interval
+        (StickLimit; not for a contact held by a perturbation), then the user events."""
+        checks: list[EventFunction] = []
+        for c in self.contacts:
+            if c.sign != 0:
+                checks.append(SpeedZero(c, c.sign))
+            elif not (c.holdable and self.held):
+                checks.append(StickLimit(c, voltage))
+        checks.extend(self.user_events)
         return checks
 
     def _find_event(self, t0, y0, f0, h, y1, f1, K, voltage: Voltage, checks, fun):
-        """Earliest event inside the accepted step [t0, t0 + h], or None.
+        """Earliest event inside the accepted step [t0, t0 + h] as (t, event, detail, Q),
+        or None; Q: the step's interpolation coefficients if they were computed.
 
         Speed events: sign change of s*omega at the step ends, or a dip through
         0 between a falling and a rising end (turning point of the interpolant).
-        Holding-torque events: the bound is tested at both ends and the middle.
+        Holding-torque events: the bound is tested at both ends and the middle;
+        ``detail`` is +1 (upper bound) or -1 (lower bound). User events: a sign change
+        of g at the step ends in the event's direction; ``detail`` +1 rising, -1 falling.
+        The three kinds are tested inline rather than by a method per event class:
+        this runs for every step of a phase with a stuck disc, and a call per event
+        and step costs speed.
         """
         t1 = t0 + h
         best = None
@@ -352,8 +403,10 @@ class Simulator:
         def state(t):
             return [component(t, i) for i in range(len(y0))]
 
-        for disc, kind, idx, s in checks:
+        for ev in checks:
+            kind = ev.kind
             if kind == "speed":
+                idx, s = ev.index, ev.sign
                 g0, g1 = s * y0[idx], s * y1[idx]
                 if g0 > 0 and g1 <= 0:
                     if Q is None:
@@ -380,17 +433,17 @@ class Simulator:
                     tr = self._root(lambda t, i=idx, s=s: s * component(t, i), t0, tm, False)
                 else:
                     continue
-                cand = (tr, disc, "speed", 0)
-            else:
-                lo, hi = self._interval(disc)
+                cand = (tr, ev, 0)
+            elif kind == "stick":
+                c, lo, hi = ev.contact, ev.lo, ev.hi
                 # the start of this step is the end of the previous one in this phase
-                T0 = self._hold_end.get(disc) if self._hold_end_t == t0 else None
+                T0 = self._hold_end.get(c) if self._hold_end_t == t0 else None
                 if T0 is None:
-                    T0 = self._holding(disc, y0, voltage.value(t0))
-                T1 = self._holding(disc, y1, voltage.value(t1))
-                self._hold_end[disc] = T1
+                    T0 = c.holding(y0, voltage.value(t0))
+                T1 = c.holding(y1, voltage.value(t1))
+                self._hold_end[c] = T1
                 ym = rk.hermite(y0, f0, y1, f1, h, 0.5)
-                Tm = self._holding(disc, ym, voltage.value(t0 + 0.5 * h))
+                Tm = c.holding(ym, voltage.value(t0 + 0.5 * h))
                 cand = None
                 for bound, sign in ((hi, 1), (lo, -1)):
                     g = [sign * (bound - v) for v in (T0, Tm, T1)]
@@ -403,14 +456,26 @@ class Simulator:
                     if Q is None:
                         Q = dense()
 
-                    def gT(t, bound=bound, sign=sign, disc=disc):
-                        return sign * (bound - self._holding(disc, state(t), voltage.value(t)))
+                    def gT(t, bound=bound, sign=sign, c=c):
+                        return sign * (bound - c.holding(state(t), voltage.value(t)))
 
                     tr = self._root(gT, a, b, False)
                     if cand is None or tr < cand[0]:
-                        cand = (tr, disc, "release", sign)
+                        cand = (tr, ev, sign)
                 if cand is None:
                     continue
+            else:
+                g0, g1 = ev(t0, y0), ev(t1, y1)
+                if g0 > 0 >= g1 and ev.direction <= 0:
+                    s = 1.0
+                elif g0 < 0 <= g1 and ev.direction >= 0:
+                    s = -1.0
+                else:
+                    continue
+                if Q is None:
+                    Q = dense()
+                tr = self._root(lambda t, ev=ev, s=s: s * ev(t, state(t)), t0, t1, g1 == 0)
+                cand = (tr, ev, -s)
             if best is None or cand[0] < best[0]:
                 best = cand
         self._hold_end_t = t1
@@ -461,7 +526,10 @@ class Simulator:
 
     def _phase(self, t_end: float, voltage: Voltage):
         """Integrate in the current mode until t_end or the first event.
-        Returns the event tuple or None.
+        Returns the event as (t, event function, detail) or None.
+
+        The step loop is one function on purpose: it runs for every step of a run,
+        and splitting it into calls per step costs speed.
 
         Streaming (``keep_dense=False``): the last step may reach past t_end; it is
         kept as a look-ahead, so the next call with the same voltage and mode only
@@ -483,7 +551,7 @@ class Simulator:
                 self._close_segment()
                 return None
         elif (self.model.closed_form_stick and voltage.kind == "constant" and self.s_l == 0
-                and self.s_u != 0 and not self.held):
+                and self.s_u != 0 and not self.held and not self.user_events):
             try:
                 return self._closed_form_stick(t_end, voltage)
             except ArithmeticError:
@@ -511,10 +579,10 @@ class Simulator:
             self._fresh = False
         else:
             h = self._h
-        checks = self._event_checks()
+        checks = self._event_checks(voltage)
         self._hold_end, self._hold_end_t = {}, None   # holding torques at the last step end
-        speed = [(idx, sg) for _, kind, idx, sg in checks if kind == "speed"]
-        always = any(kind != "speed" for _, kind, _, _ in checks)
+        speed = [(ev.index, ev.sign) for ev in checks if ev.kind == "speed"]
+        always = any(ev.kind != "speed" for ev in checks)
         err_old = self._err_old
         step = method.step
         lookahead = not self.keep_dense
@@ -584,55 +652,62 @@ class Simulator:
         k, lo, hi = m.params.k_theta, m.lower.lo, m.lower.hi
         (l1, l2), (a1, a2) = ph.lam, ph.amp
         s_u, tol = self.s_u, self.event_tol
+        upper, lower = self.contacts
         split_alpha = ph.extremum(a1, a2)
+        # (tau, rank, event, detail); the rank breaks ties: lower-bound release, upper-bound
+        # release, then the upper disc stopping
         found = []
         tau = ph.first_crossing(lambda x: s_u * ph.omega_u(x), span,
                                 ph.extremum(-l1 * a1, -l2 * a2), tol)
         if tau is not None:
-            found.append((tau, "upper", "speed", 0))
+            found.append((tau, 2, SpeedZero(upper, s_u), 0))
         for g, sign in ((lambda x: hi + k * ph.alpha(x), 1), (lambda x: -k * ph.alpha(x) - lo, -1)):
             tau = ph.first_crossing(g, span, split_alpha, tol)
             if tau is not None:
-                found.append((tau, "lower", "release", sign))
+                found.append((tau, (1 + sign) // 2, StickLimit(lower, voltage), sign))
         self.n_steps += 1
         t0, y0 = self.t, self.y.tolist()
         if found:
-            tau, disc, kind, sign = min(found)
+            tau, _, ev, detail = min(found, key=lambda f: f[:2])
             if self.keep_dense:
                 self.steps.add(t0, tau, y0, None, len(self.segments) - 1, ph, None)
             self.t, self.y = t0 + tau, np.array(ph.state(tau))
             self._close_segment()
-            return (self.t, disc, kind, sign)
+            return (self.t, ev, detail)
         if self.keep_dense:
             self.steps.add(t0, span, y0, None, len(self.segments) - 1, ph, None)
         self.t, self.y = t_end, np.array(ph.state(span))
         self._close_segment()
         return None
 
-    def _handle(self, ev, voltage: Voltage):
-        self._fresh = True
+    def _handle(self, hit, voltage: Voltage) -> Event | None:
+        """Act on an event found by _phase; returns its record if it ends the run."""
+        t_ev, ev, detail = hit
         self._ahead = None
-        t_ev, disc, kind, sign = ev
-        m = self.model
+        if ev.kind == "user":
+            rec = self.record(ev.name, detail)
+            return rec if ev.terminal else None
+        self._fresh = True
+        c = ev.contact
         u = voltage.value(t_ev)
-        idx = m.OMEGA_U if disc == "upper" else m.OMEGA_L
-        if kind == "speed":
-            self.y[idx] = 0.0                         # the speed reached 0: exactly
-            new = self._decide(disc, self.y, u, 0)
-            setattr(self, "s_u" if disc == "upper" else "s_l", new)
-            self.events.append(Event(t_ev, f"stick_{disc}" if new == 0 else f"reverse_{disc}",
-                                     float(new)))
-            self._resolve(u, forced={disc: new})
+        self.y[c.speed] = 0.0                     # the speed reached 0: exactly
+        if ev.kind == "speed":
+            new = self._decide(c, self.y, u, 0)
+            c.sign = new
+            self.events.append(Event(t_ev, f"stick_{c.name}" if new == 0 else
+                                     f"reverse_{c.name}", float(new)))
+            self._resolve(u, forced=(c, new))
         else:
-            self.y[idx] = 0.0
-            self.events.append(Event(t_ev, f"slip_{disc}", float(sign)))
-            self._resolve(u, forced={disc: sign})
+            self.events.append(Event(t_ev, f"slip_{c.name}", float(detail)))
+            self._resolve(u, forced=(c, detail))
+        return None
 
     def advance(self, t_end: float, voltage: Voltage) -> Event | None:
         """Integrate from the current time to ``t_end`` under ``voltage``.
 
-        Stops early at the first event whose kind is in ``stop_events`` (the state is
-        then the state right after that event) and returns it; else returns None."""
+        Stops early at the first event whose kind is in ``stop_events``, or at a
+        terminal user event (the state is then the state right after that event), and
+        returns its record; else returns None."""
         if not t_end >= self.t:
             raise InputError(f"cannot advance to t = {t_end!r} s from t = {self.t!r} s")
         self.stopped = None
@@ -640,43 +715,29 @@ class Simulator:
         same_instant = 0
         while self.t < t_end:
             t_before = self.t
-            ev = self._phase(t_end, voltage)
-            if ev is None:
+            hit = self._phase(t_end, voltage)
+            if hit is None:
                 break
             n_events = len(self.events)
-            self._handle(ev, voltage)
-            if self.stop_events:
-                hit = [e for e in self.events[n_events:] if e.kind in self.stop_events]
-                if hit:
-                    self.stopped = hit[0]
-                    return hit[0]
+            stop = self._handle(hit, voltage)
+            if stop is None and self.stop_events:
+                stop = next((e for e in self.events[n_events:] if e.kind in self.stop_events),
+                            None)
+            if stop is not None:
+                self.stopped = stop
+                return stop
             same_instant = same_instant + 1 if self.t - t_before <= 1e-9 else 0
             if same_instant > 50:
                 raise SimulationError(f"endless switching at t = {self.t!r} s "
                                       f"(mode {self.mode}, state {self.y.tolist()})")
 
-    def apply(self, perturbation, voltage: Voltage) -> None:
-        """Apply a perturbation at the current time."""
-        m = self.model
-        check_perturbation(perturbation, -math.inf, m.has_lateral)
+    def apply(self, perturbation: Perturbation, voltage: Voltage) -> None:
+        """Apply a perturbation at the current time: it changes the state
+        (``perturbation.perturb(self)``), then the step control restarts and the
+        contacts re-decide stick or slip."""
+        check_perturbation(perturbation, -math.inf, self.model.has_lateral)
         u = voltage.value(self.t)
-        if isinstance(perturbation, Hold):
-            self.y = m.velocity_jump_lower(self.y, 0.0, self.fixed)
-            self.held = True
-            self.s_l = 0
-            self.events.append(Event(self.t, "hold_start", perturbation.duration))
-        elif isinstance(perturbation, Kick):
-            self.y = m.velocity_jump_lower(self.y, self.y[m.OMEGA_L] + perturbation.delta_omega,
-                                           self.fixed)
-            self.events.append(Event(self.t, "kick", perturbation.delta_omega))
-        elif isinstance(perturbation, ReleaseLateral):
-            self.fixed = False
-            self.events.append(Event(self.t, "release_lateral"))
-        elif isinstance(perturbation, FixLateral):
-            if not self.fixed:
-                self.y = m.fix_lateral(self.y)
-            self.fixed = True
-            self.events.append(Event(self.t, "fix_lateral"))
+        perturbation.perturb(self)
         self._h = None
         self._fresh = True
         self._resolve(u)
@@ -684,14 +745,14 @@ class Simulator:
     def voltage_step(self, voltage: Voltage) -> None:
         """The voltage jumps at the current time: restart the step control and let
         stuck discs release if their holding torque left the interval."""
-        self.events.append(Event(self.t, "voltage_step", voltage.value(self.t)))
+        self.record("voltage_step", voltage.value(self.t))
         self._fresh = True
         self._resolve(voltage.value(self.t))
 
     def release_hold(self, voltage: Voltage) -> None:
         self._fresh = True
         self.held = False
-        self.events.append(Event(self.t, "hold_end"))
+        self.record("hold_end")
         self._resolve(voltage.value(self.t))
 
     # ------------------------------------------------------------------ output
@@ -796,16 +857,40 @@ class Trajectory:
                           fixed)
 
 
+def _voltage_step(sim: Simulator, voltage: Voltage) -> None:
+    sim.voltage_step(voltage)
+
+
+def timeline(voltage: Voltage, perturbations, t0: float, t_end: float) -> list[ScheduledEvent]:
+    """The scheduled events of a run in firing order: voltage schedule steps,
+    perturbations and the ends of lasting ones, by time, then in that order."""
+    events = [ScheduledEvent(b, 0, _voltage_step, "voltage_step")
+              for b in voltage.breakpoints(t0, t_end)]
+    for p in perturbations:
+        events.append(ScheduledEvent(p.t, 1, lambda sim, v, p=p: sim.apply(p, v),
+                                     type(p).__name__))
+        end = p.end_time()
+        if end is not None:
+            events.append(ScheduledEvent(end, 2, lambda sim, v, p=p: p.finish(sim, v),
+                                         f"{type(p).__name__}_end"))
+    events.sort(key=lambda e: (e.t, e.order))
+    return events
+
+
 def simulate(model: RigModel, duration: float, voltage=0.0, y0=None, perturbations=(),
              rtol: float = DEFAULT_RTOL, atol=None, max_step: float = 1.0,
              lateral_fixed: bool | None = None, t0: float = 0.0,
-             simulator_class=None, method: str | None = None) -> SimulationResult:
+             simulator_class=None, method: str | None = None, events=()) -> SimulationResult:
     """Simulate the rig for ``duration`` seconds.
 
     ``voltage``: a number (V), a :class:`~drill_sim.model.inputs.VoltageSchedule` or a
     function of t; saturated at ``params.voltage_limit`` (see
     ``result.saturation``). ``perturbations``: :class:`~drill_sim.model.inputs.Hold`,
-    ``Kick``, ``ReleaseLateral``, ``FixLateral``. ``y0`` defaults to rest.
+    ``Kick``, ``ReleaseLateral``, ``FixLateral`` (any
+    :class:`~drill_sim.model.inputs.Perturbation`). ``y0`` defaults to rest.
+    ``method``: the Runge-Kutta pair (default :func:`default_method`). ``events``: user
+    events g(t, y) (:mod:`drill_sim.simulate.events`); a terminal one ends the run
+    there (``result.t1``).
     """
     duration = float(duration)
     if not (math.isfinite(duration) and duration > 0):
@@ -817,27 +902,17 @@ def simulate(model: RigModel, duration: float, voltage=0.0, y0=None, perturbatio
     for p in perturbations:
         check_perturbation(p, t0, model.has_lateral)
     kwargs = {"method": method} if method else {}
+    if events:
+        kwargs["events"] = events
     sim = (simulator_class or Simulator)(model, y0=y0, t0=t0, rtol=rtol, atol=atol,
                                          max_step=max_step, lateral_fixed=lateral_fixed,
                                          **kwargs)
-    # time events: (time, order, action)
-    actions = []
-    for b in volt.breakpoints(t0, t_end):
-        actions.append((float(b), 0, "voltage", None))
-    for p in perturbations:
-        actions.append((p.t, 1, "apply", p))
-        if isinstance(p, Hold):
-            actions.append((p.t + p.duration, 2, "unhold", p))
-    actions.sort(key=lambda a: (a[0], a[1]))
-    for t_act, _, what, p in actions:
-        if t_act > t_end:
+    for ev in timeline(volt, perturbations, t0, t_end):
+        if ev.t > t_end:
             break
-        sim.advance(t_act, volt)
-        if what == "voltage":
-            sim.voltage_step(volt)
-        elif what == "apply":
-            sim.apply(p, volt)
-        else:
-            sim.release_hold(volt)
+        if sim.advance(ev.t, volt) is not None:
+            return SimulationResult(model, sim, t0, sim.t, volt.saturation)
+        ev.fire(sim, volt)
     sim.advance(t_end, volt)
-    return SimulationResult(model, sim, t0, t_end, volt.saturation)
+    return SimulationResult(model, sim, t0, t_end if sim.stopped is None else sim.t,
+                            volt.saturation)
