@@ -27,6 +27,8 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 
+from drill_sim.model.inputs import InputError
+
 
 class EventFunction:
     """g(t, y) = 0 marks the event; subclass and define ``__call__``."""
@@ -47,14 +49,14 @@ class FunctionEvent(EventFunction):
     def __init__(self, g: Callable, name: str | None = None, terminal: bool | None = None,
                  direction: float | None = None):
         if not callable(g):
-            raise TypeError(f"event {g!r} is not a function g(t, y)")
+            raise InputError(f"event {g!r} is not a function g(t, y)")
         self.g = g
         self.name = str(name if name is not None
                         else getattr(g, "name", getattr(g, "__name__", "event")))
         self.terminal = bool(getattr(g, "terminal", False) if terminal is None else terminal)
         self.direction = float(getattr(g, "direction", 0.0) if direction is None else direction)
         if not math.isfinite(self.direction):
-            raise ValueError(f"event {self.name!r}: direction {self.direction!r} is not a number")
+            raise InputError(f"event {self.name!r}: direction {self.direction!r} is not a number")
 
     def __call__(self, t, y):
         return self.g(t, y)

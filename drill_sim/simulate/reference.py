@@ -70,15 +70,18 @@ class ReferenceSimulator(Simulator):
             if ev.kind != "speed":
                 # step to the far side of the crossing, as the fast integrator does
                 g = events[k]
-                side = 1.0
+                side, t_far = 1.0, t_stop
                 if ev.kind == "user":
                     # +1 rising, -1 falling: the sign of g just before the event, reversed
                     t_prev = float(sol.t[-2]) if sol.t.size > 1 else t
                     side = 1.0 if g(t_prev, sol.sol(t_prev)) > 0 else -1.0
                     detail = -side
+                    # solve_ivp ends the run at its root; the far side may lie just past it,
+                    # on the last step's interpolant (else the next call finds it again)
+                    t_far = t_stop + 1e3 * self.event_tol
                 dt = self.event_tol
-                while side * g(t_ev, sol.sol(t_ev)) > 0 and t_ev < t_stop:
-                    t_ev = min(t_stop, t_ev + dt)
+                while side * g(t_ev, sol.sol(t_ev)) > 0 and t_ev < t_far:
+                    t_ev = min(t_far, t_ev + dt)
                     dt *= 2
             self.t, self.y = t_ev, np.array(sol.sol(t_ev), dtype=float)
             self._close_segment()

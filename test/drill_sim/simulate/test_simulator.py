@@ -126,7 +126,7 @@ def test_runs_are_deterministic(torsional):
 
 
 def test_mass_on_a_belt_has_the_analytic_stick_slip_period():
-    """methods-notes: a huge upper inertia turns the upper disc into a belt at v_b;
+    """A check with a known answer: a huge upper inertia turns the upper disc into a belt at v_b;
     a Stribeck velocity of 1e-9 rad/s makes the law a static/Coulomb jump."""
     v_b = 1.0
     p = load_parameters("torsional").replace(J_u=1e9, J_A=0.05, k_theta=0.2, T_sl=0.3,
@@ -295,3 +295,55 @@ def test_streaming_with_commands_and_perturbations_matches_a_scheduled_run(confi
     assert stream_kinds == [e.kind for e in whole.events]
     assert max(abs(a.t - b.t) for a, b in zip(sim.events, whole.events)) < 1e-6
     assert np.allclose(sim.y, whole.sample([30.0]).states[0], rtol=1e-5, atol=1e-6)
+
+
+def test_a_new_perturbation_type_is_one_class(full):
+    """A lasting perturbation written as one Perturbation subclass runs as the two
+    built-in ones it combines, to the last bit."""
+    from dataclasses import dataclass
+
+    from drill_sim.model.inputs import Perturbation
+
+    @dataclass(frozen=True)
+    class ReleaseFor(Perturbation):
+        t: float
+        duration: float
+        needs_lateral = True
+
+        def perturb(self, sim):
+            sim.fixed = False
+            sim.record("release_for", self.duration)
+
+        def end_time(self):
+            return self.t + self.duration
+
+        def finish(self, sim, voltage):
+            sim.apply(FixLateral(sim.t), voltage)
+
+    mine = simulate(full, 40.0, 3.7, perturbations=[ReleaseFor(10.0, 15.0)])
+    builtin = simulate(full, 40.0, 3.7, perturbations=[ReleaseLateral(10.0), FixLateral(25.0)])
+    rename = {"release_for": "release_lateral"}
+    assert [(e.t, rename.get(e.kind, e.kind)) for e in mine.events] == [
+        (e.t, e.kind) for e in builtin.events]
+    assert any(e.kind == "fix_lateral" for e in mine.events)
+    assert np.array_equal(mine.simulator.y, builtin.simulator.y)
+    with pytest.raises(InputError, match="ReleaseFor needs the full model"):
+        simulate(make_model(load_parameters("torsional")), 1.0, 3.0,
+                 perturbations=[ReleaseFor(0.5, 0.1)])
+
+
+def test_the_runge_kutta_pair_is_an_option_of_the_simulator(torsional, full):
+    from drill_sim.simulate import rk
+    from drill_sim.simulate.simulator import Simulator, default_method
+
+    assert (default_method(torsional), default_method(full)) == ("RK45", "DOP853")
+    assert Simulator(torsional).method is rk.METHODS["RK45"]
+    assert not hasattr(torsional, "integrator")
+    rk45 = simulate(torsional, 20.0, 3.0, rtol=1e-9)
+    dop = simulate(torsional, 20.0, 3.0, rtol=1e-9, method="DOP853")
+    assert [e.kind for e in rk45.events] == [e.kind for e in dop.events]
+    assert max(abs(a.t - b.t) for a, b in zip(rk45.events, dop.events)) < 1e-6
+    assert dop.simulator.method is rk.METHODS["DOP853"]
+    assert dop.simulator.n_rhs != rk45.simulator.n_rhs
+    with pytest.raises(InputError, match="unknown integration method 'euler'"):
+        Simulator(torsional, method="euler")
