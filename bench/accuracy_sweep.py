@@ -68,7 +68,7 @@ def main(argv=None) -> int:
                   f"{r['n_steps']:7d} {r['n_rhs']:8d} {r['simulate_seconds']:10.3f}")
         refs[config] = rows[1e-10]
 
-    print("\n2. fast integrator (the model's default pair: RK45 torsional, DOP853 full) "
+    print("\n2. fast integrator (the simulator's default pair: RK45 torsional, DOP853 full) "
           "against the reference at rtol 1e-10")
     hdr = (f"{'config':<10} {'rtol':>6} {'period s':>18} {'omega_l_max rad/s':>18} "
            f"{'d period':>9} {'d w_l max':>9} {'steps':>7} {'rej':>5} {'RHS':>8} "

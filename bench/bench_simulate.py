@@ -4,7 +4,7 @@
 
 For each configuration (torsional, full) the baseline (``--integrator
 reference``: solve_ivp DOP853 per phase with terminal events, rtol 1e-10) and
-the fast integrator (built-in lean Runge-Kutta stepper: the model's default
+the fast integrator (built-in lean Runge-Kutta stepper: the simulator's default
 pair, RK45 torsional / DOP853 full, at the CLI's default rtol)
 are run as separate processes of bench/simulate_run.py, alternating, R times
 each. Each run is timed end-to-end with time.perf_counter around
@@ -112,7 +112,7 @@ def _anchor(func) -> str | None:
             return "right-hand side"
         if name in ("_find_event", "_root", "<lambda>", "slope", "gT", "state"):
             return "event location"
-        if name in ("_holding", "_interval"):
+        if name in ("upper_holding", "lower_holding"):
             return None               # event checks and mode decisions both use them
         if name.startswith("<"):
             return None

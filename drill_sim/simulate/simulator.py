@@ -239,12 +239,15 @@ class Simulator:
             y[list(model.LATERAL)] = 0.0
         self.fixed = bool(lateral_fixed)
         self.held = False
-        upper = Contact("upper", model.OMEGA_U, model.upper,
-                        lambda y, u: model.upper_holding_torque(y[model.ALPHA], u))
-        # the lower disc's holding torque depends on the upper disc's mode (5.1)
-        lower = Contact("lower", model.OMEGA_L, model.lower,
-                        lambda y, u: model.lower_holding_torque(y, u, upper.sign, self.fixed),
-                        holdable=True)
+        def upper_holding(y, u):
+            return model.upper_holding_torque(y[model.ALPHA], u)
+
+        def lower_holding(y, u):
+            # depends on the upper disc's mode and the lateral constraints (5.1)
+            return model.lower_holding_torque(y, u, upper.sign, self.fixed)
+
+        upper = Contact("upper", model.OMEGA_U, model.upper, upper_holding)
+        lower = Contact("lower", model.OMEGA_L, model.lower, lower_holding, holdable=True)
         self.contacts = (upper, lower)
         for c in self.contacts:
             c.sign = self._sign(y[c.speed])
