@@ -75,9 +75,11 @@ class SimulationError(RuntimeError):
 
 @dataclass(frozen=True)
 class Event:
-    """A discrete event of a run: ``kind`` is e.g. ``stick_lower``, ``slip_lower``
+    """A discrete event of a run (a record; the functions that locate events are in
+    :mod:`drill_sim.simulate.events`): ``kind`` is e.g. ``stick_lower``, ``slip_lower``
     (``detail`` = direction +1/-1), ``reverse_lower``, ``stick_upper``, ``hold_start``,
-    ``kick``, ``release_lateral``, ``voltage_step``."""
+    ``kick``, ``release_lateral``, ``voltage_step``, or a user event's name (``detail``
+    +1 rising, -1 falling crossing)."""
 
     t: float
     kind: str
@@ -210,7 +212,10 @@ class Simulator:
     :func:`default_method`: RK45 for the torsional model, DOP853 otherwise).
     ``event_tol`` is the accuracy of event times (s). ``events``: user events
     (:mod:`drill_sim.simulate.events`), recorded in ``events`` under their names;
-    a terminal one ends :meth:`advance` as ``stop_events`` do.
+    a terminal one ends :meth:`advance` as ``stop_events`` do. With user events every
+    phase is stepped numerically (no closed-form stick phase, no jump over a phase at
+    rest), so that they are checked on every step; the built-in events then agree
+    with a run without them to the integration tolerance.
     """
 
     def __init__(self, model: RigModel, y0=None, t0: float = 0.0, rtol: float = DEFAULT_RTOL,
@@ -239,6 +244,7 @@ class Simulator:
             y[list(model.LATERAL)] = 0.0
         self.fixed = bool(lateral_fixed)
         self.held = False
+
         def upper_holding(y, u):
             return model.upper_holding_torque(y[model.ALPHA], u)
 
@@ -270,9 +276,9 @@ class Simulator:
         self._hold_end: dict = {}
         self._hold_end_t: float | None = None
         self._err_old = 1e-4
-        #: event kinds that end advance() early (e.g. {"stick_lower"}: a Poincare section
-        #: at the stick onset): the built-in events of these kinds become terminal;
-        #: advance() then returns the event, see ``stopped``
+        #: event kinds that end advance() early as a terminal event does (e.g.
+        #: {"stick_lower"}: a Poincare section at the stick onset); advance() then
+        #: returns the event record, see ``stopped``
         self.stop_events: frozenset = frozenset()
         self.stopped: Event | None = None
 
@@ -566,7 +572,7 @@ class Simulator:
             fun = self._phase_function(voltage)
             t, y = self.t, self.y.tolist()
             f = list(fun(t, y))
-        if voltage.kind == "constant" and not any(f):
+        if voltage.kind == "constant" and not any(f) and not self.user_events:
             # at rest in this mode with a constant input: nothing changes until t_end
             # (the holding torques are constant too, so no event can occur)
             self._store(t, t_end - t, y, (f,) * self.method.n_k, fun, y)

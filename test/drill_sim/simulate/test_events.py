@@ -150,3 +150,14 @@ def test_schedule_steps_and_perturbations_are_scheduled_events_in_firing_order(t
         (1.0, "Hold"), (1.5, "Hold_end"), (2.0, "voltage_step"), (2.0, "Hold"),
         (5.0, "voltage_step"), (5.0, "Hold_end")]
     assert events[0](0.25, None) == -0.75 and events[0].direction == 1
+
+
+def test_a_time_event_fires_while_the_rig_is_at_rest(torsional):
+    """At 0 V from rest nothing moves; an event on t alone is still found."""
+    def five(t, y):
+        return t - 5.0
+
+    r = simulate(torsional, 10.0, 0.0, events=[five])
+    (ev,) = user_events(r, "five")
+    assert ev.t == pytest.approx(5.0, abs=1e-11) and ev.detail == 1.0
+    assert np.all(r.sample(np.linspace(0.0, 10.0, 11)).states == 0.0)
