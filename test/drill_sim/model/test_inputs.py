@@ -225,3 +225,38 @@ def test_lateral_perturbation_on_the_torsional_model_is_rejected(p):
 def test_bad_perturbation_is_rejected_naming_the_value(p, fragment):
     with pytest.raises(InputError, match=fragment):
         check_perturbation(p, 0.0, has_lateral=True)
+
+
+class _StubSimulator:
+    """The public state a perturbation works through, without any integration."""
+
+    def __init__(self, model, y, fixed):
+        self.model, self.y, self.fixed, self.held = model, np.array(y, float), fixed, False
+        self.events = []
+
+    def record(self, kind, detail=0.0):
+        self.events.append((kind, detail))
+
+
+def test_each_perturbation_applies_itself_through_the_simulators_public_state(full):
+    y = [0.1, 0.2, 1e-4, -2e-4, 3.0, 4.0, 0.01, 0.02]
+    sim = _StubSimulator(full, y, fixed=False)
+    Kick(1.0, 0.5).perturb(sim)
+    assert sim.y[full.OMEGA_L] == 4.5 and sim.y[full.OMEGA_U] == 3.0
+    assert sim.y[full.XDOT] != 0.01                      # the lateral velocities follow (5.1)
+    Hold(2.0, 0.25).perturb(sim)
+    assert sim.held and sim.y[full.OMEGA_L] == 0.0
+    FixLateral(3.0).perturb(sim)
+    assert sim.fixed and np.all(sim.y[list(full.LATERAL)] == 0.0)
+    ReleaseLateral(4.0).perturb(sim)
+    assert not sim.fixed
+    assert sim.events == [("kick", 0.5), ("hold_start", 0.25), ("fix_lateral", 0.0),
+                          ("release_lateral", 0.0)]
+
+
+def test_only_a_hold_lasts():
+    assert Hold(2.0, 0.25).end_time() == 2.25
+    assert [p.end_time() for p in (Kick(1.0, 1.0), ReleaseLateral(0.0), FixLateral(0.0))] == [
+        None, None, None]
+    assert [p.needs_lateral for p in (Hold(0, 1), Kick(0, 1), ReleaseLateral(0),
+                                      FixLateral(0))] == [False, False, True, True]
