@@ -5,9 +5,17 @@ initialises rclpy with the ``--ros-args`` part of the command line (without rclp
 signal handlers), builds the node with ``make()``, spins until SIGINT or SIGTERM, and
 returns the exit code: 0 after a clean stop, 2 with a one-line ``drill-rig: error: ...``
 for bad parameters. ``make()`` returns an rclpy ``Node`` (a subclass in the style of the
-rclpy minimal examples), or an object holding one as ``.node``; either may have a
-``close()``, called before the node is destroyed (to say it is stopping, to wait for
-the subscribers, to close a bag).
+rclpy minimal examples), or an object holding one as ``.node``. Optional hooks of it:
+
+* ``work() -> bool``: called between spins (a node that polls raw readers); True when it
+  found work, so the executor is spun without waiting;
+* ``done``: a true attribute ends the spin (a node that failed or finished);
+* ``finish(spin_once, abort)``: after a stop signal, before ``close``: the node may go
+  on spinning (``spin_once(timeout_s)``) to finish what is under way, until ``abort()``
+  (a second signal);
+* ``close()``: called before the node is destroyed (to say it is stopping, to wait for
+  the subscribers, to close a bag);
+* ``exit_code``: the process's exit code after a stop (default 0).
 """
 
 from __future__ import annotations
@@ -45,6 +53,7 @@ def run_node(make: Callable[[], object], name: str, ros_args: list[str],
 
     rclpy.init(args=[name] + list(ros_args), signal_handler_options=SignalHandlerOptions.NO)
     wrapper = node = None
+    code = 0
     try:
         wrapper = make()
         node = wrapper if isinstance(wrapper, Node) else wrapper.node
@@ -54,20 +63,27 @@ def run_node(make: Callable[[], object], name: str, ros_args: list[str],
         else:
             ex = SingleThreadedExecutor()
         ex.add_node(node)
+        work = getattr(wrapper, "work", None)
+        idle = getattr(wrapper, "idle_wait", SPIN_TIMEOUT_S)
         try:
-            while not stop and rclpy.ok():
-                ex.spin_once(timeout_sec=SPIN_TIMEOUT_S)
+            while not stop and rclpy.ok() and not getattr(wrapper, "done", False):
+                busy = work() if work is not None else False
+                ex.spin_once(timeout_sec=0.0 if busy else idle)
+            finish = getattr(wrapper, "finish", None)
+            if finish is not None:
+                finish(lambda timeout: ex.spin_once(timeout_sec=timeout),
+                       lambda: len(stop) > 1)
         except (KeyboardInterrupt, ExternalShutdownException):
             pass
-        return 0
     except (ParameterError, InputError, ParameterException) as exc:
         print(f"drill-rig: error: {exc}", file=sys.stderr)
-        return 2
+        code = 2
     finally:
         if node is not None:
             close = getattr(wrapper, "close", None)
             if close is not None:
                 close()
+            code = code or int(getattr(wrapper, "exit_code", 0))
             try:
                 node.destroy_node()
             except Exception:  # noqa: BLE001 - shutting down anyway
@@ -76,6 +92,7 @@ def run_node(make: Callable[[], object], name: str, ros_args: list[str],
             rclpy.shutdown()
         for s, handler in previous.items():
             signal.signal(s, handler)
+    return code
 
 
 __all__ = ["run_node"]

@@ -274,11 +274,6 @@ class ExperimentNode(Node):
         if self.context.ok():
             self.status.set("stopping", error=self.error)
 
-    @property
-    def node(self) -> ExperimentNode:
-        """The rclpy node (itself), for drill_rig.runner.run_node."""
-        return self
-
 
 def main(argv=None) -> int:
     """``drill-rig experiment`` / ``ros2 run drill_rig experiment``

@@ -281,11 +281,6 @@ class FilterNode(Node):
         except Exception:  # noqa: BLE001 - shutting down
             pass
 
-    @property
-    def node(self) -> FilterNode:
-        """The rclpy node (itself), for drill_rig.runner.run_node."""
-        return self
-
 
 def parser() -> argparse.ArgumentParser:
     p = CommandParser(prog="drill-rig filter", description="Velocities from the encoder angles "

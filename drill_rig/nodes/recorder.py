@@ -38,17 +38,21 @@ import argparse
 import bisect
 import json
 import operator
-import signal
 import struct
 import sys
 import time
 
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+
 from drill_rig import interface
 from drill_rig.cli import CommandParser
+from drill_rig.runner import run_node
 from drill_rig.transport.raw_reader import RawReader
 from drill_rig.transport.status import StatusPublisher
 from drill_sim.io import topics as table
 from drill_sim.io.bags import BagError, BagWriter, check_output_folder
+from drill_sim.model.parameters import ParameterError
 
 DEFAULT_SPLIT_DURATION_S = 60.0
 DISCOVERY_PERIOD_S = 0.5     # graph poll for topics of unknown type
@@ -77,6 +81,10 @@ SIM_STAMP_WINDOW_NS = 10 * 1_000_000_000
 _PUBLICATION_ORDER = operator.itemgetter(0, 1)
 _CLOCK = struct.Struct("<iI")     # little-endian CDR (encapsulation 0x0001)
 _CLOCK_BE = struct.Struct(">iI")  # big-endian CDR (0x0000)
+
+
+class RecorderError(ParameterError):
+    """The bag cannot be written as asked (a one-line error, exit code 2)."""
 
 
 def default_topics() -> list[str]:
@@ -338,34 +346,78 @@ class Recorder:
         self._takes.clear()
 
 
-def spin(ex, recorder: Recorder, until) -> None:
-    """Poll the recorder and spin the node's executor until ``until()`` is true."""
-    while not until():
-        if recorder.poll():
-            ex.spin_once(timeout_sec=0.0)
-        else:
-            ex.spin_once(timeout_sec=IDLE_WAIT_S)
+class RecorderNode(Node):
+    """The recorder as a node: its parameters and bag, a :class:`Recorder` over its raw
+    readers, polled by drill_rig.runner between spins (``work``); after a stop signal
+    ``finish`` writes what is still queued, ``close`` closes the bag."""
 
+    #: wait for the node's own events (parameters, timers) when a poll found nothing, s
+    idle_wait = IDLE_WAIT_S
 
-def drain(ex, recorder: Recorder, abort) -> int:
-    """Write what is still queued after a stop signal: poll until nothing has arrived for
-    DRAIN_QUIET_S and DRAIN_QUIET_SPINS empty polls (a starved process counts no wall
-    time as quiet that it did not spin through), at most DRAIN_MAX_S, or until
-    ``abort()``. Returns the number of messages written while draining."""
-    written, quiet_since, empty = 0, time.monotonic(), 0
-    deadline = quiet_since + DRAIN_MAX_S
-    while recorder.error is None and not abort() and time.monotonic() < deadline:
-        n = recorder.poll()
-        now = time.monotonic()
-        if n:
-            written, quiet_since, empty = written + n, now, 0
-            ex.spin_once(timeout_sec=0.0)
+    def __init__(self, output: str, topics: list[str], namespace: str = "",
+                 sim_time: bool = False, split_duration: float = DEFAULT_SPLIT_DURATION_S,
+                 compress: bool = False) -> None:
+        overrides = [Parameter("use_sim_time", value=True)] if sim_time else []
+        super().__init__("drill_rig_recorder", namespace=namespace or None,
+                         parameter_overrides=overrides)
+        self.output = output
+        self.exit_code = 0
+        self.writer = BagWriter(output, split_duration=split_duration, compress=compress)
+        self.recorder = Recorder(self, self.writer, topics)
+        self.writer.open()
+        waiting = self.recorder._pending
+        print(f"recorder: recording {len(self.recorder.received)} topics into {output}"
+              + (f" (waiting for {', '.join(waiting)})" if waiting else ""), flush=True)
+        self.recorder.report_ready()
+
+    @property
+    def done(self) -> bool:
+        return self.recorder.error is not None
+
+    def work(self) -> bool:
+        return bool(self.recorder.poll())
+
+    def finish(self, spin_once, abort) -> None:
+        """Write what is still queued after a stop signal: poll until nothing has arrived
+        for DRAIN_QUIET_S and DRAIN_QUIET_SPINS empty polls (a starved process counts no
+        wall time as quiet that it did not spin through), at most DRAIN_MAX_S, or until
+        ``abort()``."""
+        recorder = self.recorder
+        recorder.stopping()
+        quiet_since, empty = time.monotonic(), 0
+        deadline = quiet_since + DRAIN_MAX_S
+        while recorder.error is None and not abort() and time.monotonic() < deadline:
+            n = recorder.poll()
+            now = time.monotonic()
+            if n:
+                quiet_since, empty = now, 0
+                spin_once(0.0)
+            else:
+                empty += 1
+                if now - quiet_since >= DRAIN_QUIET_S and empty >= DRAIN_QUIET_SPINS:
+                    break
+                spin_once(0.02)
+
+    def close(self) -> None:
+        recorder = self.recorder
+        if recorder.error is None:
+            recorder.poll(hold=False)       # what still waits for its log time
         else:
-            empty += 1
-            if now - quiet_since >= DRAIN_QUIET_S and empty >= DRAIN_QUIET_SPINS:
-                break
-            ex.spin_once(timeout_sec=0.02)
-    return written
+            print(f"drill-rig: error: recorder: writing failed: {recorder.error}",
+                  file=sys.stderr)
+            self.exit_code = 1
+        recorder.stop()
+        t0 = time.perf_counter()
+        try:
+            self.writer.close()
+            print(f"recorder: closed {self.output}: {len(self.writer.closed_splits)} "
+                  f"split(s), {sum(self.writer.counts.values())} messages "
+                  f"(closing took {time.perf_counter() - t0:.3f} s)", flush=True)
+        except Exception as err:  # noqa: BLE001 -- report, keep the closed splits
+            print(f"drill-rig: error: recorder: closing {self.output} failed: {err}",
+                  file=sys.stderr)
+            self.exit_code = self.exit_code or 1
+        print("recorder: counts " + json.dumps(recorder.received), flush=True)
 
 
 def parser() -> argparse.ArgumentParser:
@@ -408,77 +460,16 @@ def main(argv=None) -> int:
         print(f"drill-rig: error: recorder: {err}", file=sys.stderr)
         return 2
 
-    import rclpy
-    from rclpy.executors import ExternalShutdownException
-    from rclpy.experimental import EventsExecutor
-    from rclpy.parameter import Parameter
-    from rclpy.signals import SignalHandlerOptions
-
-    # our own SIGINT/SIGTERM handlers: the first signal stops subscribing after what is
-    # already queued has been written (DRAIN_*), a second one stops at once
-    signals: list[int] = []
-
-    def on_signal(signum, _frame):
-        signals.append(signum)
-
-    previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
-    rclpy.init(args=["drill_rig_recorder", *ros_args],
-               signal_handler_options=SignalHandlerOptions.NO)
-    writer = node = recorder = None
-    code = 0
-    try:
-        overrides = [Parameter("use_sim_time", value=True)] if args.sim_time else []
-        node = rclpy.create_node("drill_rig_recorder", namespace=args.namespace or None,
-                                 parameter_overrides=overrides)
-        writer = BagWriter(args.output, split_duration=split, compress=args.compress)
-        recorder = Recorder(node, writer, topics)
-        writer.open()
-        print(f"recorder: recording {len(recorder.received)} topics into {args.output}"
-              + (f" (waiting for {', '.join(recorder._pending)})" if recorder._pending else ""),
-              flush=True)
-        recorder.report_ready()
-        ex = EventsExecutor()
-        ex.add_node(node)
+    def make() -> RecorderNode:
         try:
-            spin(ex, recorder, lambda: not rclpy.ok() or recorder.error is not None
-                 or bool(signals))
-            recorder.stopping()         # what is queued is written, then the bag closed
-            drain(ex, recorder, lambda: len(signals) > 1)
-        except (KeyboardInterrupt, ExternalShutdownException):
-            pass
-        if recorder.error is not None:
-            print(f"drill-rig: error: recorder: writing failed: {recorder.error}",
-                  file=sys.stderr)
-            code = 1
-    except BagError as err:
-        print(f"drill-rig: error: recorder: {err}", file=sys.stderr)
-        code = 2
-    finally:
-        if recorder is not None:
-            if recorder.error is None:
-                recorder.poll(hold=False)       # what still waits for its log time
-            recorder.stop()
-        if writer is not None:
-            t0 = time.perf_counter()
-            try:
-                writer.close()
-                n_splits = len(writer.closed_splits)
-                print(f"recorder: closed {args.output}: {n_splits} split(s), "
-                      f"{sum(writer.counts.values())} messages "
-                      f"(closing took {time.perf_counter() - t0:.3f} s)", flush=True)
-            except Exception as err:  # noqa: BLE001 -- report, keep the closed splits
-                print(f"drill-rig: error: recorder: closing {args.output} failed: {err}",
-                      file=sys.stderr)
-                code = code or 1
-        if recorder is not None:
-            print("recorder: counts " + json.dumps(recorder.received), flush=True)
-        if node is not None:
-            node.destroy_node()
-        if rclpy.ok():
-            rclpy.shutdown()
-        for s, handler in previous.items():
-            signal.signal(s, handler)
-    return code
+            return RecorderNode(args.output, topics, args.namespace, args.sim_time, split,
+                                args.compress)
+        except BagError as err:
+            raise RecorderError(f"recorder: {err}") from None
+
+    # the events executor: the node's parameters and timers between polls, at little
+    # Python per event
+    return run_node(make, "drill_rig_recorder", ros_args, executor="events")
 
 
 if __name__ == "__main__":  # pragma: no cover
