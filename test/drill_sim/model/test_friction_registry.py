@@ -1,8 +1,9 @@
 """The recipe "add a friction law": one class and one registration, for either disc.
 
 Two test-only laws are registered in one place (the fixture) and then used through the
-YAML loader, the simulator, the equilibria, the estimator's parameter names and the ROS
-parameter descriptors; every number checked is worked out by hand from the laws:
+YAML loader, the simulator, the equilibria, the rig plant (the core object and the ROS
+plant node), the estimator's parameter names and the ROS parameter descriptors; every
+number checked is worked out by hand from the laws:
 
 * lower ``test_plain_cv``: T_fl = (T_sl + b_l |w|) sgn(w), stick interval [-T_sl, T_sl];
 * upper ``test_symmetric``: T_fu = (T_su + b_u |w|) sgn(w), stick interval [-T_su, T_su]
@@ -145,6 +146,45 @@ def test_the_equilibria_are_the_hand_computed_ones(params):
     kt = params.k_theta
     assert rest.alpha_max == pytest.approx((params.T_su - params.k_m * u) / kt, rel=1e-12)
     assert rest.alpha_min == pytest.approx(-params.T_sl / kt, rel=1e-12)
+
+
+def test_the_rig_plant_turns_at_the_speed_the_laws_imply(params):
+    """drill_sim.rig.RigPlant, what the plant node runs: the exact state after 60 s of
+    ticks at U is the laws' steady speed."""
+    from drill_sim.rig.plant import TRUE_STATE_NAMES, RigPlant
+
+    plant = RigPlant(params, rate=100.0, command_timeout=0.0)
+    plant.command(plant.t, U)
+    samples = plant.advance(6000, true_state=True)
+    last = dict(zip(TRUE_STATE_NAMES, samples.true_state[-1]))
+    assert samples.t[-1] == pytest.approx(60.0) and samples.voltage[-1] == U
+    assert last["omega_u"] == pytest.approx(steady_speed(params, U), rel=1e-5)
+    assert last["omega_l"] == pytest.approx(steady_speed(params, U), rel=1e-5)
+
+
+def test_the_plant_node_takes_the_test_laws_as_run_time_parameters(laws):
+    """``ros2 param set /plant friction_law test_plain_cv`` (and the upper law) on a plant
+    node built in this process: accepted, and the node's rig runs them."""
+    rclpy = pytest.importorskip("rclpy")
+    from rclpy.parameter import Parameter
+
+    from drill_rig.nodes.plant import PlantNode
+
+    rclpy.init(args=["test"])
+    try:
+        node = PlantNode(load_parameters("torsional"), {"sim_time": True})
+        try:
+            results = node.set_parameters([
+                Parameter("friction_law", value="test_plain_cv"),
+                Parameter("upper_friction_law", value="test_symmetric")])
+            assert all(r.successful for r in results), [r.reason for r in results]
+            assert isinstance(lower_friction(node.rig.params), PlainCoulombViscous)
+            assert isinstance(upper_friction(node.rig.params), SymmetricUpper)
+            assert isinstance(node.rig.model.lower, PlainCoulombViscous)
+        finally:
+            node.destroy_node()
+    finally:
+        rclpy.shutdown()
 
 
 def test_the_estimator_can_fit_the_test_laws_numeric_parameters(laws):
