@@ -19,7 +19,9 @@ config of ``--config FILE`` (a path, or a bare name ``torsional``/``full``).
 
 from __future__ import annotations
 
+import argparse
 import math
+import sys
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -213,7 +215,16 @@ def split_ros_args(argv: Sequence[str]) -> tuple[list[str], list[str]]:
     return argv, []
 
 
+def parse_node_args(parser: argparse.ArgumentParser,
+                    argv: Sequence[str] | None = None) -> tuple[argparse.Namespace, list[str]]:
+    """(the node's own options parsed by ``parser``, the ``--ros-args ...`` part) of
+    ``argv`` (default: the process's command line)."""
+    own, ros_args = split_ros_args(sys.argv[1:] if argv is None else argv)
+    return parser.parse_args(own), ros_args
+
+
 __all__ = ["rig_descriptor", "declare_rig_parameters",
            "read_rig_parameters", "rig_changes", "NodeParam", "declare_node_parameters",
            "check_node_value", "read_node_parameters", "unknown_overrides", "split_ros_args",
+           "parse_node_args",
            "ros_value", "from_ros_value", "ParameterError"]

@@ -30,6 +30,12 @@ from drill_sim.model.parameters import ParameterError
 SPIN_TIMEOUT_S = 0.1   # the stop flag is checked at least this often
 
 
+def error_exit(message: object) -> int:
+    """Print the one-line ``drill-rig: error: <message>`` to stderr; the exit code, 2."""
+    print(f"drill-rig: error: {message}", file=sys.stderr)
+    return 2
+
+
 def run_node(make: Callable[[], object], name: str, ros_args: list[str],
              executor: str = "single") -> int:
     """Build the node with ``make()`` and spin it until SIGINT/SIGTERM; the exit code.
@@ -76,8 +82,7 @@ def run_node(make: Callable[[], object], name: str, ros_args: list[str],
         except (KeyboardInterrupt, ExternalShutdownException):
             pass
     except (ParameterError, InputError, ParameterException) as exc:
-        print(f"drill-rig: error: {exc}", file=sys.stderr)
-        code = 2
+        code = error_exit(exc)
     finally:
         if node is not None:
             close = getattr(wrapper, "close", None)
@@ -95,4 +100,4 @@ def run_node(make: Callable[[], object], name: str, ros_args: list[str],
     return code
 
 
-__all__ = ["run_node"]
+__all__ = ["run_node", "error_exit"]

@@ -27,7 +27,6 @@ import sys
 import numpy as np
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
-from rclpy.duration import Duration
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
@@ -38,12 +37,13 @@ from drill_rig.params import (
     check_node_value,
     command_line_values,
     declare_node_parameters,
+    parse_node_args,
     read_node_parameters,
-    split_ros_args,
     unknown_overrides,
 )
-from drill_rig.runner import run_node
+from drill_rig.runner import error_exit, run_node
 from drill_rig.transport import cdr
+from drill_rig.transport.acks import wait_for_acks
 from drill_rig.transport.raw_reader import RawReader
 from drill_rig.transport.status import StatusPublisher
 from drill_sim.measure.sensors import VELOCITY_CUTOFF_RAD_S
@@ -275,9 +275,7 @@ class FilterNode(Node):
         try:
             self.status.set("stopping")
             self.poll()
-            for pub in (self.pub_joint, self.pub_lateral):
-                if pub.get_subscription_count():
-                    pub.wait_for_all_acked(Duration(nanoseconds=int(CLOSE_ACK_TIMEOUT_S * 1e9)))
+            wait_for_acks((self.pub_joint, self.pub_lateral), CLOSE_ACK_TIMEOUT_S)
         except Exception:  # noqa: BLE001 - shutting down
             pass
 
@@ -296,14 +294,11 @@ def parser() -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> int:
-    argv = list(sys.argv[1:] if argv is None else argv)
-    own, ros_args = split_ros_args(argv)
-    args = parser().parse_args(own)
+    args, ros_args = parse_node_args(parser(), argv)
     try:
         overrides = command_line_values(args, _ROWS, _CORE_KEYS)
     except ParameterError as exc:
-        print(f"drill-rig: error: {exc}", file=sys.stderr)
-        return 2
+        return error_exit(exc)
     return run_node(lambda: FilterNode(overrides), "drill_rig_filter", ros_args,
                     executor="events")
 

@@ -64,14 +64,14 @@ from drill_rig.params import (
     command_line_values,
     declare_node_parameters,
     declare_rig_parameters,
+    parse_node_args,
     read_node_parameters,
     read_rig_parameters,
     rig_changes,
     ros_value,
-    split_ros_args,
     unknown_overrides,
 )
-from drill_rig.runner import run_node
+from drill_rig.runner import error_exit, run_node
 from drill_rig.transport.acks import wait_for_acks
 from drill_rig.transport.fastdds import use_profile
 from drill_rig.transport.gate import START_WAIT_S, StartGate, parse_subscriber_gate
@@ -396,16 +396,13 @@ def parser() -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> int:
-    argv = list(sys.argv[1:] if argv is None else argv)
-    own, ros_args = split_ros_args(argv)
-    args = parser().parse_args(own)
+    args, ros_args = parse_node_args(parser(), argv)
     try:
         overrides = command_line_values(args, _NODE_ROWS, ("real_time_factor", "rate",
                                                            "command_timeout"))
         params = load_parameters(args.config) if args.config else RigParameters()
     except ParameterError as exc:
-        print(f"drill-rig: error: {exc}", file=sys.stderr)
-        return 2
+        return error_exit(exc)
     if args.sim_time:
         overrides["sim_time"] = True
     if args.config:
