@@ -19,6 +19,7 @@ What ``drill-rig analyze`` does with a bag, as pure functions on the signals of
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -145,45 +146,49 @@ def _uniform(t: np.ndarray) -> tuple[np.ndarray, float]:
     return t[0] + dt * np.arange(n), 1.0 / dt
 
 
+def _recorded_else(recorded, estimate: Callable[[np.ndarray], np.ndarray],
+                   t) -> np.ndarray:
+    """The recorded signal where it is given (not NaN), elsewhere ``estimate(t)`` from
+    the raw signals; the estimate is computed only when a recorded sample is missing."""
+    if recorded is not None:
+        recorded = np.asarray(recorded, dtype=float)
+        if not np.isnan(recorded).any():
+            return recorded
+    est = estimate(np.asarray(t, dtype=float))
+    return est if recorded is None else np.where(np.isnan(recorded), est, recorded)
+
+
 def lower_speed(t, theta_l, omega_l=None) -> np.ndarray:
     """omega_l (rad/s) at t: the recorded filtered speed where it is given (not NaN),
     elsewhere the rig's estimate from the encoder angle (differentiation + 200 rad/s
     low-pass, section 3.1), computed on a uniform grid of the median sample interval and
     put back on t."""
-    if omega_l is not None:
-        omega_l = np.asarray(omega_l, dtype=float)
-        if not np.isnan(omega_l).any():
-            return omega_l
-    t = np.asarray(t, dtype=float)
-    grid, _ = _uniform(t)
-    w = np.interp(t, grid, velocity_from_angle(grid, np.interp(grid, t, np.asarray(
-        theta_l, dtype=float))))
-    if omega_l is None:
-        return w
-    return np.where(np.isnan(omega_l), w, omega_l)
+    def estimate(t):
+        grid, _ = _uniform(t)
+        return np.interp(t, grid, velocity_from_angle(grid, np.interp(grid, t, np.asarray(
+            theta_l, dtype=float))))
+
+    return _recorded_else(omega_l, estimate, t)
 
 
 def lateral_radius(t, x0, y0, r=None) -> np.ndarray:
     """r (m) at t: the recorded filtered radius where given (not NaN), elsewhere
     sqrt(x0^2 + y0^2) of the LVDT signals low-passed at 5 Hz without phase lag
     (section 3.1; gaps in the LVDT stream are bridged linearly)."""
-    if r is not None:
-        r = np.asarray(r, dtype=float)
-        if not np.isnan(r).any():
-            return r
-    t = np.asarray(t, dtype=float)
-    grid, fs = _uniform(t)
+    def estimate(t):
+        grid, fs = _uniform(t)
 
-    def on_grid(a):
-        a = np.asarray(a, dtype=float)
-        ok = ~np.isnan(a)
-        if not ok.any():
-            raise RecordError("no LVDT sample in the record")
-        return np.interp(grid, t[ok], a[ok])
+        def on_grid(a):
+            a = np.asarray(a, dtype=float)
+            ok = ~np.isnan(a)
+            if not ok.any():
+                raise RecordError("no LVDT sample in the record")
+            return np.interp(grid, t[ok], a[ok])
 
-    xf, yf = (zero_phase_lowpass(on_grid(a), fs, LVDT_CUTOFF_HZ) for a in (x0, y0))
-    est = np.interp(t, grid, np.hypot(xf, yf))
-    return est if r is None else np.where(np.isnan(r), est, r)
+        xf, yf = (zero_phase_lowpass(on_grid(a), fs, LVDT_CUTOFF_HZ) for a in (x0, y0))
+        return np.interp(t, grid, np.hypot(xf, yf))
+
+    return _recorded_else(r, estimate, t)
 
 
 def classify_steps(t, omega_l, steps: list[Step], r=None, namespace: str = "",

@@ -5,6 +5,7 @@ and the thesis (sections 3.1, 4.3, figures 4.18c and 5.22)."""
 
 from __future__ import annotations
 
+import contextlib
 import math
 import re
 import time
@@ -51,25 +52,34 @@ def _start_plant(config: str, domain: int, extra=()):
     return proc
 
 
-@pytest.fixture(scope="module")
-def rig():
-    """A torsional plant process and a probe subscribed to its outputs."""
-    from sensor_msgs.msg import JointState
-    from std_msgs.msg import Float64
-
-    domain = domain_id(30)
-    proc = _start_plant("torsional", domain)
+@contextlib.contextmanager
+def _plant_and_probe(config: str, domain: int, topics, extra=()):
+    """A plant process (see _start_plant) and a probe subscribed to ``topics`` (name,
+    message type), once the plant listens for commands and its simulated time has passed
+    0.1 s; both stopped on exit."""
+    proc = _start_plant(config, domain, extra)
     probe = Probe(domain)
     try:
-        probe.sub(interface.JOINT_STATES, JointState)
-        probe.sub(interface.TRUE_STATE, JointState)
-        probe.sub(interface.APPLIED_VOLTAGE, Float64)
+        for name, kind in topics:
+            probe.sub(name, kind)
         probe.wait_for_subscriber(interface.MOTOR_VOLTAGE, WAIT)
         probe.wait_sim_time(interface.TRUE_STATE, 0.1, WAIT)
         yield proc, probe
     finally:
         probe.close()
         proc.stop()
+
+
+@pytest.fixture(scope="module")
+def rig():
+    """A torsional plant process and a probe subscribed to its outputs."""
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float64
+
+    topics = [(interface.JOINT_STATES, JointState), (interface.TRUE_STATE, JointState),
+              (interface.APPLIED_VOLTAGE, Float64)]
+    with _plant_and_probe("torsional", domain_id(30), topics) as running:
+        yield running
 
 
 def _reset(probe: Probe) -> float:
@@ -353,17 +363,9 @@ def test_a_rig_parameter_changed_at_run_time_rebuilds_the_model_keeping_the_stat
 def full_rig():
     from sensor_msgs.msg import JointState
 
-    domain = domain_id(31)
-    proc = _start_plant("full", domain, ["--ros-args", "-p", "lateral_fixed:=true"])
-    probe = Probe(domain)
-    try:
-        probe.sub(interface.TRUE_STATE, JointState)
-        probe.wait_for_subscriber(interface.MOTOR_VOLTAGE, WAIT)
-        probe.wait_sim_time(interface.TRUE_STATE, 0.1, WAIT)
-        yield proc, probe
-    finally:
-        probe.close()
-        proc.stop()
+    with _plant_and_probe("full", domain_id(31), [(interface.TRUE_STATE, JointState)],
+                          ["--ros-args", "-p", "lateral_fixed:=true"]) as running:
+        yield running
 
 
 def test_releasing_the_lateral_constraints_at_3_7_V_makes_the_torsional_vibration_die_out(

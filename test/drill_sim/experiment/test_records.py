@@ -56,6 +56,20 @@ def test_lower_speed_from_the_encoder_where_the_filtered_one_is_missing():
     assert np.all(w[:1000] == 2.0) and np.allclose(w[1000:2000], 3.0)
 
 
+def test_lateral_radius_from_the_lvdts_where_the_filtered_one_is_missing():
+    t = np.arange(0, 5.0, 1e-3)
+    x0, y0 = np.full(t.size, 3e-4), np.full(t.size, -4e-4)
+    assert np.allclose(ra.lateral_radius(t, x0, y0), 5e-4, rtol=1e-9)
+    filtered = np.full(t.size, 1e-4)
+    # fully recorded: the LVDT signals are not needed (here they are all missing)
+    assert np.array_equal(ra.lateral_radius(t, x0 * np.nan, y0, filtered), filtered)
+    filtered[1000:2000] = np.nan
+    r = ra.lateral_radius(t, x0, y0, filtered)
+    assert np.all(r[:1000] == 1e-4) and np.allclose(r[1000:2000], 5e-4, rtol=1e-9)
+    with pytest.raises(ra.RecordError, match="no LVDT sample in the record"):
+        ra.lateral_radius(t, x0 * np.nan, y0, filtered)
+
+
 def test_gaps_count_intervals_far_above_the_median():
     t = np.r_[np.arange(0, 1.0, 0.01), np.arange(1.5, 2.0, 0.01)]
     assert ra.gaps(t) == (1, pytest.approx(0.51))
