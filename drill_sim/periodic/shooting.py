@@ -65,6 +65,26 @@ def _fd_steps(model: RigModel, values: np.ndarray, idx: np.ndarray) -> np.ndarra
     return FD_STEP * np.maximum(sc, np.abs(values))
 
 
+def _state_columns(run_from: Callable[[np.ndarray], object], z: np.ndarray, h: np.ndarray,
+                   residual: np.ndarray, idx: np.ndarray, signature) -> tuple[np.ndarray, bool]:
+    """Forward differences of ``run_from(z).y[idx] - z`` in each coordinate of z (steps
+    h): the columns (residual.size x z.size), and whether every perturbed run kept the
+    event sequence ``signature``. Near a grazing a full step may change the sequence: then
+    a step 100 times smaller is tried."""
+    cols = np.empty((residual.size, z.size))
+    consistent = True
+    for j in range(z.size):
+        for shrink in (1.0, 1e-2):
+            zj = z.copy()
+            zj[j] += h[j] * shrink
+            run = run_from(zj)
+            if run.signature == signature:
+                break
+        consistent &= run.signature == signature
+        cols[:, j] = (run.y[idx] - zj - residual) / (h[j] * shrink)
+    return cols, consistent
+
+
 # ---------------------------------------------------------------------- problems
 class _Base:
     """Common part: the flow at parameter p, the state template, finite differences."""
@@ -131,16 +151,9 @@ class StickOnsetProblem(_Base):
         N = z.size
         J = np.empty((N, N + 1))
         h = _fd_steps(flow.model, z, self.idx)
-        self.consistent = True
-        for j in range(N):
-            for shrink in (1.0, 1e-2):         # near a grazing: a smaller step may keep
-                zj = z.copy()                   # the event sequence
-                zj[j] += h[j] * shrink
-                run = flow.to_section(self.lift(zj, p), self.returns, self.t_max())
-                if run.signature == info.signature:
-                    break
-            self.consistent &= run.signature == info.signature
-            J[:, j] = (run.y[self.idx] - zj - F) / (h[j] * shrink)
+        J[:, :N], self.consistent = _state_columns(
+            lambda zj: flow.to_section(self.lift(zj, p), self.returns, self.t_max()),
+            z, h, F, self.idx, info.signature)
         hp = self.fd_step_p(p)
         run = self.flow_at(p + hp).to_section(self.lift(z, p + hp), self.returns, self.t_max())
         self.consistent &= run.signature == info.signature
@@ -210,16 +223,8 @@ class PeriodProblem(_Base):
         n = x.size
         J = np.zeros((n + 1, n + 2))
         h = _fd_steps(flow.model, x, self.idx)
-        self.consistent = True
-        for j in range(n):
-            for shrink in (1.0, 1e-2):         # near a grazing: a smaller step may keep
-                xj = x.copy()                   # the event sequence
-                xj[j] += h[j] * shrink
-                run = flow.run(self.lift(xj, p), T)
-                if run.signature == info.signature:
-                    break
-            self.consistent &= run.signature == info.signature
-            J[:n, j] = (run.y[self.idx] - xj - F[:n]) / (h[j] * shrink)
+        J[:n, :n], self.consistent = _state_columns(
+            lambda xj: flow.run(self.lift(xj, p), T), x, h, F[:n], self.idx, info.signature)
         J[:n, n] = flow.field(info.y)[self.idx]
         hp = self.fd_step_p(p)
         run = self.flow_at(p + hp).run(self.lift(x, p + hp), T)
