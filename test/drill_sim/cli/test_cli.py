@@ -60,6 +60,17 @@ def run_subprocess(args, cwd):
                           capture_output=True, text=True, timeout=120)
 
 
+def subprocess_error(args, cwd) -> str:
+    """Run drill-sim in its own process and check the error contract there: exit code 2,
+    one stderr line starting ``drill-sim: error: ``, no traceback; returns stderr."""
+    proc = run_subprocess(args, cwd)
+    assert proc.returncode == 2
+    assert proc.stderr.count("\n") == 1, proc.stderr
+    assert proc.stderr.startswith("drill-sim: error: "), proc.stderr
+    assert "Traceback" not in proc.stderr + proc.stdout
+    return proc.stderr
+
+
 def schedule(tmp_path, text, name="u.csv"):
     (tmp_path / name).write_text(text)
     return name
@@ -441,32 +452,24 @@ def test_reference_integrator_runs(capsys):
 
 # ------------------------------------------------------------------ real processes
 def test_subprocess_nan_voltage_exits_2_with_one_line_and_no_traceback(tmp_path):
-    proc = run_subprocess(["simulate", "--config", "torsional", "--voltage", "nan",
-                           "--duration", "5", "--output", "run.csv"], tmp_path)
-    assert proc.returncode == 2
-    assert proc.stderr.count("\n") == 1, proc.stderr
-    assert proc.stderr.startswith("drill-sim: error: ") and "'nan'" in proc.stderr
-    assert "Traceback" not in proc.stderr + proc.stdout
+    err = subprocess_error(["simulate", "--config", "torsional", "--voltage", "nan",
+                            "--duration", "5", "--output", "run.csv"], tmp_path)
+    assert "'nan'" in err
     assert not (tmp_path / "run.csv").exists()
 
 
 def test_subprocess_non_monotone_schedule_exits_2_with_one_line(tmp_path):
     (tmp_path / "u.csv").write_text("t,u\n0,1\n2,2\n1,3\n")
-    proc = run_subprocess(["simulate", "--config", "torsional", "--schedule", "u.csv",
-                           "--duration", "5", "--output", "run.csv"], tmp_path)
-    assert proc.returncode == 2
-    assert proc.stderr.count("\n") == 1, proc.stderr
-    assert proc.stderr.startswith("drill-sim: error: ") and "t = 1.0 s" in proc.stderr
-    assert "Traceback" not in proc.stderr + proc.stdout
+    err = subprocess_error(["simulate", "--config", "torsional", "--schedule", "u.csv",
+                            "--duration", "5", "--output", "run.csv"], tmp_path)
+    assert "t = 1.0 s" in err
 
 
 def test_subprocess_malformed_yaml_exits_2_with_one_line(tmp_path):
     (tmp_path / "bad.yaml").write_text("/**:\n  ros__parameters:\n    J_u: [1\n")
-    proc = run_subprocess(["equilibrium", "--config", "bad.yaml", "--voltage", "3"], tmp_path)
-    assert proc.returncode == 2
-    assert proc.stderr.count("\n") == 1, proc.stderr
-    assert proc.stderr.startswith("drill-sim: error: bad.yaml: malformed YAML at line")
-    assert "Traceback" not in proc.stderr + proc.stdout
+    err = subprocess_error(["equilibrium", "--config", "bad.yaml", "--voltage", "3"],
+                           tmp_path)
+    assert err.startswith("drill-sim: error: bad.yaml: malformed YAML at line")
 
 
 def test_subprocess_saturated_run_exits_0_with_a_warning_and_u_at_the_limit(tmp_path):

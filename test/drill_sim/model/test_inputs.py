@@ -59,24 +59,17 @@ def test_write_schedule_round_trips(tmp_path):
     np.testing.assert_array_equal(s.u, [1.0, -2.5, 5.0])
 
 
-def test_missing_cell_is_rejected_naming_the_line(tmp_path):
-    msg = read_error(schedule_file(tmp_path, "t,u\n0,1\n1,\n"))
-    assert "line 3" in msg and "['1', '']" in msg and "u.csv" in msg
-
-
-def test_missing_column_is_rejected_naming_the_line(tmp_path):
-    msg = read_error(schedule_file(tmp_path, "t,u\n0,1\n2\n"))
-    assert "line 3" in msg and "'2'" in msg
-
-
-def test_extra_column_is_rejected_naming_the_line(tmp_path):
-    msg = read_error(schedule_file(tmp_path, "t,u\n0,1,9\n"))
-    assert "line 2" in msg and "'9'" in msg
-
-
-def test_non_number_is_rejected_naming_line_and_value(tmp_path):
-    msg = read_error(schedule_file(tmp_path, "t,u\n0,1\n1,abc\n"))
-    assert "line 3" in msg and "abc" in msg and "not a number" in msg
+@pytest.mark.parametrize("text, named", [
+    pytest.param("t,u\n0,1\n1,\n", ["line 3", "['1', '']", "u.csv"], id="missing_cell"),
+    pytest.param("t,u\n0,1\n2\n", ["line 3", "'2'"], id="missing_column"),
+    pytest.param("t,u\n0,1,9\n", ["line 2", "'9'"], id="extra_column"),
+    pytest.param("t,u\n0,1\n1,abc\n", ["line 3", "abc", "not a number"],
+                 id="non_number_naming_the_value"),
+])
+def test_a_bad_row_is_rejected_naming_the_line(tmp_path, text, named):
+    msg = read_error(schedule_file(tmp_path, text))
+    for part in named:
+        assert part in msg, (part, msg)
 
 
 @pytest.mark.parametrize("cell", ["nan", "inf", "-inf"])

@@ -144,44 +144,32 @@ def test_string_for_a_number_is_rejected_naming_key_and_value(tmp_path):
     assert "'J_u'" in msg and "heavy" in msg and "number" in msg
 
 
-def test_list_for_a_number_is_rejected_naming_key_and_value(tmp_path):
-    msg = load_error(write(tmp_path, set_line(shipped_text(), "k_m", "k_m: [4.3, 4.4]")))
-    assert "'k_m'" in msg and "[4.3, 4.4]" in msg
+# (config, the key's new line, what the one-line message must name)
+BAD_VALUES = [
+    pytest.param("torsional", "k_m: [4.3, 4.4]", ["'k_m'", "[4.3, 4.4]"],
+                 id="list_for_a_number_naming_key_and_value"),
+    pytest.param("torsional", "b_u: true", ["'b_u'", "True"], id="boolean_for_a_number"),
+    pytest.param("torsional", "T_sl: .nan", ["'T_sl'", "nan", "finite"],
+                 id="nan_as_not_finite"),
+    pytest.param("torsional", "model: wobbly", ["'model'", "wobbly", "torsional|full"],
+                 id="unknown_model_name_listing_the_choices"),
+    pytest.param("torsional", "J_u: -0.4765", ["'J_u'", "-0.4765", "> 0"],
+                 id="negative_inertia_naming_key_and_value"),
+    pytest.param("full", "m_t: -1.0", ["'m_t'", "-1.0"],
+                 id="negative_lateral_mass_of_the_full_model"),
+    pytest.param("torsional", "T_cl: 0.3", ["'T_cl'", "0.3", "0.2781"],
+                 id="coulomb_level_above_static_level"),
+    pytest.param("torsional", "dT_su: -0.5", ["'dT_su'", "-0.5", "0.37975"],
+                 id="dT_su_larger_than_T_su"),
+]
 
 
-def test_boolean_for_a_number_is_rejected(tmp_path):
-    msg = load_error(write(tmp_path, set_line(shipped_text(), "b_u", "b_u: true")))
-    assert "'b_u'" in msg and "True" in msg
-
-
-def test_nan_parameter_is_rejected_as_not_finite(tmp_path):
-    msg = load_error(write(tmp_path, set_line(shipped_text(), "T_sl", "T_sl: .nan")))
-    assert "'T_sl'" in msg and "nan" in msg and "finite" in msg
-
-
-def test_unknown_model_name_is_rejected_listing_the_choices(tmp_path):
-    msg = load_error(write(tmp_path, set_line(shipped_text(), "model", "model: wobbly")))
-    assert "'model'" in msg and "wobbly" in msg and "torsional|full" in msg
-
-
-def test_negative_inertia_is_rejected_naming_key_and_value(tmp_path):
-    msg = load_error(write(tmp_path, set_line(shipped_text(), "J_u", "J_u: -0.4765")))
-    assert "'J_u'" in msg and "-0.4765" in msg and "> 0" in msg
-
-
-def test_negative_lateral_mass_of_the_full_model_is_rejected(tmp_path):
-    msg = load_error(write(tmp_path, set_line(shipped_text("full"), "m_t", "m_t: -1.0")))
-    assert "'m_t'" in msg and "-1.0" in msg
-
-
-def test_coulomb_level_above_static_level_is_rejected(tmp_path):
-    msg = load_error(write(tmp_path, set_line(shipped_text(), "T_cl", "T_cl: 0.3")))
-    assert "'T_cl'" in msg and "0.3" in msg and "0.2781" in msg
-
-
-def test_dT_su_larger_than_T_su_is_rejected(tmp_path):
-    msg = load_error(write(tmp_path, set_line(shipped_text(), "dT_su", "dT_su: -0.5")))
-    assert "'dT_su'" in msg and "-0.5" in msg and "0.37975" in msg
+@pytest.mark.parametrize("config, line, named", BAD_VALUES)
+def test_a_bad_value_is_rejected_naming_it(tmp_path, config, line, named):
+    key = line.split(":")[0]
+    msg = load_error(write(tmp_path, set_line(shipped_text(config), key, line)))
+    for part in named:
+        assert part in msg, (part, msg)
 
 
 @pytest.mark.parametrize("name, key", [("torsional", "J_A"), ("torsional", "T_sl"),
