@@ -39,6 +39,23 @@ def rel(a: float, b: float) -> float:
     return abs(a - b) / abs(b)
 
 
+def print_head(title: str, columns: str) -> None:
+    """A table's title and header: the columns of :func:`shared_cells`, then ``columns``."""
+    print(title)
+    hdr = (f"{'config':<10} {'rtol':>6} {'period s':>18} {'omega_l_max rad/s':>18} "
+           f"{'d period':>9} {'d w_l max':>9} {columns}")
+    print(hdr)
+    print("-" * len(hdr))
+
+
+def shared_cells(config: str, rtol: float, r: dict, ref: dict) -> str:
+    """config, rtol, the period and max omega_l of run r and their relative differences
+    to run ref."""
+    return (f"{config:<10} {rtol:6.0e} {r['period']:18.12g} {r['omega_l_max']:18.12g} "
+            f"{rel(r['period'], ref['period']):9.2e} "
+            f"{rel(r['omega_l_max'], ref['omega_l_max']):9.2e}")
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--duration", type=float, default=300.0, help="simulated time, s")
@@ -50,38 +67,26 @@ def main(argv=None) -> int:
     print(f"code: {version}")
 
     refs = {}
-    print("\n1. reference (solve_ivp DOP853) tolerance sweep; d = relative difference to "
-          "rtol 1e-12")
-    hdr = (f"{'config':<10} {'rtol':>6} {'period s':>18} {'omega_l_max rad/s':>18} "
-           f"{'d period':>9} {'d w_l max':>9} {'cycles':>6} {'steps':>7} {'RHS':>8} "
-           f"{'simulate s':>10}")
-    print(hdr)
-    print("-" * len(hdr))
+    print_head("\n1. reference (solve_ivp DOP853) tolerance sweep; d = relative difference "
+               "to rtol 1e-12", f"{'cycles':>6} {'steps':>7} {'RHS':>8} {'simulate s':>10}")
     for config in CONFIGS:
         rows = {rt: run(config, "reference", args.voltage, args.duration, rt)
                 for rt in REF_RTOLS}
         best = rows[min(REF_RTOLS)]
         for rt, r in rows.items():
-            print(f"{config:<10} {rt:6.0e} {r['period']:18.12g} {r['omega_l_max']:18.12g} "
-                  f"{rel(r['period'], best['period']):9.2e} "
-                  f"{rel(r['omega_l_max'], best['omega_l_max']):9.2e} {r['n_cycles']:6d} "
+            print(f"{shared_cells(config, rt, r, best)} {r['n_cycles']:6d} "
                   f"{r['n_steps']:7d} {r['n_rhs']:8d} {r['simulate_seconds']:10.3f}")
         refs[config] = rows[1e-10]
 
-    print("\n2. fast integrator (the simulator's default pair: RK45 torsional, DOP853 full) "
-          "against the reference at rtol 1e-10")
-    hdr = (f"{'config':<10} {'rtol':>6} {'period s':>18} {'omega_l_max rad/s':>18} "
-           f"{'d period':>9} {'d w_l max':>9} {'steps':>7} {'rej':>5} {'RHS':>8} "
-           f"{'simulate s':>10}  <= {TARGET:g}")
-    print(hdr)
-    print("-" * len(hdr))
+    print_head("\n2. fast integrator (the simulator's default pair: RK45 torsional, DOP853 "
+               "full) against the reference at rtol 1e-10",
+               f"{'steps':>7} {'rej':>5} {'RHS':>8} {'simulate s':>10}  <= {TARGET:g}")
     for config in CONFIGS:
         ref = refs[config]
         for rt in FAST_RTOLS:
             r = run(config, "fast", args.voltage, args.duration, rt)
             dp, dw = rel(r["period"], ref["period"]), rel(r["omega_l_max"], ref["omega_l_max"])
-            print(f"{config:<10} {rt:6.0e} {r['period']:18.12g} {r['omega_l_max']:18.12g} "
-                  f"{dp:9.2e} {dw:9.2e} {r['n_steps']:7d} {r['n_rejected']:5d} "
+            print(f"{shared_cells(config, rt, r, ref)} {r['n_steps']:7d} {r['n_rejected']:5d} "
                   f"{r['n_rhs']:8d} {r['simulate_seconds']:10.3f}  "
                   f"{'PASS' if max(dp, dw) <= TARGET else 'FAIL'}")
     if code_version() != version:
