@@ -5,6 +5,7 @@ import math
 
 import numpy as np
 import pytest
+from error_contract import one_line_error
 
 from drill_sim.model.inputs import (
     FixLateral,
@@ -29,11 +30,7 @@ def schedule_file(tmp_path, text, name="u.csv"):
 
 
 def read_error(path) -> str:
-    with pytest.raises(InputError) as info:
-        read_schedule(path)
-    msg = str(info.value)
-    assert "\n" not in msg, msg
-    return msg
+    return one_line_error(InputError, read_schedule, path)
 
 
 # ------------------------------------------------------------------ reading schedules

@@ -6,6 +6,7 @@ import math
 import re
 
 import pytest
+from error_contract import one_line_error
 
 from drill_sim.model.parameters import (
     PARAMETER_NAMES,
@@ -54,11 +55,7 @@ def line_of(text, start):
 
 
 def load_error(path) -> str:
-    with pytest.raises(ParameterError) as info:
-        load_parameters(path)
-    msg = str(info.value)
-    assert "\n" not in msg, msg
-    return msg
+    return one_line_error(ParameterError, load_parameters, path)
 
 
 # ------------------------------------------------------------------ shipped files
