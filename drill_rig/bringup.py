@@ -21,7 +21,7 @@ import sys
 import time
 
 from drill_rig.cli import CommandParser
-from drill_rig.params import split_ros_args
+from drill_rig.params import parse_node_args
 from drill_rig.processes import ProcessError, ProcessGroup, subscriber_gate
 from drill_sim.model.parameters import ParameterError, load_parameters
 
@@ -52,9 +52,7 @@ def _error(text: str) -> int:
 
 
 def main(argv=None) -> int:
-    argv = list(sys.argv[1:] if argv is None else argv)
-    own, plant_ros_args = split_ros_args(argv)
-    args = parser().parse_args(own)
+    args, plant_ros_args = parse_node_args(parser(), argv)
     try:
         load_parameters(args.config)
     except ParameterError as exc:

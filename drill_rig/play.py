@@ -145,11 +145,9 @@ def _ros_time(ns: int):
 
 
 def main(argv=None) -> int:
-    argv = list(sys.argv[1:] if argv is None else argv)
-    from drill_rig.params import split_ros_args
+    from drill_rig.params import parse_node_args
 
-    own, ros_args = split_ros_args(argv)
-    args = parser().parse_args(own)
+    args, ros_args = parse_node_args(parser(), argv)
     try:
         _check("--rate", args.rate)
         _check("--clock-hz", args.clock_hz)

@@ -437,11 +437,9 @@ def parser() -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> int:
-    argv = list(sys.argv[1:] if argv is None else argv)
-    from drill_rig.params import split_ros_args
+    from drill_rig.params import parse_node_args
 
-    own, ros_args = split_ros_args(argv)
-    args = parser().parse_args(own)
+    args, ros_args = parse_node_args(parser(), argv)
     split = args.split_duration
     if not (split == split and 0 < split < float("inf")):
         print(f"drill-rig: error: recorder: --split-duration {split!r}: must be a finite "
