@@ -1,6 +1,7 @@
 """Small models with known periodic orbits, shaped like the rig models so that the
-event-driven Simulator and the shooting code run on them unchanged (methods-notes,
-"Checks with known answers"). Slot ``omega_u`` is a frozen dummy (declared in
+event-driven Simulator and the shooting code run on them unchanged: the mass on a belt
+(Leine & Nijmeijer 2004) and the Hopf normal form, whose orbits and multipliers are known
+in closed form. Slot ``omega_u`` is a frozen dummy (declared in
 ``frozen``), ``theta_u`` a cyclic dummy."""
 
 import math
@@ -68,7 +69,7 @@ class BeltOscillator(_Known):
         self.m, self.k, self.v_b, self.F_s, self.F_d = m, k, v_b, F_s, F_d
         self.lower = _Interval(-F_s, F_s)
 
-    # known answers (methods-notes)
+    # known answers (closed form)
     @property
     def delta(self):
         return (self.F_s - self.F_d) / self.k

@@ -132,13 +132,13 @@ class Recorder:
     """The recorder node: raw readers into a BagWriter, counts per topic.
 
     The data readers are rcl subscriptions of ``node`` that no executor dispatches:
-    :meth:`poll` takes what every reader has queued (half the CPU of one executor callback
-    per message, which is what held the recorder at ~3.8x real time behind a 1 kHz
-    plant) and writes the batch in the order it was published (the publishers' source
-    timestamps: one host, one clock; a sample that DDS had to send again keeps its
-    place), so across topics the bag has the plant's order of a tick (read_record places
-    each voltage after the joint_states written before it). The node itself (parameters,
-    the discovery timer) is spun by the caller's executor between polls.
+    :meth:`poll` takes what every reader has queued (about half the CPU per message of an
+    executor callback, which matters at several kHz of messages) and writes the batch in the
+    order it was published (the publishers' source timestamps: one host, one clock; a sample
+    that DDS had to send again keeps its place), so across topics the bag has the plant's
+    order of a tick (read_record places each voltage after the joint_states written before
+    it). The node itself (parameters, the discovery timer) is spun by the caller's executor
+    between polls.
 
     Log time: the reception time (wall clock, ns), or under ``use_sim_time`` the
     simulated time of publication, exact instead of the 10 ms steps of ``/clock``: the
