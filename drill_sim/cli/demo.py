@@ -15,7 +15,6 @@ import numpy as np
 from drill_sim.cli.common import add_set, overrides, parse_positive
 from drill_sim.io.plotting import plot_time_series
 from drill_sim.io.tables import truth_table, write_csv
-from drill_sim.measure.steady_state import classify
 from drill_sim.model.models import make_model
 from drill_sim.model.parameters import RigParameters, load_parameters
 from drill_sim.simulate.simulator import simulate
@@ -44,6 +43,9 @@ def run_demo(output_dir: str | None, duration: float = 100.0, rate: float = 100.
              configs: list[RigParameters] | None = None) -> int:
     """Simulate each configuration at DEMO_VOLTAGES from rest; write CSV + PNG per run
     and summary.csv (the steady state of the second half of each run)."""
+    # here, not at the top: scipy.signal costs every other drill-sim command a second
+    from drill_sim.measure.steady_state import classify
+
     out = Path(output_dir) if output_dir else Path("out") / time.strftime("demo-%Y%m%d-%H%M%S")
     out.mkdir(parents=True, exist_ok=True)
     rows = []
