@@ -1,6 +1,16 @@
-"""Shared fixtures: the shipped configurations and their models."""
+"""Shared fixtures: the shipped configurations and their models.
+
+Every ROS process of the suite (nodes in this process and the children it starts, which
+inherit the environment) stays on this host and on the suite's domain, also when pytest
+is run directly instead of through ./scripts/test.
+"""
+
+import os
 
 import pytest
+
+os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+os.environ.setdefault("ROS_DOMAIN_ID", "42")
 
 from drill_sim import load_parameters, make_model
 
