@@ -23,6 +23,7 @@ import time
 from drill_rig.cli import CommandParser
 from drill_rig.params import parse_node_args
 from drill_rig.processes import ProcessError, ProcessGroup, subscriber_gate
+from drill_rig.runner import error_exit
 from drill_sim.model.parameters import ParameterError, load_parameters
 
 READY_TIMEOUT_S = 60.0     # a loaded 2-core machine may take this long to start rclpy
@@ -47,8 +48,7 @@ def parser() -> argparse.ArgumentParser:
 
 
 def _error(text: str) -> int:
-    print(f"drill-rig: error: up: {text}", file=sys.stderr)
-    return 2
+    return error_exit(f"up: {text}")
 
 
 def main(argv=None) -> int:

@@ -24,6 +24,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 from drill_rig import interface as itf
+from drill_rig.runner import error_exit
 from drill_sim.experiment.controller import PARAMETERS, check_config, make_plans
 from drill_sim.experiment.sweep import (
     FIRST_SETTLE,
@@ -119,11 +120,6 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-def _fail(message: str) -> int:
-    print(f"drill-rig: error: {message}", file=sys.stderr)
-    return 2
-
-
 def parse_args(argv) -> tuple[argparse.Namespace, dict]:
     """Parse and validate; returns (args, node parameters). SweepError on bad input."""
     args = build_parser().parse_args(argv)
@@ -186,7 +182,7 @@ def run_ros_node(ros_args: list[str]) -> int:
     try:
         code, node = _run({}, ros_args)
     except (SweepError, InputError, TypeError) as exc:
-        return _fail(str(exc))
+        return error_exit(str(exc))
     if node is None:
         return code
     if not node.finished:
@@ -209,7 +205,7 @@ def main(argv=None) -> int:
     if "--ros-args" in argv:
         i = argv.index("--ros-args")
         if argv[:i]:
-            return _fail(f"{argv[:i]}: give either the command-line options or --ros-args "
+            return error_exit(f"{argv[:i]}: give either the command-line options or --ros-args "
                          f"parameters (node mode), not both")
         return run_ros_node(argv[i:])
     try:
@@ -221,7 +217,7 @@ def main(argv=None) -> int:
         full = {**_defaults(), **params}
         plans = make_plans(full, check_config(full))
     except (SweepError, InputError, ValueError) as exc:
-        return _fail(str(exc))
+        return error_exit(str(exc))
     return run_experiment(args, params, plans, config_path if rig else None, rig)
 
 
@@ -260,8 +256,7 @@ def start_plants(config: str, namespaces, sim_time: bool, bag: str | None = None
                 # the plant's clock waits for its own subscribers, not for the recorder
                 # on the filter's outputs: a late DDS match there lost the first second
                 # of joint_states_filtered/lateral_filtered for the bag
-                wait_filter_ready(f"{ns.rstrip('/')}/filter", filt, domain_id,
-                                  READY_TIMEOUT_S)
+                filt.wait_status("ready", READY_TIMEOUT_S)
             plant = ["--config", str(config)] + (["--sim-time"] if sim_time else [])
             if rate is not None:
                 plant += ["--rate", repr(float(rate))]
@@ -289,38 +284,6 @@ def make_executor(context=None):
         from rclpy.executors import SingleThreadedExecutor
 
         return SingleThreadedExecutor(context=context)
-
-
-def wait_filter_ready(node_path: str, process, domain_id: int | None,
-                      timeout: float) -> dict:
-    """Wait until the filter at ``node_path`` reports "ready" on its status topic (both
-    outputs matched); its status. ProcessError with its last output if it does not within
-    ``timeout`` wall s or its ``process`` dies."""
-    import rclpy
-    from rclpy.executors import SingleThreadedExecutor
-
-    from drill_rig.processes import ProcessError
-    from drill_rig.transport.status import StatusWatcher
-
-    context = rclpy.Context()
-    rclpy.init(context=context, domain_id=domain_id)
-    try:
-        node = rclpy.create_node("experiment_start", context=context)
-        executor = SingleThreadedExecutor(context=context)
-        executor.add_node(node)
-        watcher = StatusWatcher(node, [node_path])
-        missing = watcher.wait([node_path], "ready",
-                               lambda s: executor.spin_once(timeout_sec=s), timeout,
-                               alive=process.alive)
-        executor.remove_node(node)
-        node.destroy_node()
-    finally:
-        rclpy.shutdown(context=context)
-    if missing:
-        raise ProcessError(f"{node_path}: not ready (outputs matched) within {timeout:g} s "
-                           f"(status {watcher.statuses.get('/' + node_path.strip('/'))}); "
-                           f"its last output: {process.output(last=5).strip()!r}")
-    return watcher.statuses["/" + node_path.strip("/")]
 
 
 def dead_check(group):
@@ -367,7 +330,7 @@ def run_experiment(args, params: dict, plans, config_path, rig) -> int:
         print(f"{PROG}: interrupted; stopping the plants", file=sys.stderr)
         return 130
     except (SweepError, ProcessError, InputError) as exc:
-        return _fail(str(exc))
+        return error_exit(str(exc))
     finally:
         if group is not None:
             group.stop_all()
@@ -400,5 +363,5 @@ def run_experiment(args, params: dict, plans, config_path, rig) -> int:
     return 0
 
 
-__all__ = ["run_sweep", "start_plants", "wait_filter_ready", "run_experiment", "main",
+__all__ = ["run_sweep", "start_plants", "run_experiment", "main",
            "build_parser", "parse_args"]

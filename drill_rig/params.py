@@ -23,7 +23,7 @@ import argparse
 import math
 import sys
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 from drill_sim.model.parameters import (
@@ -205,6 +205,20 @@ def unknown_overrides(node, known: Sequence[str]) -> list[str]:
             and not n.startswith("qos_overrides.")]
 
 
+def declare_own_parameters(node, rows: Sequence[NodeParam], overrides: Mapping[str, Any],
+                           known: Sequence[str], source: str,
+                           ignore: Sequence[str] = ()) -> dict[str, Any]:
+    """Declare a node's own parameters (``rows``, defaults replaced by the command line's
+    ``overrides``), refuse a ``-p``/``--params-file`` name outside ``known`` (and
+    ``ignore``), and return the values as read and checked."""
+    rows = [replace(r, default=overrides.get(r.name, r.default)) for r in rows]
+    declare_node_parameters(node, rows)
+    unknown = [n for n in unknown_overrides(node, known) if n not in ignore]
+    if unknown:
+        raise ParameterError(f"unknown parameter {unknown[0]!r} (known: {', '.join(known)})")
+    return read_node_parameters(node, rows, source=source)
+
+
 # ------------------------------------------------------------------------ argv helpers
 def split_ros_args(argv: Sequence[str]) -> tuple[list[str], list[str]]:
     """(the node's own options, the ``--ros-args ...`` part including the flag)."""
@@ -223,7 +237,7 @@ def parse_node_args(parser: argparse.ArgumentParser,
     return parser.parse_args(own), ros_args
 
 
-__all__ = ["rig_descriptor", "declare_rig_parameters",
+__all__ = ["rig_descriptor", "declare_rig_parameters", "declare_own_parameters",
            "read_rig_parameters", "rig_changes", "NodeParam", "declare_node_parameters",
            "check_node_value", "read_node_parameters", "unknown_overrides", "split_ros_args",
            "parse_node_args",

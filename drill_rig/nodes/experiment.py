@@ -30,13 +30,14 @@ from collections.abc import Callable
 
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.clock import Clock, ClockType
-from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.utilities import get_default_context, try_shutdown
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, String
 
 from drill_rig import interface as itf
+from drill_rig.params import unknown_overrides
+from drill_rig.transport.acks import wait_for_acks
 from drill_rig.transport.status import StatusPublisher, StatusWatcher
 from drill_sim.experiment.controller import (
     PARAMETERS,
@@ -158,9 +159,7 @@ class PlantLink:
     def flush(self) -> None:
         """Wait (bounded) until the subscribers (plant, recorder) acknowledged the last
         commands and events: a sample still in flight when its writer goes away is lost."""
-        for pub in (self.pubs[itf.MOTOR_VOLTAGE], self.pub_event):
-            if pub.get_subscription_count():
-                pub.wait_for_all_acked(Duration(seconds=FLUSH_TIMEOUT_S))
+        wait_for_acks((self.pubs[itf.MOTOR_VOLTAGE], self.pub_event), FLUSH_TIMEOUT_S)
 
 
 class ExperimentNode(Node):
@@ -191,9 +190,7 @@ class ExperimentNode(Node):
     def _declare_parameters(self) -> dict:
         for name, (default, desc) in NODE_PARAMETERS.items():
             self.declare_parameter(name, default, ParameterDescriptor(description=desc))
-        unknown = [n for n in (getattr(self, "_parameter_overrides", {}) or {})
-                   if n not in NODE_PARAMETERS and n not in ("use_sim_time",)
-                   and not n.startswith("qos_overrides.")]
+        unknown = unknown_overrides(self, tuple(NODE_PARAMETERS))
         if unknown:
             raise SweepError(f"unknown parameter(s) {unknown}: known are "
                              f"{sorted(NODE_PARAMETERS)}")

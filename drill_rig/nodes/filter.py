@@ -36,10 +36,8 @@ from drill_rig.params import (
     NodeParam,
     check_node_value,
     command_line_values,
-    declare_node_parameters,
+    declare_own_parameters,
     parse_node_args,
-    read_node_parameters,
-    unknown_overrides,
 )
 from drill_rig.runner import error_exit, run_node
 from drill_rig.transport import cdr
@@ -126,15 +124,9 @@ class FilterNode(Node):
 
     # ------------------------------------------------------------------ setup
     def _declare_parameters(self, overrides: dict) -> dict:
-        rows = [NodeParam(r.name, overrides.get(r.name, r.default), r.description, r.minimum,
-                          r.exclusive_minimum, r.maximum, r.read_only)
-                for r in FILTER_PARAMETERS]
-        declare_node_parameters(self, rows)
-        unknown = [n for n in unknown_overrides(self, tuple(_ROWS)) if n not in PARAMETER_NAMES]
-        if unknown:
-            raise ParameterError(f"unknown parameter {unknown[0]!r} (known: "
-                                 f"{', '.join(_ROWS)})")
-        return read_node_parameters(self, rows, source="filter parameters")
+        # a parameter file shared with the plant may name rig parameters: not ours, not bad
+        return declare_own_parameters(self, FILTER_PARAMETERS, overrides, tuple(_ROWS),
+                                      "filter parameters", ignore=PARAMETER_NAMES)
 
     def _steady_timer(self, period: float, callback):
         """A wall-clock timer (the flushes run in wall time, also in simulated time)."""

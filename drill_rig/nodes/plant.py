@@ -46,13 +46,11 @@ import sys
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from geometry_msgs.msg import Vector3Stamped, WrenchStamped
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock
-from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 from std_srvs.srv import SetBool, Trigger
 
@@ -62,14 +60,12 @@ from drill_rig.params import (
     NodeParam,
     check_node_value,
     command_line_values,
-    declare_node_parameters,
+    declare_own_parameters,
     declare_rig_parameters,
     parse_node_args,
-    read_node_parameters,
     read_rig_parameters,
     rig_changes,
     ros_value,
-    unknown_overrides,
 )
 from drill_rig.runner import error_exit, run_node
 from drill_rig.transport.acks import wait_for_acks
@@ -128,10 +124,8 @@ WRITER_QUEUE_DEPTH = 10_000
 ACK_TIMEOUT_S = 2.0        # unpaced sim time: longest wait for each writer's subscribers
 CLOSE_ACK_TIMEOUT_S = 3.0  # on shutdown: longest wait until the subscribers have it all
 DIAGNOSTICS_PERIOD_S = 1.0  # wall clock
-_SENSOR_TOPICS = ((interface.JOINT_STATES, JointState),
-                  (interface.LATERAL_DISPLACEMENT, Vector3Stamped),
-                  (interface.BRAKE_FORCE, WrenchStamped), (interface.TRUE_STATE, JointState),
-                  (interface.APPLIED_VOLTAGE, Float64))
+_SENSOR_TOPICS = (interface.JOINT_STATES, interface.LATERAL_DISPLACEMENT, interface.BRAKE_FORCE,
+                  interface.TRUE_STATE, interface.APPLIED_VOLTAGE)
 
 
 class PlantNode(Node):
@@ -168,20 +162,14 @@ class PlantNode(Node):
     def _declare_parameters(self, params: RigParameters, overrides: dict) -> dict:
         """Declare the rig's and the node's parameters; the node's values."""
         declare_rig_parameters(self, params)
-        rows = [NodeParam(r.name, overrides.get(r.name, r.default), r.description,
-                          r.minimum, r.exclusive_minimum, r.maximum, r.read_only)
-                for r in PLANT_PARAMETERS]
-        declare_node_parameters(self, rows)
-        unknown = unknown_overrides(self, _KNOWN)
-        if unknown:
-            raise ParameterError(f"unknown parameter {unknown[0]!r} (known: "
-                                 f"{', '.join(_KNOWN)})")
-        return read_node_parameters(self, rows, source="plant parameters")
+        return declare_own_parameters(self, PLANT_PARAMETERS, overrides, _KNOWN,
+                                      "plant parameters")
 
     def _create_outputs(self) -> None:
         self.pubs = {topic: self.create_publisher(
-                         kind, topic, interface.queue_qos(topic, WRITER_QUEUE_DEPTH))
-                     for topic, kind in _SENSOR_TOPICS}
+                         interface.topic_class(topic), topic,
+                         interface.queue_qos(topic, WRITER_QUEUE_DEPTH))
+                     for topic in _SENSOR_TOPICS}
         self._reliable = list(self.pubs.values())   # the writers whose readers we wait for
         if self.sim_time:
             self.pubs[interface.CLOCK] = self.create_publisher(Clock, interface.CLOCK, 10)

@@ -65,8 +65,9 @@ class StartGate:
         that opens a gate that was closed."""
         if not self._gate:
             return True, None
-        missing = {name: (count(), n) for name, (count, n) in self._gate.items()
-                   if count() < n}
+        have = {name: count() for name, (count, _) in self._gate.items()}
+        missing = {name: (have[name], n) for name, (_, n) in self._gate.items()
+                   if have[name] < n}
         waited = time.monotonic() - self._since
         if missing and waited < self._wait_s:
             return False, None

@@ -38,6 +38,7 @@ from drill_sim.equilibria.branches import (
     voltage_branches,
 )
 from drill_sim.equilibria.markers import markers
+from drill_sim.equilibria.points import equilibrium_set
 from drill_sim.model.parameters import ParameterError, RigParameters, parse_override
 
 HOPF_LETTERS = "BCFGJKNOQRTU"
@@ -94,11 +95,9 @@ def _equilibrium_part(analysis: EquilibriumAnalysis, params: RigParameters, para
         for v in np.linspace(lo, hi, 21):
             prm = params if parameter == "u" else dataclasses.replace(params, **{parameter: v})
             u = v if parameter == "u" else u_fixed
-            k, kt = prm.k_m, prm.k_theta
-            a_min = max((-k * u - prm.T_su_neg) / kt, -prm.T_sl / kt)
-            a_max = min((-k * u + prm.T_su_pos) / kt, prm.T_sl / kt)
+            rest = equilibrium_set(prm, u)
             state = np.zeros(8 if prm.model == "full" else 4)
-            state[1] = 0.5 * (a_min + a_max)             # middle of the set (4.14)
+            state[1] = 0.5 * (rest.alpha_min + rest.alpha_max)   # middle of the set (4.14)
             pts.append(BranchPoint(p=float(v), state=state, stable=True, omega_l_max=0.0,
                                    omega_l_min=0.0))
         branches.append(Branch("equilibrium", parameter, pts, label="e1", origin="analytic",

@@ -111,8 +111,8 @@ def run(args: argparse.Namespace) -> int:
     y0 = initial_state(model, args.init)
     out = Path(args.output)
     check_folder(args.output, "--output")
-    if args.plot and not Path(args.plot).parent.exists():
-        raise CliError(f"--plot {args.plot!r}: folder does not exist")
+    if args.plot:
+        check_folder(args.plot, "--plot")
     if args.integrator == "reference":
         # scipy.integrate: loaded only for this integrator
         from drill_sim.simulate.reference import ReferenceSimulator

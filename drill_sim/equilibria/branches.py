@@ -491,8 +491,7 @@ def _stuck_interval(params: RigParameters, name: str, a: float, b: float,
                     u: float) -> tuple[float, float] | None:
     """The p-interval (on a 201-point grid) where u_En <= u <= u_Ep: the rig rests."""
     grid = np.linspace(a, b, 201)
-    rest = np.array([_raw(params, name, v).u_En <= u <= _raw(params, name, v).u_Ep
-                     for v in grid])
+    rest = np.array([q.u_En <= u <= q.u_Ep for q in (_raw(params, name, v) for v in grid)])
     return (float(grid[rest][0]), float(grid[rest][-1])) if rest.any() else None
 
 

@@ -43,6 +43,7 @@ from drill_sim.experiment.sweep import (
 )
 from drill_sim.io.topics import HOLD_LOWER, KICK_LOWER, MOTOR_VOLTAGE
 from drill_sim.model.inputs import InputError, VoltageSchedule, read_schedule
+from drill_sim.model.parameters import PARAMETERS as RIG_PARAMETERS
 
 #: the voltage is re-sent every RESEND s of plant time and every RESEND_WALL s of wall
 #: time: the plant falls back to 0 V after its command_timeout (1 s of plant time by
@@ -76,7 +77,8 @@ PARAMETERS = {
     "signal": ("filtered", "omega_l and r from: filtered (joint_states_filtered, "
                "lateral_filtered: what the rig's sensors give) | true (joint_states_true: the "
                "plants need publish_true_state:=true)"),
-    "voltage_limit": (5.0, "reject voltages beyond +- this, V (the plant's amplifier)"),
+    "voltage_limit": (RIG_PARAMETERS["voltage_limit"].default,
+                      "reject voltages beyond +- this, V (the plant's amplifier)"),
     "stall_timeout": (15.0, "error if a plant's filtered stream stops this long, s (wall)"),
     "start_timeout": (60.0, "error if a plant is not publishing after this long, s (wall)"),
     "command_subscribers": (1, "before the first command, wait (start_timeout) until each "

@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from drill_sim.experiment.sweep import StepResult, classify_step, record_window
-from drill_sim.measure.sensors import co_rotating
+from drill_sim.measure.sensors import LVDT_CUTOFF_HZ, co_rotating
 from drill_sim.measure.signals import (
     power_spectral_density,
     velocity_from_angle,
@@ -38,7 +38,6 @@ MIN_STEP = 2.0
 #: voltages closer than this (V) are the same step
 VOLTAGE_TOL = 1e-9
 #: cut-off of the off-line LVDT low-pass (Hz), as on the rig (section 3.1)
-LVDT_CUTOFF_HZ = 5.0
 
 
 class RecordError(ValueError):

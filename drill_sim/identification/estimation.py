@@ -69,6 +69,7 @@ from drill_sim.identification.stages import (
     simulate_upper,
     stage_parameters,
 )
+from drill_sim.measure.sensors import LVDT_CUTOFF_HZ
 from drill_sim.model.inputs import InputError, VoltageSchedule
 from drill_sim.model.parameters import ParameterError, RigParameters
 
@@ -83,7 +84,6 @@ DEFAULT_R2_MIN = {"theta_u": 0.999, "theta_l": 0.999, "r": 0.95}
 DEFAULT_MAX_ITERATIONS = 60  # least-squares evaluations per horizon (Jacobians not counted)
 HORIZON_START_S = 10.0        # first fitting horizon; doubled until the whole record
 MAX_RESTARTS = 3
-LVDT_CUTOFF_HZ = 5.0          # zero-phase low-pass on x0, y0 before r (section 3.1)
 CONDITION_MAX = 1e10          # of the scaled J^T J: beyond it parameters are not identifiable
 CORRELATION_MAX = 0.9999      # |correlation| of two estimates beyond which they may not be
 RELATIVE_STD_CORRELATED = 1e-3  # ... told apart, if either's std error exceeds this share

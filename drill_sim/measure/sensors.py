@@ -34,6 +34,7 @@ COUNTS_UPPER = 54934.26
 COUNTS_LOWER = 4 * 10000.0            # 40000 counts per lower-disc revolution
 R_BRAKE = 0.042                       # m, lever arm of the brake force sensor
 VELOCITY_CUTOFF_RAD_S = 200.0         # low-pass on the differentiated encoder angles (31.8 Hz)
+LVDT_CUTOFF_HZ = 5.0                  # low-pass on the LVDT readings x0, y0 before r
 
 
 def quantize_angle(theta, counts_per_rev: float) -> np.ndarray:
@@ -217,4 +218,4 @@ class Sensors:
 
 __all__ = ["quantize_angle", "fixed_frame", "co_rotating", "brake_force", "SensorConfig",
            "SensorReadings", "Sensors", "COUNTS_UPPER", "COUNTS_LOWER", "GEAR_RATIO",
-           "R_BRAKE", "VELOCITY_CUTOFF_RAD_S"]
+           "R_BRAKE", "VELOCITY_CUTOFF_RAD_S", "LVDT_CUTOFF_HZ"]

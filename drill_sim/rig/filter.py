@@ -28,11 +28,10 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from drill_sim.io.topics import JOINT_STATES, LATERAL_DISPLACEMENT
-from drill_sim.measure.sensors import VELOCITY_CUTOFF_RAD_S
+from drill_sim.measure.sensors import LVDT_CUTOFF_HZ, VELOCITY_CUTOFF_RAD_S
 from drill_sim.measure.signals import Differentiator, LowPass
 from drill_sim.model.parameters import ParameterError
 
-LVDT_CUTOFF_HZ = 5.0       # section 3.1
 RESTART_BACKWARDS_S = 1.0  # stamps this far back start a new stream
 GRID_TOLERANCE = 0.25      # of a sample interval: further off the grid is a new stream
 
@@ -287,7 +286,7 @@ class RigFilter:
 
     def _add(self, stream: _Stream, stamps, values, nan_text: str) -> None:
         stamps, values = _as_block(stamps, values, stream.width)
-        if self._add_block(stream, stamps, values):
+        if len(stamps) > 1 and self._add_block(stream, stamps, values):
             return
         finite = np.isfinite(values).all(axis=1)
         for stamp, row, ok in zip(stamps.tolist(), values.tolist(), finite):

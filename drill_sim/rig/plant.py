@@ -261,19 +261,21 @@ class RigPlant:
         n = math.floor((float(t) - self.t) * self._rate + 1e-9)
         return self.advance(max(n, 0), true_state)
 
-    def _due(self) -> float:
+    def _pending(self) -> tuple[float, float, float]:
+        """When the next end of a hold, command timeout and queued command act (inf: none)."""
         hold = self.hold_end if self.hold_end is not None else math.inf
         command = self._queue[0][0] if self._queue else math.inf
-        return min(hold, self.amplifier.timeout_at(), command)
+        return hold, self.amplifier.timeout_at(), command
+
+    def _due(self) -> float:
+        return min(self._pending())
 
     def _run_due(self, t: float, notices: list[Notice]) -> None:
         """Apply every action dated up to tick time ``t``, in time order."""
         sim = self.sim
         last_voltage_at = None
         while True:
-            hold = self.hold_end if self.hold_end is not None else math.inf
-            timeout = self.amplifier.timeout_at()
-            command = self._queue[0][0] if self._queue else math.inf
+            hold, timeout, command = self._pending()
             first = min(hold, timeout, command)
             if first > t:
                 break
