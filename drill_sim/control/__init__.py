@@ -1,0 +1,1 @@
+"""Feedback control of the rig: control laws on the encoder angles, closed loops in-process."""

@@ -1,0 +1,210 @@
+"""Control laws of the rig, in a registry: encoder angles in, motor voltage out.
+
+A law is what a controller of the real rig can run: every ``period`` seconds it reads
+the two encoder angles ``theta_u``, ``theta_l`` (rad, quantised as section 3.1 says;
+no speeds: it differentiates them itself) and returns the motor voltage (V) that acts
+from the next sample on (a zero-order hold, as the amplifier holds it). It has
+tunables (the set-point and the gains: :class:`Tunable`, SI units) that can change
+while it runs, and a :meth:`ControlLaw.reset` back to its initial state. The same
+object runs in-process (:mod:`drill_sim.control.closed_loop`) and over ROS (the
+``controller`` node of drill_rig), so a loop tuned offline behaves the same over topics.
+
+    law = make_controller("pi_speed", period=0.001, setpoint=5.0)
+    u = law.step(t, theta_u, theta_l)        # V, for the next period
+
+Adding a law is one class and one registration (:func:`register_controller`), like
+the friction laws of :mod:`drill_sim.model.friction`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from drill_sim.model.inputs import InputError
+
+
+@dataclass(frozen=True)
+class Tunable:
+    """One tunable of a law: its name, default, unit, meaning and allowed range."""
+
+    name: str
+    default: float
+    unit: str
+    doc: str
+    minimum: float = -math.inf
+    maximum: float = math.inf
+
+    def check(self, value, law: str) -> float:
+        """``value`` as a float, or InputError naming the law, the tunable and the value."""
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            try:
+                value = float(value)
+            except (TypeError, ValueError):
+                raise InputError(f"{law}.{self.name} = {value!r}: not a number") from None
+        value = float(value)
+        if not (math.isfinite(value) and self.minimum <= value <= self.maximum):
+            raise InputError(f"{law}.{self.name} = {value!r} {self.unit}: must be a finite "
+                             f"number in [{self.minimum:g}, {self.maximum:g}]")
+        return value
+
+
+class EncoderSpeed:
+    """Speed from successive encoder angles: the backward difference through a first-
+    order low-pass of cut-off ``cutoff_hz`` (the difference of quantised angles at 1 kHz
+    jumps by a whole count, 2*pi/40000 rad / 1 ms = 0.16 rad/s for the lower disc).
+    The first call gives 0 (no difference yet)."""
+
+    def __init__(self, period: float, cutoff_hz: float) -> None:
+        self.period = period
+        self.cutoff_hz = cutoff_hz
+        self.reset()
+
+    @property
+    def cutoff_hz(self) -> float:
+        return self._cutoff
+
+    @cutoff_hz.setter
+    def cutoff_hz(self, hz: float) -> None:
+        self._cutoff = hz
+        self._a = math.exp(-2.0 * math.pi * hz * self.period)
+
+    def reset(self) -> None:
+        self._last: float | None = None
+        self.value = 0.0
+
+    def update(self, angle: float) -> float:
+        """The speed estimate after the new angle ``angle`` (rad), rad/s."""
+        if self._last is not None:
+            raw = (angle - self._last) / self.period
+            self.value = self._a * self.value + (1.0 - self._a) * raw
+        self._last = angle
+        return self.value
+
+
+class ControlLaw:
+    """What every law offers (see the module docstring).
+
+    Class attributes: ``name`` (the registry key), ``reference`` (where the law comes
+    from), ``tunables`` (:class:`Tunable` rows). Instances: ``period`` (s), ``limit``
+    (V: the amplifier's ``voltage_limit``; a law saturates its own output there and
+    stops integrating beyond it), and one attribute per tunable.
+    """
+
+    name = ""
+    reference = ""
+    tunables: tuple[Tunable, ...] = ()
+
+    def __init__(self, period: float, limit: float = 5.0, **values) -> None:
+        period = float(period)
+        if not (math.isfinite(period) and period > 0):
+            raise InputError(f"{self.name}: period = {period!r} s must be a positive number")
+        limit = float(limit)
+        if not (math.isfinite(limit) and limit > 0):
+            raise InputError(f"{self.name}: limit = {limit!r} V must be a positive number")
+        self.period = period
+        self.limit = limit
+        for row in self.tunables:
+            setattr(self, row.name, row.default)
+        self.set(**values)
+        self.reset()
+
+    def values(self) -> dict[str, float]:
+        """The current value of every tunable."""
+        return {row.name: getattr(self, row.name) for row in self.tunables}
+
+    def set(self, **values) -> None:
+        """Change tunables by name (all or none: InputError names the first bad one)."""
+        rows = {row.name: row for row in self.tunables}
+        checked = {}
+        for name, value in values.items():
+            if name not in rows:
+                raise InputError(f"{self.name}: unknown tunable {name!r} = {value!r} "
+                                 f"(known: {', '.join(rows)})")
+            checked[name] = rows[name].check(value, self.name)
+        for name, value in checked.items():
+            setattr(self, name, value)
+        self._changed(set(checked))
+
+    def _changed(self, names: set[str]) -> None:
+        """Hook: tunables ``names`` were set (derived quantities follow)."""
+
+    def reset(self) -> None:  # pragma: no cover - every law overrides it
+        raise NotImplementedError
+
+    def step(self, t: float, theta_u: float, theta_l: float) -> float:  # pragma: no cover
+        """The voltage (V) for the next period after the sample at time ``t`` (s)."""
+        raise NotImplementedError
+
+    def saturate(self, u: float) -> float:
+        return min(max(u, -self.limit), self.limit)
+
+
+_REGISTRY: dict[str, type[ControlLaw]] = {}
+
+
+def register_controller(cls: type[ControlLaw]) -> type[ControlLaw]:
+    """Make ``cls`` selectable by its ``name`` (usable as a decorator)."""
+    if not issubclass(cls, ControlLaw):
+        raise TypeError(f"controller {cls.__name__}: expected a ControlLaw subclass")
+    if not cls.name or cls.name in _REGISTRY:
+        raise ValueError(f"controller name {cls.name!r} is empty or already registered")
+    _REGISTRY[cls.name] = cls
+    return cls
+
+
+def controller_names() -> tuple[str, ...]:
+    """Names of the registered control laws, in order."""
+    return tuple(_REGISTRY)
+
+
+def controller_class(name: str) -> type[ControlLaw]:
+    try:
+        return _REGISTRY[name]
+    except KeyError:
+        raise InputError(f"unknown controller {name!r} (known: "
+                         f"{', '.join(_REGISTRY)})") from None
+
+
+def make_controller(name: str, period: float, limit: float = 5.0, **values) -> ControlLaw:
+    """The law ``name`` at sample period ``period`` (s), output limit ``limit`` (V),
+    tunables from ``values`` (the rest at their defaults)."""
+    return controller_class(name)(period, limit, **values)
+
+
+@register_controller
+class PISpeed(ControlLaw):
+    """PI control of the upper-disc speed, what a drilling rig's top drive does:
+    u = kp e + ki integral(e), e = setpoint - omega_u (omega_u from the upper encoder,
+    :class:`EncoderSpeed`), the integral frozen while the output saturates (anti-windup
+    by conditional integration)."""
+
+    name = "pi_speed"
+    reference = "top-drive speed control (PI), e.g. Kyllingstad & Halsey 1988"
+    tunables = (
+        Tunable("setpoint", 0.0, "rad/s", "upper-disc speed set-point"),
+        Tunable("kp", 1.0, "V s/rad", "proportional gain on the speed error", 0.0, 1e3),
+        Tunable("ki", 0.5, "V/rad", "integral gain on the speed error", 0.0, 1e3),
+        Tunable("cutoff_hz", 20.0, "Hz", "low-pass cut-off of the speed estimate",
+                1e-3, 1e4),
+    )
+
+    def reset(self) -> None:
+        self.speed_u = EncoderSpeed(self.period, self.cutoff_hz)
+        self.integral = 0.0
+
+    def _changed(self, names: set[str]) -> None:
+        if "cutoff_hz" in names and hasattr(self, "speed_u"):
+            self.speed_u.cutoff_hz = self.cutoff_hz
+
+    def step(self, t: float, theta_u: float, theta_l: float) -> float:
+        e = self.setpoint - self.speed_u.update(theta_u)
+        u = self.kp * e + self.ki * self.integral
+        out = self.saturate(u)
+        if out == u or (u > 0) != (e > 0):    # integrate unless it winds further up
+            self.integral += e * self.period
+        return out
+
+
+__all__ = ["ControlLaw", "EncoderSpeed", "PISpeed", "Tunable", "controller_class",
+           "controller_names", "make_controller", "register_controller"]
