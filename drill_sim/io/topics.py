@@ -130,6 +130,14 @@ TOPICS_TABLE: tuple[Topic, ...] = (
     Topic("motor_voltage", "std_msgs/msg/Float64", COMMAND_QOS, "experiment or a controller",
           "the motor voltage to apply (saturated at voltage_limit; NaN/inf rejected)",
           (Field("data", "V", "commanded motor voltage", "u"),), _FLOAT64, recorded=True),
+    Topic("joint_commands", "sensor_msgs/msg/JointState", COMMAND_QOS, "a controller",
+          "the motor voltage answering one sample: name [upper_disc], effort [V], stamp = "
+          "the stamp of the joint_states sample it answers (acts from the next tick on; the "
+          "pairing of ros2_control's topic-based hardware interface)",
+          (Field(("effort", "upper_disc"), "V", "commanded motor voltage"),), recorded=True),
+    Topic("speed_setpoint", "std_msgs/msg/Float64", COMMAND_QOS, "experiment or a user",
+          "the speed set-point of the controller node's law",
+          (Field("data", "rad/s", "speed set-point"),), _FLOAT64, recorded=True),
     Topic("hold_lower", "std_msgs/msg/Float64", COMMAND_QOS, "experiment",
           "hold the lower disc still for this many seconds (thesis figure 4.18)",
           (Field("data", "s", "hold duration"),), _FLOAT64),
@@ -219,6 +227,8 @@ def qos_of(topic: str) -> QoS:
 
 # --- the names other code uses, from the table --------------------------------------
 MOTOR_VOLTAGE = TOPICS["motor_voltage"].name
+JOINT_COMMANDS = TOPICS["joint_commands"].name
+SPEED_SETPOINT = TOPICS["speed_setpoint"].name
 HOLD_LOWER = TOPICS["hold_lower"].name
 KICK_LOWER = TOPICS["kick_lower"].name
 JOINT_STATES = TOPICS["joint_states"].name
@@ -250,7 +260,8 @@ __all__ = ["Topic", "QoS", "Field", "Layout", "TOPICS_TABLE", "TOPICS", "find", 
            "APPLIED_VOLTAGE", "BRAKE_FORCE", "CLOCK", "COMMAND_QOS", "DEFAULT_QOS",
            "DIAGNOSTICS", "DURABILITIES", "EVENT_QOS", "EXPERIMENT_EVENT",
            "EXPERIMENT_PROGRESS", "HOLD_LOWER", "JOINTS", "JOINT_STATES",
-           "JOINT_STATES_FILTERED", "KICK_LOWER", "LATCHED_QOS", "LATERAL_DISPLACEMENT",
+           "JOINT_COMMANDS", "JOINT_STATES_FILTERED", "KICK_LOWER", "LATCHED_QOS",
+           "LATERAL_DISPLACEMENT",
            "LATERAL_FILTERED", "LATERAL_FILTERED_NAMES", "LATERAL_JOINTS", "MOTOR_VOLTAGE",
            "RECORDED_TOPICS", "RELIABILITIES", "RESET", "SENSOR_QOS", "SENSOR_QUEUE_DEPTH",
-           "SET_LATERAL_FIXED", "STATUS", "STATUS_STATES", "TRUE_STATE"]
+           "SET_LATERAL_FIXED", "SPEED_SETPOINT", "STATUS", "STATUS_STATES", "TRUE_STATE"]

@@ -23,7 +23,7 @@ def test_the_name_constants_are_the_tables_rows():
 
 def test_a_recorder_takes_the_plants_filters_and_experiments_topics_by_default():
     assert topics.RECORDED_TOPICS == (
-        "motor_voltage", "applied_voltage", "joint_states", "lateral_displacement",
+        "motor_voltage", "joint_commands", "speed_setpoint", "applied_voltage", "joint_states", "lateral_displacement",
         "brake_force", "joint_states_true", "joint_states_filtered", "lateral_filtered",
         "experiment_event", "/clock", "/diagnostics")
 
