@@ -82,6 +82,25 @@ class EncoderSpeed:
         return self.value
 
 
+class SetpointRamp:
+    """The set-point a law follows: moves to ``target`` at ``rate`` (units/s) one sample
+    period at a time (rate 0: jumps), as a top drive ramps its speed; starts at 0."""
+
+    def __init__(self, period: float) -> None:
+        self.period = period
+        self.value = 0.0
+
+    def update(self, target: float, rate: float) -> float:
+        r = self.value
+        if rate == 0.0:
+            r = target
+        else:
+            dr = rate * self.period
+            r = min(r + dr, target) if r < target else max(r - dr, target)
+        self.value = r
+        return r
+
+
 class ControlLaw:
     """What every law offers (see the module docstring).
 
@@ -177,12 +196,14 @@ class PISpeed(ControlLaw):
     """PI control of the upper-disc speed, what a drilling rig's top drive does:
     u = kp e + ki integral(e), e = setpoint - omega_u (omega_u from the upper encoder,
     :class:`EncoderSpeed`), the integral frozen while the output saturates (anti-windup
-    by conditional integration)."""
+    by conditional integration); the set-point ramps at ``ramp`` rad/s^2 (0: a step,
+    :class:`SetpointRamp`)."""
 
     name = "pi_speed"
     reference = "top-drive speed control (PI), e.g. Kyllingstad & Halsey 1988"
     tunables = (
         Tunable("setpoint", 0.0, "rad/s", "upper-disc speed set-point"),
+        Tunable("ramp", 0.0, "rad/s^2", "set-point ramp rate (0: step)", 0.0, 1e6),
         Tunable("kp", 1.0, "V s/rad", "proportional gain on the speed error", 0.0, 1e3),
         Tunable("ki", 0.5, "V/rad", "integral gain on the speed error", 0.0, 1e3),
         Tunable("cutoff_hz", 20.0, "Hz", "low-pass cut-off of the speed estimate",
@@ -192,13 +213,14 @@ class PISpeed(ControlLaw):
     def reset(self) -> None:
         self.speed_u = EncoderSpeed(self.period, self.cutoff_hz)
         self.integral = 0.0
+        self.ramped = SetpointRamp(self.period)
 
     def _changed(self, names: set[str]) -> None:
         if "cutoff_hz" in names and hasattr(self, "speed_u"):
             self.speed_u.cutoff_hz = self.cutoff_hz
 
     def step(self, t: float, theta_u: float, theta_l: float) -> float:
-        e = self.setpoint - self.speed_u.update(theta_u)
+        e = self.ramped.update(self.setpoint, self.ramp) - self.speed_u.update(theta_u)
         u = self.kp * e + self.ki * self.integral
         out = self.saturate(u)
         if out == u or (u > 0) != (e > 0):    # integrate unless it winds further up
@@ -206,5 +228,92 @@ class PISpeed(ControlLaw):
         return out
 
 
-__all__ = ["ControlLaw", "EncoderSpeed", "PISpeed", "Tunable", "controller_class",
-           "controller_names", "make_controller", "register_controller"]
+class _Lowpass:
+    """First-order low-pass of cut-off ``hz`` at sample period ``period``, the discrete
+    form exp(-2 pi hz period) of d(y)/dt = 2 pi hz (x - y); starts at 0."""
+
+    def __init__(self, period: float, hz: float) -> None:
+        self.period = period
+        self.hz = hz
+        self.value = 0.0
+
+    @property
+    def hz(self) -> float:
+        return self._hz
+
+    @hz.setter
+    def hz(self, hz: float) -> None:
+        self._hz = hz
+        self._a = math.exp(-2.0 * math.pi * hz * self.period)
+
+    def update(self, x: float) -> float:
+        self.value = self._a * self.value + (1.0 - self._a) * x
+        return self.value
+
+
+@register_controller
+class SoftTorque(ControlLaw):
+    """"Soft torque" rotary control (Jansen & van den Steen 1995, "Active damping of
+    self-excited torsional vibrations in oil well drillstrings", J. Sound Vib. 179(4)):
+    the top drive's PI speed loop (:class:`PISpeed`) gets the measured string torque
+    fed back through a high-pass filter onto its speed set-point, so the top drive
+    yields to torque fluctuations like a damper of impedance ``impedance`` at the top
+    of the string instead of a fixed speed (which reflects the torsional waves back)::
+
+        T      = k_theta (theta_u - theta_l)                   string torque, N m
+        T_hp   = T - LP_{hp_hz}(T)                             its fluctuation
+        w_ref  = r - T_hp / impedance                          speed set-point, rad/s
+        u      = kp (w_ref - omega_u) + ki integral(w_ref - omega_u)
+
+    r ramps to ``setpoint`` at ``ramp`` rad/s^2 (0: a step), as a top drive ramps up;
+    omega_u comes from the upper encoder (:class:`EncoderSpeed`), the torque from the
+    twist of the two encoder angles (no differentiation). The integral is frozen while
+    the output saturates. Matched impedance sqrt(k_theta J_l) absorbs the string's
+    torsional mode; the defaults are the tuning of docs/control.md.
+    """
+
+    name = "soft_torque"
+    reference = ("Jansen & van den Steen 1995, J. Sound Vib. 179(4):647-668 (soft torque "
+                 "rotary system)")
+    tunables = (
+        Tunable("setpoint", 0.0, "rad/s", "speed set-point of the top drive (upper disc)"),
+        Tunable("ramp", 0.0, "rad/s^2", "set-point ramp rate (0: step)", 0.0, 1e6),
+        Tunable("kp", 1.0, "V s/rad", "proportional gain on the speed error", 0.0, 1e3),
+        Tunable("ki", 0.5, "V/rad", "integral gain on the speed error", 0.0, 1e3),
+        Tunable("impedance", 0.06, "N m s/rad", "top-drive impedance the torque feedback "
+                "emulates (the feedback gain is 1/impedance)", 1e-6, 1e6),
+        Tunable("k_theta", 0.0775, "N m/rad", "string stiffness (torque from the twist)",
+                0.0, 1e6),
+        Tunable("hp_hz", 0.05, "Hz", "high-pass cut-off of the torque feedback", 0.0, 1e4),
+        Tunable("cutoff_hz", 20.0, "Hz", "low-pass cut-off of the speed estimate",
+                1e-3, 1e4),
+    )
+
+    def reset(self) -> None:
+        self.speed_u = EncoderSpeed(self.period, self.cutoff_hz)
+        self.torque_lp = _Lowpass(self.period, self.hp_hz)
+        self.integral = 0.0
+        self.ramped = SetpointRamp(self.period)
+
+    def _changed(self, names: set[str]) -> None:
+        if not hasattr(self, "speed_u"):
+            return
+        if "cutoff_hz" in names:
+            self.speed_u.cutoff_hz = self.cutoff_hz
+        if "hp_hz" in names:
+            self.torque_lp.hz = self.hp_hz
+
+    def step(self, t: float, theta_u: float, theta_l: float) -> float:
+        torque = self.k_theta * (theta_u - theta_l)
+        fluctuation = torque - self.torque_lp.update(torque)
+        w_ref = self.ramped.update(self.setpoint, self.ramp) - fluctuation / self.impedance
+        e = w_ref - self.speed_u.update(theta_u)
+        u = self.kp * e + self.ki * self.integral
+        out = self.saturate(u)
+        if out == u or (u > 0) != (e > 0):
+            self.integral += e * self.period
+        return out
+
+
+__all__ = ["ControlLaw", "EncoderSpeed", "PISpeed", "SetpointRamp", "SoftTorque", "Tunable",
+           "controller_class", "controller_names", "make_controller", "register_controller"]
