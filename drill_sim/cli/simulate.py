@@ -1,4 +1,6 @@
-"""``drill-sim simulate``: one run of the rig model written as a CSV (and a plot)."""
+"""``drill-sim simulate``: one run of the rig model written as a CSV (and a plot); with
+``--controller NAME`` a control law closed around the rig plant in-process (the same
+loop and encoders as the ROS controller node in lock-step)."""
 
 from __future__ import annotations
 
@@ -18,13 +20,27 @@ from drill_sim.cli.common import (
     parse_pair,
     parse_positive,
 )
+from drill_sim.control.closed_loop import ASSESS_WINDOW, run_closed_loop
+from drill_sim.control.config import load_controller_config
+from drill_sim.control.laws import ControlLaw, controller_names
 from drill_sim.io.plotting import plot_time_series
 from drill_sim.io.tables import sensor_table, truth_table, write_csv
 from drill_sim.measure.sensors import VELOCITY_CUTOFF_RAD_S as _SENSOR_FILTER_RAD_S
 from drill_sim.measure.sensors import SensorConfig
-from drill_sim.model.inputs import FixLateral, Hold, Kick, ReleaseLateral, read_schedule
+from drill_sim.model.inputs import (
+    FixLateral,
+    Hold,
+    InputError,
+    Kick,
+    ReleaseLateral,
+    read_schedule,
+)
 from drill_sim.model.models import make_model
+from drill_sim.rig.plant import RigPlant
 from drill_sim.simulate.simulator import DEFAULT_RTOL, simulate
+
+#: tick rate of the plant in a closed loop (the rig's sample rate), Hz
+PLANT_RATE = 1000.0
 
 
 def add_parser(sub) -> None:
@@ -33,6 +49,10 @@ def add_parser(sub) -> None:
     src = sim.add_mutually_exclusive_group(required=True)
     src.add_argument("--voltage", help="constant motor voltage, V")
     src.add_argument("--schedule", help="piecewise-constant voltage, CSV with columns t,u")
+    src.add_argument("--controller", metavar="NAME",
+                     help="close a control law around the rig plant instead (1 kHz ticks, "
+                          "the rig's quantised encoders, as over ROS): "
+                          + ", ".join(controller_names()))
     sim.add_argument("--duration", required=True, help="simulated time, s")
     sim.add_argument("--rate", default="100", help="output sample rate, Hz (default 100)")
     sim.add_argument("--sensors", action="store_true",
@@ -57,7 +77,42 @@ def add_parser(sub) -> None:
     sim.add_argument("--method", choices=("RK45", "DOP853"), default=None,
                      help="Runge-Kutta pair of the fast integrator (default: RK45 for the "
                           "torsional model, DOP853 for the full model)")
+    add_controller_options(sim)
     sim.set_defaults(run=run)
+
+
+def add_controller_options(p) -> None:
+    """The options that choose and tune a control law (simulate, bifurcation)."""
+    g = p.add_argument_group("closed loop (with --controller)")
+    g.add_argument("--controllers", metavar="FILE",
+                   help="controllers' parameter file (default: the shipped "
+                        "config/controllers.yaml)")
+    g.add_argument("--setpoint", help="speed set-point, rad/s (default: the file's)")
+    g.add_argument("--gain", action="append", metavar="NAME=VALUE",
+                   help="set a tunable of the law, e.g. --gain kp=1.2 (repeatable)")
+    g.add_argument("--control-period", metavar="S",
+                   help="control period, s (default: the file's period; the law answers "
+                        "every round(period * 1000)-th sample)")
+
+
+def make_law(args: argparse.Namespace, params) -> ControlLaw:
+    """The law of ``--controller`` from ``--controllers`` with ``--setpoint``/``--gain``."""
+    try:
+        config = load_controller_config(args.controllers)
+        gains = {}
+        for text in args.gain or []:
+            if "=" not in text:
+                raise CliError(f"--gain {text!r}: expected NAME=VALUE")
+            name, raw = text.split("=", 1)
+            gains[name.strip()] = parse_float(raw, f"--gain {name.strip()}")
+        if args.setpoint is not None:
+            gains["setpoint"] = parse_float(args.setpoint, "--setpoint")
+        period = (parse_positive(args.control_period, "--control-period", "s")
+                  if args.control_period is not None else None)
+        return config.make(args.controller, period=period, limit=params.voltage_limit,
+                           **gains)
+    except InputError as exc:
+        raise CliError(str(exc)) from None
 
 
 def initial_state(model, items) -> np.ndarray:
@@ -98,10 +153,49 @@ def _sample_rate(args: argparse.Namespace) -> float:
     return rate
 
 
+def run_controller(args: argparse.Namespace, params, duration: float, rate: float) -> int:
+    """``simulate --controller``: the law closed around :class:`RigPlant` in-process."""
+    for opt in ("hold", "kick", "release_lateral", "fix_lateral", "init"):
+        if getattr(args, opt):
+            raise CliError(f"--{opt.replace('_', '-')} cannot be used with --controller "
+                           "(the closed loop starts from rest)")
+    if args.integrator != "fast" or args.rtol or args.method:
+        raise CliError("--integrator/--rtol/--method cannot be used with --controller "
+                       "(the plant's own simulator runs)")
+    law = make_law(args, params)
+    plant = RigPlant(params, rate=PLANT_RATE)
+    step = max(1, int(round(PLANT_RATE / rate)))
+    if abs(PLANT_RATE / step - rate) > 1e-9 * rate:
+        raise CliError(f"--rate {args.rate!r} Hz: with --controller it must divide the "
+                       f"plant's {PLANT_RATE:g} Hz")
+    check_folder(args.output, "--output")
+    if args.plot:
+        check_folder(args.plot, "--plot")
+    run = run_closed_loop(plant, law, duration, true_state=True)
+    cols = run.table(step)
+    write_csv(Path(args.output), cols)
+    setpoint = law.values().get("setpoint", 0.0)
+    if args.plot:
+        plot_time_series(cols, args.plot, title=f"{params.model} model, {law.name} to "
+                                                f"{setpoint:g} rad/s")
+    gains = ", ".join(f"{k}={v:g}" for k, v in law.values().items())
+    print(f"{law.name} ({gains}), every {run.every} tick(s)")
+    if duration > ASSESS_WINDOW:
+        print(run.assess().summary())
+    print(f"wrote {args.output} ({cols['t'].size} rows, {run.command_t.size} commands)"
+          + (f" and {args.plot}" if args.plot else ""))
+    return 0
+
+
 def run(args: argparse.Namespace) -> int:
     params = load_config(args)
     duration = parse_positive(args.duration, "--duration", "s")
     rate = _sample_rate(args)
+    if args.controller is not None:
+        return run_controller(args, params, duration, rate)
+    for opt in ("controllers", "setpoint", "gain", "control_period"):
+        if getattr(args, opt):
+            raise CliError(f"--{opt.replace('_', '-')} needs --controller")
     if args.voltage is not None:
         voltage = parse_float(args.voltage, "--voltage")
     else:

@@ -112,6 +112,20 @@ class ClosedLoopRun:
             return self.true_state[:, 5]
         return lower_speed(self.t, self.theta_l)
 
+    def table(self, step: int = 1) -> dict[str, np.ndarray]:
+        """Columns for a CSV (``drill-sim simulate --controller``), every ``step``-th
+        tick: t, u (applied), theta_u, theta_l (the encoder readings the law saw),
+        omega_u, omega_l, alpha (true, if kept), stick_upper, stick_lower."""
+        sl = slice(step - 1, None, step)
+        cols = {"t": self.t[sl], "u": self.voltage[sl], "theta_u": self.theta_u[sl],
+                "theta_l": self.theta_l[sl]}
+        if self.true_state is not None:
+            ts = self.true_state[sl]
+            cols.update(omega_u=ts[:, 4], omega_l=ts[:, 5], alpha=ts[:, 1] - ts[:, 0])
+        cols.update(stick_upper=self.stick_upper[sl].astype(int),
+                    stick_lower=self.stick_lower[sl].astype(int))
+        return cols
+
     def assess(self, window: float = ASSESS_WINDOW, band: float = ASSESS_BAND,
                setpoint: float | None = None) -> Assessment:
         """Stick-slip suppressed over the last ``window`` seconds? (:class:`Assessment`;

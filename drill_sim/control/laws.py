@@ -21,6 +21,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numpy as np
+
 from drill_sim.model.inputs import InputError
 
 
@@ -101,6 +103,30 @@ class SetpointRamp:
         return r
 
 
+#: the plant signals a law's continuous-time form reads (the torsional reduced state:
+#: alpha = theta_l - theta_u, the twist with the sign of the models, and the two speeds)
+LINEAR_INPUTS = ("alpha", "omega_u", "omega_l")
+
+
+@dataclass(frozen=True)
+class LinearLaw:
+    """A law's continuous-time form (its sample period -> 0, no saturation)::
+
+        d(xc)/dt = A xc + B y + E r,    u = C xc + D y + F r
+
+    xc: the law's states (``state_names``), y: the plant signals :data:`LINEAR_INPUTS`,
+    r: the set-point (rad/s), u: V. What the closed-loop analysis
+    (:mod:`drill_sim.control.analysis`) augments the plant's state vector with."""
+
+    state_names: tuple[str, ...]
+    A: np.ndarray
+    B: np.ndarray
+    C: np.ndarray
+    D: np.ndarray
+    E: np.ndarray
+    F: float
+
+
 class ControlLaw:
     """What every law offers (see the module docstring).
 
@@ -155,6 +181,10 @@ class ControlLaw:
         """The voltage (V) for the next period after the sample at time ``t`` (s)."""
         raise NotImplementedError
 
+    def linear(self) -> LinearLaw:  # pragma: no cover - every law overrides it
+        """The continuous-time form at the current tunables (:class:`LinearLaw`)."""
+        raise NotImplementedError
+
     def saturate(self, u: float) -> float:
         return min(max(u, -self.limit), self.limit)
 
@@ -193,19 +223,35 @@ def make_controller(name: str, period: float, limit: float = 5.0, **values) -> C
 
 @register_controller
 class PISpeed(ControlLaw):
-    """PI control of the upper-disc speed, what a drilling rig's top drive does:
-    u = kp e + ki integral(e), e = setpoint - omega_u (omega_u from the upper encoder,
-    :class:`EncoderSpeed`), the integral frozen while the output saturates (anti-windup
-    by conditional integration); the set-point ramps at ``ramp`` rad/s^2 (0: a step,
-    :class:`SetpointRamp`)."""
+    """PI control of the upper-disc speed, what a drilling rig's top drive does::
+
+        u = kp (b r - omega_u) + ki integral(r - omega_u)
+
+    r: the set-point ramped at ``ramp`` rad/s^2 (0: a step, :class:`SetpointRamp`);
+    b: the set-point ``weight`` of the proportional term (1: the textbook PI, 0: the
+    set-point acts through the integral only, a two-degree-of-freedom PI); omega_u from
+    the upper encoder (:class:`EncoderSpeed`); the integral frozen while the output
+    saturates (anti-windup by conditional integration).
+
+    Tuned as a torsional absorber (the "SoftSpeed" idea, Kyllingstad & Nessjoen 2009,
+    SPE/IADC 119660: the top drive's speed controller tuned so that it absorbs the
+    string's torsional mode instead of reflecting it). With a voltage-driven motor the
+    upper disc is a damper of b_u (the back-EMF, table 4.1: 2.42 N m s/rad, forty times
+    the string's impedance sqrt(k_theta J_l)), which pins the top of the string; a
+    negative kp cancels most of it (net damping b_u + k_m kp), and ki = J_u w_s^2 / k_m
+    puts the resonance of the upper disc on the string's frequency w_s = sqrt(k_theta /
+    J_l), where the drive then yields to the string like a damper. The defaults are that
+    tuning for the torsional configuration (docs/control.md).
+    """
 
     name = "pi_speed"
     reference = "top-drive speed control (PI), e.g. Kyllingstad & Halsey 1988"
     tunables = (
         Tunable("setpoint", 0.0, "rad/s", "upper-disc speed set-point"),
-        Tunable("ramp", 0.0, "rad/s^2", "set-point ramp rate (0: step)", 0.0, 1e6),
-        Tunable("kp", 1.0, "V s/rad", "proportional gain on the speed error", 0.0, 1e3),
-        Tunable("ki", 0.5, "V/rad", "integral gain on the speed error", 0.0, 1e3),
+        Tunable("ramp", 1.0, "rad/s^2", "set-point ramp rate (0: step)", 0.0, 1e6),
+        Tunable("kp", -0.454, "V s/rad", "proportional gain on the speed error", -1e3, 1e3),
+        Tunable("ki", 0.2, "V/rad", "integral gain on the speed error", 0.0, 1e3),
+        Tunable("weight", 0.0, "-", "set-point weight b of the proportional term", 0.0, 1.0),
         Tunable("cutoff_hz", 20.0, "Hz", "low-pass cut-off of the speed estimate",
                 1e-3, 1e4),
     )
@@ -219,9 +265,21 @@ class PISpeed(ControlLaw):
         if "cutoff_hz" in names and hasattr(self, "speed_u"):
             self.speed_u.cutoff_hz = self.cutoff_hz
 
+    def linear(self) -> LinearLaw:
+        """States [w (speed estimate), z (integral)]: w' = a (omega_u - w),
+        z' = r - w, u = kp (b r - w) + ki z, a = 2 pi cutoff_hz."""
+        a = 2.0 * math.pi * self.cutoff_hz
+        return LinearLaw(("speed_estimate", "integral"),
+                         A=np.array([[-a, 0.0], [-1.0, 0.0]]),
+                         B=np.array([[0.0, a, 0.0], [0.0, 0.0, 0.0]]),
+                         C=np.array([-self.kp, self.ki]), D=np.zeros(3),
+                         E=np.array([0.0, 1.0]), F=self.kp * self.weight)
+
     def step(self, t: float, theta_u: float, theta_l: float) -> float:
-        e = self.ramped.update(self.setpoint, self.ramp) - self.speed_u.update(theta_u)
-        u = self.kp * e + self.ki * self.integral
+        r = self.ramped.update(self.setpoint, self.ramp)
+        w = self.speed_u.update(theta_u)
+        e = r - w
+        u = self.kp * (self.weight * r - w) + self.ki * self.integral
         out = self.saturate(u)
         if out == u or (u > 0) != (e > 0):    # integrate unless it winds further up
             self.integral += e * self.period
@@ -303,6 +361,22 @@ class SoftTorque(ControlLaw):
         if "hp_hz" in names:
             self.torque_lp.hz = self.hp_hz
 
+    def linear(self) -> LinearLaw:
+        """States [w (speed estimate), l (torque low-pass), z (integral)], with
+        T = -k_theta alpha, w_ref = r - (T - l) / impedance: w' = a (omega_u - w),
+        l' = h (T - l), z' = w_ref - w, u = kp (w_ref - w) + ki z (a, h: 2 pi times the
+        cut-offs)."""
+        a, h = 2.0 * math.pi * self.cutoff_hz, 2.0 * math.pi * self.hp_hz
+        g = self.k_theta / self.impedance          # w_ref = r + g alpha + l / impedance
+        q = 1.0 / self.impedance
+        return LinearLaw(("speed_estimate", "torque_lowpass", "integral"),
+                         A=np.array([[-a, 0.0, 0.0], [0.0, -h, 0.0], [-1.0, q, 0.0]]),
+                         B=np.array([[0.0, a, 0.0], [-h * self.k_theta, 0.0, 0.0],
+                                     [g, 0.0, 0.0]]),
+                         C=np.array([-self.kp, self.kp * q, self.ki]),
+                         D=np.array([self.kp * g, 0.0, 0.0]),
+                         E=np.array([0.0, 0.0, 1.0]), F=self.kp)
+
     def step(self, t: float, theta_u: float, theta_l: float) -> float:
         torque = self.k_theta * (theta_u - theta_l)
         fluctuation = torque - self.torque_lp.update(torque)
@@ -315,5 +389,6 @@ class SoftTorque(ControlLaw):
         return out
 
 
-__all__ = ["ControlLaw", "EncoderSpeed", "PISpeed", "SetpointRamp", "SoftTorque", "Tunable",
-           "controller_class", "controller_names", "make_controller", "register_controller"]
+__all__ = ["ControlLaw", "EncoderSpeed", "LINEAR_INPUTS", "LinearLaw", "PISpeed", "SetpointRamp",
+           "SoftTorque", "Tunable", "controller_class", "controller_names", "make_controller",
+           "register_controller"]
