@@ -1,5 +1,6 @@
 """``drill-sim bifurcation``: compute a bifurcation diagram (and its variants and a
-stability map), print a summary, write the JSON and the plot."""
+stability map), print a summary, write the JSON and the plot; with ``--controller NAME``
+the same for the closed loop of a control law (:mod:`drill_sim.control.analysis`)."""
 
 from __future__ import annotations
 
@@ -8,7 +9,15 @@ import json
 import sys
 from pathlib import Path
 
-from drill_sim.cli.common import CliError, add_config, load_config, parse_float
+from drill_sim.cli.common import (
+    CliError,
+    add_config,
+    add_controller_options,
+    load_config,
+    make_law,
+    parse_float,
+)
+from drill_sim.control.laws import controller_names
 from drill_sim.model.parameters import parameters_from_mapping
 
 
@@ -42,7 +51,120 @@ def add_parser(sub) -> None:
     bif.add_argument("--start-at", action="append", metavar="P",
                      help="also start a periodic branch from the orbit simulated from rest "
                           "at this parameter value (repeatable)")
+    ctl = bif.add_argument_group(
+        "closed loop", "with --controller NAME the loop of a control law and the plant: "
+        "--parameter is setpoint or a gain of the law, --map NAME A B maps a second "
+        "tunable against it")
+    ctl.add_argument("--controller", metavar="NAME",
+                     help="analyse the closed loop of this law: " + ", ".join(controller_names()))
+    ctl.add_argument("--points", default="21",
+                     help="grid values over --range (default 21)")
+    ctl.add_argument("--map-points", default="9",
+                     help="grid values over the --map range (default 9)")
+    ctl.add_argument("--simulate", default="30", metavar="S",
+                     help="seconds of plant time of the run from rest at each grid value "
+                          "(stick-slip or not over its last 10 s; default 30, 0: "
+                          "eigenvalues only)")
+    add_controller_options(bif)
     bif.set_defaults(run=run)
+
+
+def _count(text: str, what: str) -> int:
+    try:
+        n = int(text)
+    except (TypeError, ValueError):
+        raise CliError(f"{what} {text!r}: need a whole number >= 2") from None
+    if n < 2:
+        raise CliError(f"{what} {text!r}: need a whole number >= 2")
+    return n
+
+
+def run_controller(args: argparse.Namespace) -> int:
+    """``bifurcation --controller``: the closed loop's equilibria along a tunable, their
+    stability and Hopf points, the runs from rest, optionally the two-parameter map."""
+    import numpy as np
+
+    from drill_sim.control.analysis import loop_map, scan, simulate_scan
+    from drill_sim.control.closed_loop import ASSESS_WINDOW
+    from drill_sim.control.plot import plot_map, plot_scan
+
+    for opt in ("variant", "start_at", "voltage"):
+        if getattr(args, opt):
+            raise CliError(f"--{opt.replace('_', '-')} cannot be used with --controller")
+    params = load_config(args)
+    law = make_law(args, params)
+    tunables = list(law.values())
+    parameter = args.parameter
+    if parameter not in tunables:
+        raise CliError(f"--parameter {parameter!r}: with --controller {law.name} it is one of "
+                       f"{', '.join(tunables)}")
+    if args.range is None or len(args.range) != 2:
+        raise CliError("--range needs two numbers A B")
+    a, b = (parse_float(v, "--range") for v in args.range)
+    n = _count(args.points, "--points")
+    duration = parse_float(args.simulate, "--simulate")
+    if duration != 0 and duration <= ASSESS_WINDOW:
+        raise CliError(f"--simulate {args.simulate!r} s: must be 0 or longer than the "
+                       f"{ASSESS_WINDOW:g} s window it is classed over")
+    for path, what in ((args.json, "--json"), (args.plot, "--plot")):
+        if path and not Path(path).resolve().parent.is_dir():
+            raise CliError(f"{what} {path!r}: folder does not exist")
+    values = np.linspace(a, b, n)
+    for v in (a, b):      # a value out of the tunable's range: one line naming it
+        law.set(**{parameter: v})
+    law.set(**{parameter: float(values[0])})
+    keep = law.values()
+
+    def progress(text):
+        print(text, flush=True)
+
+    if args.map:
+        name = args.map[0]
+        if name not in tunables or name == parameter:
+            raise CliError(f"--map {name!r}: a tunable of {law.name} other than "
+                           f"{parameter} ({', '.join(t for t in tunables if t != parameter)})")
+        m_lo, m_hi = parse_float(args.map[1], "--map A"), parse_float(args.map[2], "--map B")
+        for v in (m_lo, m_hi):
+            law.set(**{name: v})
+        law.set(**keep)
+        y = np.linspace(m_lo, m_hi, _count(args.map_points, "--map-points"))
+        result = loop_map(params, law, parameter, values, name, y, duration or None,
+                          progress=progress)
+        counts = {c: int((result.classes == c).sum()) for c in set(result.classes.ravel())}
+        print(f"{law.name}: map of {parameter} x {name}: equilibrium stable at "
+              f"{int(result.stable.sum())} of {result.stable.size} points"
+              + (f"; runs from rest: {counts}" if duration else ""))
+        doc = result.to_dict()
+        if args.plot:
+            plot_map(result, args.plot)
+    else:
+        result = scan(params, law, parameter, values)
+        if duration:
+            result.runs = simulate_scan(params, law, parameter, values, duration,
+                                        progress=progress)
+        st = result.stable
+        print(f"{law.name}: equilibrium along {parameter} {a:g}..{b:g}: stable at "
+              f"{int(st.sum())} of {st.size} values; voltage {result.voltage.min():.4g}.."
+              f"{result.voltage.max():.4g} V (limit {params.voltage_limit:g} V"
+              + ("" if result.within_limit.all() else ", EXCEEDED at some values") + ")")
+        for h in result.hopf:
+            print(f"  Hopf at {parameter} = {h.value:.6g}: omega {h.omega:.4g} rad/s, "
+                  f"u {h.voltage:.4g} V, frequency {h.frequency:.4g} rad/s")
+        if duration:
+            ok = sum(a_.suppressed for _, a_ in result.runs)
+            print(f"  runs from rest ({duration:g} s): stick-slip suppressed at {ok} of "
+                  f"{len(result.runs)} values")
+        doc = result.to_dict()
+        if args.plot:
+            plot_scan(result, args.plot, params.voltage_limit)
+    doc["gains"] = keep
+    doc["config"] = str(args.config)
+    if args.json:
+        Path(args.json).write_text(json.dumps(doc, indent=1))
+        print(f"wrote {args.json}")
+    if args.plot:
+        print(f"wrote {args.plot}")
+    return 0
 
 
 def _print_progress(job, r) -> None:
@@ -97,6 +219,11 @@ def _print_summary(args, diagram, variant_diagrams, summary) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    if args.controller is not None:
+        return run_controller(args)
+    for opt in ("controllers", "setpoint", "gain", "control_period"):
+        if getattr(args, opt):
+            raise CliError(f"--{opt.replace('_', '-')} needs --controller")
     # imported here, not at the top: scipy.optimize adds most of a second to every
     # drill-sim start, and only this command and equilibrium need it
     from drill_sim.bifurcation.diagram import compute_diagram, parse_variant, summary

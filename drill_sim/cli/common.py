@@ -78,3 +78,39 @@ def overrides(args) -> dict:
 def load_config(args) -> RigParameters:
     """The parameters of ``--config`` with the ``--set`` overrides."""
     return load_parameters(args.config, overrides(args))
+
+
+def add_controller_options(p) -> None:
+    """The options that choose and tune a control law (simulate, bifurcation)."""
+    g = p.add_argument_group("closed loop (with --controller)")
+    g.add_argument("--controllers", metavar="FILE",
+                   help="controllers' parameter file (default: the shipped "
+                        "config/controllers.yaml)")
+    g.add_argument("--setpoint", help="speed set-point, rad/s (default: the file's)")
+    g.add_argument("--gain", action="append", metavar="NAME=VALUE",
+                   help="set a tunable of the law, e.g. --gain kp=1.2 (repeatable)")
+    g.add_argument("--control-period", metavar="S",
+                   help="control period, s (default: the file's period; the law answers "
+                        "every round(period * 1000)-th sample)")
+
+
+def make_law(args: argparse.Namespace, params):
+    """The law of ``--controller`` from ``--controllers`` with ``--setpoint``/``--gain``."""
+    from drill_sim.control.config import load_controller_config
+    from drill_sim.model.inputs import InputError
+    try:
+        config = load_controller_config(args.controllers)
+        gains = {}
+        for text in args.gain or []:
+            if "=" not in text:
+                raise CliError(f"--gain {text!r}: expected NAME=VALUE")
+            name, raw = text.split("=", 1)
+            gains[name.strip()] = parse_float(raw, f"--gain {name.strip()}")
+        if args.setpoint is not None:
+            gains["setpoint"] = parse_float(args.setpoint, "--setpoint")
+        period = (parse_positive(args.control_period, "--control-period", "s")
+                  if args.control_period is not None else None)
+        return config.make(args.controller, period=period, limit=params.voltage_limit,
+                           **gains)
+    except InputError as exc:
+        raise CliError(str(exc)) from None

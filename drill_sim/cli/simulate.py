@@ -14,29 +14,21 @@ import numpy as np
 from drill_sim.cli.common import (
     CliError,
     add_config,
+    add_controller_options,
     check_folder,
     load_config,
+    make_law,
     parse_float,
     parse_pair,
     parse_positive,
 )
-from drill_sim.control.closed_loop import ASSESS_WINDOW, run_closed_loop
-from drill_sim.control.config import load_controller_config
-from drill_sim.control.laws import ControlLaw, controller_names
+from drill_sim.control.laws import controller_names
 from drill_sim.io.plotting import plot_time_series
 from drill_sim.io.tables import sensor_table, truth_table, write_csv
 from drill_sim.measure.sensors import VELOCITY_CUTOFF_RAD_S as _SENSOR_FILTER_RAD_S
 from drill_sim.measure.sensors import SensorConfig
-from drill_sim.model.inputs import (
-    FixLateral,
-    Hold,
-    InputError,
-    Kick,
-    ReleaseLateral,
-    read_schedule,
-)
+from drill_sim.model.inputs import FixLateral, Hold, Kick, ReleaseLateral, read_schedule
 from drill_sim.model.models import make_model
-from drill_sim.rig.plant import RigPlant
 from drill_sim.simulate.simulator import DEFAULT_RTOL, simulate
 
 #: tick rate of the plant in a closed loop (the rig's sample rate), Hz
@@ -79,40 +71,6 @@ def add_parser(sub) -> None:
                           "torsional model, DOP853 for the full model)")
     add_controller_options(sim)
     sim.set_defaults(run=run)
-
-
-def add_controller_options(p) -> None:
-    """The options that choose and tune a control law (simulate, bifurcation)."""
-    g = p.add_argument_group("closed loop (with --controller)")
-    g.add_argument("--controllers", metavar="FILE",
-                   help="controllers' parameter file (default: the shipped "
-                        "config/controllers.yaml)")
-    g.add_argument("--setpoint", help="speed set-point, rad/s (default: the file's)")
-    g.add_argument("--gain", action="append", metavar="NAME=VALUE",
-                   help="set a tunable of the law, e.g. --gain kp=1.2 (repeatable)")
-    g.add_argument("--control-period", metavar="S",
-                   help="control period, s (default: the file's period; the law answers "
-                        "every round(period * 1000)-th sample)")
-
-
-def make_law(args: argparse.Namespace, params) -> ControlLaw:
-    """The law of ``--controller`` from ``--controllers`` with ``--setpoint``/``--gain``."""
-    try:
-        config = load_controller_config(args.controllers)
-        gains = {}
-        for text in args.gain or []:
-            if "=" not in text:
-                raise CliError(f"--gain {text!r}: expected NAME=VALUE")
-            name, raw = text.split("=", 1)
-            gains[name.strip()] = parse_float(raw, f"--gain {name.strip()}")
-        if args.setpoint is not None:
-            gains["setpoint"] = parse_float(args.setpoint, "--setpoint")
-        period = (parse_positive(args.control_period, "--control-period", "s")
-                  if args.control_period is not None else None)
-        return config.make(args.controller, period=period, limit=params.voltage_limit,
-                           **gains)
-    except InputError as exc:
-        raise CliError(str(exc)) from None
 
 
 def initial_state(model, items) -> np.ndarray:
@@ -162,7 +120,9 @@ def run_controller(args: argparse.Namespace, params, duration: float, rate: floa
     if args.integrator != "fast" or args.rtol or args.method:
         raise CliError("--integrator/--rtol/--method cannot be used with --controller "
                        "(the plant's own simulator runs)")
+    from drill_sim.control.closed_loop import ASSESS_WINDOW, run_closed_loop
     law = make_law(args, params)
+    from drill_sim.rig.plant import RigPlant
     plant = RigPlant(params, rate=PLANT_RATE)
     step = max(1, int(round(PLANT_RATE / rate)))
     if abs(PLANT_RATE / step - rate) > 1e-9 * rate:

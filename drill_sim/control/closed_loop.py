@@ -21,14 +21,16 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from drill_sim.control.laws import ControlLaw
-from drill_sim.experiment.records import lower_speed
-from drill_sim.measure.steady_state import SteadyState, classify
 from drill_sim.model.inputs import InputError
 from drill_sim.rig.plant import RigPlant
+
+if TYPE_CHECKING:   # the classifiers load scipy.signal: imported where they are used
+    from drill_sim.measure.steady_state import SteadyState
 
 #: default window at the end of a run for :meth:`ClosedLoopRun.assess`, s
 ASSESS_WINDOW = 10.0
@@ -77,7 +79,7 @@ class ClosedLoopRun:
     """The samples of a closed-loop run, one entry per tick (t > 0), SI units.
 
     t, theta_u, theta_l (quantised encoder angles), voltage (applied at each tick),
-    stick_upper, stick_lower: as :class:`~drill_sim.rig.plant.PlantSamples`;
+    stick_upper, stick_lower, brake_force (N): as :class:`~drill_sim.rig.plant.PlantSamples`;
     omega_u, omega_l: the true speeds (None unless ``true_state``); true_state: the
     (n, 8) exact state (None unless asked); command_t, command_u: the law's answers, the
     plant time of the sample each answers (s) and the voltage (V, after the law's own
@@ -91,6 +93,7 @@ class ClosedLoopRun:
     voltage: np.ndarray
     stick_upper: np.ndarray
     stick_lower: np.ndarray
+    brake_force: np.ndarray
     command_t: np.ndarray
     command_u: np.ndarray
     every: int
@@ -110,19 +113,22 @@ class ClosedLoopRun:
         """omega_l at every tick: the true speed if kept, else the encoder estimate."""
         if self.true_state is not None:
             return self.true_state[:, 5]
+        from drill_sim.experiment.records import lower_speed
         return lower_speed(self.t, self.theta_l)
 
     def table(self, step: int = 1) -> dict[str, np.ndarray]:
         """Columns for a CSV (``drill-sim simulate --controller``), every ``step``-th
         tick: t, u (applied), theta_u, theta_l (the encoder readings the law saw),
-        omega_u, omega_l, alpha (true, if kept), stick_upper, stick_lower."""
+        omega_u, omega_l, alpha (true, if kept), brake_force (the sensor's), stick_upper,
+        stick_lower."""
         sl = slice(step - 1, None, step)
         cols = {"t": self.t[sl], "u": self.voltage[sl], "theta_u": self.theta_u[sl],
                 "theta_l": self.theta_l[sl]}
         if self.true_state is not None:
             ts = self.true_state[sl]
             cols.update(omega_u=ts[:, 4], omega_l=ts[:, 5], alpha=ts[:, 1] - ts[:, 0])
-        cols.update(stick_upper=self.stick_upper[sl].astype(int),
+        cols.update(brake_force=self.brake_force[sl],
+                    stick_upper=self.stick_upper[sl].astype(int),
                     stick_lower=self.stick_lower[sl].astype(int))
         return cols
 
@@ -130,6 +136,7 @@ class ClosedLoopRun:
                setpoint: float | None = None) -> Assessment:
         """Stick-slip suppressed over the last ``window`` seconds? (:class:`Assessment`;
         ``setpoint`` defaults to the law's ``setpoint`` tunable)."""
+        from drill_sim.measure.steady_state import classify
         if setpoint is None:
             setpoint = self.values.get("setpoint", math.nan)
         t1 = float(self.t[-1])
@@ -194,7 +201,8 @@ def run_closed_loop(plant: RigPlant, law: ControlLaw, duration: float | None = N
 
     return ClosedLoopRun(t=cat("t"), theta_u=cat("theta_u"), theta_l=cat("theta_l"),
                          voltage=cat("voltage"), stick_upper=cat("stick_upper"),
-                         stick_lower=cat("stick_lower"), command_t=cmd_t, command_u=cmd_u,
+                         stick_lower=cat("stick_lower"), brake_force=cat("brake_force"),
+                         command_t=cmd_t, command_u=cmd_u,
                          every=int(every), law=law.name, values=law.values(),
                          true_state=cat("true_state") if true_state else None)
 

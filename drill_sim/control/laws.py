@@ -245,7 +245,8 @@ class PISpeed(ControlLaw):
     """
 
     name = "pi_speed"
-    reference = "top-drive speed control (PI), e.g. Kyllingstad & Halsey 1988"
+    reference = ("top-drive PI speed control tuned as an absorber: Kyllingstad & Nessjoen "
+                 "2009, SPE/IADC 119660 (SoftSpeed)")
     tunables = (
         Tunable("setpoint", 0.0, "rad/s", "upper-disc speed set-point"),
         Tunable("ramp", 1.0, "rad/s^2", "set-point ramp rate (0: step)", 0.0, 1e6),
