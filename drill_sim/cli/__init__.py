@@ -1,14 +1,20 @@
 """``drill-sim``: command line of the simulation core.
 
-    drill-sim simulate --config FILE [--set NAME=VALUE ...] (--voltage U | --schedule FILE.csv)
+    drill-sim simulate --config FILE [--set NAME=VALUE ...]
+                       (--voltage U | --schedule FILE.csv | --controller NAME)
                        --duration S [--rate HZ] [--sensors] --output FILE.csv [--plot FILE.png]
                        [--hold T:DURATION] [--kick T:DOMEGA] [--release-lateral T]
                        [--fix-lateral T] [--init NAME=VALUE] [--integrator fast|reference]
+                       [--controllers FILE] [--setpoint W] [--gain NAME=VALUE ...]
+                       [--control-period S]
     drill-sim equilibrium --config FILE [--set ...] --voltage U
     drill-sim demo [--output-dir DIR]
     drill-sim bifurcation --config FILE [--set ...] [--parameter u|NAME] --range A B
                           [--json OUT.json] [--plot OUT.png] [--variant NAME=VALUE ...]
                           [--map NAME A B] [--equilibria-only] [--strict] [--start-at P]
+    drill-sim bifurcation --config FILE --controller NAME --parameter setpoint|TUNABLE
+                          --range A B [--points N] [--map TUNABLE A B] [--map-points N]
+                          [--simulate S] [--gain NAME=VALUE ...] [--json ...] [--plot ...]
     drill-sim excitation --kind quasi-random|validation --duration S [--seed N]
                          [--amplitude V] --output FILE.csv
     drill-sim estimate (--csv FILE | --bag DIR) --config START.yaml (--free NAMES | --stage S)
