@@ -156,7 +156,7 @@ class FilterNode(Node):
         self.n_in += 1
         fixed = self._in_joint.decode_fixed(data)
         if fixed is not None:                  # the plant's layout: names JOINTS
-            self._add(self.core.add_joints, [fixed[:2]], [fixed[2:]])
+            self._add(self.core.add_joints, [fixed[:2]], [fixed[2:4]])   # positions
             return
         try:
             head, names, position, _, _ = cdr.decode_joint_state(data)

@@ -43,15 +43,15 @@ from __future__ import annotations
 
 import argparse
 import sys
+import textwrap
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import SetParametersResult
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.serialization import deserialize_message
-from rosgraph_msgs.msg import Clock
-from std_msgs.msg import Float64
+from rosgraph_msgs.msg import Clock as Clock_
 from std_srvs.srv import SetBool, Trigger
 
 from drill_rig import interface
@@ -69,9 +69,11 @@ from drill_rig.params import (
 )
 from drill_rig.runner import error_exit, run_node
 from drill_rig.transport.acks import wait_for_acks
+from drill_rig.transport.commands import CommandRefused, JointCommandDecoder, VoltageDecoder
 from drill_rig.transport.fastdds import use_profile
 from drill_rig.transport.gate import START_WAIT_S, StartGate, parse_subscriber_gate
-from drill_rig.transport.pacing import Followers, TickSchedule
+from drill_rig.transport.lockstep import CommandWait, Registry
+from drill_rig.transport.pacing import BATCH_WALL_S, Followers, TickSchedule
 from drill_rig.transport.plant_streams import APPLIED_KEEPALIVE_S, PlantStreams
 from drill_rig.transport.raw_reader import RawReader
 from drill_rig.transport.status import StatusPublisher
@@ -88,8 +90,9 @@ from drill_sim.simulate.simulator import SimulationError
 PLANT_PARAMETERS = (
     NodeParam("rate", 1000.0, "sample rate of the sensor topics (plant time), Hz",
               minimum=0.0, exclusive_minimum=True, maximum=20000.0),
-    NodeParam("command_timeout", 1.0, "plant seconds without a motor_voltage message "
-              "after which the voltage falls to 0 V (0 = never)", minimum=0.0),
+    NodeParam("command_timeout", 1.0, "plant seconds without a voltage command "
+              "(motor_voltage, joint_commands) after which the voltage falls to 0 V "
+              "(0 = never)", minimum=0.0),
     NodeParam("sim_time", False, "simulated-time mode: publish /clock and run at "
               "real_time_factor (true) instead of following the wall clock (false)",
               read_only=True),
@@ -114,6 +117,18 @@ PLANT_PARAMETERS = (
               "(default 1) matched subscribers (a recorder, the filter), or publishers (the "
               f"experiment's progress), at most {START_WAIT_S:g} s ('' = start at once)",
               read_only=True),
+    NodeParam("lockstep", False, "lock-step mode (implies sim_time): after each control "
+              "period's sample the plant waits until every registered controller has "
+              "answered it (joint_commands stamped with that sample, or motor_voltage); a "
+              "controller registers by answering", read_only=True),
+    NodeParam("lockstep_period", 0.0, "lock-step: the controllers' control period, plant s "
+              "(0 = every tick): the plant waits after the samples k with k % "
+              "round(lockstep_period * rate) == 0", minimum=0.0),
+    NodeParam("lockstep_timeout", 1.0, "lock-step: wall s the plant waits for an answer; a "
+              "registered controller that does not answer in time is reported and dropped "
+              "(the command timeout then brings 0 V), a new command publisher that has not "
+              "answered yet is waited for this long, then the plant runs free until it "
+              "answers", minimum=0.0, exclusive_minimum=True),
 )
 _NODE_ROWS = {row.name: row for row in PLANT_PARAMETERS}
 _KNOWN = PARAMETER_NAMES + tuple(_NODE_ROWS)
@@ -121,9 +136,14 @@ _KNOWN = PARAMETER_NAMES + tuple(_NODE_ROWS)
 #: are a fraction of a second, and an unacknowledged sample pushed out of a KEEP_LAST
 #: writer is lost for a subscriber descheduled that long
 WRITER_QUEUE_DEPTH = 10_000
+#: our voltage command readers keep this many untaken commands (the table's depth is 10)
+COMMAND_QUEUE_DEPTH = 1000
 ACK_TIMEOUT_S = 2.0        # unpaced sim time: longest wait for each writer's subscribers
 CLOSE_ACK_TIMEOUT_S = 3.0  # on shutdown: longest wait until the subscribers have it all
 DIAGNOSTICS_PERIOD_S = 1.0  # wall clock
+#: lock-step: wall s after the start gate opened before the first tick, so that both
+#: ends of each match (ours and the controller's) are in place for the first sample
+LOCKSTEP_SETTLE_S = 0.25
 _SENSOR_TOPICS = (interface.JOINT_STATES, interface.LATERAL_DISPLACEMENT, interface.BRAKE_FORCE,
                   interface.TRUE_STATE, interface.APPLIED_VOLTAGE)
 
@@ -136,27 +156,46 @@ class PlantNode(Node):
         # undeclared names reach _on_set_parameters, which refuses them by name
         super().__init__(node_name, allow_undeclared_parameters=True)
         own = self._declare_parameters(params, overrides or {})
-        self.sim_time = bool(own["sim_time"])
+        self.lockstep = bool(own["lockstep"])
+        self.sim_time = bool(own["sim_time"]) or self.lockstep
         self.publish_true = bool(own["publish_true_state"])
         self.rig = RigPlant(read_rig_parameters(self, source="plant parameters"),
                             rate=own["rate"], command_timeout=own["command_timeout"])
+        self._lockstep_period = float(own["lockstep_period"])
         self._pending_config: str | None = None
         self.add_on_set_parameters_callback(self._on_set_parameters)
+        # the ticks never follow the node's ROS clock in sim time (we are the /clock
+        # source): steady timers, whatever use_sim_time says (issue: waiting on ourselves)
+        self._steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.use_sim_time = bool(self.get_parameter("use_sim_time").value)
         self._create_outputs()
         self._create_inputs()
         self._create_pacing(own)
         self._timer = self.create_timer(self.schedule.timer_period(self.rig.rate),
-                                        self._on_timer)
-        self.create_timer(DIAGNOSTICS_PERIOD_S, self._publish_diagnostics)
+                                        self._on_timer, clock=self._steady)
+        self.create_timer(DIAGNOSTICS_PERIOD_S, self._publish_diagnostics, clock=self._steady)
         self._stats = (time.monotonic(), 0, 0.0)   # wall, ticks, plant time
         factor = self.schedule.factor
-        mode = (f"simulated time at {factor:g}x" if self.sim_time and factor > 0 else
+        mode = ("lock-step simulated time" if self.lockstep else
+                f"simulated time at {factor:g}x" if self.sim_time and factor > 0 else
                 "simulated time, as fast as the subscribers keep up" if self.sim_time
+                else "real time on /clock (use_sim_time)" if self.use_sim_time
                 else "real time")
-        self.status = StatusPublisher(self, "starting", model=self.rig.params.model,
-                                      mode=mode, rate_hz=self.rig.rate)
+        self.mode = mode
+        self.status = StatusPublisher(self, "starting", **self._status_detail())
         self.get_logger().info(f"plant: model {self.rig.params.model}, "
                                f"{self.rig.rate:g} Hz, {mode}")
+        if self.sim_time and self.use_sim_time:
+            self.get_logger().info(
+                "plant: use_sim_time is true but this plant is the /clock source (sim_time): "
+                "it steps on its own simulation and publishes /clock, it does not wait for it")
+        self._waiting_for_clock = False
+
+    def _status_detail(self, **more) -> dict:
+        detail = {"model": self.rig.params.model, "mode": self.mode, "rate_hz": self.rig.rate,
+                  "lockstep": self.lockstep, "stamp_epoch_ns": self.streams.epoch_ns}
+        detail.update(more)
+        return detail
 
     # ------------------------------------------------------------------ wiring
     def _declare_parameters(self, params: RigParameters, overrides: dict) -> dict:
@@ -172,78 +211,231 @@ class PlantNode(Node):
                      for topic in _SENSOR_TOPICS}
         self._reliable = list(self.pubs.values())   # the writers whose readers we wait for
         if self.sim_time:
-            self.pubs[interface.CLOCK] = self.create_publisher(Clock, interface.CLOCK, 10)
+            self.pubs[interface.CLOCK] = self.create_publisher(Clock_, interface.CLOCK, 10)
         self.streams = PlantStreams(self.pubs)
         self.pub_diag = self.create_publisher(DiagnosticArray, interface.DIAGNOSTICS, 10)
 
     def _create_inputs(self) -> None:
         # commands are taken between batches of ticks (not executor callbacks): a timer
-        # callback may run many ticks, and a command must act at the tick it arrived for
-        self._commands = [(RawReader.for_topic(self, topic), queue) for topic, queue in (
-            (interface.MOTOR_VOLTAGE, self.rig.command), (interface.HOLD_LOWER, self.rig.hold),
-            (interface.KICK_LOWER, self.rig.kick))]
+        # callback may run many ticks, and each command is dated by when it came (its
+        # stamp, its reception), so it acts at its own tick
+        # a deep queue: a 1 kHz controller answers a batch of samples in a burst, and a
+        # KEEP_LAST reader drops the oldest of what it has not taken yet
+        self._joint_commands = RawReader.for_topic(self, interface.JOINT_COMMANDS,
+                                                   depth=COMMAND_QUEUE_DEPTH)
+        self._motor_voltage = RawReader.for_topic(self, interface.MOTOR_VOLTAGE,
+                                                  depth=COMMAND_QUEUE_DEPTH)
+        self._joint_decoder = JointCommandDecoder()
+        self._voltage_decoder = VoltageDecoder()
+        self._perturbations = [(RawReader.for_topic(self, topic), queue) for topic, queue in (
+            (interface.HOLD_LOWER, self.rig.hold), (interface.KICK_LOWER, self.rig.kick))]
+        self._command_wait = CommandWait(self, (self._joint_commands, self._motor_voltage))
+        self.last_joint_command: bytes | None = None   # the last valid one taken
         self.create_service(Trigger, interface.RESET, self._on_reset)
         self.create_service(SetBool, interface.SET_LATERAL_FIXED, self._on_set_lateral)
 
     def _create_pacing(self, own: dict) -> None:
         followers = None
+        self._paced_on_commands = False
         peers = {topic: pub.get_subscription_count for topic, pub in self.pubs.items()
                  if topic != interface.CLOCK}
         if self.sim_time:
             # only the newest stamp matters: depth 1
-            readers = {topic: RawReader.for_topic(self, topic, depth=1) for topic in
+            readers = {topic: (_CommandFollower(self) if topic == interface.JOINT_COMMANDS
+                               else RawReader.for_topic(self, topic, depth=1)) for topic in
                        (t.strip() for t in own["pace_topic"].split(",")) if topic}
             peers.update({topic: r.publisher_count for topic, r in readers.items()})
+            self._paced_on_commands = (interface.JOINT_COMMANDS in readers
+                                       and self.schedule_factor(own) == 0)
             followers = Followers(list(readers.values()), own["max_ahead"],
                                   lambda text: self.get_logger().warning(
                                       text, throttle_duration_sec=10.0))
         gate = parse_subscriber_gate(own["wait_for_subscribers"], peers)
+        if self.lockstep:
+            # the clock stays at 0 until a controller can hear and answer
+            gate.setdefault(interface.JOINT_STATES,
+                            (self.pubs[interface.JOINT_STATES].get_subscription_count, 1))
+            gate[f"{interface.JOINT_COMMANDS}|{interface.MOTOR_VOLTAGE}"] = (
+                self._command_publishers, 1)
         self.gate = StartGate(gate if self.sim_time else {})
+        self._settle_until = 0.0
+        self.registry = Registry(own["lockstep_timeout"], self._report_drop)
+        # real time: the ticks follow the node's ROS clock (system time, or /clock under
+        # use_sim_time), and the stamps are that clock's: epoch + plant time
+        clock = None if self.sim_time else (lambda: self.get_clock().now().nanoseconds)
         self.schedule = TickSchedule(
-            self.sim_time, own["real_time_factor"], followers,
+            self.sim_time, self.schedule_factor(own), followers,
             lambda: wait_for_acks(self._reliable, ACK_TIMEOUT_S),
-            lambda text: self.get_logger().warning(text, throttle_duration_sec=5.0))
+            lambda text: self.get_logger().warning(text, throttle_duration_sec=5.0),
+            **({"clock_ns": clock} if clock else {}))
+        self.streams.epoch_ns = self.schedule.epoch_ns
+
+    def schedule_factor(self, own: dict) -> float:
+        """The real-time factor the schedule runs at (lock-step: 0, unpaced)."""
+        return 0.0 if self.lockstep else float(own["real_time_factor"])
+
+    def _command_publishers(self) -> int:
+        return self._joint_commands.publisher_count() + self._motor_voltage.publisher_count()
 
     def _remake_timer(self) -> None:
         self.destroy_timer(self._timer)
         self._timer = self.create_timer(self.schedule.timer_period(self.rig.rate),
-                                        self._on_timer)
+                                        self._on_timer, clock=self._steady)
+
+    def _reanchor(self) -> None:
+        self.schedule.reanchor(self.rig.t)
+        if self.streams.epoch_ns != self.schedule.epoch_ns:
+            self.streams.epoch_ns = self.schedule.epoch_ns
+            self.status.set(self.status.state, **self._status_detail(t=self.rig.t))
 
     # ------------------------------------------------------------------ ticks
+    def _clock_running(self) -> bool:
+        """Real time under use_sim_time: False (saying so once) until a /clock source
+        has set the node's clock; then anchor the ticks on it."""
+        if self.sim_time or not self.use_sim_time:
+            return True
+        if self.get_clock().now().nanoseconds > 0:
+            if self._waiting_for_clock:
+                self._waiting_for_clock = False
+                self._reanchor()
+                self.get_logger().info("plant: /clock is running; the ticks follow it")
+            return True
+        if not self._waiting_for_clock:
+            self._waiting_for_clock = True
+            why = ("waiting for /clock: use_sim_time is true and this plant is not the clock "
+                   "source (sim_time is false); start a clock source (a sim-time plant, "
+                   "drill-rig play) or drop use_sim_time")
+            self.get_logger().warning(f"plant: {why}")
+            self.status.set("starting", **self._status_detail(waiting_for=why))
+        return False
+
     def _on_timer(self) -> None:
+        if not self._clock_running():
+            return
         is_open, said = self.gate.poll()
         if said:
             self._say(said[0], said[1])
-            self.schedule.reanchor(self.rig.t)
-        if not is_open:
+            self._reanchor()
+            if self.lockstep:
+                self._settle_until = time.monotonic() + LOCKSTEP_SETTLE_S
+        if not is_open or time.monotonic() < self._settle_until:
             return
         if self._pending_config is not None:
             self._apply_config(self._pending_config)
         try:
-            self._take_commands()
-            for n in self.schedule.batches(self.rig):
-                self._take_commands()
-                samples = self.rig.advance(n, true_state=self.publish_true)
-                for notice in samples.notices:
-                    self._say(notice.level, notice.text)
-                self.streams.publish(samples)
+            if self.lockstep:
+                self._run_lockstep()
+            else:
+                self._run_batches()
         except SimulationError as exc:
             self.get_logger().error(f"simulation failed: {exc}; resetting to rest")
             self.rig.reset()
         if self.status.state == "starting" and self.rig.n_ticks:
-            self.status.set("ready", model=self.rig.params.model, t=self.rig.t)
+            self.status.set("ready", **self._status_detail(t=self.rig.t))
+
+    def _run_batches(self) -> None:
+        """The ticks the schedule (drill_rig.transport.pacing) allows now; paced on a
+        stamped controller (pace_topic joint_commands), wait for its answers on the
+        command subscriptions within BATCH_WALL_S instead of returning at once."""
+        start = time.monotonic()
+        epoch = self.schedule.epoch_ns
+        while True:
+            self._take_commands()
+            for n in self.schedule.batches(self.rig):
+                self._take_commands()
+                self._publish(self.rig.advance(n, true_state=self.publish_true))
+            left = BATCH_WALL_S - (time.monotonic() - start)
+            if not self._paced_on_commands or left <= 0 or \
+                    not self.schedule.blocked(self.rig.t):
+                break
+            self._command_wait.wait(min(left, 0.005))
+        if self.schedule.epoch_ns != epoch:     # the lag was dropped
+            self._reanchor()
+
+    def _publish(self, samples) -> None:
+        for notice in samples.notices:
+            self._say(notice.level, notice.text)
+        self.streams.publish(samples)
+
+    def _control_ticks(self) -> int:
+        """Lock-step: ticks per control period (N)."""
+        return max(1, round(self._lockstep_period * self.rig.rate))
+
+    def _tick_index(self, t: float) -> int:
+        """k of the tick at plant time ``t`` (k / rate after the start, in sim time)."""
+        return round(t * self.rig.rate)
+
+    def _run_lockstep(self) -> None:
+        """Lock-step (drill_rig.transport.lockstep): a control period of ticks, publish,
+        wait for the registered controllers' answers to its last sample; at most
+        BATCH_WALL_S per callback (the executor serves services and parameters between)."""
+        start = time.monotonic()
+        registry, rig = self.registry, self.rig
+        while True:
+            self._take_commands()
+            if not registry.ready(self._command_publishers()):
+                left = BATCH_WALL_S - (time.monotonic() - start)
+                if left <= 0:
+                    return
+                self._command_wait.wait(min(left, registry.time_left()))
+                continue
+            if time.monotonic() - start >= BATCH_WALL_S or self.schedule.blocked(rig.t):
+                return
+            n = self._control_ticks()
+            n -= self._tick_index(rig.t) % n
+            self._publish(rig.advance(n, true_state=self.publish_true))
+            self.schedule.published(n)
+            registry.start(self._tick_index(rig.t))
+
+    def _report_drop(self, text: str) -> None:
+        self.get_logger().warning(text)
 
     def _take_commands(self) -> None:
-        """Queue the commands that arrived, each topic in order, at the current time."""
-        for reader, queue in self._commands:
+        """Queue the commands that arrived, each dated by when it came: joint_commands at
+        the sample it answers (its stamp), motor_voltage at the tick of its reception
+        (real time, paced simulated time) or now (unpaced and lock-step), the
+        perturbations now."""
+        rig = self.rig
+        awaiting = self.registry.awaiting
+        for publisher, _, data in self._joint_commands.take_from():
+            try:
+                stamp_ns, u = self._joint_decoder.decode(data, rig.params.voltage_limit)
+            except CommandRefused as exc:
+                rig.refuse()
+                self.get_logger().warning(f"{exc}; keeping {rig.amplifier.command:g} V",
+                                          throttle_duration_sec=1.0)
+                if awaiting is not None:
+                    self.registry.answer(publisher, awaiting)   # it answered, if badly
+                continue
+            t = rig.tick_at_or_before((stamp_ns - self.streams.epoch_ns) * 1e-9)
+            rig.command(t, u)
+            self.last_joint_command = data
+            if self.lockstep:
+                self.registry.answer(publisher, self._tick_index(t))
+        for publisher, received_ns, data in self._motor_voltage.take_from():
+            t = self._arrival(received_ns)
+            try:
+                rig.command(t, self._voltage_decoder.decode(data))
+            except CommandRejected as exc:
+                self.get_logger().warning(exc.notice.text, throttle_duration_sec=1.0)
+            if awaiting is not None:
+                self.registry.answer(publisher, awaiting)
+        for reader, queue in self._perturbations:
             for *_, data in reader.take():
                 try:
-                    queue(self.rig.t, deserialize_message(data, Float64).data)
+                    queue(rig.t, self._voltage_decoder.decode(data))
                 except CommandRejected as exc:
-                    if exc.notice.kind == "voltage_rejected":
-                        self.get_logger().warning(exc.notice.text, throttle_duration_sec=1.0)
-                    else:
-                        self._say(exc.notice.level, exc.notice.text)
+                    self._say(exc.notice.level, exc.notice.text)
+
+    def _arrival(self, received_ns: int) -> float:
+        """The tick at or before a motor_voltage's reception (plant time, s): real time
+        and paced simulated time map the DDS reception time through the schedule's
+        anchor; unpaced and lock-step simulated time, and real time on /clock, take now."""
+        rig = self.rig
+        if self.lockstep or (self.use_sim_time and not self.sim_time):
+            return rig.t
+        t = self.schedule.arrival_time(received_ns)
+        return rig.t if t is None else rig.tick_at_or_before(t)
 
     def _say(self, level: str, text: str) -> None:
         # one call site per severity: rclpy refuses a severity change at a call site
@@ -295,8 +487,10 @@ class PlantNode(Node):
         except (ParameterError, InputError) as exc:
             self.get_logger().warning(f"rejected: {exc}")
             return SetParametersResult(successful=False, reason=str(exc))
-        if "sim_time" in own and own["sim_time"] != self.sim_time:
-            return SetParametersResult(successful=False, reason="sim_time is fixed at start-up")
+        for name in ("sim_time", "lockstep"):
+            if name in own and own[name] != getattr(self, name):
+                return SetParametersResult(successful=False,
+                                           reason=f"{name} is fixed at start-up")
         if new is not None:
             self.get_logger().info(self.rig.set_parameters(
                 new, lateral_changed="lateral_fixed" in rig))
@@ -306,12 +500,16 @@ class PlantNode(Node):
     def _apply_node_parameters(self, own: dict) -> None:
         if "rate" in own and own["rate"] != self.rig.rate:
             self.rig.set_rate(own["rate"])
-            self.schedule.reanchor(self.rig.t)
+            self._reanchor()
             self._remake_timer()
         if "command_timeout" in own:
             self.rig.command_timeout = own["command_timeout"]
+        if "lockstep_period" in own:
+            self._lockstep_period = float(own["lockstep_period"])
+        if "lockstep_timeout" in own:
+            self.registry.timeout = float(own["lockstep_timeout"])
         if "real_time_factor" in own and own["real_time_factor"] != self.schedule.factor \
-                and self.sim_time:
+                and self.sim_time and not self.lockstep:
             self.schedule.set_factor(float(own["real_time_factor"]), self.rig.t)
             self._remake_timer()
         if "publish_true_state" in own:
@@ -348,6 +546,11 @@ class PlantNode(Node):
             level, message = DiagnosticStatus.WARN, "slower than real time"
         if s.timed_out:
             level, message = DiagnosticStatus.WARN, "command timed out: 0 V"
+        if self.registry.last_drop:
+            level, message = DiagnosticStatus.WARN, self.registry.last_drop
+        if self._waiting_for_clock:
+            level, message = DiagnosticStatus.WARN, "waiting for /clock (use_sim_time)"
+        counts = self.rig.counts
         values = {
             "rate_hz": f"{ticks / wall:.1f}", "rate_setpoint_hz": f"{self.rig.rate:g}",
             "real_time_factor": f"{rtf:.3f}", "sim_time_s": f"{s.t:.3f}",
@@ -355,27 +558,83 @@ class PlantNode(Node):
             "lateral_fixed": str(s.lateral_fixed).lower(), "held": str(s.held).lower(),
             "applied_voltage": f"{s.applied_voltage:g}",
             "commanded_voltage": f"{s.commanded_voltage:g}", "model": s.model,
-            "mode": "sim_time" if self.sim_time else "real_time",
+            "mode": "lockstep" if self.lockstep else "sim_time" if self.sim_time
+            else "real_time",
+            "commands_received": str(counts.received), "commands_applied": str(counts.applied),
+            "commands_superseded": str(counts.superseded),
+            "commands_rejected": str(counts.rejected), "commands_late": str(counts.late),
+            "lockstep": str(self.lockstep).lower(), "controllers": str(self.registry.count),
+            "controllers_dropped": str(self.registry.dropped),
+            "voltage_limit": f"{self.rig.params.voltage_limit:g}",
+            "command_timeout": f"{self.rig.command_timeout:g}",
+            "stamp_epoch_ns": str(self.streams.epoch_ns),
         }
         status = DiagnosticStatus(level=level, name=self.get_fully_qualified_name(),
                                   message=message, hardware_id="drill_rig simulated rig",
                                   values=[KeyValue(key=k, value=v) for k, v in values.items()])
         msg = DiagnosticArray(status=[status])
-        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(round(s.t * 1e9), 10**9)
+        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(
+            self.streams.epoch_ns + round(s.t * 1e9), 10**9)
         self.pub_diag.publish(msg)
 
 
+class _CommandFollower:
+    """joint_commands as a pace topic (``pace_topic:=joint_commands``, unpaced simulated
+    time): the stamp of the last valid command the plant has taken, so the plant stays at
+    most max_ahead ahead of its stamped controller (below one tick: it waits for each
+    answer) from t = 0 on. Taking the commands here, not from a reader of its own, the
+    pace never lets a tick run before the command that allowed it is queued."""
+
+    from_start = True
+
+    def __init__(self, node: PlantNode) -> None:
+        self._node = node
+        self.topic = interface.JOINT_COMMANDS
+
+    def publisher_count(self) -> int:
+        return self._node._joint_commands.publisher_count()
+
+    def take_latest(self) -> bytes | None:
+        self._node._take_commands()
+        data, self._node.last_joint_command = self._node.last_joint_command, None
+        return data
+
+
 # ---------------------------------------------------------------------- command line
+def parameter_help() -> str:
+    """The node parameters of PLANT_PARAMETERS, one paragraph each (for --help)."""
+    lines = ["node parameters (--ros-args -p NAME:=VALUE; defaults in brackets):"]
+    for row in PLANT_PARAMETERS:
+        default = str(row.default).lower() if isinstance(row.default, bool) else \
+            repr(row.default) if isinstance(row.default, str) else f"{row.default:g}"
+        flags = " (read-only: fixed at start-up)" if row.read_only else ""
+        lines.append(textwrap.fill(f"{row.name} [{default}]: {row.description}{flags}",
+                                   width=88, initial_indent="  ", subsequent_indent="      "))
+    return "\n".join(lines)
+
+
 def parser() -> argparse.ArgumentParser:
-    p = CommandParser(prog="drill-rig plant", description="The simulated drill-string rig: "
-                "motor_voltage in, encoder/LVDT/brake-force topics out.",
-                epilog="ROS options follow --ros-args: -p NAME:=VALUE for any rig parameter "
-                "(T_sl, added_mass, lvdt_noise_std, ...) or node parameter (rate, "
-                "command_timeout, real_time_factor), --params-file FILE, -r __ns:=/rig2.")
+    limits = ", ".join(f"{name} {load_parameters(name).voltage_limit:g} V"
+                       for name in ("torsional", "full"))
+    p = CommandParser(
+        prog="drill-rig plant", formatter_class=argparse.RawDescriptionHelpFormatter,
+        description="The simulated drill-string rig: motor_voltage or joint_commands in, "
+        "encoder/LVDT/brake-force topics out.",
+        epilog=textwrap.fill(
+            "Commands: motor_voltage (std_msgs/Float64, V) is saturated at +-voltage_limit "
+            f"(the amplifier's range, a rig parameter: {limits}); joint_commands "
+            "(sensor_msgs/JointState, name [upper_disc], effort [V], stamp = the sample "
+            "answered) beyond it is rejected; after command_timeout plant seconds without "
+            "a command the voltage falls to 0 V. ROS options follow --ros-args: -p "
+            "NAME:=VALUE for any rig parameter (T_sl, added_mass, voltage_limit, ...) or "
+            "node parameter, --params-file FILE, -r __ns:=/rig2.", width=88)
+        + "\n\n" + parameter_help())
     p.add_argument("--config", help="rig config: torsional, full or a YAML file "
                    "(ROS 2 parameter layout)")
     p.add_argument("--sim-time", action="store_true", help="simulated-time mode (publishes "
                    "/clock)")
+    p.add_argument("--lockstep", action="store_true", help="lock-step simulated time: wait "
+                   "for the controllers' answers (parameter lockstep)")
     p.add_argument("--real-time-factor", type=float, help="sim-time pace (0 = as fast as "
                    "the subscribers keep up)")
     p.add_argument("--rate", type=float, help="sample rate, Hz (default 1000)")
@@ -393,9 +652,13 @@ def main(argv=None) -> int:
         return error_exit(exc)
     if args.sim_time:
         overrides["sim_time"] = True
+    if args.lockstep:
+        overrides["lockstep"] = True
     if args.config:
         overrides["config"] = args.config
-    if args.sim_time or any("sim_time:=true" in a.lower() for a in ros_args):
+    if args.sim_time or args.lockstep or any(
+            flag in a.lower() for a in ros_args for flag in ("sim_time:=true",
+                                                              "lockstep:=true")):
         use_profile()      # unpaced sim time waits for acknowledgements: fast heartbeats
     # the events executor: the pace subscription delivers one message per filtered sample,
     # more than the single-threaded executor dispatches at simulated-time rates

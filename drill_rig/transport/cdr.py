@@ -206,7 +206,7 @@ def float64_template() -> Template:
 #: the byte template of each codec of the topic table (drill_sim.io.topics.Layout.codec)
 CODECS = {
     "joint_state": lambda layout: joint_state_template(layout.names, layout.position,
-                                                       layout.velocity),
+                                                       layout.velocity, layout.effort),
     "vector3_stamped": lambda layout: vector3_stamped_template(),
     "wrench_stamped": lambda layout: wrench_stamped_template(),
     "float64": lambda layout: float64_template(),
@@ -232,9 +232,10 @@ def template(topic: str) -> Template:
     return build(row.layout)
 
 
-def stamps(t) -> tuple[np.ndarray, np.ndarray]:
-    """(sec, nanosec) of times ``t`` in s, rounded to the nearest nanosecond."""
-    ns = np.round(np.asarray(t, dtype=float) * 1e9).astype(np.int64)
+def stamps(t, epoch_ns: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """(sec, nanosec) of times ``t`` in s, rounded to the nearest nanosecond, after
+    ``epoch_ns`` (the plant's real-time stamps: epoch + t, see stamp_ns)."""
+    ns = np.round(np.asarray(t, dtype=float) * 1e9).astype(np.int64) + int(epoch_ns)
     return ns // 1_000_000_000, ns % 1_000_000_000
 
 

@@ -42,8 +42,10 @@ class Followers:
     ``readers``: one :class:`~drill_rig.transport.raw_reader.RawReader` (depth 1) per
     pace topic of stamped messages. A follower counts from its first stamp on (one
     whose own subscriptions are still in discovery has nothing to report, and waiting
-    for it would wait for ever); one that makes no progress for PACE_STALL_S of wall
-    time is left behind, with a warning (``warn(text)``), until it moves.
+    for it would wait for ever), or from t = 0 if its reader has a true ``from_start``
+    (the plant's own view of the controllers' joint_commands); one that makes no
+    progress for PACE_STALL_S of wall time is left behind, with a warning
+    (``warn(text)``), until it moves.
     """
 
     def __init__(self, readers: Sequence, max_ahead: float,
@@ -62,6 +64,8 @@ class Followers:
                 continue
             latest = reader.take_latest()
             state = self._state[i]
+            if state is None and getattr(reader, "from_start", False):
+                state = self._state[i] = [0.0, now]    # followed from t = 0 on
             if latest is not None:
                 sec, nanosec = cdr.read_stamp(latest)
                 stamp = sec + nanosec * 1e-9
@@ -82,19 +86,26 @@ class TickSchedule:
     ``sim_time``: simulated-time mode; ``factor``: plant seconds per wall second there
     (0 = unpaced); real time has factor 1. ``followers``: a :class:`Followers` (sim time
     only, else None); ``wait_for_acks()``: the unpaced back-pressure; ``warn(text)``:
-    the lag warning of real time.
+    the lag warning of real time. ``clock_ns()``: the clock the ticks follow, ns: in
+    real time the node's ROS clock (the system clock, or ``/clock`` under
+    ``use_sim_time``), else (the default) the monotonic clock.
+
+    Real time: plant time t is at ROS time ``epoch_ns + t`` (set at every
+    :meth:`reanchor`), which is what the plant stamps its samples with.
     """
 
     def __init__(self, sim_time: bool, factor: float, followers: Followers | None,
-                 wait_for_acks: Callable[[], None], warn: Callable[[str], None]) -> None:
+                 wait_for_acks: Callable[[], None], warn: Callable[[str], None],
+                 clock_ns: Callable[[], int] = time.monotonic_ns) -> None:
         self.sim_time = sim_time
         self.factor = factor if sim_time else 1.0
         self.followers = followers
         self._wait_for_acks = wait_for_acks
         self._warn = warn
-        self._wall_anchor = time.monotonic()
-        self._plant_anchor = 0.0
+        self._clock_ns = clock_ns
         self._unacked = 0                  # ticks published since the last ack wait
+        self.epoch_ns = 0
+        self.reanchor(0.0)
 
     def set_factor(self, factor: float, t: float) -> None:
         """Sim time: a new real_time_factor from plant time ``t`` on."""
@@ -102,9 +113,21 @@ class TickSchedule:
         self.reanchor(t)
 
     def reanchor(self, t: float) -> None:
-        """Count the wall clock from now, at plant time ``t``."""
-        self._wall_anchor = time.monotonic()
+        """Count the clock from now, at plant time ``t`` (real time: a new epoch)."""
+        now = self._clock_ns()
+        self._wall_anchor_ns = now
         self._plant_anchor = t
+        self._system_anchor_ns = time.time_ns()   # for arrival times (system clock)
+        if not self.sim_time:
+            self.epoch_ns = now - round(t * 1e9)
+
+    def arrival_time(self, received_ns: int) -> float | None:
+        """Plant time (s) of a message received at system time ``received_ns`` (the DDS
+        reception time), by the anchor; None in unpaced simulated time (no mapping: the
+        plant dates it when it takes it)."""
+        if self.factor == 0:
+            return None
+        return self._plant_anchor + (received_ns - self._system_anchor_ns) * 1e-9 * self.factor
 
     def timer_period(self, rate: float) -> float:
         """Wall seconds between timer callbacks at ``rate`` Hz."""
@@ -114,8 +137,19 @@ class TickSchedule:
             return 0.01         # 10 ms of wall time per batch of ticks
         return min(1.0 / rate, 0.001)
 
-    def _blocked(self, t: float) -> bool:
+    def blocked(self, t: float) -> bool:
+        """True while a follower holds the plant at plant time ``t`` (s)."""
         return self.followers is not None and self.followers.blocked(t)
+
+    _blocked = blocked
+
+    def published(self, n: int) -> None:
+        """``n`` ticks were published outside :meth:`batches` (lock-step): the unpaced
+        back-pressure counts them."""
+        self._unacked += n
+        if self._unacked >= ACK_EVERY:
+            self._unacked = 0
+            self._wait_for_acks()
 
     def batches(self, plant) -> Iterator[int]:
         """Tick counts to run now, one batch at a time (``plant``: its ``t`` and ``rate``
@@ -124,6 +158,8 @@ class TickSchedule:
         factor = self.factor
         if factor == 0:
             n = max(1, min(ACK_BATCH, int(plant.rate * 0.2)))
+            if self.followers is not None:     # never run past max_ahead in one batch
+                n = max(1, min(n, int(self.followers.max_ahead * plant.rate + 1e-9)))
             while time.monotonic() - start < BATCH_WALL_S and not self._blocked(plant.t):
                 yield n
                 self._unacked += n
@@ -131,8 +167,13 @@ class TickSchedule:
                     self._unacked = 0
                     self._wait_for_acks()
             return
-        target = self._plant_anchor + (start - self._wall_anchor) * factor
+        target = self._plant_anchor + (self._clock_ns() - self._wall_anchor_ns) * 1e-9 * factor
         due = int(math.floor((target - plant.t) * plant.rate + 1e-9))
+        if due / plant.rate < -MAX_LAG_S * factor:
+            self._warn(f"the clock went back by {-due / plant.rate:.3f} s: the ticks go on "
+                       "from now")
+            self.reanchor(plant.t)
+            return
         if due / plant.rate > MAX_LAG_S * factor:
             if not self.sim_time:
                 self._warn(f"plant cannot keep up with real time at {plant.rate:g} Hz: "

@@ -5,7 +5,8 @@ fixed cost per DDS message (rclpy's message objects, serialisation, the publish
 wrapper: several microseconds each) is most of a tick, far more than the physics.
 So a batch of ticks is serialized with numpy into byte templates
 (:mod:`drill_rig.transport.cdr`) and handed to the rcl publishers as they are
-(``publish_raw``), tick by tick in stamp order; a writer without readers is skipped
+(``publish_raw``), tick by tick in stamp order (``joint_states`` carries the voltage
+applied at its tick as the effort of ``upper_disc``); a writer without readers is skipped
 (a volatile writer delivers to nobody, and a reader matched later does not get old
 samples). ``applied_voltage`` goes out only when it changes, at least every
 APPLIED_KEEPALIVE_S of plant time and at once to a new subscriber
@@ -70,6 +71,9 @@ class PlantStreams:
 
     def __init__(self, publishers: dict) -> None:
         self.pubs = publishers
+        #: ns added to every stamp: 0 in simulated time (stamps = plant time), the epoch
+        #: of the node's ROS clock in real time (stamps = epoch + plant time)
+        self.epoch_ns = 0
         self._clock = publishers.get(interface.CLOCK)
         self._clock_next = 0.0
         self._joint = cdr.template(interface.JOINT_STATES)
@@ -85,10 +89,11 @@ class PlantStreams:
         if not len(s):
             return
         zero = np.zeros(len(s))
-        sec, nanosec = cdr.stamps(s.t)
+        sec, nanosec = cdr.stamps(s.t, self.epoch_ns)
         encoders = {
             interface.JOINT_STATES: lambda: self._joint.encode(
-                sec=sec, nanosec=nanosec, position=np.column_stack((s.theta_u, s.theta_l))),
+                sec=sec, nanosec=nanosec, position=np.column_stack((s.theta_u, s.theta_l)),
+                effort=np.column_stack((s.voltage, zero))),
             interface.LATERAL_DISPLACEMENT: lambda: self._lateral.encode(
                 sec=sec, nanosec=nanosec, vector=np.column_stack((s.x0, s.y0, zero))),
             interface.BRAKE_FORCE: lambda: self._brake.encode(

@@ -73,6 +73,21 @@ class RawReader:
             append((info["source_timestamp"], info["received_timestamp"], got[0]))
         return out
 
+    def take_from(self, limit: int = 10_000) -> list[tuple[bytes, int, bytes]]:
+        """Up to ``limit`` queued messages as (publisher, received_ns, cdr_bytes), oldest
+        first: ``publisher`` is the writer's GID (bytes), which tells one publisher of the
+        topic from another (the plant's lock-step registers controllers by it)."""
+        out: list[tuple[bytes, int, bytes]] = []
+        take, cls = self.handle.take_message, self.msg_class
+        for _ in range(limit):
+            got = take(cls, True)
+            if got is None:
+                break
+            info = got[1]
+            gid = info.get("publisher_gid") or {}
+            out.append((bytes(gid.get("data", b"")), info["received_timestamp"], got[0]))
+        return out
+
     def take_latest(self) -> bytes | None:
         """The newest queued message (older queued ones are dropped), or None."""
         got = self.take()

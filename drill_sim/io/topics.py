@@ -78,12 +78,13 @@ class Field:
 class Layout:
     """A fixed CDR layout: ``codec`` names the byte template of ``drill_rig.transport.cdr``
     ("joint_state", "vector3_stamped", "wrench_stamped", "float64"); a JointState has
-    fixed ``names`` and ``position``/``velocity`` arrays of these lengths."""
+    fixed ``names`` and ``position``/``velocity``/``effort`` arrays of these lengths."""
 
     codec: str
     names: tuple[str, ...] = ()
     position: int = 0
     velocity: int = 0
+    effort: int = 0
 
 
 @dataclass(frozen=True)
@@ -134,7 +135,8 @@ TOPICS_TABLE: tuple[Topic, ...] = (
           "the motor voltage answering one sample: name [upper_disc], effort [V], stamp = "
           "the stamp of the joint_states sample it answers (acts from the next tick on; the "
           "pairing of ros2_control's topic-based hardware interface)",
-          (Field(("effort", "upper_disc"), "V", "commanded motor voltage"),), recorded=True),
+          (Field(("effort", "upper_disc"), "V", "commanded motor voltage"),),
+          Layout("joint_state", JOINTS[:1], effort=1), recorded=True),
     Topic("speed_setpoint", "std_msgs/msg/Float64", COMMAND_QOS, "experiment or a user",
           "the speed set-point of the controller node's law",
           (Field("data", "rad/s", "speed set-point"),), _FLOAT64, recorded=True),
@@ -150,9 +152,11 @@ TOPICS_TABLE: tuple[Topic, ...] = (
           "the tick it changes and at least every 0.1 s of plant time",
           (Field("data", "V", "applied motor voltage", "u"),), _FLOAT64, recorded=True),
     Topic("joint_states", "sensor_msgs/msg/JointState", SENSOR_QOS, "plant",
-          "encoder angles (quantised), names JOINTS",
-          _per_joint("position", JOINTS, "rad", "encoder angle", ("theta_u", "theta_l")),
-          Layout("joint_state", JOINTS, position=2), recorded=True),
+          "encoder angles (quantised), names JOINTS; effort [the voltage applied at this "
+          "tick (V), 0.0] (the lower disc has no actuator)",
+          _per_joint("position", JOINTS, "rad", "encoder angle", ("theta_u", "theta_l"))
+          + (Field(("effort", JOINTS[0]), "V", "voltage applied at the tick"),),
+          Layout("joint_state", JOINTS, position=2, effort=2), recorded=True),
     Topic("lateral_displacement", "geometry_msgs/msg/Vector3Stamped", SENSOR_QOS, "plant",
           "LVDT displacements x0, y0 of the lower disc in the fixed frame",
           (Field("vector.x", "m", "LVDT x0", "x0"), Field("vector.y", "m", "LVDT y0", "y0")),

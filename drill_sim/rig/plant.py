@@ -24,9 +24,11 @@ When an action acts: one dated ``a`` (a command, the end of a hold, the command
 timeout) acts at ``a``: the simulator is advanced to ``a``, the action applied, then on
 to the next tick, and every sample at a tick ``t >= a`` shows it (state, mode, applied
 voltage). An action dated at or before the current time acts now (the sample at the
-current time has been taken). Actions of one instant act in this order: the end of a
-hold, the command timeout, then the commands in the order they arrived; a voltage
-command followed by another at the same instant never acts (``counts.superseded``).
+current time has been taken); a voltage command dated before it is counted late
+(``counts.late``: the tick after its date has been computed without it). Actions of
+one instant act in this order: the end of a hold, the command timeout, then the commands
+in the order they arrived; a voltage command followed by another at the same instant
+never acts (``counts.superseded``); every other one is ``counts.applied``.
 """
 
 from __future__ import annotations
@@ -83,12 +85,17 @@ class PlantSamples:
 
 @dataclass
 class CommandCounts:
-    """Voltage commands: received (valid or not), rejected (not a finite number) and
-    superseded (followed by another at the same instant, so they never acted)."""
+    """Voltage commands: received (valid or not), rejected (not a finite number, or
+    refused by the caller: :meth:`RigPlant.refuse`), applied (acted at a tick), superseded
+    (followed by another at the same instant, so they never acted) and late (dated
+    before the last tick already computed: they act from the next tick on, at once).
+    Every valid command is applied or superseded once its time has come."""
 
     received: int = 0
     rejected: int = 0
+    applied: int = 0
     superseded: int = 0
+    late: int = 0
 
 
 @dataclass(frozen=True)
@@ -168,6 +175,14 @@ class RigPlant:
         rate = check_rate(rate)
         self._t_base, self._k, self._rate = self.t, 0, rate
 
+    def tick_at_or_before(self, t: float) -> float:
+        """The time of the last tick at or before plant time ``t`` (s) on the current tick
+        grid, exactly as :meth:`advance` computes it (a time within 1e-3 of a tick of a
+        tick counts as that tick: stamps are rounded to the nanosecond). Dating a
+        command there makes it act from the next tick on, as a sample-and-hold does."""
+        k = math.floor((float(t) - self._t_base) * self._rate + 1e-3)
+        return self._t_base + k / self._rate
+
     @property
     def command_timeout(self) -> float:
         return self.amplifier.timeout
@@ -188,7 +203,15 @@ class RigPlant:
             self.counts.rejected += 1
             raise
         self._accepted = u
+        if t < self.t:
+            self.counts.late += 1
         self._push(t, "voltage", u)
+
+    def refuse(self) -> None:
+        """Count a voltage command the caller refused before :meth:`command` (a stamped
+        command out of range, without the joint): received and rejected."""
+        self.counts.received += 1
+        self.counts.rejected += 1
 
     def hold(self, t: float, seconds: float) -> None:
         """Queue a hold of the lower disc for ``seconds`` from plant time ``t``
@@ -290,8 +313,10 @@ class RigPlant:
             else:
                 _, _, kind, value = self._queue.pop(0)
                 if kind == "voltage":
+                    self.counts.applied += 1
                     if last_voltage_at == sim.t:
                         self.counts.superseded += 1
+                        self.counts.applied -= 1
                     last_voltage_at = sim.t
                     notices += self.amplifier.apply(sim.t, value)
                     self._set_voltage(self.amplifier.output)

@@ -165,7 +165,10 @@ def test_the_template_of_each_table_topic_is_its_rclpy_message(row):
             assert list(msg.name) == list(row.layout.names)
             assert len(msg.position) == row.layout.position
             assert len(msg.velocity) == row.layout.velocity
-            np.testing.assert_array_equal(msg.position, values["position"][k])
+            assert len(msg.effort) == row.layout.effort
+            for seq in ("position", "velocity", "effort"):
+                if seq in values:
+                    np.testing.assert_array_equal(getattr(msg, seq), values[seq][k])
 
 
 def test_a_topic_without_a_fixed_layout_has_no_template():

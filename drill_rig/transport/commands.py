@@ -1,0 +1,88 @@
+"""The plant's voltage commands off the wire: decoded without rclpy, checked, stamped.
+
+Why it exists: a 1 kHz controller sends a command per sample, and the plant takes them
+between ticks from raw readers (:mod:`drill_rig.transport.raw_reader`), so decoding must
+cost microseconds, not an rclpy message object each. Two command topics:
+
+* ``motor_voltage`` (std_msgs/Float64): the voltage, no stamp; the plant dates it by
+  when it arrived;
+* ``joint_commands`` (sensor_msgs/JointState, the pairing of ros2_control's topic-based
+  hardware interface): name ``[upper_disc]`` (other joints may come along and are
+  ignored), effort ``[V]``, header.stamp = the stamp of the ``joint_states`` sample it
+  answers. It is refused (:class:`CommandRefused`, naming the value) if it has no
+  ``upper_disc`` effort, if that is not a finite number or beyond ``voltage_limit``
+  (a controller that answers samples should know the amplifier's range; ``motor_voltage``
+  is saturated instead, as the amplifier does).
+
+The decoders take the rig's own layouts by a byte template (:mod:`drill_rig.transport.cdr`)
+and anything else (big-endian, more joints, position or velocity arrays) by the generic
+CDR reader.
+"""
+
+from __future__ import annotations
+
+import math
+
+from drill_rig import interface
+from drill_rig.transport import cdr
+
+
+class CommandRefused(ValueError):
+    """A command refused at the boundary; the message names the value."""
+
+
+class VoltageDecoder:
+    """``motor_voltage`` bytes -> the voltage (V, as sent: NaN stays NaN for the plant to
+    refuse)."""
+
+    def __init__(self) -> None:
+        self._tpl = cdr.template(interface.MOTOR_VOLTAGE)
+
+    def decode(self, data) -> float:
+        fixed = self._tpl.decode_fixed(data)
+        if fixed is not None:
+            return fixed[0]
+        r = cdr._Reader(data)            # a big-endian writer
+        return r.unpack("d", 8)[0]
+
+
+class JointCommandDecoder:
+    """``joint_commands`` bytes -> (stamp in ns, voltage in V); CommandRefused naming the
+    value (``limit``: the amplifier's range, V, read at every call so a new
+    voltage_limit counts at once)."""
+
+    def __init__(self, joint: str = interface.JOINTS[0]) -> None:
+        self.joint = joint
+        self._tpl = cdr.template(interface.JOINT_COMMANDS)
+
+    def decode(self, data, limit: float) -> tuple[int, float]:
+        fixed = self._tpl.decode_fixed(data)
+        if fixed is not None:
+            sec, nanosec, u = fixed
+        else:
+            try:
+                head, names, _, _, effort = cdr.decode_joint_state(data)
+            except (cdr.CdrError, UnicodeDecodeError) as exc:
+                raise CommandRefused(f"{interface.JOINT_COMMANDS} not readable ({exc}) "
+                                     "rejected") from None
+            sec, nanosec = head.sec, head.nanosec
+            if self.joint not in names:
+                raise CommandRefused(f"{interface.JOINT_COMMANDS} names {list(names)!r} "
+                                     f"rejected: no joint {self.joint!r}")
+            i = names.index(self.joint)
+            if i >= len(effort):
+                raise CommandRefused(f"{interface.JOINT_COMMANDS} rejected: no effort for "
+                                     f"{self.joint!r} (names {list(names)!r}, effort "
+                                     f"{list(effort)!r})")
+            u = effort[i]
+        if not math.isfinite(u):
+            raise CommandRefused(f"{interface.JOINT_COMMANDS} effort = {u!r} V rejected: "
+                                 "not a finite number")
+        if abs(u) > limit:
+            raise CommandRefused(f"{interface.JOINT_COMMANDS} effort = {u!r} V rejected: "
+                                 f"beyond the amplifier's range +-{limit:g} V "
+                                 "(voltage_limit)")
+        return sec * 1_000_000_000 + nanosec, float(u)
+
+
+__all__ = ["CommandRefused", "JointCommandDecoder", "VoltageDecoder"]
