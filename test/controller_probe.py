@@ -23,12 +23,13 @@ from drill_rig.transport import cdr
 class ControllerProbe:
     """Answers the samples k with k % ``every`` == 0 (k = round(t * rate)) with
     ``answer(t, theta_u, theta_l)`` (V) on ``topic`` (JOINT_COMMANDS stamped with the
-    sample, or MOTOR_VOLTAGE); ``sleep`` wall s after each answer (a slow controller).
+    sample, or MOTOR_VOLTAGE; None: listen only); ``sleep`` wall s after each answer (a
+    slow controller).
     ``epoch_ns``: the plant's stamp epoch (real time), so that t is plant time."""
 
     def __init__(self, domain: int, answer: Callable[[float, float, float], float],
                  rate: float = 1000.0, every: int = 1, sleep: float = 0.0,
-                 topic: str = interface.JOINT_COMMANDS, name: str = "test_controller",
+                 topic: str | None = interface.JOINT_COMMANDS, name: str = "test_controller",
                  epoch_ns: int = 0):
         import rclpy
         from rclpy.context import Context
@@ -46,7 +47,6 @@ class ControllerProbe:
         self.topic, self.epoch_ns = topic, epoch_ns
         self.samples: list[tuple[int, float, float, float]] = []   # stamp ns, angles, effort
         self.sent: dict[int, float] = {}                           # stamp ns -> V
-        self.enabled = True
         self._in = cdr.template(interface.JOINT_STATES)
         self._out = cdr.template(interface.JOINT_COMMANDS)
         self._volt = cdr.template(interface.MOTOR_VOLTAGE)
@@ -54,10 +54,12 @@ class ControllerProbe:
         qos.depth = 50_000
         self.node.create_subscription(JointState, interface.JOINT_STATES, self._on_sample, qos,
                                       raw=True)
-        self.pub = self.node.create_publisher(
-            JointState if topic == interface.JOINT_COMMANDS else Float64, topic,
-            interface.command_qos())
-        self._publish = self.pub.handle.publish_raw
+        self.enabled = topic is not None
+        if topic is not None:
+            self.pub = self.node.create_publisher(
+                JointState if topic == interface.JOINT_COMMANDS else Float64, topic,
+                interface.command_qos())
+            self._publish = self.pub.handle.publish_raw
 
     def _on_sample(self, data: bytes) -> None:
         fixed = self._in.decode_fixed(data)
@@ -67,10 +69,11 @@ class ControllerProbe:
         sec, nanosec, theta_u, theta_l, effort = fixed[:5]
         stamp = sec * 1_000_000_000 + nanosec
         self.samples.append((stamp, theta_u, theta_l, effort))
-        t = (stamp - self.epoch_ns) * 1e-9
-        if not self.enabled or round(t * self.rate) % self.every:
+        k = round((stamp - self.epoch_ns) * 1e-9 * self.rate)
+        if not self.enabled or k % self.every:
             return
-        u = float(self.answer(t, theta_u, theta_l))
+        # the tick's time as the plant computes it (k / rate), not the rounded stamp
+        u = float(self.answer(k / self.rate, theta_u, theta_l))
         if self.topic == interface.JOINT_COMMANDS:
             msg = self._out.encode(sec=sec, nanosec=nanosec, effort=[[u]])[0]
         else:

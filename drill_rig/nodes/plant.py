@@ -42,6 +42,7 @@ the lateral constraints and the applied voltage.
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 import textwrap
 import time
@@ -231,6 +232,7 @@ class PlantNode(Node):
             (interface.HOLD_LOWER, self.rig.hold), (interface.KICK_LOWER, self.rig.kick))]
         self._command_wait = CommandWait(self, (self._joint_commands, self._motor_voltage))
         self.last_joint_command: bytes | None = None   # the last valid one taken
+        self._refused: dict[str, float] = {}            # reason -> wall s of its warning
         self.create_service(Trigger, interface.RESET, self._on_reset)
         self.create_service(SetBool, interface.SET_LATERAL_FIXED, self._on_set_lateral)
 
@@ -402,8 +404,7 @@ class PlantNode(Node):
                 stamp_ns, u = self._joint_decoder.decode(data, rig.params.voltage_limit)
             except CommandRefused as exc:
                 rig.refuse()
-                self.get_logger().warning(f"{exc}; keeping {rig.amplifier.command:g} V",
-                                          throttle_duration_sec=1.0)
+                self._warn_refused(f"{exc}; keeping {rig.amplifier.command:g} V")
                 if awaiting is not None:
                     self.registry.answer(publisher, awaiting)   # it answered, if badly
                 continue
@@ -426,6 +427,16 @@ class PlantNode(Node):
                     queue(rig.t, self._voltage_decoder.decode(data))
                 except CommandRejected as exc:
                     self._say(exc.notice.level, exc.notice.text)
+
+    def _warn_refused(self, text: str) -> None:
+        """A refused command's warning, at most once a second per reason (the text up to
+        its value), so that each kind of bad value is named."""
+        reason = text.split(" = ")[0] + text.split(" rejected")[1][:12] \
+            if " rejected" in text else text
+        now = time.monotonic()
+        if now - self._refused.get(reason, -math.inf) >= 1.0:
+            self._refused[reason] = now
+            self.get_logger().warning(text)
 
     def _arrival(self, received_ns: int) -> float:
         """The tick at or before a motor_voltage's reception (plant time, s): real time

@@ -134,7 +134,9 @@ class TickSchedule:
         if self.sim_time and self.factor == 0:
             return 0.001        # a blocked callback returns at once; no busy loop
         if self.sim_time:
-            return 0.01         # 10 ms of wall time per batch of ticks
+            # about one tick per callback (so a controller's answer can come between
+            # two ticks), at least 1 ms, at most 10 ms of wall time per batch of ticks
+            return max(0.001, min(0.01, 1.0 / (rate * self.factor)))
         return min(1.0 / rate, 0.001)
 
     def blocked(self, t: float) -> bool:
