@@ -1,14 +1,16 @@
 """The plant node: the simulated rig, voltage in, sensor topics out.
 
-    drill-rig plant [--config torsional|full|FILE] [--sim-time] [--real-time-factor X]
-                    [--rate HZ] [--ros-args -p NAME:=VALUE ... --params-file FILE]
+    drill-rig plant [--config torsional|full|FILE] [--sim-time] [--lockstep]
+                    [--real-time-factor X] [--rate HZ]
+                    [--ros-args -p NAME:=VALUE ... --params-file FILE]
 
 An rclpy node around :class:`drill_sim.rig.plant.RigPlant` (the amplifier, hold and
 kick, the streaming simulator, the sensors). Every ``1/rate`` seconds of plant time it
 publishes (names from :mod:`drill_rig.interface`, all relative, so a namespace gives a
-second rig), stamped with the plant time:
+second rig), stamped with the time of the sample (see Time below):
 
-* ``joint_states``: encoder angles of ``upper_disc``/``lower_disc``, quantised (section 3.1);
+* ``joint_states``: encoder angles of ``upper_disc``/``lower_disc``, quantised (section 3.1),
+  effort = [the voltage applied at that tick, 0.0];
 * ``lateral_displacement``: LVDT readings x0, y0 in the fixed frame with noise (m);
 * ``brake_force``: force.x = brake-sensor force (N), torque.z = T_flb (N m);
 * ``joint_states_true``: the simulator's exact state (angles, speeds, lateral x, y), with
@@ -19,24 +21,37 @@ second rig), stamped with the plant time:
 * ``~/status``: starting, ready, stopping (:mod:`drill_rig.transport.status`).
 
 Commands: ``motor_voltage`` (saturated at ``voltage_limit``, NaN/inf rejected with a
-warning, falls to 0 V after ``command_timeout`` seconds of plant time without a
-command), ``hold_lower`` (hold the lower disc for that many seconds, figure 4.18c),
-``kick_lower`` (add that many rad/s to omega_l), services ``reset`` (Trigger: back to rest)
-and ``set_lateral_fixed`` (SetBool: fix/release the x/y constraints, figure 5.22). A
-command acts at the plant time it was taken (between two batches of ticks).
+warning) and ``joint_commands`` (sensor_msgs/JointState, name ``upper_disc``, effort
+[V], stamp = the sample it answers; NaN/inf or beyond ``voltage_limit`` rejected naming
+the value, the last valid command kept; :mod:`drill_rig.transport.commands`); the
+voltage falls to 0 V after ``command_timeout`` seconds of plant time without one.
+Each is dated by when it came and acts from the tick after that: a stamped one from the
+tick after its sample (if that tick is already computed, at the next one, counted late),
+``motor_voltage`` from the tick after its reception (real time, paced simulated time) or
+after the tick at which it is taken (unpaced, lock-step). ``joint_states`` carries the
+voltage applied at each tick as its effort. ``hold_lower`` (hold the lower disc for that
+many seconds, figure 4.18c), ``kick_lower`` (add that many rad/s to omega_l), services
+``reset`` (Trigger: back to rest) and ``set_lateral_fixed`` (SetBool: fix/release the x/y
+constraints, figure 5.22).
 
-Time (:mod:`drill_rig.transport.pacing`): in real-time mode (the default) a wall-clock
-timer advances the plant by the elapsed wall time. In simulated-time mode
-(``sim_time:=true``) the node also publishes ``/clock`` and runs at ``real_time_factor``
+Time (:mod:`drill_rig.transport.pacing`): in real-time mode (the default) the ticks
+follow the node's ROS clock (the system clock, or ``/clock`` under ``use_sim_time``, which
+the plant then waits for, saying so) and the stamps are that clock (epoch + plant time,
+``stamp_epoch_ns`` on ``~/status`` and ``/diagnostics``). In simulated-time mode
+(``sim_time:=true``) the node is the ``/clock`` source (its timers are steady, whatever
+``use_sim_time`` says), stamps are plant time, and it runs at ``real_time_factor``
 times real time, or, with 0 (the default), as fast as its reliable subscribers
 acknowledge and its followers (``pace_topic``) keep up; ``wait_for_subscribers`` holds
 the clock at 0 until named peers have matched (:mod:`drill_rig.transport.gate`).
+Lock-step (``lockstep:=true``, :mod:`drill_rig.transport.lockstep`): after each control
+period's sample the plant waits for every registered controller's answer.
 
 Every rig parameter of :class:`drill_sim.model.parameters.RigParameters` is a ROS parameter
 and can be changed at run time; the model is rebuilt keeping the state. Setting
 ``config`` loads all rig parameters of another file at once. ``/diagnostics`` (about
 1 Hz) reports the achieved rate, the real-time factor, the stick state of both discs,
-the lateral constraints and the applied voltage.
+the lateral constraints, the applied voltage and the command counts (received, applied,
+superseded, rejected, late) and registered controllers.
 """
 
 from __future__ import annotations

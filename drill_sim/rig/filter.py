@@ -155,6 +155,16 @@ class _Stream:
         self.breaks: list[int] = []   # positions in the buffer where filters restart
         self.pending = None           # (stamp, values) of a first sample, rate unknown
         self.warned: set[str] = set()
+        # the grid is placed on seconds after this whole second (the first stamp's): a
+        # real-time stamp (~1.8e9 s) as one float keeps only 0.24 us, too coarse to
+        # tell a 1 kHz sample interval
+        self._base: int | None = None
+
+    def _t(self, sec, nanosec):
+        """Stamp(s) in seconds after the stream's base second."""
+        if self._base is None:
+            self._base = int(np.min(sec))
+        return (sec - self._base) + nanosec * 1e-9
 
     def _warn_once(self, key: str, text: str) -> None:
         if key not in self.warned:
@@ -163,8 +173,8 @@ class _Stream:
 
     def add(self, stamp, values) -> None:
         """One sample: stamp (sec, nanosec), values (width,)."""
+        action, idx = self.sampling.place(self._t(int(stamp[0]), int(stamp[1])))
         t = seconds(stamp)
-        action, idx = self.sampling.place(t)
         if action == "pending":
             self.pending = (stamp, values)
             return
@@ -192,7 +202,7 @@ class _Stream:
     def add_block(self, stamps: np.ndarray, values: np.ndarray) -> bool:
         """Samples (stamps (N, 2) sec/nanosec, values (N, width)) that continue the
         grid without a gap, in one go; False (nothing added) if they do not."""
-        idx = self.sampling.place_block(stamps[:, 0] + stamps[:, 1] * 1e-9)
+        idx = self.sampling.place_block(self._t(stamps[:, 0], stamps[:, 1]))
         if idx is None:
             return False
         self.stamps.extend(stamps.tolist())

@@ -67,6 +67,27 @@ def test_in_chunks_the_filter_gives_drill_sims_batch_velocities():
     assert np.array_equal(stamps, _stamps(t))         # the input stamps, exactly
 
 
+def test_real_time_stamps_on_the_system_clock_give_the_same_speeds_as_stamps_from_0():
+    """A real-time plant stamps with its ROS clock (~1.8e9 s): the grid and the speeds
+    are those of the same samples stamped from 0 (the rate is estimated from the stamps)."""
+    t = np.arange(1, 801) * 1e-3
+    theta = 3.0 * t + 0.5 * np.sin(7.0 * t)
+    angles = np.column_stack((theta, 2 * theta))
+    epoch = _stamps([0.0])[0] + np.array([1_797_592_928, 770_777_523])
+    got = []
+    for offset in (np.zeros(2, np.int64), epoch):
+        f = RigFilter()
+        ns = _stamps(t)[:, 0] * 10**9 + _stamps(t)[:, 1] + offset[0] * 10**9 + offset[1]
+        stamps = np.column_stack((ns // 10**9, ns % 10**9))
+        for a in range(0, t.size, 50):
+            f.add_joints(stamps[a:a + 1], angles[a:a + 1])
+            f.add_joints(stamps[a + 1:a + 50], angles[a + 1:a + 50])
+        out = f.take_joints()
+        assert np.array_equal(out.stamps, stamps)
+        got.append(out.velocity)
+    np.testing.assert_allclose(got[1], got[0], rtol=0, atol=1e-9)
+
+
 def test_the_lvdt_readings_are_low_passed_at_5_hz_from_the_first_reading():
     f = RigFilter(FilterSettings(rate=1000.0))
     t = 2.0 + np.arange(400) * 1e-3
