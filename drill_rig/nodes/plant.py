@@ -85,7 +85,12 @@ from drill_rig.params import (
 )
 from drill_rig.runner import error_exit, run_node
 from drill_rig.transport.acks import wait_for_acks
-from drill_rig.transport.commands import CommandRefused, JointCommandDecoder, VoltageDecoder
+from drill_rig.transport.commands import (
+    Arrivals,
+    CommandRefused,
+    JointCommandDecoder,
+    VoltageDecoder,
+)
 from drill_rig.transport.fastdds import use_profile
 from drill_rig.transport.gate import START_WAIT_S, StartGate, parse_subscriber_gate
 from drill_rig.transport.lockstep import CommandWait, Registry
@@ -242,6 +247,7 @@ class PlantNode(Node):
         self._motor_voltage = RawReader.for_topic(self, interface.MOTOR_VOLTAGE,
                                                   depth=COMMAND_QUEUE_DEPTH)
         self._joint_decoder = JointCommandDecoder()
+        self.arrivals = Arrivals()
         self._voltage_decoder = VoltageDecoder()
         self._perturbations = [(RawReader.for_topic(self, topic), queue) for topic, queue in (
             (interface.HOLD_LOWER, self.rig.hold), (interface.KICK_LOWER, self.rig.kick))]
@@ -373,6 +379,8 @@ class PlantNode(Node):
         for notice in samples.notices:
             self._say(notice.level, notice.text)
         self.streams.publish(samples)
+        if len(samples):
+            self.arrivals.published(float(samples.t[-1]))
 
     def _control_ticks(self) -> int:
         """Lock-step: ticks per control period (N)."""
@@ -454,14 +462,14 @@ class PlantNode(Node):
             self.get_logger().warning(text)
 
     def _arrival(self, received_ns: int) -> float:
-        """The tick at or before a motor_voltage's reception (plant time, s): real time
-        and paced simulated time map the DDS reception time through the schedule's
-        anchor; unpaced and lock-step simulated time, and real time on /clock, take now."""
+        """The tick of a motor_voltage (plant time, s): in real time and paced simulated
+        time the last tick published before its reception (Arrivals); unpaced and
+        lock-step, the tick at which it is taken."""
         rig = self.rig
-        if self.lockstep or (self.use_sim_time and not self.sim_time):
+        if self.schedule.factor == 0:
             return rig.t
-        t = self.schedule.arrival_time(received_ns)
-        return rig.t if t is None else rig.tick_at_or_before(t)
+        t = self.arrivals.tick_before(received_ns)
+        return rig.t if t is None else t
 
     def _say(self, level: str, text: str) -> None:
         # one call site per severity: rclpy refuses a severity change at a call site
@@ -481,6 +489,7 @@ class PlantNode(Node):
     # ------------------------------------------------------------------ services
     def _on_reset(self, request, response):
         response.success, response.message = True, self.rig.reset()
+        self.arrivals.clear()
         self.get_logger().info(response.message)
         return response
 
@@ -526,6 +535,7 @@ class PlantNode(Node):
     def _apply_node_parameters(self, own: dict) -> None:
         if "rate" in own and own["rate"] != self.rig.rate:
             self.rig.set_rate(own["rate"])
+            self.arrivals.clear()
             self._reanchor()
             self._remake_timer()
         if "command_timeout" in own:

@@ -5,7 +5,7 @@ between ticks from raw readers (:mod:`drill_rig.transport.raw_reader`), so decod
 cost microseconds, not an rclpy message object each. Two command topics:
 
 * ``motor_voltage`` (std_msgs/Float64): the voltage, no stamp; the plant dates it by
-  when it arrived;
+  when it arrived (:class:`Arrivals`);
 * ``joint_commands`` (sensor_msgs/JointState, the pairing of ros2_control's topic-based
   hardware interface): name ``[upper_disc]`` (other joints may come along and are
   ignored), effort ``[V]``, header.stamp = the stamp of the ``joint_states`` sample it
@@ -21,7 +21,10 @@ CDR reader.
 
 from __future__ import annotations
 
+import bisect
 import math
+import time
+from collections.abc import Callable
 
 from drill_rig import interface
 from drill_rig.transport import cdr
@@ -85,4 +88,39 @@ class JointCommandDecoder:
         return sec * 1_000_000_000 + nanosec, float(u)
 
 
-__all__ = ["CommandRefused", "JointCommandDecoder", "VoltageDecoder"]
+class Arrivals:
+    """The plant time at which an unstamped command came: the last tick the plant had
+    published before the command's DDS reception (both on the system clock), so it
+    acts from the tick after the last sample its sender could have seen, however the
+    plant's batches fell in wall time (a batch late, a pace that held it).
+
+    ``published(t)`` after each batch of ticks (``t``: its last tick, s);
+    ``tick_before(received_ns)``: that tick, or None before the first batch.
+    """
+
+    KEEP = 4096   # publications remembered (commands are taken every few ms)
+
+    def __init__(self, clock_ns: Callable[[], int] = time.time_ns) -> None:
+        self._clock_ns = clock_ns
+        self._ns: list[int] = []
+        self._t: list[float] = []
+
+    def published(self, t: float) -> None:
+        if len(self._ns) >= self.KEEP:
+            del self._ns[:self.KEEP // 2], self._t[:self.KEEP // 2]
+        self._ns.append(self._clock_ns())
+        self._t.append(t)
+
+    def tick_before(self, received_ns: int) -> float | None:
+        if not self._t:
+            return None
+        i = bisect.bisect_right(self._ns, received_ns) - 1
+        return self._t[max(i, 0)]
+
+    def clear(self) -> None:
+        """Forget the publications (the tick grid changed: a reset, a new rate)."""
+        self._ns.clear()
+        self._t.clear()
+
+
+__all__ = ["Arrivals", "CommandRefused", "JointCommandDecoder", "VoltageDecoder"]

@@ -117,17 +117,8 @@ class TickSchedule:
         now = self._clock_ns()
         self._wall_anchor_ns = now
         self._plant_anchor = t
-        self._system_anchor_ns = time.time_ns()   # for arrival times (system clock)
         if not self.sim_time:
             self.epoch_ns = now - round(t * 1e9)
-
-    def arrival_time(self, received_ns: int) -> float | None:
-        """Plant time (s) of a message received at system time ``received_ns`` (the DDS
-        reception time), by the anchor; None in unpaced simulated time (no mapping: the
-        plant dates it when it takes it)."""
-        if self.factor == 0:
-            return None
-        return self._plant_anchor + (received_ns - self._system_anchor_ns) * 1e-9 * self.factor
 
     def timer_period(self, rate: float) -> float:
         """Wall seconds between timer callbacks at ``rate`` Hz."""

@@ -958,6 +958,22 @@ def _voltage(path, store, base: _TimeBase, raw: dict, after_js: dict, volts: lis
     raise BagError(f"bag {str(path)!r}: topics {volts} have no readable messages")
 
 
+def _applied_effort(store, topic: str, datas: list) -> np.ndarray | None:
+    """The voltage applied at each joint_states tick from its effort of upper_disc (the
+    plant's layout since the closed-loop interface), in the order written; None for
+    bags without it (older plants, other publishers): then u comes from the voltages."""
+    msgtype = topics.TOPICS[_TIME_BASE].msgtype
+    first = store.deserialize_cdr(datas[0], msgtype)
+    try:
+        i = list(first.name).index(topics.JOINTS[0])
+    except ValueError:
+        return None
+    if len(first.effort) <= i:
+        return None
+    u = _columns(store, msgtype, datas, [("effort", i)], topic)[:, 0]
+    return None if np.isnan(u).any() else u
+
+
 def _held_streams(store, base: _TimeBase, raw: dict, name: dict[str, str]) -> dict:
     """The record fields of the sampled streams at base.t (RigRecord attribute -> array,
     None where a stream has no messages), NaN where a stream does not cover t."""
@@ -976,7 +992,9 @@ def read_record(path, namespace: str = "") -> RigRecord:
     """The rig's record from a bag folder (see :class:`RigRecord`).
 
     Needs joint_states and applied_voltage or motor_voltage in ``namespace``; BagError
-    names the missing topics (and lists the ones present). The voltages have no header:
+    names the missing topics (and lists the ones present). u is the effort of
+    ``upper_disc`` in joint_states (the voltage applied at that tick) where the plant
+    wrote it; in older bags it comes from the voltages. The voltages have no header:
     each is placed at the stamp of the joint_states message received just before it
     (see VOLTAGE_MATCH_S), else via its log time mapped through the log times of
     joint_states, so the record is right whether the recorder ran on simulated or wall
@@ -995,7 +1013,9 @@ def read_record(path, namespace: str = "") -> RigRecord:
     base = _TimeBase(stamped[:, 0], raw[js][0])
     own = {f.record: stamped[base.order, j]
            for j, f in enumerate(_record_fields(_TIME_BASE), start=1)}
-    return RigRecord(t=base.t, u=_voltage(path, store, base, raw, after_js, volts), **own,
+    u = _applied_effort(store, js, raw[js][1])
+    u = u[base.order] if u is not None else _voltage(path, store, base, raw, after_js, volts)
+    return RigRecord(t=base.t, u=u, **own,
                      **_held_streams(store, base, raw, name), notes=tuple(bag.notes))
 
 
@@ -1069,8 +1089,9 @@ def write_record(path, record: RigRecord, namespace: str = "",
             if clock_period is not None and tk >= next_clock:
                 bag.write_msg(name[topics.CLOCK], ns, clock(store, tk))
                 next_clock = tk + clock_period
-            bag.write_msg(name[topics.JOINT_STATES], ns, joint_state(
-                store, tk, topics.JOINTS, (record.theta_u[k], record.theta_l[k])))
+            bag.write_msg(name[topics.JOINT_STATES], ns, joint_state(   # as the plant
+                store, tk, topics.JOINTS, (record.theta_u[k], record.theta_l[k]),
+                effort=(u[k], 0.0)))
             if k in change_set:     # after joint_states of the same tick, as the plant
                 bag.write_msg(name[topics.APPLIED_VOLTAGE], ns, float64(store, u[k]))
             if record.x0 is not None:

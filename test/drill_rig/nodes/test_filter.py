@@ -104,8 +104,9 @@ def _plant_messages(t, theta):
     from drill_rig.transport import cdr
 
     sec, nsec = cdr.stamps(t)
-    js = cdr.joint_state_template(interface.JOINTS, 2).encode(
-        sec=sec, nanosec=nsec, position=np.column_stack((theta, 2 * theta)))
+    js = cdr.template(interface.JOINT_STATES).encode(
+        sec=sec, nanosec=nsec, position=np.column_stack((theta, 2 * theta)),
+        effort=np.column_stack((0 * t + 3.0, 0 * t)))     # the applied voltage, 0
     lvdt = cdr.vector3_stamped_template().encode(
         sec=sec, nanosec=nsec, vector=np.column_stack((np.cos(t), np.sin(t), 0 * t)))
     return js, lvdt

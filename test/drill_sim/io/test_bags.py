@@ -424,3 +424,26 @@ def test_batches_out_of_log_time_order_over_many_chunks_keep_every_index_right(t
     assert sorted(from_mcap) == want
     assert open_bag(path).counts == {"/joint_states": n, "/joint_states_filtered": n - 20,
                                      "/applied_voltage": n - 3000}
+
+
+def test_u_is_the_effort_of_each_tick_where_joint_states_carries_it_else_the_voltages(tmp_path):
+    """The plant's joint_states carry the voltage applied at each tick as the effort of
+    upper_disc: read_record takes u from there; a bag of an older plant (no effort) still
+    reads u from applied_voltage."""
+    from drill_sim.io.bags import float64, joint_state
+
+    t = np.arange(1, 6) * 1e-3
+    for name, effort in (("new", (1.0, 1.0, 2.5, 2.5, 3.0)), ("old", None)):
+        with BagWriter(tmp_path / name) as bag:
+            bag.add_topic("/joint_states")
+            bag.add_topic("/applied_voltage")
+            for k, tk in enumerate(t):
+                ns = int(round(tk * 1e9))
+                bag.write_msg("/joint_states", ns, joint_state(
+                    bag.store, tk, ["upper_disc", "lower_disc"], [tk, 2 * tk],
+                    effort=() if effort is None else (effort[k], 0.0)))
+                if k == 0:
+                    bag.write_msg("/applied_voltage", ns, float64(bag.store, 1.0))
+        rec = read_record(tmp_path / name)
+        expected = [1.0] * 5 if effort is None else list(effort)
+        assert rec.u.tolist() == expected
