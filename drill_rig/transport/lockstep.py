@@ -44,7 +44,7 @@ class Registry:
         self.answered: dict[bytes, int] = {}   # registered publisher -> last sample it answered
         self.awaiting: int | None = None        # the sample waited for
         self._since = 0.0
-        self._waited_matched = 0                # matched publishers already waited for
+        self._silent = 0                        # matched publishers given up on
         self.dropped = 0                        # controllers dropped so far
         self.last_drop: str | None = None       # the last report, until one registers again
 
@@ -75,9 +75,10 @@ class Registry:
         k = self.awaiting
         if k is None:
             return True
-        self._waited_matched = min(self._waited_matched, matched)
+        # matched but not registered, beyond those already waited for: a newcomer
+        self._silent = min(self._silent, max(0, matched - self.count))
         missing = [p for p, last in self.answered.items() if last < k]
-        newcomer = matched > max(self.count, self._waited_matched)
+        newcomer = matched - self.count > self._silent
         if not missing and not newcomer:
             self.awaiting = None
             return True
@@ -92,7 +93,7 @@ class Registry:
                               f"(the command timeout brings the voltage to 0 V); "
                               f"{self.count} registered")
             self._report(self.last_drop)
-        self._waited_matched = matched
+        self._silent = max(0, matched - self.count)
         self.awaiting = None
         return True
 

@@ -11,6 +11,7 @@ import pytest
 from drill_sim import make_model, simulate
 from drill_sim.measure.sensors import quantize_angle
 from drill_sim.model.inputs import InputError
+from drill_sim.model.parameters import load_parameters
 from drill_sim.rig.plant import TRUE_STATE_NAMES, CommandRejected, RigPlant, map_state
 
 OMEGA_U, OMEGA_L = TRUE_STATE_NAMES.index("omega_u"), TRUE_STATE_NAMES.index("omega_l")
@@ -242,3 +243,23 @@ def test_a_rate_change_ticks_on_from_the_current_time_and_advance_to_stops_there
             plant.set_rate(bad)
     with pytest.raises(InputError, match="n_ticks = -1"):
         plant.advance(-1)
+
+
+def test_every_command_is_counted_applied_superseded_or_late_and_acts_at_its_tick():
+    """A command dated at a tick acts from the next one; two at one instant: the later
+    wins (superseded); one dated before the last computed tick acts at the next (late)."""
+    plant = RigPlant(load_parameters("torsional"), rate=1000.0)
+    s = plant.advance(2)
+    plant.command(s.t[-1], 1.0)                 # answers sample 2: acts from tick 3
+    s = plant.advance(2)
+    assert s.voltage.tolist() == [1.0, 1.0]
+    plant.command(s.t[0], 2.0)                  # answers sample 3, tick 4 is computed: late
+    plant.command(s.t[-1], 3.0)                 # answers sample 4, same instant: wins
+    s = plant.advance(1)
+    assert s.voltage.tolist() == [3.0]
+    c = plant.counts
+    assert (c.received, c.applied, c.superseded, c.late, c.rejected) == (3, 2, 1, 1, 0)
+    plant.refuse()
+    assert (c.received, c.rejected) == (4, 1)
+    assert plant.tick_at_or_before(0.0054) == plant.tick_at_or_before(0.005) == 5 / 1000.0
+    assert plant.tick_at_or_before(0.005 - 1e-9) == 5 / 1000.0     # a stamp's rounding
