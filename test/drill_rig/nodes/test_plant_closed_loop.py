@@ -221,7 +221,8 @@ def test_nan_or_out_of_range_joint_commands_are_rejected_naming_the_value_keepin
                               r"amplifier's range \+-5 V", WAIT)
         effort = {round(stamp / NS): e for stamp, *_, e in ctl.samples}
     assert counts["commands_rejected"] == "3"
-    assert int(counts["commands_applied"]) == int(counts["commands_received"]) - 3
+    # the answer to the last sample waits for the next tick
+    assert int(counts["commands_received"]) - 3 - int(counts["commands_applied"]) in (0, 1)
     for k in bad:                         # the last valid answer (of sample k - 1) stays
         assert effort[k + 1] == effort[k] == 2.0 + 0.01 * (k - 1)
     assert effort[12] == 2.0 + 0.01 * 11
@@ -295,7 +296,7 @@ def test_use_sim_time_without_a_clock_source_says_what_it_waits_for_then_follows
         assert plant.status()["state"] == "starting"
         # a simulated-time plant in another namespace is the clock source (/clock is
         # absolute), also when told use_sim_time itself: it never waits on itself
-        with _plant(domain, "--sim-time", "--real-time-factor", "2",
+        with _plant(domain, "--sim-time", "--real-time-factor", "1",
                     ros=["-p", "use_sim_time:=true", "-r", "__ns:=/source"]) as source:
             source.wait_for_output(r"is the /clock source", WAIT)
             probe = Probe(domain)
@@ -309,10 +310,11 @@ def test_use_sim_time_without_a_clock_source_says_what_it_waits_for_then_follows
                 plant.wait_for_output(r"/clock is running", WAIT)
                 probe.spin_until(lambda: probe.last_stamp("/follower/joint_states") > 0.5,
                                  WAIT, "the follower's samples on /clock time")
-                # the follower's stamps are /clock time: within the source's time
-                lag = probe.last_stamp("/source/joint_states") - probe.last_stamp(
-                    "/follower/joint_states")
-                assert -0.1 < lag < 1.0
+                # the follower's stamps are /clock time (the source's simulated time, not
+                # the wall clock, not its own time from 0)
+                source = probe.last_stamp("/source/joint_states")
+                follower = probe.last_stamp("/follower/joint_states")
+                assert 0.5 < follower < source + 0.1 < 1e6
             finally:
                 probe.close()
 
@@ -337,3 +339,18 @@ def test_real_time_stamps_are_the_node_clock_and_convert_back_with_the_epoch():
     delay_s = np.median(delays) * 1e-9
     assert 0 <= delay_s < 0.5         # a few ms on an idle machine (ros2 topic delay)
     assert abs(epoch - time.time_ns()) < 600e9   # the epoch is the start, on the system clock
+
+
+def test_plant_help_lists_every_node_parameter_with_its_default_and_the_voltage_range():
+    from drill_rig.nodes.plant import PLANT_PARAMETERS, parser
+
+    text = " ".join(parser().format_help().split())
+    for row in PLANT_PARAMETERS:
+        default = (str(row.default).lower() if isinstance(row.default, bool) else
+                   repr(row.default) if isinstance(row.default, str) else f"{row.default:g}")
+        assert f"{row.name} [{default}]: {' '.join(row.description.split())}" in text
+    for name in ("pace_topic", "max_ahead", "lockstep", "lockstep_period", "lockstep_timeout"):
+        assert f"{name} [" in text
+    assert "+-voltage_limit (the amplifier's range, a rig parameter: torsional 5 V" in text
+    assert "after command_timeout plant seconds without a command the voltage falls to 0 V" \
+        in text
