@@ -291,7 +291,7 @@ class PlantNode(Node):
             lambda: wait_for_acks(self._reliable, ACK_TIMEOUT_S),
             lambda text: self.get_logger().warning(text, throttle_duration_sec=5.0),
             **({"clock_ns": clock} if clock else {}))
-        self.streams.epoch_ns = self.schedule.epoch_ns
+        self.streams.epoch_ns = self._epoch_said = self.schedule.epoch_ns
 
     def schedule_factor(self, own: dict) -> float:
         """The real-time factor the schedule runs at (lock-step: 0, unpaced)."""
@@ -307,8 +307,12 @@ class PlantNode(Node):
 
     def _reanchor(self) -> None:
         self.schedule.reanchor(self.rig.t)
-        if self.streams.epoch_ns != self.schedule.epoch_ns:
-            self.streams.epoch_ns = self.schedule.epoch_ns
+        self._epoch_changed()
+
+    def _epoch_changed(self) -> None:
+        """Real time: a new epoch (re-anchored) goes on ~/status."""
+        if self._epoch_said != self.schedule.epoch_ns:
+            self.streams.epoch_ns = self._epoch_said = self.schedule.epoch_ns
             self.status.set(self.status.state, **self._status_detail(t=self.rig.t))
 
     # ------------------------------------------------------------------ ticks
@@ -373,11 +377,12 @@ class PlantNode(Node):
                 break
             self._command_wait.wait(min(left, 0.005))
         if self.schedule.epoch_ns != epoch:     # the lag was dropped
-            self._reanchor()
+            self._epoch_changed()
 
     def _publish(self, samples) -> None:
         for notice in samples.notices:
             self._say(notice.level, notice.text)
+        self.streams.epoch_ns = self.schedule.epoch_ns   # a lag dropped in this batch
         self.streams.publish(samples)
         if len(samples):
             self.arrivals.published(float(samples.t[-1]))
@@ -530,6 +535,9 @@ class PlantNode(Node):
             self.get_logger().info(self.rig.set_parameters(
                 new, lateral_changed="lateral_fixed" in rig))
         self._apply_node_parameters(own)
+        for p in parameters:
+            if p.name == "use_sim_time":     # real time: follow /clock from now on (or not)
+                self.use_sim_time = bool(p.value)
         return SetParametersResult(successful=True)
 
     def _apply_node_parameters(self, own: dict) -> None:
