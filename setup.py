@@ -41,6 +41,7 @@ setup(
             "filter = drill_rig.nodes.filter:main",
             "experiment = drill_rig.nodes.experiment:main",
             "recorder = drill_rig.nodes.recorder:main",
+            "controller = drill_rig.nodes.controller:main",
         ],
     },
 )

@@ -1,6 +1,6 @@
 """``drill-rig``: one command for the ROS 2 node suite.
 
-    drill-rig plant|filter|experiment|recorder [ARGS...] [--ros-args ...]
+    drill-rig plant|filter|experiment|recorder|controller [ARGS...] [--ros-args ...]
     drill-rig up --config FILE [--bag DIR] [--sim-time]
     drill-rig experiment --config FILE (--voltages V1,V2,... | --range A B STEP) ...
     drill-rig analyze BAG ...
@@ -32,6 +32,8 @@ SUBCOMMANDS = {
     "filter": ("drill_rig.nodes.filter", "velocities from encoder angles, LVDT low-pass, r"),
     "experiment": ("drill_rig.nodes.experiment", "run a bifurcation experiment (voltage sweep)"),
     "recorder": ("drill_rig.nodes.recorder", "record the rig's topics into an MCAP bag"),
+    "controller": ("drill_rig.nodes.controller", "a control law over topics: joint_states in, "
+                   "joint_commands out"),
     "up": ("drill_rig.bringup", "start plant, filter (and recorder) as processes"),
     "analyze": ("drill_rig.analyze", "classification and plots from a bag"),
     "play": ("drill_rig.play", "republish a bag with /clock"),

@@ -35,8 +35,8 @@ def _entry_points() -> dict[str, str]:
     raise AssertionError("setup.py has no console_scripts")
 
 
-def test_the_suite_has_its_four_nodes():
-    assert NODES == ["experiment", "filter", "plant", "recorder"]
+def test_the_suite_has_its_five_nodes():
+    assert NODES == ["controller", "experiment", "filter", "plant", "recorder"]
 
 
 @pytest.mark.parametrize("name", NODES)

@@ -1,0 +1,188 @@
+"""The controller node: every N-th joint_states sample answered on joint_commands with
+the sample's stamp and the law's value (the law run in-process on the same samples),
+its parameters at run time (refused bad values name them), the set-point topic, the
+resets, and the node over DDS in its own process. The laws themselves are tested
+without ROS in test/drill_sim/control."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+pytest.importorskip("rclpy")
+
+from ros_harness import Probe, domain_id  # noqa: E402
+
+from drill_rig import interface  # noqa: E402
+from drill_rig.nodes.controller import Controller, tunable_rows  # noqa: E402
+from drill_rig.processes import ProcessGroup  # noqa: E402
+from drill_rig.transport import cdr  # noqa: E402
+from drill_sim.control.laws import controller_names, make_controller  # noqa: E402
+
+WAIT = 60.0
+
+
+def _samples(n: int, t0: float = 0.0, rate: float = 1000.0):
+    """n plant samples (serialized joint_states) of a disc pair spinning up, with their
+    times and quantised angles."""
+    t = t0 + np.arange(1, n + 1) / rate
+    count = 2 * np.pi / 4000
+    qu = np.round((2.0 * t ** 2 + 0.3 * np.sin(9 * t)) / count) * count
+    ql = np.round((1.5 * t ** 2) / count) * count
+    sec, nsec = cdr.stamps(t)
+    datas = cdr.template(interface.JOINT_STATES).encode(
+        sec=sec, nanosec=nsec, position=np.column_stack((qu, ql)))
+    return t, qu, ql, datas
+
+
+def _answers(out):
+    from rclpy.serialization import deserialize_message
+    from sensor_msgs.msg import JointState
+
+    rows = []
+    for data in out:
+        m = deserialize_message(data, JointState)
+        rows.append((m.header.stamp.sec, m.header.stamp.nanosec, list(m.name),
+                     list(m.effort)))
+    return rows
+
+
+@pytest.fixture
+def node():
+    import rclpy
+
+    made = []
+
+    def make(**overrides):
+        rclpy.init(args=["test_controller"])
+        c = Controller(overrides)
+        out: list[bytes] = []
+        c._publish = out.append        # the node publishes serialized messages
+        made.append(c)
+        return c, out
+
+    try:
+        yield make
+    finally:
+        for c in made:
+            c.destroy_node()
+        if rclpy.ok():
+            rclpy.shutdown()
+
+
+@pytest.mark.parametrize("period", [0.001, 0.01])
+def test_every_nth_sample_is_answered_with_its_stamp_and_the_laws_value(node, period):
+    c, out = node(period=period, **{"pi_speed.setpoint": 5.0, "pi_speed.kp": 2.0})
+    t, qu, ql, datas = _samples(600)
+    for data in datas:
+        c.on_sample(data)
+    law = make_controller("pi_speed", period, setpoint=5.0, kp=2.0)
+    every = round(period * 1000)
+    k = np.arange(1, t.size + 1)
+    want = [(i, law.step(t[i], qu[i], ql[i])) for i in np.flatnonzero(k % every == 0)]
+    got = _answers(out)
+    assert len(got) == len(want) == 600 // every
+    sec, nsec = cdr.stamps(t)
+    for (i, u), (s, ns, names, effort) in zip(want, got):
+        assert (s, ns) == (sec[i], nsec[i])           # the stamp of the sample answered
+        assert names == [interface.JOINTS[0]]
+        assert effort == [u]                          # bit for bit
+    assert max(abs(e[0]) for *_, e in got) > 0.5      # the law did something
+
+
+def test_parameters_change_at_run_time_and_bad_values_are_refused_naming_them(node):
+    from rclpy.parameter import Parameter
+    from std_msgs.msg import Float64
+
+    c, _ = node()
+    set_one = lambda name, value: c.set_parameters([Parameter(name, value=value)])[0]  # noqa: E731
+    assert set_one("pi_speed.setpoint", 4.0).successful
+    assert c.law.setpoint == 4.0
+    assert set_one("pi_speed.kp", 3).successful and c.law.kp == 3.0   # an integer is a gain
+    for name, value, text in [("pi_speed.kp", -1.0, "-1.0"),
+                              ("pi_speed.setpoint", "fast", "'fast'"),
+                              ("pi_speed.ki", float("nan"), "nan"),
+                              ("controller", "bang_bang", "'bang_bang'"),
+                              ("period", 0.0, "0.0"),
+                              ("pi_speed.gain", 1.0, "pi_speed.gain")]:
+        result = set_one(name, value)
+        assert not result.successful, name
+        assert text in result.reason, result.reason
+    assert (c.law.setpoint, c.law.kp) == (4.0, 3.0)   # the refused values changed nothing
+    c._on_setpoint(Float64(data=6.5))                 # the speed_setpoint topic
+    assert c.law.setpoint == 6.5 and c.get_parameter("pi_speed.setpoint").value == 6.5
+    c._on_setpoint(Float64(data=float("inf")))
+    assert c.law.setpoint == 6.5
+    assert set_one("period", 0.01).successful
+    assert (c.every, c.law.period, c.law.setpoint) == (10, 0.01, 6.5)
+
+
+def test_every_tunable_of_every_law_is_a_nested_parameter(node):
+    c, _ = node()
+    names = {p for p in c._parameters}
+    for law in controller_names():
+        for row in make_controller(law, 0.001).tunables:
+            assert f"{law}.{row.name}" in names
+    assert set(tunable_rows()) <= names
+
+
+def test_the_law_is_reset_when_the_plant_restarts_or_returns_to_rest(node):
+    c, out = node(**{"pi_speed.setpoint": 5.0})
+    _, _, _, datas = _samples(200)
+    for data in datas:
+        c.on_sample(data)
+    assert c.law.integral > 0 and c.n_resets == 0
+    c.on_sample(datas[50])                            # stamps went back: a new plant
+    assert c.n_resets == 1
+    rest = cdr.template(interface.JOINT_STATES).encode(
+        sec=[1], nanosec=[0], position=np.zeros((1, 2)))[0]
+    c.on_sample(rest)                                 # at rest after moving: a plant reset
+    assert c.n_resets == 2
+    assert c.law.integral == pytest.approx(5.0 * 1e-3)  # one step since the reset
+
+
+def test_the_node_in_its_own_process_answers_over_dds_with_parameters_and_setpoint_topic():
+    from rclpy.serialization import deserialize_message
+    from sensor_msgs.msg import JointState
+
+    dom = domain_id(40)
+    probe = Probe(dom)
+    t, qu, ql, datas = _samples(300)
+    msgs = [deserialize_message(d, JointState) for d in datas]
+    got = probe.sub(interface.JOINT_COMMANDS, JointState)
+    pub = probe.node.create_publisher(JointState, interface.JOINT_STATES,
+                                      interface.sensor_qos())
+    law = make_controller("pi_speed", 0.001, setpoint=5.0)
+    want = []
+
+    def run(lo, hi):
+        for i in range(lo, hi):
+            pub.publish(msgs[i])
+            want.append(law.step(t[i], qu[i], ql[i]))
+        probe.spin_until(lambda: len(got) >= hi, WAIT, f"{hi} answers")
+
+    try:
+        with ProcessGroup(domain_id=dom) as group:
+            ctl = group.start("controller", ["--setpoint", "5.0"])
+            ctl.wait_ready(WAIT)
+            probe.spin_until(lambda: pub.get_subscription_count() > 0, WAIT)
+            run(0, 100)
+            # as ros2 param set: one by one, each answered
+            ok, bad = probe.set_parameters("/controller", {"pi_speed.kp": 2.5,
+                                                           "pi_speed.ki": -1.0})
+            assert ok.successful
+            assert not bad.successful and "pi_speed.ki = -1.0" in bad.reason
+            law.set(kp=2.5)
+            run(100, 200)
+            probe.pub(interface.SPEED_SETPOINT, 2.0)
+            probe.spin_until(lambda: ctl.output().count("setpoint = 2") > 0, WAIT,
+                             "the set-point taken")
+            law.set(setpoint=2.0)
+            run(200, 300)
+            answers = probe.msgs(interface.JOINT_COMMANDS)
+            assert [m.effort[0] for m in answers] == want
+            assert [(m.header.stamp.sec, m.header.stamp.nanosec) for m in answers] == \
+                [(m.header.stamp.sec, m.header.stamp.nanosec) for m in msgs]
+            assert ctl.stop() == 0
+    finally:
+        probe.close()
