@@ -1,16 +1,32 @@
-"""``drill-rig up``: start plant, filter (and recorder) as separate processes over DDS.
+"""``drill-rig up``: start plant, filter (recorder, controller) as separate processes.
 
     drill-rig up --config torsional|full|FILE [--bag DIR] [--sim-time]
                  [--real-time-factor X] [--namespace NS] [--rate HZ]
+                 [--controller NAME [--lockstep] [--control-period S]]
+                 [--params-file FILE ...] [--plant-param NAME:=VALUE ...]
+                 [--filter-param ...] [--controller-param ...] [--recorder-param ...]
                  [--ros-args ...plant options...]
 
-The recorder (with ``--bag``) starts first and the plant last, so the bag holds the run
-from its first sample; each child is waited for (its start-up line) before the next
-starts. SIGINT/SIGTERM (Ctrl-C) stops them in reverse order: plant, filter, then the
-recorder, which closes its bag. The exit code is 0 when every child stopped cleanly,
-1 if one died on its own or exited with an error (its last output is printed), 2 for bad
-arguments. ``--ros-args ...`` is passed to the plant (e.g. ``-p T_sl:=0.3``).
-Children's output is shown prefixed with their names.
+The recorder (with ``--bag``) starts first, then the filter, the controller (with
+``--controller``) and the plant last, so the bag holds the run from its first sample;
+each child is waited for (its status) before the next starts. SIGINT/SIGTERM (Ctrl-C)
+stops them in reverse order: plant, controller, filter, then the recorder, which
+closes its bag. The exit code is 0 when every child stopped cleanly, 1 if one died on
+its own or exited with an error (its last output is printed), 2 for bad arguments.
+
+Closed loop: ``--controller NAME`` runs the ``controller`` node with the law NAME (gains
+from ``config/controllers.yaml``, where the shipped file exists, then the options
+below); ``--control-period S`` is its period; ``--lockstep`` runs the plant in
+simulated time, lock-step with the controller (it waits for the answer to every
+N-th sample; ``lockstep_period`` = the control period).
+
+Parameters of each node, as ``ros2 launch`` gives them: ``--params-file FILE``
+(repeatable) goes to every node started; a ROS 2 parameter file has one section per
+node name (``plant:``, ``filter:``, ``controller:``, ``recorder:``; ``/**:`` for all),
+so each node takes its own. ``--plant-param NAME:=VALUE`` (repeatable; and
+``--filter-param``, ``--controller-param``, ``--recorder-param``) sets one parameter of
+one node (``-p NAME:=VALUE`` of that node). ``--ros-args ...`` at the end goes to the
+plant, as before. Children's output is shown prefixed with their names.
 """
 
 from __future__ import annotations
@@ -19,6 +35,7 @@ import argparse
 import signal
 import sys
 import time
+from pathlib import Path
 
 from drill_rig.cli import CommandParser
 from drill_rig.params import parse_node_args
@@ -28,9 +45,28 @@ from drill_sim.model.parameters import ParameterError, load_parameters
 
 READY_TIMEOUT_S = 60.0     # a loaded 2-core machine may take this long to start rclpy
 POLL_S = 0.2
+#: the nodes ``drill-rig up`` starts, in start order; each takes --NODE-param
+NODES = ("recorder", "filter", "controller", "plant")
+#: the shipped gains of the control laws (config/controllers.yaml, ROS 2 parameter layout)
+CONTROLLERS_YAML = Path(__file__).resolve().parent.parent / "config" / "controllers.yaml"
 
 
+def node_parameters(args, node: str) -> list[str]:
+    """The ``--ros-args`` items ``drill-rig up``'s options give one node: every
+    ``--params-file``, then its ``--NODE-param NAME:=VALUE`` as ``-p NAME:=VALUE``."""
+    out: list[str] = []
+    for path in args.params_file or ():
+        out += ["--params-file", str(path)]
+    for item in getattr(args, f"{node}_param") or ():
+        out += ["-p", item]
+    return out
 
+
+def _check_assignment(option: str, item: str) -> str | None:
+    name, sep, value = item.partition(":=")
+    if not sep or not name.strip() or not value.strip():
+        return f"{option} {item!r}: expected NAME:=VALUE (a ROS parameter assignment)"
+    return None
 
 def parser() -> argparse.ArgumentParser:
     p = CommandParser(prog="drill-rig up", description="Start plant, filter (and with --bag the "
@@ -44,7 +80,45 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--namespace", default="", help="namespace of the rig, e.g. rig2")
     p.add_argument("--rate", type=float, help="sample rate of the plant, Hz (default 1000)")
     p.add_argument("--no-filter", action="store_true", help="do not start the filter")
+    c = p.add_argument_group("closed loop")
+    c.add_argument("--controller", metavar="NAME", help="also start the controller node with "
+                   "this control law (drill_sim.control.laws: "
+                   + ", ".join(_controller_names()) + ")")
+    c.add_argument("--control-period", type=float, metavar="S", help="the controller's "
+                   "period, s (default 0.001: every sample)")
+    c.add_argument("--lockstep", action="store_true", help="simulated time, lock-step: the "
+                   "plant waits for the controller's answer to every N-th sample")
+    n = p.add_argument_group("parameters of each node (ROS 2 style)")
+    n.add_argument("--params-file", action="append", metavar="FILE", help="ROS 2 parameter "
+                   "file for every node started (sections by node name: plant:, filter:, "
+                   "controller:, recorder:, or /**:); repeatable")
+    for node in NODES:
+        n.add_argument(f"--{node}-param", action="append", metavar="NAME:=VALUE",
+                       help=f"one parameter of the {node} node; repeatable")
     return p
+
+
+def _controller_names() -> tuple[str, ...]:
+    from drill_sim.control.laws import controller_names
+
+    return controller_names()
+
+
+def controller_args(args) -> list[str]:
+    """The controller node's own options from ``drill-rig up``'s."""
+    out = ["--controller", args.controller]
+    if args.control_period is not None:
+        out += ["--period", repr(args.control_period)]
+    if args.rate is not None:
+        out += ["--rate", repr(args.rate)]
+    return out
+
+
+def controller_ros_args(args) -> list[str]:
+    """The controller's ``--ros-args``: the shipped gains (config/controllers.yaml), then
+    what the command line gives it."""
+    shipped = ["--params-file", str(CONTROLLERS_YAML)] if CONTROLLERS_YAML.is_file() else []
+    return shipped + node_parameters(args, "controller")
 
 
 def _error(text: str) -> int:
@@ -61,6 +135,26 @@ def main(argv=None) -> int:
         return _error(f"--rate {args.rate!r}: must be a positive number of Hz")
     if args.real_time_factor is not None and not (0 <= args.real_time_factor < float("inf")):
         return _error(f"--real-time-factor {args.real_time_factor!r}: must be >= 0")
+    for node in NODES:
+        for item in getattr(args, f"{node}_param") or ():
+            bad = _check_assignment(f"--{node}-param", item)
+            if bad:
+                return _error(bad)
+    for path in args.params_file or ():
+        if not Path(path).is_file():
+            return _error(f"--params-file {path!r}: no such file")
+    if args.controller is not None and args.controller not in _controller_names():
+        return _error(f"--controller {args.controller!r}: unknown control law (known: "
+                      f"{', '.join(_controller_names())})")
+    if args.controller is None and (args.lockstep or args.control_period is not None
+                                    or args.controller_param):
+        return _error("--lockstep, --control-period and --controller-param need "
+                      "--controller NAME")
+    if args.control_period is not None and not (0 < args.control_period < float("inf")):
+        return _error(f"--control-period {args.control_period!r}: must be a positive "
+                      "number of seconds")
+    if args.lockstep:
+        args.sim_time = True
     if args.bag:
         try:
             from drill_sim.io.bags import BagError, check_output_folder
@@ -81,6 +175,11 @@ def main(argv=None) -> int:
         plant_args += ["--real-time-factor", repr(args.real_time_factor)]
     if args.rate is not None:
         plant_args += ["--rate", repr(args.rate)]
+    plant_own = node_parameters(args, "plant")
+    if args.lockstep:
+        plant_own = ["-p", "lockstep:=true", *plant_own]
+        if args.control_period is not None:
+            plant_own = ["-p", f"lockstep_period:={args.control_period!r}", *plant_own]
 
     stop: list[int] = []
 
@@ -98,12 +197,19 @@ def main(argv=None) -> int:
                     rec_args += ["--namespace", namespace]
                 if args.sim_time:
                     rec_args.append("--sim-time")
-                group.start("recorder", rec_args).wait_ready(READY_TIMEOUT_S)
+                group.start("recorder", rec_args, ros_args=node_parameters(args, "recorder")
+                            ).wait_ready(READY_TIMEOUT_S)
             if not args.no_filter:
-                group.start("filter", namespace=ns, ros_args=sim_ros).wait_ready(
+                group.start("filter", namespace=ns,
+                            ros_args=sim_ros + node_parameters(args, "filter")).wait_ready(
                     READY_TIMEOUT_S)
-            plant_ros = plant_ros_args[1:] if plant_ros_args else []
-            gate = subscriber_gate(bool(args.bag), not args.no_filter)
+            if args.controller is not None:
+                group.start("controller", controller_args(args), namespace=ns,
+                            ros_args=sim_ros + controller_ros_args(args)).wait_ready(
+                    READY_TIMEOUT_S)
+            plant_ros = plant_own + (plant_ros_args[1:] if plant_ros_args else [])
+            gate = subscriber_gate(bool(args.bag), not args.no_filter,
+                                   controller=args.controller is not None)
             if args.sim_time and gate:
                 plant_ros = ["-p", f"wait_for_subscribers:={gate}", *plant_ros]
             group.start("plant", plant_args, namespace=ns, ros_args=plant_ros).wait_ready(

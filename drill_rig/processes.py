@@ -326,15 +326,16 @@ class ProcessGroup:
 
 
 def subscriber_gate(recording: bool, filtering: bool = True,
-                    experiment: bool = False) -> str:
+                    experiment: bool = False, controller: bool = False) -> str:
     """The plant's wait_for_subscribers for the processes we start beside it: the filter
-    on the encoder and LVDT topics, a recorder on every sensor topic, and an experiment's
+    on the encoder and LVDT topics, a recorder on every sensor topic, a controller on the
+    encoder topic, and an experiment's
     progress publisher (the plant paces on it), so that simulated time starts only when
     DDS discovery has matched them (a sample published before that is lost for them,
     and an experiment that joins late finds the plant far ahead; discovery can take
     seconds on a busy host)."""
     raw = int(filtering) + int(recording)
-    gate = {itf.JOINT_STATES: raw, itf.LATERAL_DISPLACEMENT: raw}
+    gate = {itf.JOINT_STATES: raw + int(controller), itf.LATERAL_DISPLACEMENT: raw}
     if recording:
         gate.update({itf.BRAKE_FORCE: 1, itf.TRUE_STATE: 1, itf.APPLIED_VOLTAGE: 1})
     if experiment:

@@ -122,3 +122,54 @@ def test_bad_arguments_are_one_line_errors_with_exit_2(capsys, tmp_path):
         main([])
     assert exit_.value.code == 2
     assert "the following arguments are required: --config" in capsys.readouterr().err
+
+
+def test_up_with_a_controller_starts_it_with_its_parameters_and_stops_everything(tmp_path):
+    """--controller beside plant and filter, parameters given to each node; the
+    controller answers the plant's samples; Ctrl-C stops all of them, no orphans."""
+    from rcl_interfaces.srv import GetParameters
+    from sensor_msgs.msg import JointState
+
+    domain = domain_id(35)
+    up = Up(["--config", "torsional", "--controller", "pi_speed",
+             "--controller-param", "pi_speed.setpoint:=3.0",
+             "--filter-param", "velocity_cutoff:=150.0",
+             "--plant-param", "command_timeout:=2.0"], domain)
+    try:
+        running = up.wait_for(r"running filter \(pid (\d+)\), controller \(pid (\d+)\), "
+                              r"plant \(pid (\d+)\)", WAIT)
+        pids = [int(p) for p in running.groups()]
+        probe = Probe(domain)
+        try:
+            probe.sub(interface.JOINT_COMMANDS, JointState)
+            probe.spin_until(lambda: len(probe.received[interface.JOINT_COMMANDS]) > 50, WAIT,
+                             "answers of the controller")
+            values = {}
+            for node, name in (("/controller", "pi_speed.setpoint"),
+                               ("/filter", "velocity_cutoff"), ("/plant", "command_timeout")):
+                reply = probe.call(GetParameters, f"{node}/get_parameters",
+                                   GetParameters.Request(names=[name]))
+                values[name] = reply.values[0].double_value
+        finally:
+            probe.close()
+        code = up.stop(signal.SIGINT)
+    finally:
+        up.stop(signal.SIGKILL)
+    assert values == {"pi_speed.setpoint": 3.0, "velocity_cutoff": 150.0,
+                      "command_timeout": 2.0}
+    assert code == 0, up.text()
+    assert "stopped (filter 0, controller 0, plant 0)" in up.text()
+    for pid in pids:
+        with pytest.raises(ProcessLookupError):
+            os.kill(pid, 0)
+
+
+def test_bad_node_parameters_and_controllers_are_one_line_errors(capsys):
+    assert main(["--config", "torsional", "--plant-param", "T_sl=0.3"]) == 2
+    assert "--plant-param 'T_sl=0.3': expected NAME:=VALUE" in capsys.readouterr().err
+    assert main(["--config", "torsional", "--controller", "bang_bang"]) == 2
+    assert "--controller 'bang_bang': unknown control law" in capsys.readouterr().err
+    assert main(["--config", "torsional", "--lockstep"]) == 2
+    assert "need --controller NAME" in capsys.readouterr().err
+    assert main(["--config", "torsional", "--params-file", "/no/such.yaml"]) == 2
+    assert "--params-file '/no/such.yaml': no such file" in capsys.readouterr().err
