@@ -1,6 +1,8 @@
 """``drill-rig experiment``: start plants, filters (and recorders), run the sweep, write results.
 
     drill-rig experiment --config torsional --range 0 5 0.25 --sim-time --output exp.csv
+    drill-rig experiment --config torsional --controller soft_torque --setpoints 2,5,8 \
+        --sim-time --output closed.csv                     # closed loop: set-point sweep
     drill-rig experiment --ros-args -p voltages:=[1.0] -p namespaces:=[/rig1]  # node mode
 
 :func:`main` starts the plants, filters (and recorders) as child processes
@@ -11,6 +13,12 @@ of the same ROS domain) and starts nothing. ``--schedule FILE.csv`` plays a ``t,
 voltage schedule into motor_voltage instead of a sweep (identification records). With
 ``--ros-args`` (as ``ros2 run drill_rig experiment`` does) the node drives running
 plants with its parameters from the command line and writes the CSV to ``output``.
+
+``--controller NAME`` closes the loop: a ``controller`` node (drill_rig.nodes.controller)
+runs the law NAME beside each plant (in simulated time lock-step with it), and the sweep
+steps its speed set-point (``speed_setpoint``, rad/s: ``--setpoints`` or ``--range``)
+instead of the voltage; each step is classed as the open-loop sweep classes it, and an
+equilibrium is stick-slip suppressed, a limit cycle or a stuck disc is not.
 """
 
 from __future__ import annotations
@@ -25,7 +33,7 @@ from pathlib import Path
 
 from drill_rig import interface as itf
 from drill_rig.runner import error_exit
-from drill_sim.experiment.controller import PARAMETERS, check_config, make_plans
+from drill_sim.experiment.controller import PARAMETERS, check_config, make_plans, swept
 from drill_sim.experiment.sweep import (
     FIRST_SETTLE,
     SETTLE,
@@ -95,7 +103,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--config", help="rig configuration: torsional, full or a YAML path")
     g = p.add_mutually_exclusive_group()
     g.add_argument("--voltages", help="V1,V2,... (V)")
-    g.add_argument("--range", nargs=3, metavar=("A", "B", "STEP"), help="A to B by STEP (V)")
+    g.add_argument("--setpoints", help="W1,W2,... speed set-points (rad/s), with --controller")
+    g.add_argument("--range", nargs=3, metavar=("A", "B", "STEP"), help="A to B by STEP (V; "
+                   "rad/s with --controller)")
     g.add_argument("--schedule", help="t,u CSV played into motor_voltage (identification)")
     p.add_argument("--directions", default="up,down", help="up,down | up | down")
     p.add_argument("--settle", type=float, default=SETTLE, help="settle window per step, s")
@@ -117,12 +127,45 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--plot", help="experimental bifurcation diagram (PNG)")
     p.add_argument("--stall-timeout", type=float, default=15.0,
                    help="error if a plant stops publishing this long, s")
+    c = p.add_argument_group("closed loop")
+    c.add_argument("--controller", metavar="NAME", help="run this control law (a controller "
+                   "node beside each plant) and sweep its speed set-point")
+    c.add_argument("--control-period", type=float, metavar="S", help="the controller's "
+                   "period, s (default 0.001)")
+    c.add_argument("--controller-param", action="append", metavar="NAME:=VALUE",
+                   help="a parameter of the controller nodes (e.g. soft_torque.kp:=2); "
+                   "repeatable")
     return p
 
 
 def parse_args(argv) -> tuple[argparse.Namespace, dict]:
     """Parse and validate; returns (args, node parameters). SweepError on bad input."""
     args = build_parser().parse_args(argv)
+    closed = args.controller is not None
+    if closed:
+        from drill_sim.control.laws import controller_names
+
+        if args.controller not in controller_names():
+            raise SweepError(f"--controller {args.controller!r}: unknown control law (known: "
+                             f"{', '.join(controller_names())})")
+        if args.voltages is not None or args.schedule is not None:
+            raise SweepError("--controller sweeps the speed set-point: give --setpoints or "
+                             "--range (rad/s), not --voltages or --schedule")
+        if args.attach is not None:
+            raise SweepError("--controller starts a controller beside each plant: it "
+                             "excludes --attach")
+        if args.control_period is not None and not (0 < args.control_period < math.inf):
+            raise SweepError(f"--control-period {args.control_period!r}: must be a positive "
+                             "number of seconds")
+        for item in args.controller_param or ():
+            if ":=" not in item:
+                raise SweepError(f"--controller-param {item!r}: expected NAME:=VALUE")
+    elif args.setpoints is not None or args.control_period is not None \
+            or args.controller_param:
+        raise SweepError("--setpoints, --control-period and --controller-param need "
+                         "--controller NAME")
+    if args.setpoints is not None:
+        args.voltages = args.setpoints
     if args.voltages is None and args.range is None and args.schedule is None:
         raise SweepError("one of --voltages, --range or --schedule is required")
     if args.config is None and args.attach is None:
@@ -162,7 +205,8 @@ def parse_args(argv) -> tuple[argparse.Namespace, dict]:
               "record_low": args.record_low or 0.0,
               "perturbation": args.perturb, "namespaces": namespaces,
               "schedule": args.schedule or "", "stall_timeout": args.stall_timeout,
-              "command_subscribers": 2 if args.bag is not None and args.attach is None else 1}
+              "command_subscribers": 2 if args.bag is not None and args.attach is None else 1,
+              "quantity": "setpoint" if closed else "voltage"}
     return args, params
 
 
@@ -224,9 +268,28 @@ def main(argv=None) -> int:
 READY_TIMEOUT_S = 60.0   # a loaded 2-core machine may take this long to start rclpy
 
 
+def controller_node_args(controller: str, period: float | None = None,
+                         rate: float | None = None, params=()) -> tuple[list[str], list[str]]:
+    """(options, --ros-args items) of a controller node running the law ``controller``:
+    the shipped gains (config/controllers.yaml) and then ``params`` (NAME:=VALUE)."""
+    from drill_rig.bringup import CONTROLLERS_YAML
+
+    args = ["--controller", controller]
+    if period is not None:
+        args += ["--period", repr(float(period))]
+    if rate is not None:
+        args += ["--rate", repr(float(rate))]
+    ros = ["--params-file", str(CONTROLLERS_YAML)] if CONTROLLERS_YAML.is_file() else []
+    for item in params:
+        ros += ["-p", item]
+    return args, ros
+
+
 def start_plants(config: str, namespaces, sim_time: bool, bag: str | None = None,
                  rate: float | None = None, echo=None, domain_id: int | None = None,
-                 plant_ros_args=(), experiment: bool = True, true_state: bool = False):
+                 plant_ros_args=(), experiment: bool = True, true_state: bool = False,
+                 controller: str | None = None, control_period: float | None = None,
+                 controller_params=()):
     """Start recorder (with ``bag``: one bag per plant, ``bag/<ns>``), filter and plant
     in each namespace as child processes (drill_rig.processes), waiting for each to be
     ready. With several plants in simulated time each plant's ``/clock`` is remapped to
@@ -235,6 +298,9 @@ def start_plants(config: str, namespaces, sim_time: bool, bag: str | None = None
     ``experiment``, for run_sweep in this process) the experiment are matched; with a bag
     the plant starts only once the recorder is matched to the filter's outputs.
     ``true_state``: the plants also publish joint_states_true (publish_true_state).
+    ``controller``: a controller node with this law beside each plant (started before
+    it; ``control_period`` s, ``controller_params`` NAME:=VALUE), in simulated time in
+    lock-step with it (the plant waits for every answer).
     Returns the ProcessGroup (the caller stops it); on a start-up failure everything
     started so far is stopped and ProcessError raised."""
     from drill_rig.processes import ProcessGroup, subscriber_gate
@@ -257,15 +323,25 @@ def start_plants(config: str, namespaces, sim_time: bool, bag: str | None = None
                 # on the filter's outputs: a late DDS match there lost the first second
                 # of joint_states_filtered/lateral_filtered for the bag
                 filt.wait_status("ready", READY_TIMEOUT_S)
+            loop = []
+            if controller is not None:
+                c_args, c_ros = controller_node_args(controller, control_period, rate,
+                                                     controller_params)
+                group.start("controller", c_args, namespace=ns,
+                            ros_args=sim_ros + c_ros).wait_ready(READY_TIMEOUT_S)
+                if sim_time:
+                    loop = ["-p", "lockstep:=true"]
+                    if control_period is not None:
+                        loop += ["-p", f"lockstep_period:={float(control_period)!r}"]
             plant = ["--config", str(config)] + (["--sim-time"] if sim_time else [])
             if rate is not None:
                 plant += ["--rate", repr(float(rate))]
-            gate = (["-p", "wait_for_subscribers:="
-                     f"{subscriber_gate(bag is not None, experiment=experiment)}"]
-                    if sim_time else [])
+            gate = subscriber_gate(bag is not None, experiment=experiment,
+                                   controller=controller is not None)
+            gate = ["-p", f"wait_for_subscribers:={gate}"] if sim_time else []
             truth = ["-p", "publish_true_state:=true"] if true_state else []
             group.start("plant", plant, namespace=ns,
-                        ros_args=clock + gate + truth + list(plant_ros_args)
+                        ros_args=clock + gate + truth + loop + list(plant_ros_args)
                         ).wait_ready(READY_TIMEOUT_S)
     except BaseException:
         group.stop_all()
@@ -314,7 +390,10 @@ def run_experiment(args, params: dict, plans, config_path, rig) -> int:
     try:
         if args.attach is None:
             group = start_plants(config_path, [p.namespace for p in plans], args.sim_time,
-                                 bag=args.bag, rate=args.rate, echo=sys.stderr)
+                                 bag=args.bag, rate=args.rate, echo=sys.stderr,
+                                 controller=args.controller,
+                                 control_period=args.control_period,
+                                 controller_params=args.controller_param or ())
             if stopped:
                 raise KeyboardInterrupt
         if params["schedule"]:
@@ -337,11 +416,17 @@ def run_experiment(args, params: dict, plans, config_path, rig) -> int:
         for s, h in old.items():
             signal.signal(s, h)
     wall = time.monotonic() - t_wall
+    quantity = swept(params.get("quantity", "voltage"))
     if results:
-        write_results_csv(args.output, results)
+        write_results_csv(args.output, results, quantity=quantity.name)
         if args.plot:
-            plot_experiment(results, args.plot, title=f"{rig.model if rig else ''} "
-                            "experimental bifurcation diagram (figure 4.17)")
+            if quantity.amplifier:
+                title, xlabel = "experimental bifurcation diagram (figure 4.17)", "u [V]"
+            else:
+                title = f"closed loop ({args.controller}): set-point sweep"
+                xlabel = "speed set-point [rad/s]"
+            plot_experiment(results, args.plot, title=f"{rig.model if rig else ''} {title}",
+                            xlabel=xlabel)
     if error:
         print(f"drill-rig: error: {error}", file=sys.stderr)
         if results:
@@ -353,11 +438,15 @@ def run_experiment(args, params: dict, plans, config_path, rig) -> int:
               + (f"; the record (applied_voltage, sensors, true state) is in {args.bag}"
                  if args.bag else ""))
         return 0
+    name = "u" if quantity.amplifier else "setpoint"
     for r in results:
-        print(f"  {r.namespace:6s} {r.direction:4s} u = {r.voltage:5.2f} V  {r.cls:12s} "
-              f"omega_l mean {r.omega_l_mean:7.3f}  max {r.omega_l_max_mean:7.3f}  "
+        suppressed = quantity.suppressed(r.cls)
+        verdict = "" if suppressed is None else \
+            ("  suppressed" if suppressed else "  NOT suppressed")
+        print(f"  {r.namespace:6s} {r.direction:4s} {name} = {r.voltage:5.2f} {quantity.unit}  "
+              f"{r.cls:12s} omega_l mean {r.omega_l_mean:7.3f}  max {r.omega_l_max_mean:7.3f}  "
               f"min {r.omega_l_min_mean:7.3f} rad/s" +
-              (f"  T = {r.period:5.2f} s" if r.cls == "limit_cycle" else ""))
+              (f"  T = {r.period:5.2f} s" if r.cls == "limit_cycle" else "") + verdict)
     print(f"{PROG}: {len(results)} steps in {wall:.0f} s wall -> {args.output}"
           + (f", {args.plot}" if args.plot else "") + (f", bag {args.bag}" if args.bag else ""))
     return 0

@@ -7,8 +7,10 @@ step classification and start/stall checks are
 each to its plant's topics: it passes in the filtered omega_l
 (``<ns>/joint_states_filtered``, lower disc velocity) and r (``<ns>/lateral_filtered``)
 with their header stamps (the plant's time), and publishes what comes out: the voltage on
-``<ns>/motor_voltage``, hold/kick perturbations, the progress stamp the plant paces on
-(``<ns>/experiment_progress``) and the step events on ``<ns>/experiment_event``
+``<ns>/motor_voltage`` (or, with ``quantity:=setpoint``, the speed set-point on
+``<ns>/speed_setpoint`` of the controller node beside the plant), hold/kick
+perturbations, the progress stamp the plant paces on (``<ns>/experiment_progress``)
+and the step events on ``<ns>/experiment_event``
 (std_msgs/String, one JSON object per event: ``{"event": "step_start"|"record_start"|
 "step_end"|"lead_in"|"done"|"error", "namespace", "step", "voltage", "direction", "t",
 ...}``; ``step_end`` carries the CSV row), so a bag of the run can be cut into steps.
@@ -46,6 +48,7 @@ from drill_sim.experiment.controller import (
     SweepController,
     check_config,
     make_plans,
+    swept,
 )
 from drill_sim.experiment.sweep import StepResult, SweepError, SweepPlan
 from drill_sim.model.inputs import VoltageSchedule
@@ -75,6 +78,10 @@ class PlantLink:
         name = lambda topic: f"{self.ns.rstrip('/')}/{topic}"  # noqa: E731
         self.pubs = {topic: node.create_publisher(Float64, name(topic), qos_c)
                      for topic in (itf.MOTOR_VOLTAGE, itf.HOLD_LOWER, itf.KICK_LOWER)}
+        quantity = swept(node.p["quantity"])
+        if quantity.topic not in self.pubs:      # a set-point to the controller node
+            self.pubs[quantity.topic] = node.create_publisher(Float64, name(quantity.topic),
+                                                              qos_c)
         self.pub_event = node.create_publisher(String, name(itf.EXPERIMENT_EVENT),
                                                itf.event_qos())
         # the plant (unpaced sim time) stays within max_ahead of what we have processed
@@ -92,11 +99,11 @@ class PlantLink:
         self.ctl = SweepController(plan, schedule,
                                    command_subscribers=node.p["command_subscribers"],
                                    links=self._links, thresholds=node.thresholds,
-                                   topic=self.topic)
+                                   topic=self.topic, quantity=quantity.name)
 
     def _links(self) -> tuple[int, int]:
         progress = self.pub_progress.get_subscription_count() if self.pub_progress else 0
-        return self.pubs[itf.MOTOR_VOLTAGE].get_subscription_count(), progress
+        return self.pubs[self.ctl.swept.topic].get_subscription_count(), progress
 
     # ---------------------------------------------------------------- messages in
     def _on_joints(self, msg) -> None:
@@ -159,7 +166,7 @@ class PlantLink:
     def flush(self) -> None:
         """Wait (bounded) until the subscribers (plant, recorder) acknowledged the last
         commands and events: a sample still in flight when its writer goes away is lost."""
-        wait_for_acks((self.pubs[itf.MOTOR_VOLTAGE], self.pub_event), FLUSH_TIMEOUT_S)
+        wait_for_acks((self.pubs[self.ctl.swept.topic], self.pub_event), FLUSH_TIMEOUT_S)
 
 
 class ExperimentNode(Node):

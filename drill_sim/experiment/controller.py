@@ -1,9 +1,15 @@
 """The experiment's per-plant state machine without ROS: samples in, commands out.
 
 A :class:`SweepController` runs one :class:`drill_sim.experiment.sweep.SweepPlan` (or one
-voltage schedule) on one plant (sections 4.3.1, 5.3.1). Per step it commands the voltage
-(and a hold/kick perturbation), waits the settle window, collects omega_l and r over the
-record window and reduces them with :func:`drill_sim.experiment.sweep.classify_step`.
+voltage schedule) on one plant (sections 4.3.1, 5.3.1). Per step it commands the swept
+value (and a hold/kick perturbation), waits the settle window, collects omega_l and r
+over the record window and reduces them with :func:`drill_sim.experiment.sweep.classify_step`.
+
+The swept quantity (:data:`SWEPT`, the ``quantity`` parameter) is the motor voltage of
+an open-loop plant (``motor_voltage``, V; the thesis's experiment) or the speed
+set-point of a controller closed around the plant (``speed_setpoint``, rad/s; the
+closed-loop experiment: an equilibrium step is stick-slip suppressed, a limit cycle or
+a stuck disc is not). A step's value is in :attr:`SweepStep.voltage` either way.
 
 Time is the plant's own: the windows are measured on the stamps of the samples the node
 passes in (simulated time in sim-time mode, wall time otherwise), so several
@@ -41,7 +47,7 @@ from drill_sim.experiment.sweep import (
     plan_sweep,
     split_plan,
 )
-from drill_sim.io.topics import HOLD_LOWER, KICK_LOWER, MOTOR_VOLTAGE
+from drill_sim.io.topics import HOLD_LOWER, KICK_LOWER, MOTOR_VOLTAGE, SPEED_SETPOINT
 from drill_sim.model.inputs import InputError, VoltageSchedule, read_schedule
 from drill_sim.model.parameters import PARAMETERS as RIG_PARAMETERS
 
@@ -61,10 +67,47 @@ LIVE_S = 1.0
 BAD_WARN_S = 5.0   # wall s between two warnings about malformed samples
 
 
+@dataclass(frozen=True)
+class Swept:
+    """A quantity a sweep steps: its name, the topic it is commanded on, its unit;
+    ``resend``: re-sent as a heartbeat (the plant's command timeout; a controller keeps
+    its set-point); ``amplifier``: checked against the amplifier's voltage_limit."""
+
+    name: str
+    topic: str
+    unit: str
+    resend: bool
+    amplifier: bool
+
+    def suppressed(self, cls: str) -> bool | None:
+        """Closed loop: was stick-slip suppressed in a step of class ``cls`` (an
+        equilibrium: yes; a limit cycle or a stuck disc: no)? None in open loop."""
+        return None if self.amplifier else cls == "equilibrium"
+
+
+#: the quantities a sweep can step (the ``quantity`` parameter)
+SWEPT = {
+    "voltage": Swept("voltage", MOTOR_VOLTAGE, "V", resend=True, amplifier=True),
+    "setpoint": Swept("setpoint", SPEED_SETPOINT, "rad/s", resend=False, amplifier=False),
+}
+
+
+def swept(name: str) -> Swept:
+    try:
+        return SWEPT[name]
+    except KeyError:
+        raise SweepError(f"parameter 'quantity' = {name!r}: must be one of "
+                         f"{', '.join(SWEPT)}") from None
+
+
 #: the experiment's parameters (the experiment node's ROS parameters): name -> (default,
 #: description)
 PARAMETERS = {
-    "voltages": ([0.0], "voltages of the sweep, V (run ascending for up, descending for down)"),
+    "quantity": ("voltage", "the swept quantity: voltage (motor_voltage of the plants, V) | "
+                 "setpoint (speed_setpoint of a controller node beside each plant, rad/s: "
+                 "the closed-loop sweep)"),
+    "voltages": ([0.0], "values of the sweep, V (rad/s with quantity setpoint; run ascending "
+                 "for up, descending for down)"),
     "directions": (["up", "down"], "sweep directions, each at most once: up, down"),
     "settle": (SETTLE, "settle window per step, s of plant time"),
     "first_settle": (FIRST_SETTLE, "settle window of the first step of each run, s"),
@@ -111,17 +154,19 @@ class _Samples:
 class SweepController:
     """One plan (or ``schedule``) on one plant; see the module docstring.
 
-    ``command_subscribers``: motor_voltage subscribers needed before the first command
-    (1: the plant, 2: the plant and a recorder); ``links()`` -> (motor_voltage
-    subscribers, experiment_progress subscribers); ``thresholds``: keyword arguments of
-    classify_step; ``topic``: the speed samples' topic, for messages.
+    ``command_subscribers``: subscribers of the swept quantity's topic needed before the
+    first command (1: the plant or the controller, 2: and a recorder); ``links()`` ->
+    (those subscribers, experiment_progress subscribers); ``thresholds``: keyword
+    arguments of classify_step; ``topic``: the speed samples' topic, for messages;
+    ``quantity``: the swept quantity (a name of :data:`SWEPT`).
     """
 
     def __init__(self, plan: SweepPlan, schedule: VoltageSchedule | None = None, *,
                  command_subscribers: int = 1,
                  links: Callable[[], tuple[int, int]] = lambda: (1, 1),
                  thresholds: dict | None = None, topic: str = "joint_states_filtered",
-                 clock: Callable[[], float] = time.monotonic):
+                 clock: Callable[[], float] = time.monotonic, quantity: str = "voltage"):
+        self.swept = swept(quantity)
         self.plan, self.ns, self.schedule = plan, plan.namespace, schedule
         self.command_subscribers = command_subscribers
         self.links, self.thresholds, self.topic = links, dict(thresholds or {}), topic
@@ -178,8 +223,8 @@ class SweepController:
             self._advance(t, w, out)
         if self.done:
             return out
-        if t - self.t_sent >= RESEND:
-            self._command(MOTOR_VOLTAGE, self.u_now, out)   # the plant's timeout heartbeat
+        if self.swept.resend and t - self.t_sent >= RESEND:
+            self._command(self.swept.topic, self.u_now, out)  # the plant's timeout heartbeat
         if t - self.t_progress >= PROGRESS_PERIOD:
             self.t_progress = t
             out.progress = True
@@ -194,8 +239,9 @@ class SweepController:
     def heartbeat(self) -> Actions:
         """Re-send the voltage if RESEND_WALL s of wall time passed (see RESEND)."""
         out = Actions()
-        if self.phase not in ("wait", "done") and self.clock() - self.wall_sent >= RESEND_WALL:
-            self._command(MOTOR_VOLTAGE, self.u_now, out)
+        if self.swept.resend and self.phase not in ("wait", "done") \
+                and self.clock() - self.wall_sent >= RESEND_WALL:
+            self._command(self.swept.topic, self.u_now, out)
         return out
 
     def commands_matched(self) -> bool:
@@ -237,7 +283,7 @@ class SweepController:
 
     def _command(self, topic: str, value: float, out: Actions) -> None:
         out.commands.append((topic, float(value)))
-        if topic == MOTOR_VOLTAGE:
+        if topic == self.swept.topic:
             self.u_now, self.t_sent = float(value), self.t_last
             self.wall_sent = self.clock()
 
@@ -247,13 +293,13 @@ class SweepController:
             self._finish(t, out, n_steps=len(self.results))
             return
         step = self.plan.steps[self.k]
-        self._command(MOTOR_VOLTAGE, step.voltage, out)
+        self._command(self.swept.topic, step.voltage, out)
         if step.perturbation is not None:
             topic = HOLD_LOWER if step.perturbation.kind == "hold" else KICK_LOWER
             self._command(topic, step.perturbation.value, out)
         self.phase, self.t_phase = "settle", t
         out.events.append(self.event("lead_in" if step.lead_in else "step_start", t))
-        out.log.append(f"{self.ns}: step {step.index} {step.direction} u = {step.voltage:g} V"
+        out.log.append(f"{self.ns}: step {step.index} {step.direction} {self._value(step)}"
                        + (" (lead-in)" if step.lead_in else "") + f" at t = {t:.1f} s")
 
     def _advance(self, t: float, w: float, out: Actions) -> None:
@@ -286,15 +332,24 @@ class SweepController:
                                 step=step.index, perturbation=step.perturbation,
                                 **self.thresholds)
         except ValueError as exc:
-            out.error = (f"plant {self.ns}: step {step.index} at {step.voltage:g} V "
+            out.error = (f"plant {self.ns}: step {step.index} at {step.voltage:g} "
+                         f"{self.swept.unit} "
                          f"could not be classified: {exc}")
             return
         self.results.append(res)
         out.events.append(self.event("step_end", t, result=res.row()))
+        suppressed = self.swept.suppressed(res.cls)
+        verdict = "" if suppressed is None else \
+            (" (stick-slip suppressed)" if suppressed else " (NOT suppressed)")
         out.log.append(
-            f"{self.ns}: u = {step.voltage:g} V {step.direction}: {res.cls}, mean omega_l "
-            f"{res.omega_l_mean:.3f} rad/s" + (f", period {res.period:.2f} s"
-                                               if res.cls == "limit_cycle" else ""))
+            f"{self.ns}: {self._value(step)} {step.direction}: {res.cls}{verdict}, mean "
+            f"omega_l {res.omega_l_mean:.3f} rad/s" + (f", period {res.period:.2f} s"
+                                                       if res.cls == "limit_cycle" else ""))
+
+    def _value(self, step: SweepStep) -> str:
+        """``u = 3 V`` or ``setpoint = 5 rad/s``: the step's value for the log."""
+        name = "u" if self.swept.name == "voltage" else self.swept.name
+        return f"{name} = {step.voltage:g} {self.swept.unit}"
 
     def _advance_schedule(self, t: float, out: Actions) -> None:
         s = self.schedule
@@ -336,8 +391,9 @@ class SweepController:
                     f"at plant time {self.t_last:.1f} s (plant or filter died?)")
         if self.phase == "wait" and now - self.wall_start > start_timeout:
             have = self.links()[0]
-            return (f"plant {self.ns}: motor_voltage has {have} of "
-                    f"{self.command_subscribers} subscribers (plant, recorder) "
+            who = "plant" if self.swept.amplifier else "controller"
+            return (f"plant {self.ns}: {self.swept.topic} has {have} of "
+                    f"{self.command_subscribers} subscribers ({who}, recorder) "
                     f"after {start_timeout:g} s")
         return None
 
@@ -347,6 +403,7 @@ def check_config(p: dict) -> dict:
     """Validate the experiment's parameters (the node's NODE_PARAMETERS); SweepError or
     InputError naming the value. Returns the parsed voltages, directions, perturbation,
     namespaces and schedule."""
+    quantity = swept(p.get("quantity", "voltage"))
     vs = [float(v) for v in p["voltages"]]
     if not vs:
         raise SweepError("parameter 'voltages' is empty")
@@ -354,7 +411,7 @@ def check_config(p: dict) -> dict:
     for v in vs:
         if not math.isfinite(v):
             raise SweepError(f"parameter 'voltages': {v!r} is not finite")
-        if abs(v) > limit:
+        if quantity.amplifier and abs(v) > limit:
             raise SweepError(f"voltage {v:g} V is outside the amplifier range +-{limit:g} V")
     for name in ("settle", "first_settle", "record", "record_low", "stall_timeout",
                  "start_timeout"):
@@ -378,6 +435,8 @@ def check_config(p: dict) -> dict:
     perturbation = parse_perturbations(str(p["perturbation"]))
     directions = parse_directions(",".join(p["directions"]))
     schedule = None
+    if p["schedule"] and not quantity.amplifier:
+        raise SweepError("parameter 'schedule' plays voltages: it needs quantity voltage")
     if p["schedule"]:
         schedule = read_schedule(p["schedule"])
         bad = np.flatnonzero(np.abs(schedule.u) > limit)
@@ -385,7 +444,7 @@ def check_config(p: dict) -> dict:
             raise InputError(f"{p['schedule']}: row {bad[0] + 2}: u = {schedule.u[bad[0]]!r} "
                              f"V is outside the amplifier range +-{limit:g} V")
     return dict(voltages=vs, directions=directions, perturbation=perturbation,
-                namespaces=namespaces, schedule=schedule)
+                namespaces=namespaces, schedule=schedule, quantity=quantity.name)
 
 
 def make_plans(p: dict, checked: dict) -> list[SweepPlan]:
@@ -399,5 +458,6 @@ def make_plans(p: dict, checked: dict) -> list[SweepPlan]:
     return split_plan(plan, len(checked["namespaces"]), checked["namespaces"])
 
 
-__all__ = ["SweepController", "Actions", "PARAMETERS", "check_config", "make_plans", "RESEND",
+__all__ = ["SweepController", "Actions", "PARAMETERS", "SWEPT", "Swept", "swept",
+           "check_config", "make_plans", "RESEND",
            "RESEND_WALL", "PROGRESS_PERIOD", "PROGRESS_MATCH_S", "LIVE_S"]

@@ -363,13 +363,15 @@ def _fmt(value) -> str:
     return str(value)
 
 
-def write_results_csv(path: str | Path, rows) -> None:
-    """Write StepResults as CSV with :data:`CSV_COLUMNS` (nan for missing numbers)."""
+def write_results_csv(path: str | Path, rows, quantity: str = "voltage") -> None:
+    """Write StepResults as CSV with :data:`CSV_COLUMNS` (nan for missing numbers); the
+    first column is named after the swept ``quantity`` (``voltage`` in V, ``setpoint``
+    in rad/s for a closed-loop sweep)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     with path.open("w", newline="") as fh:
         w = csv.writer(fh)
-        w.writerow(CSV_COLUMNS)
+        w.writerow((quantity,) + CSV_COLUMNS[1:])
         for r in rows:
             d = r.row()
             w.writerow([_fmt(d[k]) for k in CSV_COLUMNS])
@@ -386,6 +388,8 @@ def read_results_csv(path: str | Path) -> list[StepResult]:
     required = CSV_COLUMNS[:7]
     with path.open(newline="") as fh:
         reader = csv.DictReader(fh)
+        if reader.fieldnames and reader.fieldnames[0] == "setpoint":   # a closed-loop sweep
+            reader.fieldnames = ["voltage"] + list(reader.fieldnames[1:])
         header = reader.fieldnames or []
         missing = [c for c in required if c not in header]
         if missing:
@@ -456,11 +460,12 @@ class _Series:
 
 
 def plot_experiment(rows, path: str | Path, diagram=None, branches=None, title: str = "",
-                    variable: str = "omega_l") -> None:
+                    variable: str = "omega_l", xlabel: str = "u [V]") -> None:
     """The experimental bifurcation diagram (figure 4.17): (a) omega_l against u, 'x' the
     mean of an equilibrium (or stuck) step, 'o' the means of the local maxima and minima
     of a limit cycle; (b) the period of the limit cycles. ``variable="r"`` plots r
-    (figure 5.21) instead of omega_l.
+    (figure 5.21) instead of omega_l; ``xlabel``: the swept quantity (a closed-loop
+    sweep steps the speed set-point).
 
     ``diagram``: a ``drill_sim.bifurcation.diagram.Diagram``; the plot is then drawn by
     ``drill_sim.bifurcation.plot.plot_diagram`` with these rows overlaid. ``branches``:
@@ -526,7 +531,7 @@ def plot_experiment(rows, path: str | Path, diagram=None, branches=None, title: 
     ax.legend(fontsize=8, loc="upper left")
     ax.grid(alpha=0.3)
     ax.set_title(title or "experimental bifurcation diagram (figure 4.17)", fontsize=10)
-    axp.set_xlabel("u [V]")
+    axp.set_xlabel(xlabel)
     axp.set_ylabel("period T [s]")
     axp.grid(alpha=0.3)
     if axp.lines:

@@ -75,6 +75,11 @@ def test_sweep_on_the_plant_gives_stuck_stick_slip_and_steady_rotation(tmp_path,
     (["--config", "torsional", "--voltages", "1", "--output", "x.csv", "--frobnicate"],
      "--frobnicate"),
     (["--config", "torsional", "--schedule", "missing.csv"], "--bag"),
+    (["--config", "torsional", "--controller", "bang_bang", "--setpoints", "5", "--output",
+      "x.csv"], "--controller 'bang_bang'"),
+    (["--config", "torsional", "--controller", "pi_speed", "--voltages", "2", "--output",
+      "x.csv"], "--setpoints or --range"),
+    (["--config", "torsional", "--setpoints", "5", "--output", "x.csv"], "need --controller"),
 ])
 def test_bad_command_lines_fail_with_one_line_naming_the_value(argv, message, capsys,
                                                                tmp_path, monkeypatch):
@@ -91,6 +96,14 @@ def test_schedule_file_errors_name_the_row(tmp_path, monkeypatch, capsys):
     assert main(["--config", "torsional", "--schedule", "s.csv", "--bag", "b"]) == 2
     err = capsys.readouterr().err
     assert "row 3" in err and "9" in err and "amplifier" in err
+
+
+def test_a_closed_loop_sweep_steps_the_controllers_setpoint():
+    _, params = parse_args(["--config", "torsional", "--controller", "soft_torque",
+                            "--setpoints", "8,5", "--directions", "down", "--output", "x.csv"])
+    assert (params["quantity"], params["voltages"]) == ("setpoint", [8.0, 5.0])
+    _, params = parse_args(["--config", "torsional", "--voltages", "1", "--output", "x.csv"])
+    assert params["quantity"] == "voltage"
 
 
 def test_the_default_split_runs_one_direction_per_plant():

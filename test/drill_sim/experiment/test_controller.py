@@ -235,3 +235,30 @@ def test_a_schedule_beyond_the_amplifier_is_refused_naming_the_row(tmp_path):
     (tmp_path / "s.csv").write_text("t,u\n0,1\n1,9\n")
     with pytest.raises(InputError, match="row 3"):
         check_config(_params(schedule=str(tmp_path / "s.csv")))
+
+
+def test_a_closed_loop_sweep_steps_the_setpoint_and_says_whether_stick_slip_is_suppressed():
+    """quantity "setpoint": the steps go to speed_setpoint (rad/s, not limited by the
+    amplifier, not re-sent: a controller holds its set-point); an equilibrium is
+    suppressed stick-slip, a limit cycle is not."""
+    plan = SweepPlan((SweepStep(8.0, "up", settle=2.0, record=5.0, index=0),
+                      SweepStep(3.0, "up", settle=2.0, record=20.0, index=1)), "/rig1")
+    ctl, clock, _ = _controller(plan, quantity="setpoint")
+    t = np.arange(0, 32, 0.01)
+    # steady at 8 rad/s in the first step, stick-slip (0..6 rad/s, 2 s period) after
+    w = np.where(t < 8.0, 8.0, 3.0 + 3.0 * np.sin(np.pi * t))
+    actions = _run(ctl, clock, t, w)
+    assert _commands(actions) == [("speed_setpoint", 8.0), ("speed_setpoint", 3.0)]
+    assert [r.cls for r in ctl.results] == ["equilibrium", "limit_cycle"]
+    lines = [line for a in actions for line in a.log if "mean omega_l" in line]
+    assert "setpoint = 8 rad/s up: equilibrium (stick-slip suppressed)" in lines[0]
+    assert "setpoint = 3 rad/s up: limit_cycle (NOT suppressed)" in lines[1]
+    clock.now += 10.0
+    assert ctl.heartbeat().commands == []
+    p = {k: v for k, (v, _) in PARAMETERS.items()}
+    assert check_config({**p, "quantity": "setpoint", "voltages": [8.0]})["quantity"] == \
+        "setpoint"
+    with pytest.raises(SweepError, match="outside the amplifier range"):
+        check_config({**p, "voltages": [8.0]})
+    with pytest.raises(SweepError, match="'quantity' = 'torque'"):
+        check_config({**p, "quantity": "torque"})
