@@ -15,7 +15,11 @@ Output, in one folder (default ``out/demo-<date>-<time>/``):
 * ``<config>_diagram.png``: the experimental points over the model's branches (fig. 4.17);
 * ``<config>_experiment.png``: the points alone, with the period panel;
 * ``bag/<config>/<ns>/``: the MCAP bags of each plant (all topics, experiment events);
-* ``summary.txt``: each step's class against the model's, and the wall times.
+* ``closed_loop.png``: the closed loop (:mod:`drill_rig.demo_loop`): the torsional rig
+  from rest at the steady-rotation voltage of 5 rad/s (open loop: stick-slip) beside a
+  controller node (``soft_torque``) lock-step with its plant (suppressed), 60 s each;
+* ``summary.txt``: each step's class against the model's, the closed loop's verdicts,
+  and the wall times.
 
 The model's expected class of a step comes from the bifurcation points of the computed
 diagram: stuck below u_Ep (4.7); on the up sweep stick-slip up to the discontinuous fold
@@ -63,6 +67,12 @@ DEMO_PERTURBATION = "up=hold:0.5"
 #: sample rate of the demo's plants (Hz): 50x the stick-slip frequency, Nyquist (50 Hz) above
 #: the filter's 31.8 Hz cut-off, a tenth of the 1 kHz messages (the benchmarks measure 1 kHz)
 DEMO_RATE = 100.0
+#: the closed loop of the demo: the law, its set-point (rad/s: open loop at its voltage,
+#: 2.9 V, sticks and slips on the torsional rig), plant time (s) and rate (Hz);
+#: the last LOOP_WINDOW s are judged
+LOOP_CONFIG, LOOP_LAW, LOOP_SETPOINT, LOOP_DURATION, LOOP_RATE = (
+    "torsional", "soft_torque", 5.0, 60.0, 1000.0)
+LOOP_WINDOW = 10.0
 #: thesis values (section 4.3.1), used if the diagram cannot be computed
 THESIS_C, THESIS_E = 1.6865, 3.835
 
@@ -127,6 +137,15 @@ def _parser() -> argparse.ArgumentParser:
                    help="configs whose full diagram is computed (the full model's takes "
                    "over 20 min here; the others get the fallback overlay)")
     p.add_argument("--no-bag", action="store_true", help="do not record bags")
+    loop = p.add_argument_group("closed loop (drill_rig.demo_loop)")
+    loop.add_argument("--no-closed-loop", action="store_true", help="skip the closed loop")
+    loop.add_argument("--loop-law", default=LOOP_LAW, help=f"control law (default {LOOP_LAW})")
+    loop.add_argument("--loop-setpoint", type=float, default=LOOP_SETPOINT,
+                      help="lower-disc speed set-point, rad/s")
+    loop.add_argument("--loop-duration", type=float, default=LOOP_DURATION,
+                      help="s of plant time of each loop")
+    loop.add_argument("--loop-rate", type=float, default=LOOP_RATE, help="plant rate, Hz "
+                      "(the controller answers every sample)")
     return p
 
 
@@ -221,7 +240,7 @@ def run_config(config: str, args, out: Path, diagram_future, log) -> dict:
             "sim_time": max(p.duration for p in plans)}
 
 
-def _summary(results: list[dict], out: Path, wall: float) -> str:
+def _summary(results: list[dict], out: Path, wall: float, loop: dict | None = None) -> str:
     lines = [f"drill-rig demo: bifurcation experiment in simulated time ({wall:.0f} s wall)",
              ""]
     for res in results:
@@ -252,6 +271,11 @@ def _summary(results: list[dict], out: Path, wall: float) -> str:
         if res["bag"]:
             lines.append(f"   bags:  {res['bag']}/up, {res['bag']}/down")
         lines.append("")
+    if loop is not None:
+        from drill_rig.demo_loop import summary_lines
+
+        lines += summary_lines(loop, LOOP_WINDOW)
+        lines += [f"   plot:  {out / 'closed_loop.png'}", ""]
     lines.append(f"everything is in {out.resolve()}")
     return "\n".join(lines)
 
@@ -268,6 +292,19 @@ def main(argv=None) -> int:
         parse_perturbations(args.perturb)
         if not (math.isfinite(args.rate) and args.rate > 0):
             raise SweepError(f"--rate {args.rate!r}: must be a positive number of Hz")
+        from drill_sim.control.laws import controller_names
+
+        if args.loop_law not in controller_names():
+            raise SweepError(f"--loop-law {args.loop_law!r}: unknown control law (known: "
+                             f"{', '.join(controller_names())})")
+        for name in ("loop_setpoint", "loop_duration", "loop_rate"):
+            v = getattr(args, name)
+            if not (math.isfinite(v) and v > 0):
+                raise SweepError(f"--{name.replace('_', '-')} {v!r}: must be a positive "
+                                 "number")
+        if args.loop_duration <= LOOP_WINDOW:
+            raise SweepError(f"--loop-duration {args.loop_duration!r}: must be longer than "
+                             f"the {LOOP_WINDOW:g} s judged at its end")
     except SweepError as exc:
         print(f"drill-rig: error: demo: {exc}", file=sys.stderr)
         return 2
@@ -287,16 +324,23 @@ def main(argv=None) -> int:
         wanted = args.diagram_configs.split(",")
         futures = {c: pool.submit(_diagram, c) for c in configs if c in wanted}
     results = []
+    loop = None
     try:
         for config in configs:
             results.append(run_config(config, args, out, futures.get(config), log))
+        if not args.no_closed_loop:
+            from drill_rig.demo_loop import plot_loops, run_loop_demo
+
+            loop = run_loop_demo(LOOP_CONFIG, args.loop_law, args.loop_setpoint,
+                                 args.loop_duration, args.loop_rate, log)
+            plot_loops(loop, out / "closed_loop.png", LOOP_WINDOW)
     except Exception as exc:  # noqa: BLE001 - one line for the user, the bags stay
         print(f"drill-rig: error: demo: {exc}", file=sys.stderr)
         return 1
     finally:
         if pool is not None:
             pool.shutdown(wait=False, cancel_futures=True)
-    text = _summary(results, out, time.monotonic() - t_start)
+    text = _summary(results, out, time.monotonic() - t_start, loop)
     (out / "summary.txt").write_text(text + "\n")
     print(text)
     return 0

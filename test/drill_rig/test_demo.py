@@ -35,7 +35,8 @@ def test_short_demo_classes_match_the_model(tmp_path, run_bounded):
            "MPLBACKEND": "Agg"}
     cmd = [sys.executable, "-m", "drill_rig.demo", "--output", str(tmp_path),
            "--voltages", "0.1,3,5", "--first-settle", "5", "--settle", "6", "--record", "15",
-           "--record-low", "6", "--no-diagram", "--configs", "torsional"]
+           "--record-low", "6", "--no-diagram", "--configs", "torsional",
+           "--no-closed-loop"]
     rc, text = run_bounded(cmd, env, 300)
     assert rc == 0, text[-3000:]
     got = {(r.direction, r.voltage): r.cls for r in read_results_csv(tmp_path / "torsional.csv")}
