@@ -48,7 +48,7 @@ def test_the_example_controller_answers_every_sample_with_its_stamp():
     from drill_rig import interface
     from drill_rig.processes import node_env
 
-    dom = domain_id(41)
+    dom = domain_id(7)
     probe = Probe(dom)
     proc = subprocess.Popen([sys.executable, str(EXAMPLE), "--ros-args", "-p",
                              "setpoint:=8.0"], env=node_env(domain_id=dom),

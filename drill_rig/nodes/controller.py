@@ -132,7 +132,7 @@ class Controller(Node):
         self.n_resets = 0
         self._last = None                             # (ns, theta_u, theta_l) of the last sample
         self._in = cdr.template(interface.JOINT_STATES)
-        self._out = cdr.joint_state_template((interface.JOINTS[0],), 0, 0, 1)
+        self._out = cdr.template(interface.JOINT_COMMANDS)
         fields = self._out.dtype.fields
         self._out_buf = bytearray(self._out.bytes)
         self._out_offsets = (fields["sec"][1], fields["nanosec"][1], fields["effort"][1])
@@ -199,8 +199,8 @@ class Controller(Node):
     def on_sample(self, data: bytes) -> None:
         """One serialized joint_states sample: answer it if k % N == 0."""
         fixed = self._in.decode_fixed(data)
-        if fixed is not None:
-            sec, nanosec, theta_u, theta_l = fixed
+        if fixed is not None:                  # the plant's layout: angles, then efforts
+            sec, nanosec, theta_u, theta_l = fixed[:4]
         else:
             try:
                 head, names, position, _, _ = cdr.decode_joint_state(data)
@@ -341,9 +341,16 @@ def main(argv=None) -> int:
         law = overrides.get("controller", DEFAULT_LAW)
         controller_class(law)
         if args.setpoint is not None:
-            overrides[tunable_name(law, "setpoint")] = args.setpoint
+            overrides[tunable_name(law, "setpoint")] = float(args.setpoint)
     except (ParameterError, InputError) as exc:
         return error_exit(exc)
+    # the options win over a parameter file (config/controllers.yaml names a default law):
+    # in ROS the last assignment of a name wins, so they go last, as -p
+    extra = [item for name, value in overrides.items()
+             for item in ("-p", f"{name}:={value!r}" if isinstance(value, float)
+                          else f"{name}:={value}")]
+    if extra:
+        ros_args = (ros_args or ["--ros-args"]) + extra
     return run_node(lambda: Controller(overrides), "drill_rig_controller", ros_args,
                     executor="events")
 

@@ -130,7 +130,7 @@ def test_up_with_a_controller_starts_it_with_its_parameters_and_stops_everything
     from rcl_interfaces.srv import GetParameters
     from sensor_msgs.msg import JointState
 
-    domain = domain_id(35)
+    domain = domain_id(8)
     up = Up(["--config", "torsional", "--controller", "pi_speed",
              "--controller-param", "pi_speed.setpoint:=3.0",
              "--filter-param", "velocity_cutoff:=150.0",

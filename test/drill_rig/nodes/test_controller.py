@@ -31,7 +31,7 @@ def _samples(n: int, t0: float = 0.0, rate: float = 1000.0):
     ql = np.round((1.5 * t ** 2) / count) * count
     sec, nsec = cdr.stamps(t)
     datas = cdr.template(interface.JOINT_STATES).encode(
-        sec=sec, nanosec=nsec, position=np.column_stack((qu, ql)))
+        sec=sec, nanosec=nsec, position=np.column_stack((qu, ql)), effort=np.zeros((n, 2)))
     return t, qu, ql, datas
 
 
@@ -99,7 +99,7 @@ def test_parameters_change_at_run_time_and_bad_values_are_refused_naming_them(no
     assert set_one("pi_speed.setpoint", 4.0).successful
     assert c.law.setpoint == 4.0
     assert set_one("pi_speed.kp", 3).successful and c.law.kp == 3.0   # an integer is a gain
-    for name, value, text in [("pi_speed.kp", -1.0, "-1.0"),
+    for name, value, text in [("pi_speed.kp", 5000.0, "5000.0"),
                               ("pi_speed.setpoint", "fast", "'fast'"),
                               ("pi_speed.ki", float("nan"), "nan"),
                               ("controller", "bang_bang", "'bang_bang'"),
@@ -127,7 +127,7 @@ def test_every_tunable_of_every_law_is_a_nested_parameter(node):
 
 
 def test_the_law_is_reset_when_the_plant_restarts_or_returns_to_rest(node):
-    c, out = node(**{"pi_speed.setpoint": 5.0})
+    c, out = node(**{"pi_speed.setpoint": 5.0, "pi_speed.ramp": 0.0})
     _, _, _, datas = _samples(200)
     for data in datas:
         c.on_sample(data)
@@ -135,7 +135,7 @@ def test_the_law_is_reset_when_the_plant_restarts_or_returns_to_rest(node):
     c.on_sample(datas[50])                            # stamps went back: a new plant
     assert c.n_resets == 1
     rest = cdr.template(interface.JOINT_STATES).encode(
-        sec=[1], nanosec=[0], position=np.zeros((1, 2)))[0]
+        sec=[1], nanosec=[0], position=np.zeros((1, 2)), effort=np.zeros((1, 2)))[0]
     c.on_sample(rest)                                 # at rest after moving: a plant reset
     assert c.n_resets == 2
     assert c.law.integral == pytest.approx(5.0 * 1e-3)  # one step since the reset
@@ -145,7 +145,7 @@ def test_the_node_in_its_own_process_answers_over_dds_with_parameters_and_setpoi
     from rclpy.serialization import deserialize_message
     from sensor_msgs.msg import JointState
 
-    dom = domain_id(40)
+    dom = domain_id(5)
     probe = Probe(dom)
     t, qu, ql, datas = _samples(300)
     msgs = [deserialize_message(d, JointState) for d in datas]
@@ -186,3 +186,61 @@ def test_the_node_in_its_own_process_answers_over_dds_with_parameters_and_setpoi
             assert ctl.stop() == 0
     finally:
         probe.close()
+
+
+#: plant s from rest to 5 rad/s: the transient is over after about 10 s (soft_torque)
+#: and 18 s (pi_speed: it ramps the set-point at 1 rad/s^2)
+LOOP_SECONDS = {"soft_torque": 12.0, "pi_speed": 20.0}
+LOOP_WINDOW = 2.0       # judged at the end
+
+
+def _in_process(law_name: str, n_ticks: int, **values):
+    from drill_sim.control.closed_loop import run_closed_loop
+    from drill_sim.model.parameters import load_parameters
+    from drill_sim.rig.plant import RigPlant
+
+    params = load_parameters("torsional")
+    law = make_controller(law_name, 0.001, params.voltage_limit, **values)
+    return run_closed_loop(RigPlant(params, rate=1000.0), law, n_ticks=n_ticks)
+
+
+def _lockstep_run(dom: int, law: str, n_ticks: int, controller_args=(), ros_args=()):
+    """A plant (lock-step, simulated time) and a controller node with ``law`` in their
+    own processes; the first ``n_ticks`` samples of joint_states (stamp ns, angles,
+    applied voltage)."""
+    from sensor_msgs.msg import JointState
+
+    probe = Probe(dom)
+    try:
+        box = probe.sub(interface.JOINT_STATES, JointState)
+        with ProcessGroup(domain_id=dom) as group:
+            group.start("controller", ["--controller", law, *controller_args],
+                        ros_args=["-p", "use_sim_time:=true", *ros_args]).wait_ready(WAIT)
+            plant = group.start("plant", ["--config", "torsional", "--sim-time"], ros_args=[
+                "-p", "lockstep:=true", "-p", f"wait_for_subscribers:={interface.JOINT_STATES}:2"])
+            plant.wait_ready(WAIT)
+            probe.spin_until(lambda: len(box) >= n_ticks, 30 * n_ticks / 1000 + WAIT,
+                             f"{n_ticks} lock-step samples")
+            codes = group.stop_all()
+        rows = cdr.template(interface.JOINT_STATES).decode_block(box[:n_ticks])
+    finally:
+        probe.close()
+    assert codes == {"controller": 0, "plant": 0}
+    return rows
+
+
+@pytest.mark.parametrize("law", controller_names())
+def test_each_law_over_ros_in_lockstep_is_the_in_process_loop_and_suppresses_stick_slip(law):
+    """From rest to 5 rad/s on the torsional rig: the lock-step samples equal the
+    in-process closed loop bit for bit (angles and the voltage of every tick), and in
+    the last seconds the lower disc neither sticks nor leaves 5 rad/s +- 2 %."""
+    n = int(LOOP_SECONDS.get(law, 20.0) * 1000)
+    rows = _lockstep_run(domain_id(6), law, n, ["--setpoint", "5.0"])
+    ref = _in_process(law, n, setpoint=5.0)
+    t = (rows["sec"].astype(np.int64) * 10**9 + rows["nanosec"]) * 1e-9
+    assert np.allclose(t, ref.t, rtol=0, atol=1e-9)
+    assert np.array_equal(rows["position"][:, 0], ref.theta_u)
+    assert np.array_equal(rows["position"][:, 1], ref.theta_l)
+    assert np.array_equal(rows["effort"][:, 0], ref.voltage)
+    verdict = ref.assess(window=LOOP_WINDOW, setpoint=5.0)
+    assert verdict.suppressed, verdict.summary()
