@@ -60,3 +60,20 @@ def test_short_demo_classes_match_the_model(tmp_path, run_bounded):
             if ev["event"] == "record_start":
                 k = int(np.searchsorted(rec.t, ev["t"]))
                 assert rec.u[k] == ev["voltage"], (ns, ev, rec.t[k], rec.u[k])
+
+
+def test_the_closed_loop_of_the_demo_suppresses_the_stick_slip_of_the_open_loop(tmp_path):
+    """The open loop at the set-point's steady-rotation voltage sticks and slips; the
+    controller node, lock-step with its plant, holds 5 rad/s +- 2 %; the plot is drawn."""
+    from drill_rig.demo_loop import plot_loops, run_loop_demo
+
+    res = run_loop_demo("torsional", "soft_torque", 5.0, 12.0, 1000.0, lambda text: None,
+                        domain=(int(DOMAIN) - 18 + 9) % 233)
+    assert res["u_open"] == pytest.approx(2.904, abs=0.01)
+    open_ = res["traces"]["/open"].verdict(5.0, window=8.0)
+    closed = res["traces"]["/closed"].verdict(5.0, window=2.0)
+    assert open_["sticks"] >= 1 and not open_["suppressed"]
+    assert closed["suppressed"] and closed["sticks"] == 0, closed
+    assert res["traces"]["/closed"].t.size == 12_000
+    plot_loops(res, tmp_path / "closed_loop.png", 2.0)
+    assert (tmp_path / "closed_loop.png").stat().st_size > 10_000
