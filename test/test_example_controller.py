@@ -86,3 +86,51 @@ def test_the_example_controller_answers_every_sample_with_its_stamp():
             proc.kill()
             proc.wait(5)
     assert proc.returncode == 0, proc.stdout.read()
+
+
+def test_the_example_drives_the_plant_in_lockstep_every_answer_at_the_next_tick():
+    """As the README says to run it: the plant in lock-step waits for the example's
+    answer to every sample, and applies it from the next tick on."""
+    pytest.importorskip("rclpy")
+    from ros_harness import Probe, domain_id
+    from sensor_msgs.msg import JointState
+
+    from drill_rig import interface
+    from drill_rig.processes import ProcessGroup, node_env
+    from drill_rig.transport import cdr
+
+    dom = domain_id(9)
+    n = 2000
+    probe = Probe(dom)
+    proc = subprocess.Popen([sys.executable, str(EXAMPLE), "--ros-args", "-p",
+                             "setpoint:=5.0", "-p", "use_sim_time:=true"],
+                            env=node_env(domain_id=dom), stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True, start_new_session=True)
+    try:
+        states = probe.sub(interface.JOINT_STATES, JointState)
+        answers = probe.sub(interface.JOINT_COMMANDS, JointState)
+        with ProcessGroup(domain_id=dom) as group:
+            group.start("plant", ["--config", "torsional", "--sim-time"], ros_args=[
+                "-p", "lockstep:=true",
+                "-p", f"wait_for_subscribers:={interface.JOINT_STATES}:2"]).wait_ready(WAIT)
+            probe.spin_until(lambda: len(states) > n and len(answers) >= n, WAIT + 30 * n / 1000,
+                             f"{n} lock-step samples and answers")
+            assert group.stop_all() == {"plant": 0}
+        rows = cdr.template(interface.JOINT_STATES).decode_block(states[:n + 1])
+        sent = {(a.header.stamp.sec, a.header.stamp.nanosec): a.effort[0]
+                for a in probe.msgs(interface.JOINT_COMMANDS)}
+    finally:
+        probe.close()
+        proc.send_signal(2)
+        try:
+            proc.wait(10)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait(5)
+    stamps = list(zip(rows["sec"].tolist(), rows["nanosec"].tolist()))
+    assert all(s in sent for s in stamps[:n])                  # every sample answered
+    applied = rows["effort"][1:, 0]                            # the voltage of tick k+1
+    limit = 5.0
+    want = np.clip([sent[s] for s in stamps[:n]], -limit, limit)
+    assert np.array_equal(applied, want)
+    assert applied.max() == 5.0                                # it starts saturated
