@@ -1,6 +1,6 @@
 """Closed loop over topics: lock-step throughput and real-time latency of the controller node.
 
-    .venv/bin/python bench/bench_closed_loop.py [--law soft_torque] [--duration 15]
+    .venv/bin/python bench/bench_closed_loop.py [--law soft_torque] [--duration 10]
                                                 [--setpoint 5] [--config torsional]
 
 Three runs, each a plant and a ``controller`` node (drill_rig.nodes.controller) in their
@@ -178,7 +178,7 @@ def main(argv=None) -> int:
     p.add_argument("--law", default="soft_torque")
     p.add_argument("--setpoint", type=float, default=5.0)
     p.add_argument("--config", default="torsional")
-    p.add_argument("--duration", type=float, default=15.0, help="timed wall s per run")
+    p.add_argument("--duration", type=float, default=10.0, help="timed wall s per run")
     p.add_argument("--domain", type=int, default=int(os.environ.get("ROS_DOMAIN_ID", 0)) + 7)
     a = p.parse_args(argv)
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
@@ -188,7 +188,7 @@ def main(argv=None) -> int:
     rows = []
     for label, period, lockstep in (("lock-step, 1 kHz control", 0.001, True),
                                     ("lock-step, 100 Hz control", 0.01, True)):
-        base = _in_process(a.config, a.law, a.setpoint, period, 10.0)
+        base = _in_process(a.config, a.law, a.setpoint, period, 5.0)
         got = _run(a.domain, a.config, a.law, a.setpoint, period, lockstep, a.duration)
         rtf = got.get("rtf", float("nan"))
         target = 2.0 if period == 0.001 else 5.0
