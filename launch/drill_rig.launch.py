@@ -2,9 +2,12 @@
 
     ros2 launch drill_rig drill_rig.launch.py config:=full sim_time:=true namespace:=rig2 \
         bag:=/tmp/run1 rate:=1000.0
+    ros2 launch drill_rig drill_rig.launch.py controller:=soft_torque lockstep:=true
 
 The same as ``drill-rig up`` (which needs no launch): the recorder (only with ``bag:=DIR``),
-the filter and the plant as separate processes. ``config`` is torsional, full (the
+the filter, the controller (only with ``controller:=NAME``, gains from
+config/controllers.yaml; ``lockstep:=true`` runs the plant lock-step with it) and the
+plant as separate processes. ``config`` is torsional, full (the
 shipped files in share/drill_rig/config) or the path of a YAML in the ROS 2 parameter
 layout. This file cannot be run on machines without the launch packages (e.g. the
 PyPI-wheel installs drill-rig is developed on); ``drill-rig up`` is tested instead.
@@ -32,6 +35,9 @@ def _nodes(context):
     namespace = LaunchConfiguration("namespace").perform(context).strip("/")
     bag = LaunchConfiguration("bag").perform(context)
     rate = LaunchConfiguration("rate").perform(context)
+    controller = LaunchConfiguration("controller").perform(context)
+    lockstep = LaunchConfiguration("lockstep").perform(context).lower() in ("true", "1")
+    sim_time = sim_time or lockstep
 
     nodes = []
     if bag:
@@ -45,11 +51,19 @@ def _nodes(context):
     nodes.append(Node(package="drill_rig", executable="filter", name="filter",
                       namespace=namespace, parameters=[{"use_sim_time": sim_time}],
                       output="screen"))
+    if controller:
+        share = get_package_share_directory("drill_rig")
+        nodes.append(Node(package="drill_rig", executable="controller", name="controller",
+                          namespace=namespace,
+                          arguments=["--controller", controller, "--rate", rate],
+                          parameters=[os.path.join(share, "config", "controllers.yaml"),
+                                      {"use_sim_time": sim_time}], output="screen"))
     plant_args = ["--config", config, "--rate", rate]
     if sim_time:
         plant_args.append("--sim-time")
     nodes.append(Node(package="drill_rig", executable="plant", name="plant",
-                      namespace=namespace, arguments=plant_args, output="screen"))
+                      namespace=namespace, arguments=plant_args, output="screen",
+                      parameters=[{"lockstep": lockstep}]))
     return nodes
 
 
@@ -65,5 +79,9 @@ def generate_launch_description():
                               description="record into this new bag folder"),
         DeclareLaunchArgument("rate", default_value="1000.0",
                               description="sample rate of the plant, Hz"),
+        DeclareLaunchArgument("controller", default_value="",
+                              description="also run the controller node with this law"),
+        DeclareLaunchArgument("lockstep", default_value="false",
+                              description="simulated time, lock-step with the controller"),
         OpaqueFunction(function=_nodes),
     ])
