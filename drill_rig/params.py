@@ -20,6 +20,7 @@ config of ``--config FILE`` (a path, or a bare name ``torsional``/``full``).
 from __future__ import annotations
 
 import argparse
+import array
 import math
 import sys
 from collections.abc import Mapping, Sequence
@@ -53,8 +54,10 @@ def rig_descriptor(name: str):
     info = PARAMETERS[name]
     d = ParameterDescriptor(name=name, description=info.description)
     if info.kind == "list":
-        # an empty list has no element type in ROS: accept any array, drill_sim checks it
-        d.dynamic_typing = True
+        # a double array (also when empty: see declare_rig_parameters); the integer and
+        # empty arrays the command line and parameter files give are converted
+        # (as_declared_type)
+        d.type = ParameterType.PARAMETER_DOUBLE_ARRAY
         d.additional_constraints = "list of numbers"
     elif info.kind == "choice":
         d.type = ParameterType.PARAMETER_STRING
@@ -73,6 +76,45 @@ def rig_descriptor(name: str):
                                                          step=0.0)]
             d.additional_constraints = info.bound
     return d
+
+
+def as_declared_type(param, declared: int):
+    """``param`` (an rclpy Parameter) converted to the ROS type ``declared`` where the
+    ``ros2`` tools and parameter files give another type for a value the node accepts:
+    an integer for a double (``-p J_u:=1``, ``ros2 param set /plant J_u 1``), an integer
+    array for a double array (``[1, 2]``), an empty array of any type for an empty double
+    array (``[]``: rcl's YAML parser has no type for it and gives NOT_SET, ``ros2 param
+    set`` a bool array). Anything else is returned as it is (the type check refuses it
+    with ROS's own message)."""
+    from rclpy.parameter import Parameter
+
+    t, value = param.type_, param.value
+    if declared == Parameter.Type.DOUBLE.value and t == Parameter.Type.INTEGER:
+        return Parameter(param.name, Parameter.Type.DOUBLE, float(value))
+    if declared == Parameter.Type.DOUBLE_ARRAY.value and t != Parameter.Type.DOUBLE_ARRAY:
+        if t == Parameter.Type.NOT_SET or (t.name.endswith("_ARRAY") and len(value) == 0):
+            return Parameter(param.name, Parameter.Type.DOUBLE_ARRAY, [])
+        if t == Parameter.Type.INTEGER_ARRAY:
+            return Parameter(param.name, Parameter.Type.DOUBLE_ARRAY,
+                             [float(v) for v in value])
+    return param
+
+
+def _coerce_override(node, name: str, declared: int) -> None:
+    """The start-up value (``-p``, ``--params-file``) of ``name`` as_declared_type."""
+    overrides = node._parameter_overrides
+    if name in overrides:
+        overrides[name] = as_declared_type(overrides[name], declared)
+
+
+def accept_cli_types(node) -> None:
+    """Convert, before rclpy's type check, what ``ros2 param set``/``load`` send for a
+    declared parameter (:func:`as_declared_type`); call after declaring."""
+    def convert(parameters):
+        return [as_declared_type(p, node.describe_parameter(p.name).type)
+                if node.has_parameter(p.name) else p for p in parameters]
+
+    node.add_pre_set_parameters_callback(convert)
 
 
 def ros_value(name: str, value: Any) -> Any:
@@ -98,11 +140,29 @@ def declare_rig_parameters(node, params: RigParameters) -> None:
     """Declare every RigParameters field on ``node`` with ``params`` as defaults.
 
     Overrides given on the command line (``-p``, ``--params-file``) win over the
-    defaults, as for every ROS parameter; read the result with :func:`read_rig_parameters`.
+    defaults, as for every ROS parameter, converted as :func:`as_declared_type` does;
+    read the result with :func:`read_rig_parameters`. The list parameters are declared
+    as double arrays, also when empty (rclpy would type an empty default as a byte
+    array: ``ros2 param get`` said "Byte values are: []").
     """
+    from rclpy.parameter import Parameter
+
     for name in PARAMETER_NAMES:
-        node.declare_parameter(name, ros_value(name, getattr(params, name)),
-                               rig_descriptor(name))
+        d = rig_descriptor(name)
+        _coerce_override(node, name, d.type)
+        if PARAMETERS[name].kind != "list":
+            node.declare_parameter(name, ros_value(name, getattr(params, name)), d)
+            continue
+        override = node._parameter_overrides.get(name)
+        value = (override.value if override is not None
+                 else ros_value(name, getattr(params, name)))
+        node.declare_parameter(name, Parameter.Type.DOUBLE_ARRAY, d, ignore_override=True)
+        if isinstance(value, (list, tuple, array.array)) and all(
+                isinstance(v, float) for v in value):
+            node.set_parameters([Parameter(name, Parameter.Type.DOUBLE_ARRAY, list(value))])
+        else:       # a string or a mixed list: drill_sim's message names it
+            raise ParameterError(f"parameter {name!r} = {value!r}: expected a list of "
+                                 "numbers")
 
 
 def read_rig_parameters(node, source: str = "plant parameters") -> RigParameters:
@@ -153,6 +213,7 @@ def declare_node_parameters(node, rows: Sequence[NodeParam]) -> None:
             d.type = ParameterType.PARAMETER_STRING
         if row.exclusive_minimum:
             d.additional_constraints = f"> {row.minimum:g}"
+        _coerce_override(node, row.name, d.type)
         node.declare_parameter(row.name, row.default, d)
 
 
@@ -213,6 +274,7 @@ def declare_own_parameters(node, rows: Sequence[NodeParam], overrides: Mapping[s
     ``ignore``), and return the values as read and checked."""
     rows = [replace(r, default=overrides.get(r.name, r.default)) for r in rows]
     declare_node_parameters(node, rows)
+    accept_cli_types(node)
     unknown = [n for n in unknown_overrides(node, known) if n not in ignore]
     if unknown:
         raise ParameterError(f"unknown parameter {unknown[0]!r} (known: {', '.join(known)})")
@@ -239,6 +301,7 @@ def parse_node_args(parser: argparse.ArgumentParser,
 
 __all__ = ["rig_descriptor", "declare_rig_parameters", "declare_own_parameters",
            "read_rig_parameters", "rig_changes", "NodeParam", "declare_node_parameters",
-           "check_node_value", "read_node_parameters", "unknown_overrides", "split_ros_args",
+           "check_node_value", "read_node_parameters", "as_declared_type",
+           "accept_cli_types", "unknown_overrides", "split_ros_args",
            "parse_node_args",
            "ros_value", "from_ros_value", "ParameterError"]

@@ -160,7 +160,14 @@ class PlantNode(Node):
 
     # ------------------------------------------------------------------ wiring
     def _declare_parameters(self, params: RigParameters, overrides: dict) -> dict:
-        """Declare the rig's and the node's parameters; the node's values."""
+        """Declare the rig's and the node's parameters; the node's values. A ``config``
+        given as a ROS parameter (``-p config:=full``, a launch file's
+        ``parameters=[{"config": ...}]``, a dump) gives the defaults of the rig
+        parameters, as ``--config`` does; rig parameters given beside it win."""
+        config = self._parameter_overrides.get("config")
+        if config is not None and isinstance(config.value, str) and config.value:
+            params = load_parameters(config.value, ignore=_NODE_ROWS)
+            overrides = {**overrides, "config": config.value}
         declare_rig_parameters(self, params)
         return declare_own_parameters(self, PLANT_PARAMETERS, overrides, _KNOWN,
                                       "plant parameters")
@@ -290,7 +297,7 @@ class PlantNode(Node):
             for name, value in own.items():
                 check_node_value(_NODE_ROWS[name], value, "set_parameters")
                 if name == "config" and value:
-                    load_parameters(value)          # refuse a bad file now, with its message
+                    load_parameters(value, ignore=_NODE_ROWS)  # refuse a bad file now
             new = rig_changes(self.rig.params, rig) if rig else None
         except (ParameterError, InputError) as exc:
             self.get_logger().warning(f"rejected: {exc}")
@@ -323,7 +330,7 @@ class PlantNode(Node):
         """Set every rig parameter from ``config`` (atomically, through the callback)."""
         self._pending_config = None
         try:
-            params = load_parameters(config)
+            params = load_parameters(config, ignore=_NODE_ROWS)
         except ParameterError as exc:
             self.get_logger().error(f"config {config!r}: {exc}")
             return
@@ -388,7 +395,8 @@ def main(argv=None) -> int:
     try:
         overrides = command_line_values(args, _NODE_ROWS, ("real_time_factor", "rate",
                                                            "command_timeout"))
-        params = load_parameters(args.config) if args.config else RigParameters()
+        params = (load_parameters(args.config, ignore=_NODE_ROWS) if args.config
+                  else RigParameters())
     except ParameterError as exc:
         return error_exit(exc)
     if args.sim_time:

@@ -28,7 +28,7 @@ import dataclasses
 import math
 import re
 import sys
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from functools import partial
 from pathlib import Path
@@ -451,9 +451,17 @@ def resolve_config(path_or_name: str | Path) -> Path:
     raise ParameterError(f"config file {str(path_or_name)!r} does not exist")
 
 
-def load_parameters(path: str | Path, overrides: Mapping[str, Any] | None = None) -> RigParameters:
+#: parameters every rclpy node has, which a ``ros2 param dump`` of a node lists beside
+#: its own (``qos_overrides`` as a nested mapping); load_parameters skips them
+ROS_NODE_KEYS = ("use_sim_time", "start_type_description_service", "qos_overrides")
+
+
+def load_parameters(path: str | Path, overrides: Mapping[str, Any] | None = None,
+                    ignore: Sequence[str] = ()) -> RigParameters:
     """Read and validate a ROS 2 parameter YAML, then apply ``overrides``.
 
+    The keys of ROS_NODE_KEYS and ``ignore`` (a node's own parameters: the plant's rate,
+    ...) are skipped, so a ``ros2 param dump`` of the plant loads as its config.
     Raises :class:`ParameterError` (one line, naming file, key and value) for a
     malformed YAML, an unknown key, a wrong type or a non-physical value.
     """
@@ -467,7 +475,8 @@ def load_parameters(path: str | Path, overrides: Mapping[str, Any] | None = None
         doc = yaml.load(text, Loader=_Loader)
     except yaml.YAMLError as exc:
         raise ParameterError(f"{source}: malformed YAML{_yaml_problem(exc)}") from None
-    values = dict(_ros_parameters(doc, source))
+    skip = set(ROS_NODE_KEYS) | set(ignore)
+    values = {k: v for k, v in _ros_parameters(doc, source).items() if k not in skip}
     params = parameters_from_mapping(values, source=source, require=True)
     if overrides:
         merged = params.as_dict()
@@ -489,4 +498,4 @@ def to_yaml(params: RigParameters, node: str = "/**") -> str:
 
 __all__ = ["RigParameters", "ParameterError", "load_parameters", "parameters_from_mapping",
            "parse_override", "to_yaml", "resolve_config", "config_dir", "PARAMETER_NAMES",
-           "PARAMETERS", "ParameterInfo", "REQUIRED", "MODELS"]
+           "PARAMETERS", "ParameterInfo", "REQUIRED", "MODELS", "ROS_NODE_KEYS"]

@@ -38,7 +38,7 @@ def test_every_rig_parameter_has_a_typed_descriptor_with_its_unit():
     assert k_theta.type == ParameterType.PARAMETER_DOUBLE
     assert k_theta.floating_point_range[0].from_value == 0.0
     assert "N m / rad" in k_theta.description
-    assert rig_descriptor("nn_T").dynamic_typing     # an empty list has no ROS type
+    assert rig_descriptor("nn_T").type == ParameterType.PARAMETER_DOUBLE_ARRAY
 
 
 def test_descriptors_are_read_from_the_parameter_metadata():
@@ -178,5 +178,118 @@ def test_setting_config_at_run_time_swaps_in_every_parameter_of_that_file(ros_ar
         assert list(y[[0, 1, 4, 5]]) == list(before) and not y[[2, 3, 6, 7]].any()
         plant.rig.advance(100)
         assert plant.rig.sim.t == pytest.approx(2.1)
+    finally:
+        plant.destroy_node()
+
+
+def ros2_param_dump(node) -> str:
+    """What ``ros2 param dump /plant`` prints for ``node`` (ros2param 0.36's dump verb:
+    every listed parameter, sorted, values as parameter_value_to_python gives them,
+    dotted names nested, ``yaml.dump(default_flow_style=False)``)."""
+    import yaml
+    from rclpy.parameter import parameter_value_to_python
+
+    names = sorted(node.list_parameters([], 0).names)
+    section: dict = {}
+    for name in names:
+        value = parameter_value_to_python(node.get_parameter(name).get_parameter_value())
+        *parents, leaf = name.split(".")
+        box = section
+        for part in parents:
+            box = box.setdefault(part, {})
+        box[leaf] = value
+    return yaml.dump({node.get_fully_qualified_name(): {"ros__parameters": section}},
+                     default_flow_style=False)
+
+
+def _values(node) -> dict:
+    from rclpy.parameter import parameter_value_to_python
+
+    return {name: parameter_value_to_python(node.get_parameter(name).get_parameter_value())
+            for name in node.list_parameters([], 0).names}
+
+
+def test_a_parameter_dump_loads_back_with_params_file(ros_args, tmp_path):
+    """`ros2 param dump` of a tuned plant (empty nn_T/nn_w included: `nn_T: []`) given
+    back with --params-file gives a plant with the same value of every parameter."""
+    from rclpy.parameter import Parameter
+
+    from drill_rig.nodes.plant import PlantNode
+
+    ros_args("-p", "config:=torsional")
+    plant = PlantNode(RigParameters())
+    try:
+        ok = plant.set_parameters([Parameter("T_sl", value=0.31), Parameter("rate", value=500.0),
+                                   Parameter("command_timeout", value=2.5)])
+        assert all(r.successful for r in ok), ok
+        dump = ros2_param_dump(plant)
+        before = _values(plant)
+        params = plant.rig.params
+    finally:
+        plant.destroy_node()
+        import rclpy
+        rclpy.shutdown()
+    assert "    nn_T: []\n" in dump and "    nn_w: []\n" in dump
+    # what an rclcpp node's dump adds: the QoS overrides of its publishers
+    dump += ("    qos_overrides:\n      /parameter_events:\n        publisher:\n"
+             "          depth: 1000\n")
+    path = tmp_path / "plant.yaml"
+    path.write_text(dump)
+    ros_args("--params-file", str(path))
+    again = PlantNode(RigParameters())
+    try:
+        assert _values(again) == before
+        assert again.rig.params == params and again.rig.params.T_sl == 0.31
+        assert again.rig.rate == 500.0 and again.rig.command_timeout == 2.5
+    finally:
+        again.destroy_node()
+    # the same file as the plant's --config (its own and ROS's keys are skipped)
+    from drill_rig.nodes import plant as plant_module
+    assert load_parameters(path, ignore=plant_module._NODE_ROWS) == params
+
+
+def test_the_list_parameters_are_double_arrays_also_when_empty(ros_args):
+    from rclpy.parameter import Parameter
+
+    from drill_rig.nodes.plant import PlantNode
+
+    ros_args("-p", "nn_T:=[1, 2]")
+    plant = PlantNode(load_parameters("torsional"))
+    try:
+        for name in ("nn_T", "nn_w"):
+            assert plant.get_parameter(name).type_ == Parameter.Type.DOUBLE_ARRAY
+            assert plant.describe_parameter(name).type == Parameter.Type.DOUBLE_ARRAY.value
+        assert list(plant.get_parameter("nn_T").value) == [1.0, 2.0]
+        assert list(plant.get_parameter("nn_w").value) == []
+        # what `ros2 param set /plant nn_T "[]"` sends: an empty bool array
+        result = plant.set_parameters([Parameter("nn_T", Parameter.Type.BOOL_ARRAY, [])])[0]
+        assert result.successful, result.reason
+        assert plant.get_parameter("nn_T").type_ == Parameter.Type.DOUBLE_ARRAY
+        assert plant.rig.params.nn_T == ()
+        bad = plant.set_parameters([Parameter("nn_T", value="abc")])[0]
+        assert not bad.successful and "Wrong parameter type" in bad.reason
+    finally:
+        plant.destroy_node()
+
+
+def test_an_integer_is_accepted_for_a_double_parameter(ros_args):
+    """`-p J_u:=1` at start-up and `ros2 param set /plant J_u 2` (an INTEGER parameter
+    value) set the double parameters; a non-number is still refused by type."""
+    from rclpy.parameter import Parameter
+
+    from drill_rig.nodes.plant import PlantNode
+
+    ros_args("-p", "J_u:=1", "-p", "rate:=500")
+    plant = PlantNode(load_parameters("torsional"))
+    try:
+        assert plant.rig.params.J_u == 1.0 and plant.rig.rate == 500.0
+        assert plant.get_parameter("J_u").type_ == Parameter.Type.DOUBLE
+        result = plant.set_parameters([Parameter("J_u", Parameter.Type.INTEGER, 2)])[0]
+        assert result.successful, result.reason
+        assert plant.rig.params.J_u == 2.0
+        assert plant.get_parameter("J_u").value == 2.0
+        assert isinstance(plant.get_parameter("J_u").value, float)
+        bad = plant.set_parameters([Parameter("J_u", value="heavy")])[0]
+        assert not bad.successful and "Wrong parameter type" in bad.reason
     finally:
         plant.destroy_node()
