@@ -22,7 +22,7 @@ import time
 
 from drill_rig.cli import CommandParser
 from drill_rig.params import parse_node_args
-from drill_rig.processes import ProcessError, ProcessGroup, subscriber_gate
+from drill_rig.processes import ProcessError, ProcessGroup, rig_remaps, subscriber_gate
 from drill_rig.runner import error_exit
 from drill_sim.model.parameters import ParameterError, load_parameters
 
@@ -72,7 +72,9 @@ def main(argv=None) -> int:
             return _error(f"--bag: {exc}")
     namespace = args.namespace.strip("/")
     ns = f"/{namespace}" if namespace else None
-    sim_ros = ["-p", "use_sim_time:=true"] if args.sim_time else []
+    # a rig in a namespace has its own /clock and /diagnostics (two rigs side by side)
+    remaps = rig_remaps(namespace)
+    sim_ros = (["-p", "use_sim_time:=true"] if args.sim_time else []) + remaps
 
     plant_args = ["--config", args.config]
     if args.sim_time:
@@ -94,15 +96,14 @@ def main(argv=None) -> int:
         try:
             if args.bag:
                 rec_args = ["--output", args.bag]
-                if namespace:
-                    rec_args += ["--namespace", namespace]
                 if args.sim_time:
                     rec_args.append("--sim-time")
-                group.start("recorder", rec_args).wait_ready(READY_TIMEOUT_S)
+                group.start("recorder", rec_args, namespace=ns, ros_args=remaps).wait_ready(
+                    READY_TIMEOUT_S)
             if not args.no_filter:
                 group.start("filter", namespace=ns, ros_args=sim_ros).wait_ready(
                     READY_TIMEOUT_S)
-            plant_ros = plant_ros_args[1:] if plant_ros_args else []
+            plant_ros = remaps + (plant_ros_args[1:] if plant_ros_args else [])
             gate = subscriber_gate(bool(args.bag), not args.no_filter)
             if args.sim_time and gate:
                 plant_ros = ["-p", f"wait_for_subscribers:={gate}", *plant_ros]

@@ -23,7 +23,6 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
-from drill_rig import interface as itf
 from drill_rig.runner import error_exit
 from drill_sim.experiment.controller import PARAMETERS, check_config, make_plans
 from drill_sim.experiment.sweep import (
@@ -229,27 +228,28 @@ def start_plants(config: str, namespaces, sim_time: bool, bag: str | None = None
                  plant_ros_args=(), experiment: bool = True, true_state: bool = False):
     """Start recorder (with ``bag``: one bag per plant, ``bag/<ns>``), filter and plant
     in each namespace as child processes (drill_rig.processes), waiting for each to be
-    ready. With several plants in simulated time each plant's ``/clock`` is remapped to
-    ``<ns>/clock`` (for its plant, filter and recorder), so the plants' clocks do not mix.
+    ready. With several plants each plant's ``/clock`` and ``/diagnostics`` are remapped
+    to ``<ns>/clock`` and ``<ns>/diagnostics`` (for its plant, filter and recorder:
+    drill_rig.processes.rig_remaps), so the plants' clocks and diagnostics do not mix.
     In simulated time each plant starts its clock once its filter, recorder and (with
     ``experiment``, for run_sweep in this process) the experiment are matched; with a bag
     the plant starts only once the recorder is matched to the filter's outputs.
     ``true_state``: the plants also publish joint_states_true (publish_true_state).
     Returns the ProcessGroup (the caller stops it); on a start-up failure everything
     started so far is stopped and ProcessError raised."""
-    from drill_rig.processes import ProcessGroup, subscriber_gate
+    from drill_rig.processes import ProcessGroup, rig_remaps, subscriber_gate
 
     group = ProcessGroup(echo=echo, domain_id=domain_id)
     if bag is not None:
         Path(bag).mkdir(parents=True, exist_ok=True)
     try:
         for ns in namespaces:
-            clock = ["-r", f"{itf.CLOCK}:={ns}{itf.CLOCK}"] if len(namespaces) > 1 else []
+            clock = rig_remaps(ns) if len(namespaces) > 1 else []   # own clock, diagnostics
             sim_ros = (["-p", "use_sim_time:=true"] if sim_time else []) + clock
             if bag is not None:
-                rec = ["--output", str(Path(bag) / ns.strip("/")), "--namespace", ns.strip("/")]
+                rec = ["--output", str(Path(bag) / ns.strip("/"))]
                 group.start("recorder", rec + (["--sim-time"] if sim_time else []),
-                            ros_args=clock).wait_ready(READY_TIMEOUT_S)
+                            namespace=ns, ros_args=clock).wait_ready(READY_TIMEOUT_S)
             filt = group.start("filter", namespace=ns, ros_args=sim_ros)
             filt.wait_ready(READY_TIMEOUT_S)
             if bag is not None:

@@ -325,6 +325,20 @@ class ProcessGroup:
         self.stop_all()
 
 
+def rig_remaps(namespace: str | None) -> list[str]:
+    """The ``--ros-args`` remaps that give the nodes of a rig in ``namespace`` its own
+    ``/clock`` and ``/diagnostics`` (``-r /clock:=/NS/clock -r
+    /diagnostics:=/NS/diagnostics``; none without a namespace). Every node of the rig
+    gets them (plant, filter, recorder), so two simulated-time plants in two namespaces
+    keep their own time, each rig's time source follows its own plant, and each bag holds
+    its own rig's diagnostics."""
+    ns = (namespace or "").strip("/")
+    if not ns:
+        return []
+    return [arg for topic in (itf.CLOCK, itf.DIAGNOSTICS)
+            for arg in ("-r", f"{topic}:=/{ns}{topic}")]
+
+
 def subscriber_gate(recording: bool, filtering: bool = True,
                     experiment: bool = False) -> str:
     """The plant's wait_for_subscribers for the processes we start beside it: the filter
@@ -343,4 +357,4 @@ def subscriber_gate(recording: bool, filtering: bool = True,
 
 
 __all__ = ["NodeProcess", "ProcessGroup", "ProcessError", "start_node", "node_env",
-           "subscriber_gate", "node_command", "fastdds_profile", "status_monitor"]
+           "subscriber_gate", "rig_remaps", "node_command", "fastdds_profile", "status_monitor"]

@@ -4,66 +4,110 @@
         bag:=/tmp/run1 rate:=1000.0
 
 The same as ``drill-rig up`` (which needs no launch): the recorder (only with ``bag:=DIR``),
-the filter and the plant as separate processes. ``config`` is torsional, full (the
-shipped files in share/drill_rig/config) or the path of a YAML in the ROS 2 parameter
-layout. This file cannot be run on machines without the launch packages (e.g. the
-PyPI-wheel installs drill-rig is developed on); ``drill-rig up`` is tested instead.
+the filter and the plant as separate processes, as ROS nodes take their settings:
+
+* the plant's parameters are ``parameters=[CONFIG_YAML, {rate, sim_time, ...}]``: the
+  config file (``torsional``, ``full``: the shipped files in share/drill_rig/config, or
+  the path of a YAML in the ROS 2 parameter layout, e.g. a ``ros2 param dump`` of a
+  tuned plant), then the launch arguments;
+* every node is pushed into ``namespace`` (``namespace=``, i.e. ``-r __ns:=/NS``), the
+  recorder included, and every node of the rig has ``/clock`` and ``/diagnostics``
+  remapped into it (``/NS/clock``, ``/NS/diagnostics``), so two simulated-time rigs in
+  two namespaces keep their own time and each bag holds its own rig's messages;
+* every node is required: when one exits, the launch shuts down; when it exited with
+  an error (a bad config: the plant exits 2), ``ros2 launch`` ends with a non-zero code.
+
+This file needs the launch packages, which the PyPI-wheel installs drill-rig is developed
+on do not have: test/test_launch_file.py checks it with the launch API where that
+is installed and by reading it otherwise; ``drill-rig up`` is the tested bring-up.
 """
 
 import os
 
 from ament_index_python.packages import get_package_share_directory
-from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument, OpaqueFunction
-from launch.substitutions import LaunchConfiguration
+from launch import LaunchDescription, Substitution
+from launch.actions import DeclareLaunchArgument, Shutdown
+from launch.conditions import IfCondition
+from launch.substitutions import LaunchConfiguration, PythonExpression
+from launch.utilities import perform_substitutions
 from launch_ros.actions import Node
 
+from drill_rig.processes import subscriber_gate
 
-def _config_path(config: str) -> str:
-    if config in ("torsional", "full"):
-        share = get_package_share_directory("drill_rig")
-        return os.path.join(share, "config", f"{config}.yaml")
-    return config
+#: the shipped configs, by name (share/drill_rig/config/<name>.yaml)
+SHIPPED_CONFIGS = ("torsional", "full")
+#: what a rig's nodes see as /clock and /diagnostics: the rig's own, in its namespace
+RIG_REMAPS = [("/clock", "clock"), ("/diagnostics", "diagnostics")]
+#: the plant starts its simulated time once these have matched (drill-rig up's gate),
+#: without and with a recorder
+GATE = {recording: subscriber_gate(recording) for recording in (False, True)}
 
 
-def _nodes(context):
-    config = _config_path(LaunchConfiguration("config").perform(context))
-    sim_time = LaunchConfiguration("sim_time").perform(context).lower() in ("true", "1")
-    namespace = LaunchConfiguration("namespace").perform(context).strip("/")
-    bag = LaunchConfiguration("bag").perform(context)
-    rate = LaunchConfiguration("rate").perform(context)
+class RequiredNodeFailed(RuntimeError):
+    """A node of the rig exited with an error: ``ros2 launch`` reports it and exits 1."""
 
-    nodes = []
-    if bag:
-        recorder_args = ["--output", bag]
-        if namespace:
-            recorder_args += ["--namespace", namespace]
-        if sim_time:
-            recorder_args.append("--sim-time")
-        nodes.append(Node(package="drill_rig", executable="recorder",
-                          arguments=recorder_args, output="screen"))
-    nodes.append(Node(package="drill_rig", executable="filter", name="filter",
-                      namespace=namespace, parameters=[{"use_sim_time": sim_time}],
-                      output="screen"))
-    plant_args = ["--config", config, "--rate", rate]
-    if sim_time:
-        plant_args.append("--sim-time")
-    nodes.append(Node(package="drill_rig", executable="plant", name="plant",
-                      namespace=namespace, arguments=plant_args, output="screen"))
-    return nodes
+
+class ConfigFile(Substitution):
+    """The parameter file of the ``config`` argument: a shipped config by name, else the
+    path as given."""
+
+    def __init__(self, config):
+        super().__init__()
+        self.config = config
+
+    def describe(self) -> str:
+        return f"ConfigFile({self.config.describe()})"
+
+    def perform(self, context) -> str:
+        config = perform_substitutions(context, [self.config])
+        if config in SHIPPED_CONFIGS:
+            share = get_package_share_directory("drill_rig")
+            return os.path.join(share, "config", f"{config}.yaml")
+        return config
+
+
+def required(event, context):
+    """on_exit of every node: the rig does not run without it. An exit with an error
+    raises (launch then shuts everything down and returns 1), a clean exit shuts down."""
+    if event.returncode != 0:
+        raise RequiredNodeFailed(f"{event.process_name} exited with code {event.returncode}")
+    return [Shutdown(reason=f"{event.process_name} exited")]
 
 
 def generate_launch_description():
+    config = LaunchConfiguration("config")
+    sim_time = LaunchConfiguration("sim_time")
+    namespace = LaunchConfiguration("namespace")
+    bag = LaunchConfiguration("bag")
+    recording = PythonExpression(["'", bag, "' != ''"])
+    gate = PythonExpression([f"'{GATE[True]}' if '", bag, f"' else '{GATE[False]}'"])
     return LaunchDescription([
         DeclareLaunchArgument("config", default_value="torsional",
-                              description="torsional, full or a parameter YAML"),
+                              description="torsional, full or a parameter YAML "
+                                          "(e.g. a ros2 param dump of the plant)"),
         DeclareLaunchArgument("sim_time", default_value="false",
-                              description="simulated time: the plant publishes /clock"),
+                              description="simulated time: the plant publishes the rig's "
+                                          "clock, filter and recorder use it"),
         DeclareLaunchArgument("namespace", default_value="",
                               description="namespace of the rig (a second rig: rig2)"),
         DeclareLaunchArgument("bag", default_value="",
                               description="record into this new bag folder"),
         DeclareLaunchArgument("rate", default_value="1000.0",
                               description="sample rate of the plant, Hz"),
-        OpaqueFunction(function=_nodes),
+        DeclareLaunchArgument("real_time_factor", default_value="0.0",
+                              description="simulated time: plant seconds per wall second "
+                                          "(0 = as fast as the subscribers keep up)"),
+        Node(package="drill_rig", executable="recorder", name="recorder",
+             namespace=namespace, arguments=["--output", bag],
+             parameters=[{"use_sim_time": sim_time}], remappings=RIG_REMAPS,
+             condition=IfCondition(recording), on_exit=required, output="screen"),
+        Node(package="drill_rig", executable="filter", name="filter", namespace=namespace,
+             parameters=[{"use_sim_time": sim_time}], remappings=RIG_REMAPS,
+             on_exit=required, output="screen"),
+        Node(package="drill_rig", executable="plant", name="plant", namespace=namespace,
+             parameters=[ConfigFile(config),
+                         {"sim_time": sim_time, "rate": LaunchConfiguration("rate"),
+                          "real_time_factor": LaunchConfiguration("real_time_factor"),
+                          "wait_for_subscribers": gate}],
+             remappings=RIG_REMAPS, on_exit=required, output="screen"),
     ])

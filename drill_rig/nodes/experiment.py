@@ -87,8 +87,8 @@ class PlantLink:
         else:
             self.topic = name(itf.JOINT_STATES_FILTERED)
             node.create_subscription(JointState, self.topic, self._on_joints, qos_s)
-            node.create_subscription(JointState, name(itf.LATERAL_FILTERED),
-                                     self._on_lateral, qos_s)
+            node.create_subscription(itf.topic_class(itf.LATERAL_FILTERED),
+                                     name(itf.LATERAL_FILTERED), self._on_lateral, qos_s)
         self.ctl = SweepController(plan, schedule,
                                    command_subscribers=node.p["command_subscribers"],
                                    links=self._links, thresholds=node.thresholds,
@@ -126,8 +126,8 @@ class PlantLink:
         self._on_joints(msg)
 
     def _on_lateral(self, msg) -> None:
-        if len(msg.position) >= 3:
-            self.ctl.on_radius(_stamp(msg), float(msg.position[2]))
+        """lateral_filtered: r, the radial displacement, in vector.z."""
+        self.ctl.on_radius(_stamp(msg), float(msg.vector.z))
 
     def _bad(self, text: str) -> None:
         warning = self.ctl.bad(text)

@@ -4,8 +4,9 @@
 
 ``joint_states`` (encoder angles) -> ``joint_states_filtered`` (position = the angles,
 velocity = the filtered speeds); ``lateral_displacement`` (LVDT x0, y0) ->
-``lateral_filtered`` (names x0, y0, r). The filtering, the sample grid, gaps and restarts
-are :class:`drill_sim.rig.filter.RigFilter`; this node moves bytes to and from it.
+``lateral_filtered`` (Vector3Stamped: x0, y0, and r in z). The filtering, the sample
+grid, gaps and restarts are :class:`drill_sim.rig.filter.RigFilter`; this node moves
+bytes to and from it.
 
 Every ``flush_period`` wall-clock seconds the node takes what its input readers have
 queued (:class:`drill_rig.transport.raw_reader.RawReader`, no executor callback per
@@ -95,7 +96,7 @@ class FilterNode(Node):
             JointState, interface.JOINT_STATES_FILTERED,
             interface.queue_qos(interface.JOINT_STATES_FILTERED, INPUT_QUEUE_DEPTH))
         self.pub_lateral = self.create_publisher(
-            JointState, interface.LATERAL_FILTERED,
+            interface.topic_class(interface.LATERAL_FILTERED), interface.LATERAL_FILTERED,
             interface.queue_qos(interface.LATERAL_FILTERED, INPUT_QUEUE_DEPTH))
         # serialized bytes straight to the rcl publishers (no rclpy Publisher.publish)
         self._publish_joint = self.pub_joint.handle.publish_raw
@@ -234,7 +235,7 @@ class FilterNode(Node):
             lateral = self.core.take_lateral()
             for data in self._out_lateral.encode(sec=lateral.stamps[:, 0],
                                                  nanosec=lateral.stamps[:, 1],
-                                                 position=lateral.position):
+                                                 vector=lateral.position):
                 self._publish_lateral(data)
 
     # ------------------------------------------------------------------ parameters

@@ -27,7 +27,8 @@ command acts at the plant time it was taken (between two batches of ticks).
 
 Time (:mod:`drill_rig.transport.pacing`): in real-time mode (the default) a wall-clock
 timer advances the plant by the elapsed wall time. In simulated-time mode
-(``sim_time:=true``) the node also publishes ``/clock`` and runs at ``real_time_factor``
+(``sim_time:=true``) the node also publishes ``/clock`` (at most ``clock_hz`` times per
+second of plant and of wall-clock time) and runs at ``real_time_factor``
 times real time, or, with 0 (the default), as fast as its reliable subscribers
 acknowledge and its followers (``pace_topic``) keep up; ``wait_for_subscribers`` holds
 the clock at 0 until named peers have matched (:mod:`drill_rig.transport.gate`).
@@ -72,7 +73,7 @@ from drill_rig.transport.acks import wait_for_acks
 from drill_rig.transport.fastdds import use_profile
 from drill_rig.transport.gate import START_WAIT_S, StartGate, parse_subscriber_gate
 from drill_rig.transport.pacing import Followers, TickSchedule
-from drill_rig.transport.plant_streams import APPLIED_KEEPALIVE_S, PlantStreams
+from drill_rig.transport.plant_streams import APPLIED_KEEPALIVE_S, CLOCK_HZ, PlantStreams
 from drill_rig.transport.raw_reader import RawReader
 from drill_rig.transport.status import StatusPublisher
 from drill_sim.model.inputs import InputError
@@ -105,6 +106,10 @@ PLANT_PARAMETERS = (
               "follow us (the filter's output, the experiment's progress); the plant stays "
               "at most max_ahead seconds ahead of the last stamp of each once it has one "
               "('' = off)", read_only=True),
+    NodeParam("clock_hz", CLOCK_HZ, "sim-time mode: the most /clock messages per second "
+              "of plant time and per second of wall-clock time (at a high real-time factor "
+              "the clock steps further; tools such as ros2 topic echo keep up with ~100 Hz)",
+              minimum=0.0, exclusive_minimum=True, maximum=10000.0),
     NodeParam("max_ahead", 0.5, "sim-time mode, factor 0: how far (plant s) the plant "
               "may run ahead of pace_topic", minimum=0.0, exclusive_minimum=True),
     NodeParam("config", "", "rig config (torsional|full|FILE); setting it at run time "
@@ -143,6 +148,7 @@ class PlantNode(Node):
         self._pending_config: str | None = None
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self._create_outputs()
+        self.streams.clock_hz = own["clock_hz"]
         self._create_inputs()
         self._create_pacing(own)
         self._timer = self.create_timer(self.schedule.timer_period(self.rig.rate),
@@ -321,6 +327,8 @@ class PlantNode(Node):
                 and self.sim_time:
             self.schedule.set_factor(float(own["real_time_factor"]), self.rig.t)
             self._remake_timer()
+        if "clock_hz" in own:
+            self.streams.clock_hz = own["clock_hz"]
         if "publish_true_state" in own:
             self.publish_true = bool(own["publish_true_state"])
         if own.get("config"):

@@ -1,7 +1,12 @@
 """``drill-rig recorder``: record the rig's topics into a rosbag2 bag (MCAP, rosbags).
 
-    drill-rig recorder --output DIR [--namespace NS] [--split-duration S]
-                       [--topics a,b,...] [--compress] [--sim-time] [--ros-args ...]
+    drill-rig recorder --output DIR [--split-duration S] [--topics a,b,...]
+                       [--compress] [--sim-time] [--ros-args -r __ns:=/NS ...]
+
+The node is named ``recorder``; its namespace is the rig's, given as for every node
+(``-r __ns:=/rig2``, a launch file's ``namespace=``; ``--namespace NS`` is a deprecated
+alias). Remapping ``/clock`` (``-r /clock:=/rig2/clock``) or ``/diagnostics`` for it
+records and follows the rig's own clock and diagnostics (``drill-rig up`` does so).
 
 Reads the serialized messages with :class:`drill_rig.transport.raw_reader.RawReader` (polled, no
 executor callback per message) and writes each poll's batch straight into
@@ -54,6 +59,7 @@ from drill_sim.io import topics as table
 from drill_sim.io.bags import BagError, BagWriter, check_output_folder
 from drill_sim.model.parameters import ParameterError
 
+NODE_NAME = "recorder"
 DEFAULT_SPLIT_DURATION_S = 60.0
 DISCOVERY_PERIOD_S = 0.5     # graph poll for topics of unknown type
 #: after a stop signal, keep writing queued messages until none came for DRAIN_QUIET_S s
@@ -171,8 +177,11 @@ class Recorder:
         # 1 stamped, 2 /clock, 3 /clock followed for the log time but not recorded
         self._takes: list[tuple] = []
         self._pending: list[str] = []
+        # /clock and /diagnostics as remapped for this node (a rig's own clock)
+        self._clock = node.resolve_topic_name(interface.CLOCK)
+        self._diagnostics = node.resolve_topic_name(interface.DIAGNOSTICS)
         resolved = [node.resolve_topic_name(name) for name in topics]
-        if self.sim_time and interface.CLOCK not in resolved:
+        if self.sim_time and self._clock not in resolved:
             self._subscribe_clock_only()
         for name in topics:
             full = node.resolve_topic_name(name)
@@ -196,14 +205,14 @@ class Recorder:
         self.received[topic] = 0
         # /diagnostics is shared by every plant of the domain: with several sim-time plants
         # (own clocks) its stamps are another plant's time, so they never set a log time
-        kind = (2 if topic == interface.CLOCK else
+        kind = (2 if topic == self._clock else
                 1 if (stamped_type(self.writer.store, msgtype)
-                      and topic != interface.DIAGNOSTICS) else 0)
+                      and topic != self._diagnostics) else 0)
         self._reader(topic, msgtype, kind)
 
     def _subscribe_clock_only(self) -> None:
         """Follow /clock for the log time without recording it."""
-        self._reader(interface.CLOCK, table.TOPICS[interface.CLOCK].msgtype, 3)
+        self._reader(self._clock, table.TOPICS[interface.CLOCK].msgtype, 3)
 
     def unmatched(self) -> list[str]:
         """The topics on which the graph shows more publishers than the reader matched
@@ -358,7 +367,7 @@ class RecorderNode(Node):
                  sim_time: bool = False, split_duration: float = DEFAULT_SPLIT_DURATION_S,
                  compress: bool = False) -> None:
         overrides = [Parameter("use_sim_time", value=True)] if sim_time else []
-        super().__init__("drill_rig_recorder", namespace=namespace or None,
+        super().__init__(NODE_NAME, namespace=namespace or None,
                          parameter_overrides=overrides)
         self.output = output
         self.exit_code = 0
@@ -425,7 +434,8 @@ def parser() -> argparse.ArgumentParser:
                 description="Record the rig's topics into a rosbag2 bag (MCAP storage).")
     p.add_argument("--output", "-o", required=True,
                    help="new bag folder (must not exist; its parent must be writable)")
-    p.add_argument("--namespace", default="", help="the rig's namespace, e.g. rig2")
+    p.add_argument("--namespace", default="", help="deprecated: the rig's namespace, e.g. "
+                   "rig2; give it as for every node: --ros-args -r __ns:=/rig2")
     p.add_argument("--split-duration", type=float, default=DEFAULT_SPLIT_DURATION_S,
                    help=f"s of log time per split (default {DEFAULT_SPLIT_DURATION_S:g})")
     p.add_argument("--topics", help="comma-separated topics instead of the default set "
@@ -467,7 +477,7 @@ def main(argv=None) -> int:
 
     # the events executor: the node's parameters and timers between polls, at little
     # Python per event
-    return run_node(make, "drill_rig_recorder", ros_args, executor="events")
+    return run_node(make, NODE_NAME, ros_args, executor="events")
 
 
 if __name__ == "__main__":  # pragma: no cover

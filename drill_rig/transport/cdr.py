@@ -204,11 +204,13 @@ def float64_template() -> Template:
 
 
 #: the byte template of each codec of the topic table (drill_sim.io.topics.Layout.codec)
+#: (the header carries the layout's frame_id, drill_sim.io.topics.FRAMES)
 CODECS = {
     "joint_state": lambda layout: joint_state_template(layout.names, layout.position,
-                                                       layout.velocity),
-    "vector3_stamped": lambda layout: vector3_stamped_template(),
-    "wrench_stamped": lambda layout: wrench_stamped_template(),
+                                                       layout.velocity,
+                                                       frame_id=layout.frame_id),
+    "vector3_stamped": lambda layout: vector3_stamped_template(layout.frame_id),
+    "wrench_stamped": lambda layout: wrench_stamped_template(layout.frame_id),
     "float64": lambda layout: float64_template(),
 }
 

@@ -10,12 +10,16 @@ So a batch of ticks is serialized with numpy into byte templates
 samples). ``applied_voltage`` goes out only when it changes, at least every
 APPLIED_KEEPALIVE_S of plant time and at once to a new subscriber
 (:class:`ChangeKeepAlive`; a zero-order hold of it is the applied voltage of every
-tick), and ``/clock`` at CLOCK_HZ of plant time in simulated-time mode.
+tick), and in simulated-time mode ``/clock`` at most ``clock_hz`` times per second of
+plant time and per second of wall-clock time (default CLOCK_HZ: 100 Hz; at 20 times real
+time the clock then steps 0.2 s of plant time, where a fixed plant-time period gave 2 kHz
+of ``/clock``, more than ``ros2 topic echo`` and other tools keep up with).
 """
 
 from __future__ import annotations
 
 import struct
+import time
 from collections.abc import Callable
 
 import numpy as np
@@ -26,7 +30,9 @@ from drill_rig.transport import cdr
 #: applied_voltage is published when it changes and at least this often (plant s): it is
 #: constant for seconds, and the zero-order hold of the readers keeps every tick's value
 APPLIED_KEEPALIVE_S = 0.1
-CLOCK_HZ = 100.0      # /clock messages per second of plant time in simulated-time mode
+#: /clock messages per second (of plant time and of wall-clock time, at most) in
+#: simulated-time mode, by default (the plant's clock_hz parameter)
+CLOCK_HZ = 100.0
 _CLOCK_CDR = struct.Struct("<4siI")   # rosgraph_msgs/Clock: encapsulation, sec, nanosec
 
 
@@ -65,13 +71,19 @@ class PlantStreams:
 
     ``publishers``: the rclpy publishers by topic (interface.JOINT_STATES,
     LATERAL_DISPLACEMENT, BRAKE_FORCE, TRUE_STATE, APPLIED_VOLTAGE, and CLOCK in
-    simulated-time mode).
+    simulated-time mode); ``clock_hz``: the most /clock messages per second of plant time
+    and per second of wall-clock time (``wall``: the wall clock, s).
     """
 
-    def __init__(self, publishers: dict) -> None:
+    def __init__(self, publishers: dict, clock_hz: float = CLOCK_HZ,
+                 wall: Callable[[], float] = time.monotonic) -> None:
         self.pubs = publishers
         self._clock = publishers.get(interface.CLOCK)
-        self._clock_next = 0.0
+        self.clock_hz = clock_hz
+        self._wall = wall
+        self._clock_next = 0.0          # plant time
+        self._clock_next_wall = -float("inf")
+        self._last_wall: float | None = None    # wall time of the last batch
         self._joint = cdr.template(interface.JOINT_STATES)
         self._lateral = cdr.template(interface.LATERAL_DISPLACEMENT)
         self._brake = cdr.template(interface.BRAKE_FORCE)
@@ -106,15 +118,24 @@ class PlantStreams:
         applied = (dict(zip(ticks, self._applied.encode(data=s.voltage[ticks])))
                    if ticks else {})
         publish_applied = self.pubs[interface.APPLIED_VOLTAGE].handle.publish_raw
+        # the batch's ticks spread over the wall time since the last batch (a batch is
+        # published at once), for the wall-clock cap of /clock
+        now = self._wall()
+        last = now if self._last_wall is None else self._last_wall
+        self._last_wall = now
+        wall_step = (now - last) / len(s)
         for k, t in enumerate(s.t.tolist()):
             for publish_raw, data in streams:
                 publish_raw(data[k])
             if k in applied:                  # after the sensors of its tick
                 publish_applied(applied[k])
             if self._clock is not None and t >= self._clock_next - 1e-12:
-                self._clock.handle.publish_raw(_CLOCK_CDR.pack(
-                    cdr.ENCAPSULATION_LE, int(sec[k]), int(nanosec[k])))
-                self._clock_next = t + 1.0 / CLOCK_HZ
+                wall = last + (k + 1) * wall_step
+                if wall >= self._clock_next_wall - 1e-9:
+                    self._clock.handle.publish_raw(_CLOCK_CDR.pack(
+                        cdr.ENCAPSULATION_LE, int(sec[k]), int(nanosec[k])))
+                    self._clock_next = t + 1.0 / self.clock_hz
+                    self._clock_next_wall = wall + 1.0 / self.clock_hz
 
 
 __all__ = ["APPLIED_KEEPALIVE_S", "CLOCK_HZ", "ChangeKeepAlive", "PlantStreams"]

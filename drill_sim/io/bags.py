@@ -92,11 +92,12 @@ def stamp_seconds(stamp) -> float:
     return stamp.sec + stamp.nanosec * 1e-9
 
 
-def joint_state(store, t_s: float, names, position=(), velocity=(), effort=()):
+def joint_state(store, t_s: float, names, position=(), velocity=(), effort=(),
+                frame_id: str = ""):
     """sensor_msgs/JointState with exact float64 arrays (rosbags needs ndarrays)."""
     f64 = np.float64
     return store.types["sensor_msgs/msg/JointState"](
-        header=_header(store, t_s), name=list(names),
+        header=_header(store, t_s, frame_id), name=list(names),
         position=np.asarray(position, dtype=f64), velocity=np.asarray(velocity, dtype=f64),
         effort=np.asarray(effort, dtype=f64))
 
@@ -105,18 +106,19 @@ def float64(store, value: float):
     return store.types["std_msgs/msg/Float64"](data=float(value))
 
 
-def vector3_stamped(store, t_s: float, x: float, y: float, z: float = 0.0):
+def vector3_stamped(store, t_s: float, x: float, y: float, z: float = 0.0,
+                    frame_id: str = ""):
     vec = store.types["geometry_msgs/msg/Vector3"]
     return store.types["geometry_msgs/msg/Vector3Stamped"](
-        header=_header(store, t_s), vector=vec(x=float(x), y=float(y), z=float(z)))
+        header=_header(store, t_s, frame_id), vector=vec(x=float(x), y=float(y), z=float(z)))
 
 
-def wrench_stamped(store, t_s: float, force_x: float, torque_z: float):
+def wrench_stamped(store, t_s: float, force_x: float, torque_z: float, frame_id: str = ""):
     vec = store.types["geometry_msgs/msg/Vector3"]
     wrench = store.types["geometry_msgs/msg/Wrench"](
         force=vec(x=float(force_x), y=0.0, z=0.0), torque=vec(x=0.0, y=0.0, z=float(torque_z)))
-    return store.types["geometry_msgs/msg/WrenchStamped"](header=_header(store, t_s),
-                                                          wrench=wrench)
+    return store.types["geometry_msgs/msg/WrenchStamped"](
+        header=_header(store, t_s, frame_id), wrench=wrench)
 
 
 def clock(store, t_s: float):
@@ -728,7 +730,8 @@ def _float64_offsets(data, msgtype: str, fields) -> list[int] | None:
         named = {"data": 0}
     elif msgtype in ("geometry_msgs/msg/Vector3Stamped", "geometry_msgs/msg/WrenchStamped"):
         o = _align(_skip_header(data), 8)
-        named = ({"vector.x": o, "vector.y": o + 8} if msgtype.endswith("Vector3Stamped")
+        named = ({"vector.x": o, "vector.y": o + 8, "vector.z": o + 16}
+                 if msgtype.endswith("Vector3Stamped")
                  else {"wrench.force.x": o, "wrench.torque.z": o + 40})
     elif msgtype == "sensor_msgs/msg/JointState":
         o = _align(_skip_header(data), 4)
@@ -852,8 +855,11 @@ def _rig_names(namespace: str) -> dict[str, str]:
             if not row.private}
 
 
-def _record_fields(key: str) -> list[topics.Field]:
-    return [f for f in topics.TOPICS[key].fields if f.record]
+def _record_fields(key: str, msgtype: str | None = None) -> list[topics.Field]:
+    """The record fields of row ``key``, as a bag holding it as ``msgtype`` (default:
+    the row's type; an older one of :attr:`~drill_sim.io.topics.Topic.legacy`) has them."""
+    row = topics.TOPICS[key]
+    return [f for f in row.fields_of(msgtype or row.msgtype) if f.record]
 
 
 def _check_topics(bag: Bag, path, name: dict[str, str]) -> None:
@@ -866,11 +872,11 @@ def _check_topics(bag: Bag, path, name: dict[str, str]) -> None:
     if missing:
         raise BagError(f"bag {str(path)!r}: missing topic(s) {', '.join(missing)}; "
                        f"it has {sorted(bag.topics) or 'no topics'}")
-    expected = {topic: topics.TOPICS[key].msgtype for key, topic in name.items()}
+    expected = {topic: topics.TOPICS[key].msgtypes() for key, topic in name.items()}
     for topic, msgtype in bag.topics.items():
-        if topic in expected and msgtype != expected[topic]:
+        if topic in expected and msgtype not in expected[topic]:
             raise BagError(f"bag {str(path)!r}: topic {topic!r} has type "
-                           f"{msgtype!r}, expected {expected[topic]!r}")
+                           f"{msgtype!r}, expected {' or '.join(map(repr, expected[topic]))}")
 
 
 def _take_messages(bag: Bag, wanted: list[str], js: str, volts: list[str]):
@@ -890,20 +896,21 @@ def _take_messages(bag: Bag, wanted: list[str], js: str, volts: list[str]):
     return raw, after_js
 
 
-def _field_columns(store, key: str, topic: str, datas: list, stamp: bool = True
-                   ) -> np.ndarray:
+def _field_columns(store, key: str, topic: str, datas: list, stamp: bool = True,
+                   msgtype: str | None = None) -> np.ndarray:
     """(n, k) array of the record fields of row ``key`` in the n messages ``datas`` of
-    ``topic``, after the header stamp (s) if ``stamp``; (0, 3) without messages. The
-    joints of a JointState field are looked up in the names of the first message."""
+    ``topic`` (of ``msgtype``, default the row's), after the header stamp (s) if
+    ``stamp``; (0, 3) without messages. The joints of a JointState field are looked up in
+    the names of the first message."""
     if not datas:
         return _NO_MESSAGES
-    row = topics.TOPICS[key]
-    paths = [f.path for f in _record_fields(key)]
+    msgtype = msgtype or topics.TOPICS[key].msgtype
+    paths = [f.path for f in _record_fields(key, msgtype)]
     if any(isinstance(p, tuple) for p in paths):
-        names = store.deserialize_cdr(datas[0], row.msgtype).name
+        names = store.deserialize_cdr(datas[0], msgtype).name
         paths = [(p[0], _joint_index(names, p[1], topic)) if isinstance(p, tuple) else p
                  for p in paths]
-    return _columns(store, row.msgtype, datas, ["stamp", *paths] if stamp else paths, topic)
+    return _columns(store, msgtype, datas, ["stamp", *paths] if stamp else paths, topic)
 
 
 class _TimeBase:
@@ -958,15 +965,18 @@ def _voltage(path, store, base: _TimeBase, raw: dict, after_js: dict, volts: lis
     raise BagError(f"bag {str(path)!r}: topics {volts} have no readable messages")
 
 
-def _held_streams(store, base: _TimeBase, raw: dict, name: dict[str, str]) -> dict:
+def _held_streams(store, base: _TimeBase, raw: dict, name: dict[str, str],
+                  types: dict[str, str]) -> dict:
     """The record fields of the sampled streams at base.t (RigRecord attribute -> array,
-    None where a stream has no messages), NaN where a stream does not cover t."""
+    None where a stream has no messages), NaN where a stream does not cover t. ``types``:
+    the bag's message type of each topic (an old bag may hold a legacy one)."""
     out: dict[str, np.ndarray | None] = {}
     for key in _STREAMS:
         topic = name[key]
-        a = _field_columns(store, key, topic, raw[topic][1])
+        msgtype = types.get(topic)
+        a = _field_columns(store, key, topic, raw[topic][1], msgtype=msgtype)
         gap = _stream_gap(a[:, 0]) if a.size else None
-        for j, f in enumerate(_record_fields(key), start=1):
+        for j, f in enumerate(_record_fields(key, msgtype), start=1):
             out[f.record] = (_hold(a[:, 0], a[:, j], base.t, max_gap=gap) if a.size
                              else None)
     return out
@@ -996,7 +1006,8 @@ def read_record(path, namespace: str = "") -> RigRecord:
     own = {f.record: stamped[base.order, j]
            for j, f in enumerate(_record_fields(_TIME_BASE), start=1)}
     return RigRecord(t=base.t, u=_voltage(path, store, base, raw, after_js, volts), **own,
-                     **_held_streams(store, base, raw, name), notes=tuple(bag.notes))
+                     **_held_streams(store, base, raw, name, bag.topics),
+                     notes=tuple(bag.notes))
 
 
 def read_events(path, namespace: str = "") -> list[dict]:
@@ -1058,6 +1069,8 @@ def write_record(path, record: RigRecord, namespace: str = "",
     u = np.asarray(record.u, dtype=float)
     changes = np.flatnonzero(np.r_[True, u[1:] != u[:-1]])
     next_clock = t[0] if n else 0.0
+    frame = {key: topics.TOPICS[key].layout.frame_id for key in used
+             if topics.TOPICS[key].layout is not None}
     with BagWriter(path, split_duration=split_duration, compress=compress) as bag:
         store = bag.store
         for key in used:
@@ -1070,24 +1083,28 @@ def write_record(path, record: RigRecord, namespace: str = "",
                 bag.write_msg(name[topics.CLOCK], ns, clock(store, tk))
                 next_clock = tk + clock_period
             bag.write_msg(name[topics.JOINT_STATES], ns, joint_state(
-                store, tk, topics.JOINTS, (record.theta_u[k], record.theta_l[k])))
+                store, tk, topics.JOINTS, (record.theta_u[k], record.theta_l[k]),
+                frame_id=frame[topics.JOINT_STATES]))
             if k in change_set:     # after joint_states of the same tick, as the plant
                 bag.write_msg(name[topics.APPLIED_VOLTAGE], ns, float64(store, u[k]))
             if record.x0 is not None:
-                bag.write_msg(name[topics.LATERAL_DISPLACEMENT], ns,
-                              vector3_stamped(store, tk, record.x0[k], record.y0[k]))
+                bag.write_msg(name[topics.LATERAL_DISPLACEMENT], ns, vector3_stamped(
+                    store, tk, record.x0[k], record.y0[k],
+                    frame_id=frame[topics.LATERAL_DISPLACEMENT]))
             if record.brake_force is not None:
                 bag.write_msg(name[topics.BRAKE_FORCE], ns, wrench_stamped(
-                    store, tk, record.brake_force[k], record.brake_force[k] * R_BRAKE))
+                    store, tk, record.brake_force[k], record.brake_force[k] * R_BRAKE,
+                    frame_id=frame[topics.BRAKE_FORCE]))
             if record.omega_l is not None:
                 bag.write_msg(name[topics.JOINT_STATES_FILTERED], ns, joint_state(
                     store, tk, topics.JOINTS, (record.theta_u[k], record.theta_l[k]),
-                    (record.omega_u[k], record.omega_l[k])))
+                    (record.omega_u[k], record.omega_l[k]),
+                    frame_id=frame[topics.JOINT_STATES_FILTERED]))
             if record.r is not None:
                 x0 = record.x0[k] if record.x0 is not None else np.nan
                 y0 = record.y0[k] if record.y0 is not None else np.nan
-                bag.write_msg(name[topics.LATERAL_FILTERED], ns, joint_state(
-                    store, tk, topics.LATERAL_FILTERED_NAMES, (x0, y0, record.r[k])))
+                bag.write_msg(name[topics.LATERAL_FILTERED], ns, vector3_stamped(
+                    store, tk, x0, y0, record.r[k], frame_id=frame[topics.LATERAL_FILTERED]))
         counts = dict(bag.counts)
     return counts
 

@@ -78,12 +78,23 @@ class Field:
 class Layout:
     """A fixed CDR layout: ``codec`` names the byte template of ``drill_rig.transport.cdr``
     ("joint_state", "vector3_stamped", "wrench_stamped", "float64"); a JointState has
-    fixed ``names`` and ``position``/``velocity`` arrays of these lengths."""
+    fixed ``names`` and ``position``/``velocity`` arrays of these lengths; ``frame_id``:
+    the header's frame (one of FRAMES) of a stamped message."""
 
     codec: str
     names: tuple[str, ...] = ()
     position: int = 0
     velocity: int = 0
+    frame_id: str = ""
+
+
+@dataclass(frozen=True)
+class Legacy:
+    """An older message type of a topic that bags recorded before it changed, with the
+    fields the record reads from it (``drill_sim.io.bags`` reads both)."""
+
+    msgtype: str
+    fields: tuple[Field, ...]
 
 
 @dataclass(frozen=True)
@@ -105,6 +116,20 @@ class Topic:
     fields: tuple[Field, ...] = ()
     layout: Layout | None = None
     recorded: bool = False
+    legacy: tuple[Legacy, ...] = ()
+
+    def fields_of(self, msgtype: str) -> tuple[Field, ...]:
+        """The fields of the topic carried as ``msgtype`` (its own, or a legacy type's)."""
+        if msgtype == self.msgtype:
+            return self.fields
+        for old in self.legacy:
+            if old.msgtype == msgtype:
+                return old.fields
+        raise KeyError(f"topic {self.name!r} is never {msgtype!r} (it is {self.msgtype!r})")
+
+    def msgtypes(self) -> tuple[str, ...]:
+        """The message types a bag may hold the topic as (its own first)."""
+        return (self.msgtype, *(old.msgtype for old in self.legacy))
 
     @property
     def private(self) -> bool:
@@ -112,8 +137,18 @@ class Topic:
         return self.name.startswith("~")
 
 
+#: the frames of the stamped topics (header.frame_id): the rig's fixed frame, in which
+#: the encoders measure the disc angles (about its vertical z axis) and the LVDTs the lower
+#: disc's displacement (x, y horizontal); and the brake's frame at the brake pad (x along
+#: the friction force on the lower disc's rim, z the disc axis), in which the brake force
+#: and torque are given
+RIG_BASE = "rig_base"
+BRAKE = "brake"
+FRAMES = (RIG_BASE, BRAKE)
+
 JOINTS = ("upper_disc", "lower_disc")
 LATERAL_JOINTS = ("lateral_x", "lateral_y")
+#: the joint names of lateral_filtered as bags before the Vector3Stamped hold it
 LATERAL_FILTERED_NAMES = ("x0", "y0", "r")
 
 
@@ -152,16 +187,16 @@ TOPICS_TABLE: tuple[Topic, ...] = (
     Topic("joint_states", "sensor_msgs/msg/JointState", SENSOR_QOS, "plant",
           "encoder angles (quantised), names JOINTS",
           _per_joint("position", JOINTS, "rad", "encoder angle", ("theta_u", "theta_l")),
-          Layout("joint_state", JOINTS, position=2), recorded=True),
+          Layout("joint_state", JOINTS, position=2, frame_id=RIG_BASE), recorded=True),
     Topic("lateral_displacement", "geometry_msgs/msg/Vector3Stamped", SENSOR_QOS, "plant",
           "LVDT displacements x0, y0 of the lower disc in the fixed frame",
           (Field("vector.x", "m", "LVDT x0", "x0"), Field("vector.y", "m", "LVDT y0", "y0")),
-          Layout("vector3_stamped"), recorded=True),
+          Layout("vector3_stamped", frame_id=RIG_BASE), recorded=True),
     Topic("brake_force", "geometry_msgs/msg/WrenchStamped", SENSOR_QOS, "plant",
           "what the brake's force sensor reads (thesis section 3.1)",
           (Field("wrench.force.x", "N", "brake friction force at r_brake", "brake_force"),
            Field("wrench.torque.z", "N m", "brake torque T_flb")),
-          Layout("wrench_stamped"), recorded=True),
+          Layout("wrench_stamped", frame_id=BRAKE), recorded=True),
     Topic("joint_states_true", "sensor_msgs/msg/JointState", SENSOR_QOS, "plant",
           "the simulator's true state, names JOINTS + LATERAL_JOINTS (no quantisation or "
           "noise) -- for tests and analysis, not for controllers that should see what the "
@@ -170,7 +205,8 @@ TOPICS_TABLE: tuple[Topic, ...] = (
           + _per_joint("position", LATERAL_JOINTS, "m", "displacement")
           + _per_joint("velocity", JOINTS, "rad/s", "speed")
           + _per_joint("velocity", LATERAL_JOINTS, "m/s", "speed"),
-          Layout("joint_state", JOINTS + LATERAL_JOINTS, position=4, velocity=4),
+          Layout("joint_state", JOINTS + LATERAL_JOINTS, position=4, velocity=4,
+                 frame_id=RIG_BASE),
           recorded=True),
     # --- what the filter publishes -------------------------------------------------
     Topic("joint_states_filtered", "sensor_msgs/msg/JointState", SENSOR_QOS, "filter",
@@ -178,13 +214,21 @@ TOPICS_TABLE: tuple[Topic, ...] = (
           "on the rig, names JOINTS",
           _per_joint("position", JOINTS, "rad", "encoder angle")
           + _per_joint("velocity", JOINTS, "rad/s", "filtered speed", ("omega_u", "omega_l")),
-          Layout("joint_state", JOINTS, position=2, velocity=2), recorded=True),
-    Topic("lateral_filtered", "sensor_msgs/msg/JointState", SENSOR_QOS, "filter",
-          "5 Hz low-passed LVDT readings, names LATERAL_FILTERED_NAMES",
-          (Field(("position", "x0"), "m", "low-passed x0"),
-           Field(("position", "y0"), "m", "low-passed y0"),
-           Field(("position", "r"), "m", "radial displacement sqrt(x0^2 + y0^2)", "r")),
-          Layout("joint_state", LATERAL_FILTERED_NAMES, position=3), recorded=True),
+          Layout("joint_state", JOINTS, position=2, velocity=2, frame_id=RIG_BASE),
+          recorded=True),
+    Topic("lateral_filtered", "geometry_msgs/msg/Vector3Stamped", SENSOR_QOS, "filter",
+          "5 Hz low-passed LVDT readings x0, y0 in the fixed frame, and in z the radial "
+          "displacement r = sqrt(x0^2 + y0^2) of the lower disc (not a vertical "
+          "displacement: the disc moves in the horizontal plane)",
+          (Field("vector.x", "m", "low-passed x0"),
+           Field("vector.y", "m", "low-passed y0"),
+           Field("vector.z", "m", "radial displacement sqrt(x0^2 + y0^2)", "r")),
+          Layout("vector3_stamped", frame_id=RIG_BASE), recorded=True,
+          # bags recorded before: a JointState with names x0, y0, r
+          legacy=(Legacy("sensor_msgs/msg/JointState",
+                         (Field(("position", "x0"), "m", "low-passed x0"),
+                          Field(("position", "y0"), "m", "low-passed y0"),
+                          Field(("position", "r"), "m", "radial displacement", "r"))),)),
     # --- what the experiment publishes ---------------------------------------------
     Topic("experiment_event", "std_msgs/msg/String", EVENT_QOS, "experiment",
           'one JSON object per step event ("step_start", "record_start", "step_end" with '
@@ -256,7 +300,8 @@ RESET = "reset"
 #: std_srvs/SetBool: data=True fixes the x/y constraints, False releases them (fig. 5.22)
 SET_LATERAL_FIXED = "set_lateral_fixed"
 
-__all__ = ["Topic", "QoS", "Field", "Layout", "TOPICS_TABLE", "TOPICS", "find", "qos_of",
+__all__ = ["Topic", "QoS", "Field", "Layout", "Legacy", "RIG_BASE", "BRAKE", "FRAMES",
+           "TOPICS_TABLE", "TOPICS", "find", "qos_of",
            "APPLIED_VOLTAGE", "BRAKE_FORCE", "CLOCK", "COMMAND_QOS", "DEFAULT_QOS",
            "DIAGNOSTICS", "DURABILITIES", "EVENT_QOS", "EXPERIMENT_EVENT",
            "EXPERIMENT_PROGRESS", "HOLD_LOWER", "JOINTS", "JOINT_STATES",

@@ -122,3 +122,78 @@ def test_bad_arguments_are_one_line_errors_with_exit_2(capsys, tmp_path):
         main([])
     assert exit_.value.code == 2
     assert "the following arguments are required: --config" in capsys.readouterr().err
+
+
+def _bag_times(bag_dir):
+    """Per topic of a bag: (log times ns, header stamps ns or clock values ns, status
+    names of a DiagnosticArray)."""
+    from drill_sim.io.bags import open_bag
+
+    bag = open_bag(bag_dir)
+    out: dict[str, tuple[list, list, set]] = {}
+    for topic, t_ns, msg in bag.decoded():
+        logs, stamps, names = out.setdefault(topic, ([], [], set()))
+        logs.append(t_ns)
+        stamp = msg.clock if hasattr(msg, "clock") else getattr(msg, "header", None)
+        stamp = getattr(stamp, "stamp", stamp)
+        stamps.append(None if stamp is None else stamp.sec * 10**9 + stamp.nanosec)
+        names.update(s.name for s in getattr(msg, "status", ()))
+    return out
+
+
+def test_two_sim_time_rigs_in_two_namespaces_keep_their_own_time_and_bags(tmp_path):
+    """`up --namespace rigN --sim-time --bag` twice, the second started when the first
+    is seconds ahead: each rig runs on its own /rigN/clock, each bag holds only its rig's
+    topics (its own clock and diagnostics), every message of the plant is logged at its
+    stamp (the filter's at the plant time it was published) and the clock in each bag
+    never goes back."""
+    from rosgraph_msgs.msg import Clock
+
+    domain = domain_id(35)
+    bags = {ns: tmp_path / ns for ns in ("rigA", "rigB")}
+    ups = {}
+    probe = Probe(domain)
+    try:
+        for ns in bags:
+            probe.sub(f"/{ns}/clock", Clock)
+        ups["rigA"] = Up(["--config", "torsional", "--sim-time", "--real-time-factor", "4",
+                          "--namespace", "rigA", "--rate", "250", "--bag",
+                          str(bags["rigA"])], domain)
+        ups["rigA"].wait_for(r"running recorder", WAIT)
+        probe.spin_until(lambda: len(probe.msgs("/rigA/clock")) > 0
+                         and probe.msgs("/rigA/clock")[-1].clock.sec >= 3, WAIT,
+                         "rigA's clock to reach 3 s")
+        ups["rigB"] = Up(["--config", "torsional", "--sim-time", "--real-time-factor", "4",
+                          "--namespace", "rigB", "--rate", "250", "--bag",
+                          str(bags["rigB"])], domain)
+        ups["rigB"].wait_for(r"running recorder", WAIT)
+        probe.spin_until(lambda: len(probe.msgs("/rigB/clock")) > 0
+                         and probe.msgs("/rigB/clock")[-1].clock.sec >= 2, WAIT,
+                         "rigB's clock to reach 2 s")
+        assert probe.msgs("/rigA/clock")[-1].clock.sec >= 4       # A kept going, ahead
+        codes = {ns: up.stop(signal.SIGINT) for ns, up in ups.items()}
+    finally:
+        probe.close()
+        for up in ups.values():
+            up.stop(signal.SIGKILL)
+    assert codes == {"rigA": 0, "rigB": 0}, {ns: up.text() for ns, up in ups.items()}
+    for ns, bag in bags.items():
+        times = _bag_times(bag)
+        assert f"/{ns}/{interface.JOINT_STATES}" in times
+        assert {f"/{ns}/clock", f"/{ns}/diagnostics"} <= set(times)
+        foreign = [t for t in times if not t.startswith(f"/{ns}/")]
+        assert foreign == [], f"{ns}'s bag holds {foreign}"
+        clock_logs, clock_values, _ = times[f"/{ns}/clock"]
+        assert clock_logs == clock_values            # log time = the simulated time
+        assert all(b >= a for a, b in zip(clock_values, clock_values[1:]))
+        for topic in (interface.JOINT_STATES, interface.LATERAL_DISPLACEMENT,
+                      interface.BRAKE_FORCE):
+            logs, stamps, _ = times[f"/{ns}/{topic}"]
+            assert logs == stamps, f"{ns} {topic}: log times differ from the stamps"
+        # the filter's output: logged at the plant time it was published, after its stamp
+        logs, stamps, _ = times[f"/{ns}/{interface.JOINT_STATES_FILTERED}"]
+        lag = [a - b for a, b in zip(logs, stamps)]
+        assert min(lag) >= 0 and max(lag) < 1e9
+        logs, stamps, names = times[f"/{ns}/diagnostics"]
+        assert names == {f"/{ns}/plant"}
+        assert max(abs(a - b) for a, b in zip(logs, stamps)) < 0.5e9

@@ -88,13 +88,19 @@ def test_serialized_inputs_of_any_layout_give_the_same_velocities_and_lvdt_value
 
 
 def _keep_lateral(f) -> list:
-    """The positions (x0, y0, r) the node publishes on lateral_filtered, kept."""
+    """The (x0, y0, r) the node publishes on lateral_filtered (a Vector3Stamped in the
+    rig's fixed frame, r in z), kept."""
+    from geometry_msgs.msg import Vector3Stamped
     from rclpy.serialization import deserialize_message
-    from sensor_msgs.msg import JointState
 
     lateral: list = []
-    f._publish_lateral = lambda data: lateral.append(
-        list(deserialize_message(data, JointState).position))
+
+    def keep(data):
+        msg = deserialize_message(data, Vector3Stamped)
+        assert msg.header.frame_id == interface.RIG_BASE
+        lateral.append([msg.vector.x, msg.vector.y, msg.vector.z])
+
+    f._publish_lateral = keep
     return lateral
 
 
@@ -216,9 +222,10 @@ def test_over_dds_in_sim_time_the_filtered_signals_are_drill_sims(tmp_path):
         probe = Probe(domain)
         try:
             for topic in (interface.JOINT_STATES, interface.JOINT_STATES_FILTERED,
-                          interface.TRUE_STATE, interface.LATERAL_FILTERED):
+                          interface.TRUE_STATE):
                 probe.sub(topic, JointState)
-            probe.sub(interface.LATERAL_DISPLACEMENT, Vector3Stamped)
+            for topic in (interface.LATERAL_DISPLACEMENT, interface.LATERAL_FILTERED):
+                probe.sub(topic, Vector3Stamped)
             # the filter says on ~/status when its outputs are matched (start_plants
             # waits for it), and logs it for people
             watcher = StatusWatcher(probe.node, ["/filter"])
@@ -249,7 +256,7 @@ def test_over_dds_in_sim_time_the_filtered_signals_are_drill_sims(tmp_path):
             true = {stamp_s(m): m.velocity for m in probe.msgs(interface.TRUE_STATE)}
             lvdt = {stamp_s(m): (m.vector.x, m.vector.y)
                     for m in probe.msgs(interface.LATERAL_DISPLACEMENT)}
-            lateral = np.array([(stamp_s(m), *m.position)
+            lateral = np.array([(stamp_s(m), m.vector.x, m.vector.y, m.vector.z)
                                 for m in probe.msgs(interface.LATERAL_FILTERED)])
         finally:
             probe.close()

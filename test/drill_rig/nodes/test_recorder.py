@@ -283,7 +283,7 @@ def test_the_recorder_says_ready_once_its_readers_matched_and_stopping_when_it_c
     rclpy, ctx, node = ros
     pub = node.create_publisher(JointState, f"/strec/{interface.JOINT_STATES}",
                                 interface.sensor_qos())
-    path = "/strec/drill_rig_recorder"
+    path = "/strec/recorder"
     watcher = StatusWatcher(node, [path])
     ex = SingleThreadedExecutor(context=ctx)
     ex.add_node(node)

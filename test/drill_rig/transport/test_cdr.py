@@ -173,3 +173,25 @@ def test_a_topic_without_a_fixed_layout_has_no_template():
         cdr.template(interface.EXPERIMENT_EVENT)
     with pytest.raises(cdr.CdrError, match="'nope' is not in the topic table"):
         cdr.template("nope")
+
+
+def test_the_stamped_topics_carry_their_frames():
+    """Every stamped topic of the table is sent with its frame (docs/ros-interface.md):
+    the encoders and LVDTs in the rig's fixed frame, the brake force in the brake's."""
+    from geometry_msgs.msg import Vector3Stamped, WrenchStamped
+    from sensor_msgs.msg import JointState
+
+    expected = {interface.JOINT_STATES: (JointState, "rig_base"),
+                interface.TRUE_STATE: (JointState, "rig_base"),
+                interface.JOINT_STATES_FILTERED: (JointState, "rig_base"),
+                interface.LATERAL_DISPLACEMENT: (Vector3Stamped, "rig_base"),
+                interface.LATERAL_FILTERED: (Vector3Stamped, "rig_base"),
+                interface.BRAKE_FORCE: (WrenchStamped, "brake")}
+    for topic, (cls, frame) in expected.items():
+        template = cdr.template(topic)
+        values = {name: 0.0 for name in template.fields if name not in ("sec", "nanosec")}
+        data = template.encode(sec=[3], nanosec=[5], **values)[0]
+        msg = deserialize_message(data, cls)
+        assert interface.topic_class(topic) is cls
+        assert (msg.header.frame_id, msg.header.stamp.sec, msg.header.stamp.nanosec) == (
+            frame, 3, 5), topic

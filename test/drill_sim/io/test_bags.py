@@ -424,3 +424,49 @@ def test_batches_out_of_log_time_order_over_many_chunks_keep_every_index_right(t
     assert sorted(from_mcap) == want
     assert open_bag(path).counts == {"/joint_states": n, "/joint_states_filtered": n - 20,
                                      "/applied_voltage": n - 3000}
+
+
+def test_stamped_topics_carry_the_tables_frames_and_lateral_filtered_is_a_vector(split_bag):
+    from drill_sim.io import topics
+
+    path, rec, _ = split_bag
+    bag = open_bag(path)
+    assert bag.topics["/lateral_filtered"] == "geometry_msgs/msg/Vector3Stamped"
+    frames = {}
+    for topic, _, msg in bag.decoded():
+        if hasattr(msg, "header"):
+            frames.setdefault(topic, set()).add(msg.header.frame_id)
+    assert frames == {"/joint_states": {"rig_base"}, "/joint_states_filtered": {"rig_base"},
+                      "/lateral_displacement": {"rig_base"}, "/brake_force": {"brake"},
+                      "/lateral_filtered": {"rig_base"}}
+    assert set().union(*frames.values()) <= set(topics.FRAMES)
+    first = next(m for t, _, m in bag.decoded(["/lateral_filtered"]))
+    assert (first.vector.x, first.vector.y, first.vector.z) == (rec.x0[0], rec.y0[0],
+                                                               rec.r[0])
+
+
+def test_an_old_bag_with_lateral_filtered_as_a_joint_state_still_reads(tmp_path):
+    """Bags recorded before lateral_filtered was a Vector3Stamped hold it as a JointState
+    with names x0, y0, r (the topic table's legacy layout): r reads from it the same."""
+    from drill_sim.io import topics
+    from drill_sim.io.bags import float64, joint_state
+
+    path = tmp_path / "old"
+    n = 200
+    t = np.arange(n) * 1e-3
+    r = 1e-3 * (1 + t)
+    with BagWriter(path) as bag:
+        bag.add_topic("/joint_states")
+        bag.add_topic("/applied_voltage")
+        bag.add_topic("/lateral_filtered", "sensor_msgs/msg/JointState")
+        for k in range(n):
+            ns = int(round(t[k] * 1e9))
+            bag.write_msg("/joint_states", ns, joint_state(bag.store, t[k], topics.JOINTS,
+                                                           (t[k], t[k])))
+            if k == 0:
+                bag.write_msg("/applied_voltage", ns, float64(bag.store, 2.0))
+            bag.write_msg("/lateral_filtered", ns, joint_state(
+                bag.store, t[k], topics.LATERAL_FILTERED_NAMES, (r[k], 0.0, r[k])))
+    back = read_record(path)
+    np.testing.assert_array_equal(back.r, r)
+    np.testing.assert_array_equal(back.u, np.full(n, 2.0))
