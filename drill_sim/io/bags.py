@@ -42,6 +42,11 @@ from drill_sim.measure.sensors import R_BRAKE
 
 METADATA = "metadata.yaml"
 NS_PER_S = 1_000_000_000
+#: the ROS distribution whose message definitions the bags hold (the typestore's), as
+#: rosbag2 writes it into metadata.yaml (its ROS_DISTRO)
+ROS_DISTRO = "kilted"
+#: rmw's "infinite" duration, as rosbag2 writes an unset deadline, lifespan or lease
+_INFINITE = (9223372036, 854775807)
 #: log times within this of the header stamps (median) are on the same (simulated) clock
 SAME_TIME_BASE_S = 0.1
 #: an MCAP Message record's head: opcode, length, channel id, sequence, log/publish time
@@ -126,6 +131,56 @@ def clock(store, t_s: float):
 
 
 # --- writing --------------------------------------------------------------------------
+
+def offered_qos(topic: str) -> list:
+    """The QoS profiles (rosbags ``Qos``) the rig's publishers of ``topic`` offer, as
+    rosbag2 records them in ``offered_qos_profiles``: the topic table's history depth,
+    reliability and durability, rmw's defaults (infinite) for the rest; [] for a topic
+    not in the table (its publishers' QoS is not known here)."""
+    from rosbags.interfaces import (
+        Qos,
+        QosDurability,
+        QosHistory,
+        QosLiveliness,
+        QosReliability,
+        QosTime,
+    )
+
+    row = topics.find(topic)
+    if row is None:
+        return []
+    infinite = QosTime(*_INFINITE)
+    return [Qos(QosHistory.KEEP_LAST, row.qos.depth, QosReliability[row.qos.reliability.upper()],
+                QosDurability[row.qos.durability.upper()], infinite, infinite,
+                QosLiveliness.AUTOMATIC, infinite, False)]
+
+
+def _add_channel_with_type_hash(storage) -> None:
+    """Make rosbags' MCAP writer ``storage`` write each channel's metadata as rosbag2's
+    MCAP plugin does: ``offered_qos_profiles`` and ``topic_type_hash`` (the RIHS01 type
+    description hash; rosbags writes only the first). Left as it is if rosbags' internals
+    differ from what this expects."""
+    try:
+        from rosbags.rosbag2.storage_mcap import Channel, write_channel, write_string
+    except ImportError:
+        return
+    if not all(hasattr(storage, a) for a in ("channels", "channel_stats", "chunk", "schemas")):
+        return
+
+    def add_connection(connection, offered_qos_profiles: str) -> None:
+        metadata = BytesIO()
+        for key, value in (("offered_qos_profiles", offered_qos_profiles),
+                           ("topic_type_hash", connection.digest or "")):
+            write_string(metadata, key)
+            write_string(metadata, value)
+        storage.channels.append(Channel(connection.id, connection.msgtype, connection.topic,
+                                        connection.ext.serialization_format,
+                                        metadata.getvalue()))
+        storage.channel_stats[connection.id] = 0
+        write_channel(storage.chunk.bio, storage.channels[-1], storage.schemas)
+
+    storage.add_connection = add_connection
+
 
 def check_output_folder(path) -> Path:
     """A new bag folder ``path``: it must not exist and its parent must be writable.
@@ -218,7 +273,8 @@ class BagWriter:
     def _add_connection(self, writer, topic: str):
         msgtype = self.topics[topic]
         msgdef, rihs01 = self._msgdefs[msgtype]
-        return writer.add_connection(topic, msgtype, msgdef=msgdef, rihs01=rihs01)
+        return writer.add_connection(topic, msgtype, msgdef=msgdef, rihs01=rihs01,
+                                     offered_qos_profiles=offered_qos(topic))
 
     def open(self) -> None:
         """Open the first split now (else the first write does; that takes a few ms)."""
@@ -236,6 +292,8 @@ class BagWriter:
         writer.open()
         self._writer = writer
         st = writer.storage
+        if type(st).__name__ == "McapWriter":
+            _add_channel_with_type_hash(st)
         self._fast = (type(st).__name__ == "McapWriter"
                       and writer.compression_mode != CompressionMode.MESSAGE
                       and all(hasattr(st, a) for a in (
@@ -306,7 +364,7 @@ class BagWriter:
             "compression_mode": "",
             "files": files,
             "custom_data": None,
-            "ros_distro": "rosbags",
+            "ros_distro": ROS_DISTRO,
         }}
         yaml = YAML(typ="safe")
         yaml.default_flow_style = False
@@ -1111,4 +1169,4 @@ def write_record(path, record: RigRecord, namespace: str = "",
 
 __all__ = ["BagError", "BagRecoveryWarning", "BagWriter", "Bag", "RigRecord",
            "open_bag", "read_record", "read_events", "write_record", "check_output_folder",
-           "topic_name", "typestore"]
+           "topic_name", "typestore", "offered_qos", "ROS_DISTRO"]

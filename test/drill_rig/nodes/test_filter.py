@@ -110,9 +110,9 @@ def _plant_messages(t, theta):
     from drill_rig.transport import cdr
 
     sec, nsec = cdr.stamps(t)
-    js = cdr.joint_state_template(interface.JOINTS, 2).encode(
+    js = cdr.template(interface.JOINT_STATES).encode(
         sec=sec, nanosec=nsec, position=np.column_stack((theta, 2 * theta)))
-    lvdt = cdr.vector3_stamped_template().encode(
+    lvdt = cdr.template(interface.LATERAL_DISPLACEMENT).encode(
         sec=sec, nanosec=nsec, vector=np.column_stack((np.cos(t), np.sin(t), 0 * t)))
     return js, lvdt
 

@@ -157,7 +157,11 @@ def test_a_truncated_split_is_recovered_up_to_the_cut_and_said_so(split_bag, tmp
         (bad / f.name).write_bytes(f.read_bytes())
     last = bad / "run_2.mcap"
     data = last.read_bytes()
-    last.write_bytes(data[:keep] if keep < 0 else data[: int(len(data) * keep)])
+    if keep > 0:        # into the middle of the last chunk (the summary may be larger)
+        with open(path / "run_2.mcap", "rb") as fh:
+            chunk = make_reader(fh).get_summary().chunk_indexes[-1]
+        keep = chunk.chunk_start_offset + int(chunk.chunk_length * keep)
+    last.write_bytes(data[:keep])
     with pytest.warns(BagRecoveryWarning, match="run_2.mcap truncated"):
         back = read_record(bad)
     n_js = expected
@@ -470,3 +474,57 @@ def test_an_old_bag_with_lateral_filtered_as_a_joint_state_still_reads(tmp_path)
     back = read_record(path)
     np.testing.assert_array_equal(back.r, r)
     np.testing.assert_array_equal(back.u, np.full(n, 2.0))
+
+
+def test_the_bag_has_rosbag2s_fields(split_bag):
+    """metadata.yaml and the MCAP files field by field as rosbag2 (Kilted, metadata
+    version 9, its MCAP storage plugin) writes them: the metadata keys, per topic the
+    offered QoS as a list with rmw's policy names and the type hash, per file the counts
+    and times; MCAP profile ros2, schemas ros2msg with the dependencies, messages cdr,
+    channel metadata offered_qos_profiles and topic_type_hash, a rosbag2 metadata record."""
+    import yaml
+
+    path, _, counts = split_bag
+    info = yaml.safe_load((path / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    assert set(info) == {"version", "storage_identifier", "duration", "starting_time",
+                         "message_count", "topics_with_message_count", "compression_format",
+                         "compression_mode", "relative_file_paths", "files", "custom_data",
+                         "ros_distro"}
+    assert (info["version"], info["storage_identifier"], info["ros_distro"]) == (
+        9, "mcap", "kilted")
+    assert info["compression_format"] == info["compression_mode"] == ""   # chunk zstd
+    assert info["relative_file_paths"] == [f["path"] for f in info["files"]] == [
+        "run_0.mcap", "run_1.mcap", "run_2.mcap"]
+    assert info["message_count"] == sum(f["message_count"] for f in info["files"]) == sum(
+        counts.values())
+    assert set(info["duration"]) == {"nanoseconds"}
+    assert set(info["starting_time"]) == {"nanoseconds_since_epoch"}
+    by_topic = {e["topic_metadata"]["name"]: e for e in info["topics_with_message_count"]}
+    assert {t: e["message_count"] for t, e in by_topic.items()} == counts
+    js = by_topic["/joint_states"]["topic_metadata"]
+    assert js["type"] == "sensor_msgs/msg/JointState" and js["serialization_format"] == "cdr"
+    assert js["type_description_hash"].startswith("RIHS01_")
+    (qos,) = js["offered_qos_profiles"]
+    assert qos == {"history": "keep_last", "depth": 1000, "reliability": "reliable",
+                   "durability": "volatile", "deadline": {"sec": 9223372036,
+                                                          "nsec": 854775807},
+                   "lifespan": {"sec": 9223372036, "nsec": 854775807},
+                   "liveliness": "automatic",
+                   "liveliness_lease_duration": {"sec": 9223372036, "nsec": 854775807},
+                   "avoid_ros_namespace_conventions": False}
+    with open(path / "run_0.mcap", "rb") as fh:
+        reader = make_reader(fh)
+        assert reader.get_header().profile == "ros2"
+        summary = reader.get_summary()
+        records = [m.name for m in reader.iter_metadata()]
+    assert records == ["rosbag2"]
+    schemas = {s.name: s for s in summary.schemas.values()}
+    assert {s.encoding for s in schemas.values()} == {"ros2msg"}
+    assert b"MSG: std_msgs/Header" in schemas["sensor_msgs/msg/JointState"].data
+    for channel in summary.channels.values():
+        assert channel.message_encoding == "cdr"
+        assert set(channel.metadata) == {"offered_qos_profiles", "topic_type_hash"}
+        expected = by_topic[channel.topic]["topic_metadata"]["type_description_hash"]
+        assert channel.metadata["topic_type_hash"] == expected
+        assert yaml.safe_load(channel.metadata["offered_qos_profiles"]) == by_topic[
+            channel.topic]["topic_metadata"]["offered_qos_profiles"]
