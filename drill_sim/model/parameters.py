@@ -429,10 +429,20 @@ def parse_override(text: str) -> tuple[str, Any]:
 
 
 def config_dir() -> Path | None:
-    """The folder holding the shipped ``torsional.yaml``/``full.yaml``, if found."""
+    """The folder holding the shipped ``torsional.yaml``/``full.yaml``, if found: beside
+    the source tree, in the Python prefix (pip), in the install prefix holding this
+    package (a colcon install: PREFIX/lib/pythonX.Y/site-packages/drill_sim), or in a
+    prefix of AMENT_PREFIX_PATH (a sourced ROS workspace)."""
+    import os
+
     package = Path(__file__).resolve().parents[1]  # drill_sim/
     candidates = [package.parent / "config"]
     candidates.append(Path(sys.prefix) / "share" / "drill_rig" / "config")
+    if len(package.parents) > 3:
+        candidates.append(package.parents[3] / "share" / "drill_rig" / "config")
+    candidates += [Path(prefix) / "share" / "drill_rig" / "config"
+                   for prefix in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep)
+                   if prefix]
     for c in candidates:
         if (c / "torsional.yaml").is_file():
             return c
