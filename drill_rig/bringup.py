@@ -39,7 +39,7 @@ from pathlib import Path
 
 from drill_rig.cli import CommandParser
 from drill_rig.params import parse_node_args
-from drill_rig.processes import ProcessError, ProcessGroup, subscriber_gate
+from drill_rig.processes import ProcessError, ProcessGroup, rig_remaps, subscriber_gate
 from drill_rig.runner import error_exit
 from drill_sim.model.parameters import ParameterError, load_parameters
 
@@ -166,7 +166,9 @@ def main(argv=None) -> int:
             return _error(f"--bag: {exc}")
     namespace = args.namespace.strip("/")
     ns = f"/{namespace}" if namespace else None
-    sim_ros = ["-p", "use_sim_time:=true"] if args.sim_time else []
+    # a rig in a namespace has its own /clock and /diagnostics (two rigs side by side)
+    remaps = rig_remaps(namespace)
+    sim_ros = (["-p", "use_sim_time:=true"] if args.sim_time else []) + remaps
 
     plant_args = ["--config", args.config]
     if args.sim_time:
@@ -193,12 +195,11 @@ def main(argv=None) -> int:
         try:
             if args.bag:
                 rec_args = ["--output", args.bag]
-                if namespace:
-                    rec_args += ["--namespace", namespace]
                 if args.sim_time:
                     rec_args.append("--sim-time")
-                group.start("recorder", rec_args, ros_args=node_parameters(args, "recorder")
-                            ).wait_ready(READY_TIMEOUT_S)
+                group.start("recorder", rec_args, namespace=ns,
+                            ros_args=remaps + node_parameters(args, "recorder")).wait_ready(
+                    READY_TIMEOUT_S)
             if not args.no_filter:
                 group.start("filter", namespace=ns,
                             ros_args=sim_ros + node_parameters(args, "filter")).wait_ready(
@@ -207,7 +208,7 @@ def main(argv=None) -> int:
                 group.start("controller", controller_args(args), namespace=ns,
                             ros_args=sim_ros + controller_ros_args(args)).wait_ready(
                     READY_TIMEOUT_S)
-            plant_ros = plant_own + (plant_ros_args[1:] if plant_ros_args else [])
+            plant_ros = remaps + plant_own + (plant_ros_args[1:] if plant_ros_args else [])
             gate = subscriber_gate(bool(args.bag), not args.no_filter,
                                    controller=args.controller is not None)
             if args.sim_time and gate:

@@ -39,7 +39,8 @@ follow the node's ROS clock (the system clock, or ``/clock`` under ``use_sim_tim
 the plant then waits for, saying so) and the stamps are that clock (epoch + plant time,
 ``stamp_epoch_ns`` on ``~/status`` and ``/diagnostics``). In simulated-time mode
 (``sim_time:=true``) the node is the ``/clock`` source (its timers are steady, whatever
-``use_sim_time`` says), stamps are plant time, and it runs at ``real_time_factor``
+``use_sim_time`` says; ``/clock`` at most ``clock_hz`` times per second of plant and of
+wall-clock time), stamps are plant time, and it runs at ``real_time_factor``
 times real time, or, with 0 (the default), as fast as its reliable subscribers
 acknowledge and its followers (``pace_topic``) keep up; ``wait_for_subscribers`` holds
 the clock at 0 until named peers have matched (:mod:`drill_rig.transport.gate`).
@@ -95,7 +96,7 @@ from drill_rig.transport.fastdds import use_profile
 from drill_rig.transport.gate import START_WAIT_S, StartGate, parse_subscriber_gate
 from drill_rig.transport.lockstep import CommandWait, Registry
 from drill_rig.transport.pacing import BATCH_WALL_S, Followers, TickSchedule
-from drill_rig.transport.plant_streams import APPLIED_KEEPALIVE_S, PlantStreams
+from drill_rig.transport.plant_streams import APPLIED_KEEPALIVE_S, CLOCK_HZ, PlantStreams
 from drill_rig.transport.raw_reader import RawReader
 from drill_rig.transport.status import StatusPublisher
 from drill_sim.model.inputs import InputError
@@ -129,6 +130,10 @@ PLANT_PARAMETERS = (
               "follow us (the filter's output, the experiment's progress); the plant stays "
               "at most max_ahead seconds ahead of the last stamp of each once it has one "
               "('' = off)", read_only=True),
+    NodeParam("clock_hz", CLOCK_HZ, "sim-time mode: the most /clock messages per second "
+              "of plant time and per second of wall-clock time (at a high real-time factor "
+              "the clock steps further; tools such as ros2 topic echo keep up with ~100 Hz)",
+              minimum=0.0, exclusive_minimum=True, maximum=10000.0),
     NodeParam("max_ahead", 0.5, "sim-time mode, factor 0: how far (plant s) the plant "
               "may run ahead of pace_topic", minimum=0.0, exclusive_minimum=True),
     NodeParam("config", "", "rig config (torsional|full|FILE); setting it at run time "
@@ -190,6 +195,7 @@ class PlantNode(Node):
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.use_sim_time = bool(self.get_parameter("use_sim_time").value)
         self._create_outputs()
+        self.streams.clock_hz = own["clock_hz"]
         self._create_inputs()
         self._create_pacing(own)
         self._timer = self.create_timer(self.schedule.timer_period(self.rig.rate),
@@ -220,7 +226,14 @@ class PlantNode(Node):
 
     # ------------------------------------------------------------------ wiring
     def _declare_parameters(self, params: RigParameters, overrides: dict) -> dict:
-        """Declare the rig's and the node's parameters; the node's values."""
+        """Declare the rig's and the node's parameters; the node's values. A ``config``
+        given as a ROS parameter (``-p config:=full``, a launch file's
+        ``parameters=[{"config": ...}]``, a dump) gives the defaults of the rig
+        parameters, as ``--config`` does; rig parameters given beside it win."""
+        config = self._parameter_overrides.get("config")
+        if config is not None and isinstance(config.value, str) and config.value:
+            params = load_parameters(config.value, ignore=_NODE_ROWS)
+            overrides = {**overrides, "config": config.value}
         declare_rig_parameters(self, params)
         return declare_own_parameters(self, PLANT_PARAMETERS, overrides, _KNOWN,
                                       "plant parameters")
@@ -522,7 +535,7 @@ class PlantNode(Node):
             for name, value in own.items():
                 check_node_value(_NODE_ROWS[name], value, "set_parameters")
                 if name == "config" and value:
-                    load_parameters(value)          # refuse a bad file now, with its message
+                    load_parameters(value, ignore=_NODE_ROWS)  # refuse a bad file now
             new = rig_changes(self.rig.params, rig) if rig else None
         except (ParameterError, InputError) as exc:
             self.get_logger().warning(f"rejected: {exc}")
@@ -556,6 +569,8 @@ class PlantNode(Node):
                 and self.sim_time and not self.lockstep:
             self.schedule.set_factor(float(own["real_time_factor"]), self.rig.t)
             self._remake_timer()
+        if "clock_hz" in own:
+            self.streams.clock_hz = own["clock_hz"]
         if "publish_true_state" in own:
             self.publish_true = bool(own["publish_true_state"])
         if own.get("config"):
@@ -565,7 +580,7 @@ class PlantNode(Node):
         """Set every rig parameter from ``config`` (atomically, through the callback)."""
         self._pending_config = None
         try:
-            params = load_parameters(config)
+            params = load_parameters(config, ignore=_NODE_ROWS)
         except ParameterError as exc:
             self.get_logger().error(f"config {config!r}: {exc}")
             return
@@ -691,7 +706,8 @@ def main(argv=None) -> int:
     try:
         overrides = command_line_values(args, _NODE_ROWS, ("real_time_factor", "rate",
                                                            "command_timeout"))
-        params = load_parameters(args.config) if args.config else RigParameters()
+        params = (load_parameters(args.config, ignore=_NODE_ROWS) if args.config
+                  else RigParameters())
     except ParameterError as exc:
         return error_exit(exc)
     if args.sim_time:

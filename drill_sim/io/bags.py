@@ -42,6 +42,11 @@ from drill_sim.measure.sensors import R_BRAKE
 
 METADATA = "metadata.yaml"
 NS_PER_S = 1_000_000_000
+#: the ROS distribution whose message definitions the bags hold (the typestore's), as
+#: rosbag2 writes it into metadata.yaml (its ROS_DISTRO)
+ROS_DISTRO = "kilted"
+#: rmw's "infinite" duration, as rosbag2 writes an unset deadline, lifespan or lease
+_INFINITE = (9223372036, 854775807)
 #: log times within this of the header stamps (median) are on the same (simulated) clock
 SAME_TIME_BASE_S = 0.1
 #: an MCAP Message record's head: opcode, length, channel id, sequence, log/publish time
@@ -92,11 +97,12 @@ def stamp_seconds(stamp) -> float:
     return stamp.sec + stamp.nanosec * 1e-9
 
 
-def joint_state(store, t_s: float, names, position=(), velocity=(), effort=()):
+def joint_state(store, t_s: float, names, position=(), velocity=(), effort=(),
+                frame_id: str = ""):
     """sensor_msgs/JointState with exact float64 arrays (rosbags needs ndarrays)."""
     f64 = np.float64
     return store.types["sensor_msgs/msg/JointState"](
-        header=_header(store, t_s), name=list(names),
+        header=_header(store, t_s, frame_id), name=list(names),
         position=np.asarray(position, dtype=f64), velocity=np.asarray(velocity, dtype=f64),
         effort=np.asarray(effort, dtype=f64))
 
@@ -105,18 +111,19 @@ def float64(store, value: float):
     return store.types["std_msgs/msg/Float64"](data=float(value))
 
 
-def vector3_stamped(store, t_s: float, x: float, y: float, z: float = 0.0):
+def vector3_stamped(store, t_s: float, x: float, y: float, z: float = 0.0,
+                    frame_id: str = ""):
     vec = store.types["geometry_msgs/msg/Vector3"]
     return store.types["geometry_msgs/msg/Vector3Stamped"](
-        header=_header(store, t_s), vector=vec(x=float(x), y=float(y), z=float(z)))
+        header=_header(store, t_s, frame_id), vector=vec(x=float(x), y=float(y), z=float(z)))
 
 
-def wrench_stamped(store, t_s: float, force_x: float, torque_z: float):
+def wrench_stamped(store, t_s: float, force_x: float, torque_z: float, frame_id: str = ""):
     vec = store.types["geometry_msgs/msg/Vector3"]
     wrench = store.types["geometry_msgs/msg/Wrench"](
         force=vec(x=float(force_x), y=0.0, z=0.0), torque=vec(x=0.0, y=0.0, z=float(torque_z)))
-    return store.types["geometry_msgs/msg/WrenchStamped"](header=_header(store, t_s),
-                                                          wrench=wrench)
+    return store.types["geometry_msgs/msg/WrenchStamped"](
+        header=_header(store, t_s, frame_id), wrench=wrench)
 
 
 def clock(store, t_s: float):
@@ -124,6 +131,56 @@ def clock(store, t_s: float):
 
 
 # --- writing --------------------------------------------------------------------------
+
+def offered_qos(topic: str) -> list:
+    """The QoS profiles (rosbags ``Qos``) the rig's publishers of ``topic`` offer, as
+    rosbag2 records them in ``offered_qos_profiles``: the topic table's history depth,
+    reliability and durability, rmw's defaults (infinite) for the rest; [] for a topic
+    not in the table (its publishers' QoS is not known here)."""
+    from rosbags.interfaces import (
+        Qos,
+        QosDurability,
+        QosHistory,
+        QosLiveliness,
+        QosReliability,
+        QosTime,
+    )
+
+    row = topics.find(topic)
+    if row is None:
+        return []
+    infinite = QosTime(*_INFINITE)
+    return [Qos(QosHistory.KEEP_LAST, row.qos.depth, QosReliability[row.qos.reliability.upper()],
+                QosDurability[row.qos.durability.upper()], infinite, infinite,
+                QosLiveliness.AUTOMATIC, infinite, False)]
+
+
+def _add_channel_with_type_hash(storage) -> None:
+    """Make rosbags' MCAP writer ``storage`` write each channel's metadata as rosbag2's
+    MCAP plugin does: ``offered_qos_profiles`` and ``topic_type_hash`` (the RIHS01 type
+    description hash; rosbags writes only the first). Left as it is if rosbags' internals
+    differ from what this expects."""
+    try:
+        from rosbags.rosbag2.storage_mcap import Channel, write_channel, write_string
+    except ImportError:
+        return
+    if not all(hasattr(storage, a) for a in ("channels", "channel_stats", "chunk", "schemas")):
+        return
+
+    def add_connection(connection, offered_qos_profiles: str) -> None:
+        metadata = BytesIO()
+        for key, value in (("offered_qos_profiles", offered_qos_profiles),
+                           ("topic_type_hash", connection.digest or "")):
+            write_string(metadata, key)
+            write_string(metadata, value)
+        storage.channels.append(Channel(connection.id, connection.msgtype, connection.topic,
+                                        connection.ext.serialization_format,
+                                        metadata.getvalue()))
+        storage.channel_stats[connection.id] = 0
+        write_channel(storage.chunk.bio, storage.channels[-1], storage.schemas)
+
+    storage.add_connection = add_connection
+
 
 def check_output_folder(path) -> Path:
     """A new bag folder ``path``: it must not exist and its parent must be writable.
@@ -216,7 +273,8 @@ class BagWriter:
     def _add_connection(self, writer, topic: str):
         msgtype = self.topics[topic]
         msgdef, rihs01 = self._msgdefs[msgtype]
-        return writer.add_connection(topic, msgtype, msgdef=msgdef, rihs01=rihs01)
+        return writer.add_connection(topic, msgtype, msgdef=msgdef, rihs01=rihs01,
+                                     offered_qos_profiles=offered_qos(topic))
 
     def open(self) -> None:
         """Open the first split now (else the first write does; that takes a few ms)."""
@@ -234,6 +292,8 @@ class BagWriter:
         writer.open()
         self._writer = writer
         st = writer.storage
+        if type(st).__name__ == "McapWriter":
+            _add_channel_with_type_hash(st)
         self._fast = (type(st).__name__ == "McapWriter"
                       and writer.compression_mode != CompressionMode.MESSAGE
                       and all(hasattr(st, a) for a in (
@@ -304,7 +364,7 @@ class BagWriter:
             "compression_mode": "",
             "files": files,
             "custom_data": None,
-            "ros_distro": "rosbags",
+            "ros_distro": ROS_DISTRO,
         }}
         yaml = YAML(typ="safe")
         yaml.default_flow_style = False
@@ -728,7 +788,8 @@ def _float64_offsets(data, msgtype: str, fields) -> list[int] | None:
         named = {"data": 0}
     elif msgtype in ("geometry_msgs/msg/Vector3Stamped", "geometry_msgs/msg/WrenchStamped"):
         o = _align(_skip_header(data), 8)
-        named = ({"vector.x": o, "vector.y": o + 8} if msgtype.endswith("Vector3Stamped")
+        named = ({"vector.x": o, "vector.y": o + 8, "vector.z": o + 16}
+                 if msgtype.endswith("Vector3Stamped")
                  else {"wrench.force.x": o, "wrench.torque.z": o + 40})
     elif msgtype == "sensor_msgs/msg/JointState":
         o = _align(_skip_header(data), 4)
@@ -852,8 +913,11 @@ def _rig_names(namespace: str) -> dict[str, str]:
             if not row.private}
 
 
-def _record_fields(key: str) -> list[topics.Field]:
-    return [f for f in topics.TOPICS[key].fields if f.record]
+def _record_fields(key: str, msgtype: str | None = None) -> list[topics.Field]:
+    """The record fields of row ``key``, as a bag holding it as ``msgtype`` (default:
+    the row's type; an older one of :attr:`~drill_sim.io.topics.Topic.legacy`) has them."""
+    row = topics.TOPICS[key]
+    return [f for f in row.fields_of(msgtype or row.msgtype) if f.record]
 
 
 def _check_topics(bag: Bag, path, name: dict[str, str]) -> None:
@@ -866,11 +930,11 @@ def _check_topics(bag: Bag, path, name: dict[str, str]) -> None:
     if missing:
         raise BagError(f"bag {str(path)!r}: missing topic(s) {', '.join(missing)}; "
                        f"it has {sorted(bag.topics) or 'no topics'}")
-    expected = {topic: topics.TOPICS[key].msgtype for key, topic in name.items()}
+    expected = {topic: topics.TOPICS[key].msgtypes() for key, topic in name.items()}
     for topic, msgtype in bag.topics.items():
-        if topic in expected and msgtype != expected[topic]:
+        if topic in expected and msgtype not in expected[topic]:
             raise BagError(f"bag {str(path)!r}: topic {topic!r} has type "
-                           f"{msgtype!r}, expected {expected[topic]!r}")
+                           f"{msgtype!r}, expected {' or '.join(map(repr, expected[topic]))}")
 
 
 def _take_messages(bag: Bag, wanted: list[str], js: str, volts: list[str]):
@@ -890,20 +954,21 @@ def _take_messages(bag: Bag, wanted: list[str], js: str, volts: list[str]):
     return raw, after_js
 
 
-def _field_columns(store, key: str, topic: str, datas: list, stamp: bool = True
-                   ) -> np.ndarray:
+def _field_columns(store, key: str, topic: str, datas: list, stamp: bool = True,
+                   msgtype: str | None = None) -> np.ndarray:
     """(n, k) array of the record fields of row ``key`` in the n messages ``datas`` of
-    ``topic``, after the header stamp (s) if ``stamp``; (0, 3) without messages. The
-    joints of a JointState field are looked up in the names of the first message."""
+    ``topic`` (of ``msgtype``, default the row's), after the header stamp (s) if
+    ``stamp``; (0, 3) without messages. The joints of a JointState field are looked up in
+    the names of the first message."""
     if not datas:
         return _NO_MESSAGES
-    row = topics.TOPICS[key]
-    paths = [f.path for f in _record_fields(key)]
+    msgtype = msgtype or topics.TOPICS[key].msgtype
+    paths = [f.path for f in _record_fields(key, msgtype)]
     if any(isinstance(p, tuple) for p in paths):
-        names = store.deserialize_cdr(datas[0], row.msgtype).name
+        names = store.deserialize_cdr(datas[0], msgtype).name
         paths = [(p[0], _joint_index(names, p[1], topic)) if isinstance(p, tuple) else p
                  for p in paths]
-    return _columns(store, row.msgtype, datas, ["stamp", *paths] if stamp else paths, topic)
+    return _columns(store, msgtype, datas, ["stamp", *paths] if stamp else paths, topic)
 
 
 class _TimeBase:
@@ -974,15 +1039,18 @@ def _applied_effort(store, topic: str, datas: list) -> np.ndarray | None:
     return None if np.isnan(u).any() else u
 
 
-def _held_streams(store, base: _TimeBase, raw: dict, name: dict[str, str]) -> dict:
+def _held_streams(store, base: _TimeBase, raw: dict, name: dict[str, str],
+                  types: dict[str, str]) -> dict:
     """The record fields of the sampled streams at base.t (RigRecord attribute -> array,
-    None where a stream has no messages), NaN where a stream does not cover t."""
+    None where a stream has no messages), NaN where a stream does not cover t. ``types``:
+    the bag's message type of each topic (an old bag may hold a legacy one)."""
     out: dict[str, np.ndarray | None] = {}
     for key in _STREAMS:
         topic = name[key]
-        a = _field_columns(store, key, topic, raw[topic][1])
+        msgtype = types.get(topic)
+        a = _field_columns(store, key, topic, raw[topic][1], msgtype=msgtype)
         gap = _stream_gap(a[:, 0]) if a.size else None
-        for j, f in enumerate(_record_fields(key), start=1):
+        for j, f in enumerate(_record_fields(key, msgtype), start=1):
             out[f.record] = (_hold(a[:, 0], a[:, j], base.t, max_gap=gap) if a.size
                              else None)
     return out
@@ -1016,7 +1084,8 @@ def read_record(path, namespace: str = "") -> RigRecord:
     u = _applied_effort(store, js, raw[js][1])
     u = u[base.order] if u is not None else _voltage(path, store, base, raw, after_js, volts)
     return RigRecord(t=base.t, u=u, **own,
-                     **_held_streams(store, base, raw, name), notes=tuple(bag.notes))
+                     **_held_streams(store, base, raw, name, bag.topics),
+                     notes=tuple(bag.notes))
 
 
 def read_events(path, namespace: str = "") -> list[dict]:
@@ -1078,6 +1147,8 @@ def write_record(path, record: RigRecord, namespace: str = "",
     u = np.asarray(record.u, dtype=float)
     changes = np.flatnonzero(np.r_[True, u[1:] != u[:-1]])
     next_clock = t[0] if n else 0.0
+    frame = {key: topics.TOPICS[key].layout.frame_id for key in used
+             if topics.TOPICS[key].layout is not None}
     with BagWriter(path, split_duration=split_duration, compress=compress) as bag:
         store = bag.store
         for key in used:
@@ -1089,30 +1160,33 @@ def write_record(path, record: RigRecord, namespace: str = "",
             if clock_period is not None and tk >= next_clock:
                 bag.write_msg(name[topics.CLOCK], ns, clock(store, tk))
                 next_clock = tk + clock_period
-            bag.write_msg(name[topics.JOINT_STATES], ns, joint_state(   # as the plant
+            bag.write_msg(name[topics.JOINT_STATES], ns, joint_state(
                 store, tk, topics.JOINTS, (record.theta_u[k], record.theta_l[k]),
-                effort=(u[k], 0.0)))
+                effort=(u[k], 0.0), frame_id=frame[topics.JOINT_STATES]))   # as the plant
             if k in change_set:     # after joint_states of the same tick, as the plant
                 bag.write_msg(name[topics.APPLIED_VOLTAGE], ns, float64(store, u[k]))
             if record.x0 is not None:
-                bag.write_msg(name[topics.LATERAL_DISPLACEMENT], ns,
-                              vector3_stamped(store, tk, record.x0[k], record.y0[k]))
+                bag.write_msg(name[topics.LATERAL_DISPLACEMENT], ns, vector3_stamped(
+                    store, tk, record.x0[k], record.y0[k],
+                    frame_id=frame[topics.LATERAL_DISPLACEMENT]))
             if record.brake_force is not None:
                 bag.write_msg(name[topics.BRAKE_FORCE], ns, wrench_stamped(
-                    store, tk, record.brake_force[k], record.brake_force[k] * R_BRAKE))
+                    store, tk, record.brake_force[k], record.brake_force[k] * R_BRAKE,
+                    frame_id=frame[topics.BRAKE_FORCE]))
             if record.omega_l is not None:
                 bag.write_msg(name[topics.JOINT_STATES_FILTERED], ns, joint_state(
                     store, tk, topics.JOINTS, (record.theta_u[k], record.theta_l[k]),
-                    (record.omega_u[k], record.omega_l[k])))
+                    (record.omega_u[k], record.omega_l[k]),
+                    frame_id=frame[topics.JOINT_STATES_FILTERED]))
             if record.r is not None:
                 x0 = record.x0[k] if record.x0 is not None else np.nan
                 y0 = record.y0[k] if record.y0 is not None else np.nan
-                bag.write_msg(name[topics.LATERAL_FILTERED], ns, joint_state(
-                    store, tk, topics.LATERAL_FILTERED_NAMES, (x0, y0, record.r[k])))
+                bag.write_msg(name[topics.LATERAL_FILTERED], ns, vector3_stamped(
+                    store, tk, x0, y0, record.r[k], frame_id=frame[topics.LATERAL_FILTERED]))
         counts = dict(bag.counts)
     return counts
 
 
 __all__ = ["BagError", "BagRecoveryWarning", "BagWriter", "Bag", "RigRecord",
            "open_bag", "read_record", "read_events", "write_record", "check_output_folder",
-           "topic_name", "typestore"]
+           "topic_name", "typestore", "offered_qos", "ROS_DISTRO"]
