@@ -41,7 +41,7 @@ def _constant(tree: ast.Module, name: str):
 def test_the_launch_file_passes_parameters_namespaces_and_remaps_to_every_node():
     tree = _tree()
     nodes = _node_calls(tree)
-    assert set(nodes) == {"recorder", "filter", "plant"}
+    assert set(nodes) == {"recorder", "filter", "controller", "plant"}
     remaps = _constant(tree, "RIG_REMAPS")
     assert ("/clock", "clock") in remaps and ("/diagnostics", "diagnostics") in remaps
     for executable, kw in nodes.items():
@@ -53,7 +53,12 @@ def test_the_launch_file_passes_parameters_namespaces_and_remaps_to_every_node()
     plant = nodes["plant"]["parameters"]
     assert isinstance(plant, ast.List) and ast.unparse(plant.elts[0]) == "ConfigFile(config)"
     overrides = {ast.literal_eval(k) for k in plant.elts[1].keys}
-    assert {"sim_time", "rate", "real_time_factor", "wait_for_subscribers"} <= overrides
+    assert {"sim_time", "lockstep", "rate", "real_time_factor",
+            "wait_for_subscribers"} <= overrides
+    controller = nodes["controller"]["parameters"]
+    assert "controllers.yaml" in ast.unparse(controller.elts[0])
+    assert {"controller", "rate", "use_sim_time"} <= {ast.literal_eval(k)
+                                                       for k in controller.elts[1].keys}
     for executable in ("recorder", "filter"):
         assert "use_sim_time" in ast.unparse(nodes[executable]["parameters"])
     text = LAUNCH_FILE.read_text()
@@ -81,7 +86,7 @@ def test_the_launch_description_expands_to_namespaced_required_nodes(tmp_path):
         "config": str(config), "sim_time": "true", "namespace": "rig2",
         "bag": str(tmp_path / "bag"), "rate": "500", "real_time_factor": "0.0"})
     nodes = {n.node_executable: n for n in description.entities if isinstance(n, Node)}
-    assert set(nodes) == {"recorder", "filter", "plant"}
+    assert set(nodes) == {"recorder", "filter", "controller", "plant"}
     for executable, node in nodes.items():
         node._perform_substitutions(context)
         assert node.node_name == f"/rig2/{executable}"
