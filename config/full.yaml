@@ -41,7 +41,7 @@
     added_mass_radius: 0.1        # m
     voltage_limit: 5.0            # V, amplifier range [-5 V, 5 V]
     # sensors (3.1)
-    encoder_counts_upper: 54934.26  # 4 * 1000 * 3969/289 counts per upper-disc revolution
+    encoder_counts_upper: 54934.25605536332  # 4*1000*3969/289 exactly (whole motor pulses)
     encoder_counts_lower: 40000.0   # 4 * 10000 counts per lower-disc revolution
     lvdt_noise_std: 2.0e-5        # m
     brake_force_noise_std: 0.0    # N

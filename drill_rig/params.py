@@ -66,11 +66,17 @@ def rig_descriptor(name: str):
         d.integer_range = [IntegerRange(from_value=0, to_value=2 ** 31 - 1, step=1)]
     else:
         d.type = ParameterType.PARAMETER_DOUBLE
-        if info.bound is not None:
+        if info.plausible is not None:
+            # the plausible range of the metadata (ROS ranges include the edges)
+            lo, hi = info.plausible
+            d.floating_point_range = [FloatingPointRange(from_value=float(lo),
+                                                         to_value=float(hi), step=0.0)]
+        elif info.bound is not None:
             # ROS ranges include the edge: drill_sim rejects 0 where it must be > 0,
             # with its own message
             d.floating_point_range = [FloatingPointRange(from_value=0.0, to_value=math.inf,
                                                          step=0.0)]
+        if info.bound is not None:
             d.additional_constraints = info.bound
     return d
 

@@ -83,7 +83,6 @@ from drill_sim.model.parameters import (
     load_parameters,
 )
 from drill_sim.rig.plant import CommandRejected, RigPlant
-from drill_sim.simulate.simulator import SimulationError
 
 PLANT_PARAMETERS = (
     NodeParam("rate", 1000.0, "sample rate of the sensor topics (plant time), Hz",
@@ -227,9 +226,10 @@ class PlantNode(Node):
                 for notice in samples.notices:
                     self._say(notice.level, notice.text)
                 self.streams.publish(samples)
-        except SimulationError as exc:
-            self.get_logger().error(f"simulation failed: {exc}; resetting to rest")
-            self.rig.reset()
+        except Exception as exc:  # noqa: BLE001 - the node keeps serving (docs/robustness.md)
+            # RigPlant trips itself on a numerical failure; anything else trips it here
+            notice = self.rig.trip(f"{type(exc).__name__} in the tick: {exc}")
+            self.get_logger().error(notice.text)
         if self.status.state == "starting" and self.rig.n_ticks:
             self.status.set("ready", model=self.rig.params.model, t=self.rig.t)
 
@@ -348,6 +348,8 @@ class PlantNode(Node):
             level, message = DiagnosticStatus.WARN, "slower than real time"
         if s.timed_out:
             level, message = DiagnosticStatus.WARN, "command timed out: 0 V"
+        if s.fault:
+            level, message = DiagnosticStatus.ERROR, s.fault
         values = {
             "rate_hz": f"{ticks / wall:.1f}", "rate_setpoint_hz": f"{self.rig.rate:g}",
             "real_time_factor": f"{rtf:.3f}", "sim_time_s": f"{s.t:.3f}",
@@ -356,6 +358,7 @@ class PlantNode(Node):
             "applied_voltage": f"{s.applied_voltage:g}",
             "commanded_voltage": f"{s.commanded_voltage:g}", "model": s.model,
             "mode": "sim_time" if self.sim_time else "real_time",
+            "fault": s.fault,
         }
         status = DiagnosticStatus(level=level, name=self.get_fully_qualified_name(),
                                   message=message, hardware_id="drill_rig simulated rig",

@@ -48,6 +48,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> int:
+    args = None
     try:
         args = build_parser().parse_args(argv)
         return args.run(args)
@@ -55,7 +56,14 @@ def main(argv=None) -> int:
         print(f"drill-sim: error: {exc}", file=sys.stderr)
         return 2
     except OSError as exc:
-        print(f"drill-sim: error: {exc.filename or ''}: {exc.strerror}", file=sys.stderr)
+        out = getattr(args, "output", None)
+        where = exc.filename or (f"--output {out}" if out else "output")
+        print(f"drill-sim: error: {where}: {exc.strerror or exc}", file=sys.stderr)
+        return 2
+    except (ArithmeticError, MemoryError) as exc:
+        # OverflowError, FloatingPointError, ZeroDivisionError; an allocation refused
+        print(f"drill-sim: error: {getattr(args, 'command', 'drill-sim')}: numerical failure "
+              f"({type(exc).__name__}: {exc or 'out of memory'})", file=sys.stderr)
         return 2
     except ValueError as exc:   # ParameterError, InputError, EstimationError, DiagramError, ...
         print(f"drill-sim: error: {exc}", file=sys.stderr)

@@ -6,8 +6,8 @@ from __future__ import annotations
 import argparse
 import math
 import re
-from pathlib import Path
 
+from drill_sim.io.paths import OutputPathError, check_output_file
 from drill_sim.model.parameters import RigParameters, load_parameters, parse_override
 
 
@@ -54,9 +54,64 @@ def parse_pair(text: str, what: str) -> tuple[float, float]:
 
 
 def check_folder(path: str | None, what: str) -> None:
-    """CliError if the folder that is to hold the output file ``path`` does not exist."""
-    if path and not Path(path).parent.exists():
-        raise CliError(f"{what} {path!r}: folder {str(Path(path).parent)!r} does not exist")
+    """CliError (naming ``what``, the path and why) unless the output file ``path`` can be
+    written: tried before the work starts (:func:`drill_sim.io.paths.check_output_file`)."""
+    if path:
+        try:
+            check_output_file(path, what)
+        except OutputPathError as exc:
+            raise CliError(str(exc)) from None
+
+
+#: most samples one command writes (rows x columns in memory, then as CSV)
+MAX_SAMPLES = 10_000_000
+CSV_BYTES_PER_VALUE = 19     # a float as %.12g text and its comma
+
+
+def check_samples(rate: float, duration: float, columns: int, rate_opt: str = "--rate",
+                  duration_opt: str = "--duration") -> int:
+    """The number of samples of ``duration`` s at ``rate`` Hz; CliError with the cost
+    ("... is 5e+09 samples, about 370 GB; refused") beyond MAX_SAMPLES."""
+    n = rate * duration
+    if not n <= MAX_SAMPLES:
+        size = n * columns * CSV_BYTES_PER_VALUE
+        raise CliError(f"{rate_opt} {rate:g} over {duration_opt} {duration:g} s is {n:.3g} "
+                       f"samples, about {_bytes(size)} of CSV and {_bytes(n * columns * 8)} "
+                       f"of memory; refused (at most {MAX_SAMPLES:.0e} samples: lower "
+                       f"{rate_opt} or {duration_opt})")
+    return int(n)
+
+
+#: longest simulated run, s of plant time: the simulator runs some 1000 plant seconds
+#: per CPU second on the torsional model (stick-slip at 3 V, bench/bench_simulate.py), so
+#: this is about a quarter of an hour of computation
+MAX_DURATION_S = 1e6
+PLANT_S_PER_CPU_S = 1000.0
+
+
+def check_duration(duration: float, what: str = "--duration") -> float:
+    """``duration`` (s) if at most MAX_DURATION_S; CliError with the cost otherwise."""
+    if not duration <= MAX_DURATION_S:
+        cpu = duration / PLANT_S_PER_CPU_S
+        raise CliError(f"{what} {duration:g} s would take about {_seconds(cpu)} of "
+                       f"computation (some {PLANT_S_PER_CPU_S:g} plant seconds per CPU "
+                       f"second); refused (at most {MAX_DURATION_S:g} s)")
+    return duration
+
+
+def _seconds(s: float) -> str:
+    for unit, size in (("years", 3.15e7), ("days", 86400.0), ("hours", 3600.0)):
+        if s >= size:
+            return f"{s / size:.3g} {unit}"
+    return f"{s:.3g} s"
+
+
+def _bytes(n: float) -> str:
+    for unit in ("B", "kB", "MB", "GB", "TB", "PB"):
+        if n < 1000 or unit == "PB":
+            return f"{n:.3g} {unit}"
+        n /= 1000
+    return f"{n:.3g} PB"
 
 
 def add_config(p: argparse.ArgumentParser) -> None:

@@ -12,7 +12,9 @@ import numpy as np
 from drill_sim.cli.common import (
     CliError,
     add_config,
+    check_duration,
     check_folder,
+    check_samples,
     load_config,
     parse_float,
     parse_pair,
@@ -98,10 +100,20 @@ def _sample_rate(args: argparse.Namespace) -> float:
     return rate
 
 
+def params_columns(params, sensors: bool) -> tuple[str, ...]:
+    """The CSV's columns, roughly (for the cost estimate): t, u, the state, and with
+    ``sensors`` the readings and the true state beside them."""
+    states = make_model(params).state_names
+    readings = ("theta_u", "theta_l", "omega_u", "omega_l", "x0", "y0", "brake_force")
+    return ("t", "u", *states, "stick_upper", "stick_lower") + (readings if sensors else ())
+
+
 def run(args: argparse.Namespace) -> int:
     params = load_config(args)
-    duration = parse_positive(args.duration, "--duration", "s")
+    duration = check_duration(parse_positive(args.duration, "--duration", "s"))
     rate = _sample_rate(args)
+    # a column per state and its derivative-like companions (truth) or readings (sensors)
+    check_samples(rate, duration, len(params_columns(params, args.sensors)))
     if args.voltage is not None:
         voltage = parse_float(args.voltage, "--voltage")
     else:

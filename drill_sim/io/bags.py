@@ -128,22 +128,15 @@ def clock(store, t_s: float):
 def check_output_folder(path) -> Path:
     """A new bag folder ``path``: it must not exist and its parent must be writable.
 
-    Raises BagError naming the path otherwise; creates nothing.
+    Raises BagError naming the path otherwise; leaves nothing behind (the folder is
+    tried: created and removed, :func:`drill_sim.io.paths.check_output_dir`).
     """
-    path = Path(path)
-    if path.exists() or path.is_symlink():
-        raise BagError(f"bag folder {str(path)!r} exists already; refusing to overwrite it "
-                       f"(choose a new name)")
-    parent = path.parent if str(path.parent) else Path(".")
-    if not parent.is_dir():
-        raise BagError(f"cannot create bag folder {str(path)!r}: parent folder "
-                       f"{str(parent)!r} does not exist")
-    import os
+    from drill_sim.io.paths import OutputPathError, check_output_dir
 
-    if not os.access(parent, os.W_OK | os.X_OK):
-        raise BagError(f"cannot create bag folder {str(path)!r}: parent folder "
-                       f"{str(parent)!r} is not writable")
-    return path
+    try:
+        return check_output_dir(path, "bag folder")
+    except OutputPathError as exc:
+        raise BagError(str(exc)) from None
 
 
 class BagWriter:

@@ -4,7 +4,7 @@ What the computer of the rig records, given the true motion:
 
 * incremental encoders on both discs (angles in counts, see :func:`quantize_angle`);
   the upper one sits on the motor shaft before the gearbox n = 3969/289, so it sees
-  4 * 1000 * n = 54934.26 counts per revolution of the upper disc; the lower one
+  4 * 1000 * n = 54934.256... counts per revolution of the upper disc; the lower one
   4 * 10000 = 40000;
 * two LVDTs measuring the lateral position (x0, y0) of the lower disc in the FIXED
   frame, with white measurement noise;
@@ -28,9 +28,13 @@ if TYPE_CHECKING:
 
 TWO_PI = 2.0 * np.pi
 GEAR_RATIO = 3969.0 / 289.0          # n, motor shaft to upper disc (section 3.1)
-# counts per upper-disc revolution: 4 * 1000 * n = 54934.2561..., which the thesis (and
-# RigParameters.encoder_counts_upper) rounds to 54934.26; the rounded value is the default.
-COUNTS_UPPER = 54934.26
+# counts per upper-disc revolution: 4 * 1000 * n exactly (54934.256055...). The rig counts
+# whole pulses of the 1000-line encoder on the motor shaft (x4 quadrature), so one count is
+# 2 pi / (4000 n) of upper-disc angle exactly; the thesis prints the value rounded to
+# 54934.26, which would put the grid off by 0.0039 counts per revolution (a whole count
+# after 254 revolutions, 160 s at 10 rad/s), so the exact ratio is the default
+# (RigParameters.encoder_counts_upper and the shipped configs)
+COUNTS_UPPER = 4 * 1000 * GEAR_RATIO
 COUNTS_LOWER = 4 * 10000.0            # 40000 counts per lower-disc revolution
 R_BRAKE = 0.042                       # m, lever arm of the brake force sensor
 VELOCITY_CUTOFF_RAD_S = 200.0         # low-pass on the differentiated encoder angles (31.8 Hz)
@@ -43,7 +47,7 @@ def quantize_angle(theta, counts_per_rev: float) -> np.ndarray:
     The encoder counts whole increments of 2*pi/counts_per_rev from where it started
     (theta = 0), so the reading is ``floor(theta * counts / (2 pi)) * 2 pi / counts``:
     the quantisation error reading - theta lies in (-step, 0]. ``counts_per_rev`` need
-    not be an integer: the upper disc sees 4 * 1000 * 3969/289 = 54934.26 counts per
+    not be an integer: the upper disc sees 4 * 1000 * 3969/289 = 54934.256... counts per
     revolution because the encoder is on the motor shaft before the gearbox.
     """
     counts = float(counts_per_rev)

@@ -100,6 +100,9 @@ class ParameterInfo:
     required: bool = False         # a file for a model using it must give it
     models: tuple[str, ...] = MODELS   # the models whose equations use it
     choices: Callable[[], Mapping[str, str]] | None = None   # choice -> thesis reference
+    #: (lo, hi), inclusive: the plausible range (of each element, for a list); see
+    #: PLAUSIBLE_WHY. The loader, the ROS descriptors and the docs take it from here
+    plausible: tuple[float, float] | None = None
     name: str = ""                 # the rest is filled in from the field
     kind: str = ""
     default: Any = None
@@ -117,7 +120,22 @@ class ParameterInfo:
                                                 for n, r in self.choices().items())
         unit = f"list, {self.unit}" if self.kind == "list" else self.unit
         text = ", ".join(part for part in (self.symbol, self.doc, unit) if part)
-        return f"{text} ({self.ref})" if self.ref else text
+        text = f"{text} ({self.ref})" if self.ref else text
+        return f"{text}; plausible {self.range_text}" if self.plausible else text
+
+    @property
+    def range_text(self) -> str:
+        """'[lo, hi] unit' of the plausible range ('' when there is none)."""
+        if self.plausible is None:
+            return ""
+        lo, hi = self.plausible
+        unit = self.unit if self.unit not in ("", "-") else ""
+        return f"[{lo:g}, {hi:g}]" + (f" {unit}" if unit else "")
+
+
+#: why a value outside a parameter's plausible range is refused (in every such message)
+PLAUSIBLE_WHY = ("beyond what a tabletop drill-string rig can be (decades around the "
+                 "thesis values)")
 
 
 def _param(default: Any, unit: str, doc: str, **info: Any) -> Any:
@@ -147,80 +165,95 @@ class RigParameters:
                                      choices=partial(_law_references, "upper"))
     # upper part: DC motor + upper disc (3.25), (3.28)
     J_u: float = _param(0.4765, "kg m^2", "inertia of motor + upper disc", symbol="J_u",
-                        ref="3.28", bound="> 0", required=True)
+                        ref="3.28", bound="> 0", required=True,
+                        plausible=(0.0001, 1e10))   # 1e10: a drive at a set speed (a belt)
     k_m: float = _param(4.3228, "N m / V", "motor constant", symbol="k_m", ref="3.25",
-                        bound="> 0", required=True)
+                        bound="> 0", required=True, plausible=(0.001, 1000.0))
     T_su: float = _param(0.37975, "N m", "upper static friction level", symbol="T_su",
-                         ref="3.26", bound=">= 0", typical=0.4, required=True)
+                         ref="3.26", bound=">= 0", typical=0.4, required=True,
+                         plausible=(0.0, 100.0))
     dT_su: float = _param(-0.00575, "N m", "asymmetry of the upper static friction",
-                          symbol="Delta T_su", ref="3.26", typical=0.01, required=True)
+                          symbol="Delta T_su", ref="3.26", typical=0.01, required=True,
+                          plausible=(-100.0, 100.0))
     b_u: float = _param(2.4245, "N m s / rad", "upper viscous friction", symbol="b_u",
-                        ref="3.26", bound=">= 0", typical=2.0, required=True)
+                        ref="3.26", bound=">= 0", typical=2.0, required=True,
+                        plausible=(0.0, 1000.0))
     db_u: float = _param(-0.0084, "N m s / rad", "asymmetry of the upper viscous friction",
-                         symbol="Delta b_u", ref="3.26", typical=0.01, required=True)
+                         symbol="Delta b_u", ref="3.26", typical=0.01, required=True,
+                         plausible=(-1000.0, 1000.0))
     # string and lower disc (3.33), (3.37), (3.38)
     k_theta: float = _param(0.0775, "N m / rad", "torsional stiffness of the string",
-                            symbol="k_theta", ref="3.33", bound="> 0", required=True)
+                            symbol="k_theta", ref="3.33", bound="> 0", required=True,
+                            plausible=(1e-09, 10000.0))   # 1e-9: no string (the upper part alone)
     J_A: float = _param(0.0414, "kg m^2", "lower-disc inertia about its axis (torsional "
                         "model)", symbol="J_A", ref="3.33", bound="> 0", required=True,
-                        models=("torsional",))
+                        models=("torsional",), plausible=(1e-05, 100.0))
     J_C: float = _param(0.0412, "kg m^2", "lower-disc inertia about its centre of mass "
                         "(full model)", symbol="J_C", ref="3.37", bound="> 0", required=True,
-                        models=_LATERAL)
+                        models=_LATERAL, plausible=(1e-05, 100.0))
     e: float = _param(0.00489, "m", "eccentricity of the lower disc's centre of mass",
                       symbol="e", ref="3.37", bound=">= 0", typical=0.005, required=True,
-                      models=_LATERAL)
+                      models=_LATERAL, plausible=(0.0, 1.0))
     m_r: float = _param(9.9137, "kg", "rotating mass of the lower disc", symbol="m_r",
-                        ref="3.37", bound="> 0", required=True, models=_LATERAL)
+                        ref="3.37", bound="> 0", required=True, models=_LATERAL,
+                        plausible=(0.001, 1000.0))
     m_t: float = _param(3.3202, "kg", "translating (non-rotating) mass", symbol="m_t",
-                        ref="3.37", bound=">= 0", typical=3.0, required=True, models=_LATERAL)
+                        ref="3.37", bound=">= 0", typical=3.0, required=True, models=_LATERAL,
+                        plausible=(0.0, 1000.0))
     k_lat: float = _param(2974.25, "N / m", "lateral stiffness", symbol="k", ref="table 5.1",
-                          bound="> 0", required=True, models=_LATERAL)
+                          bound="> 0", required=True, models=_LATERAL, plausible=(0.1, 10000000.0))
     b_lat: float = _param(25.0, "N s / m", "lateral damping", symbol="b", ref="table 5.1",
-                          bound=">= 0", typical=25.0, required=True, models=_LATERAL)
+                          bound=">= 0", typical=25.0, required=True, models=_LATERAL,
+                          plausible=(0.0, 100000.0))
     # lower friction: the Stribeck law (4.2) and its special cases
     T_sl: float = _param(0.2781, "N m", "lower static friction level (brake normal force)",
-                         symbol="T_sl", ref="4.2", bound=">= 0", typical=0.3, required=True)
+                         symbol="T_sl", ref="4.2", bound=">= 0", typical=0.3, required=True,
+                         plausible=(0.0, 100.0))
     T_cl: float = _param(0.0473, "N m", "lower Coulomb friction level", symbol="T_cl",
-                         ref="4.2", bound=">= 0", typical=0.05)
+                         ref="4.2", bound=">= 0", typical=0.05, plausible=(0.0, 100.0))
     omega_sl: float = _param(1.4302, "rad / s", "Stribeck velocity", symbol="omega_sl",
-                             ref="4.2", bound="> 0")
+                             ref="4.2", bound="> 0",
+                             plausible=(1e-9, 1000.0))   # 1e-9: a static/Coulomb jump
     delta_sl: float = _param(2.0575, "-", "Stribeck shape exponent", symbol="delta_sl",
-                             ref="4.2", bound="> 0")
+                             ref="4.2", bound="> 0", plausible=(0.01, 100.0))
     b_l: float = _param(0.0105, "N m s / rad", "lower viscous friction", symbol="b_l",
-                        ref="4.2", bound=">= 0", typical=0.01)
+                        ref="4.2", bound=">= 0", typical=0.01, plausible=(0.0, 1000.0))
     # neural-network law (3.5): T_cl(w) = T_sl + sum nn_T_i tanh(nn_w_i |w|) + b_l |w|
     nn_T: tuple[float, ...] = _param((), "N m", "node amplitudes of the neural friction "
-                                     "law", ref="3.5")
+                                     "law", ref="3.5", plausible=(-100.0, 100.0))
     nn_w: tuple[float, ...] = _param((), "s / rad", "node weights of the neural friction "
-                                     "law", ref="3.5")
+                                     "law", ref="3.5", plausible=(-1000.0, 1000.0))
     # bearing part of the lower friction (3.31), (3.34); brake radius (section 4.3.1)
     T_sla: float = _param(0.0171, "N m", "bearing part of the lower static friction",
-                          symbol="T_sla", ref="3.34", bound=">= 0", typical=0.02)
+                          symbol="T_sla", ref="3.34", bound=">= 0", typical=0.02,
+                          plausible=(0.0, 100.0))
     b_la: float = _param(0.0092, "N m s / rad", "bearing viscous friction", symbol="b_la",
-                         ref="3.34", bound=">= 0", typical=0.01)
+                         ref="3.34", bound=">= 0", typical=0.01, plausible=(0.0, 1000.0))
     r_brake: float = _param(0.042, "m", "lever arm of the brake force sensor",
-                            ref="section 4.3.1", bound="> 0")
+                            ref="section 4.3.1", bound="> 0", plausible=(0.001, 1.0))
     # extra unbalance (5.15)
     added_mass: float = _param(0.0, "kg", "added point mass on the lower disc",
-                               symbol="Delta m", ref="5.15", bound=">= 0")
+                               symbol="Delta m", ref="5.15", bound=">= 0", plausible=(0.0, 100.0))
     added_mass_radius: float = _param(0.1, "m", "radius of the added mass",
-                                      symbol="d_Delta", ref="5.15", bound=">= 0")
+                                      symbol="d_Delta", ref="5.15", bound=">= 0",
+                                      plausible=(0.0, 1.0))
     voltage_limit: float = _param(5.0, "V", "amplifier limit: commands are saturated at "
-                                  "+- this voltage", bound="> 0")
+                                  "+- this voltage", bound="> 0", plausible=(0.001, 1000.0))
     lateral_fixed: bool = _param(False, "", "full model: start with the x/y constraints "
                                  "fixed", ref="figure 5.22", models=_LATERAL)
     # sensors (section 3.1)
-    encoder_counts_upper: float = _param(54934.26, "counts / rev", "upper-disc encoder "
-                                         "resolution, 4 x 1000 x 3969/289",
-                                         ref="section 3.1", bound="> 0")
+    encoder_counts_upper: float = _param(4000 * 3969 / 289, "counts / rev",
+                                         "upper-disc encoder resolution, 4 x 1000 x "
+                                         "3969/289 exactly (whole motor-encoder pulses)",
+                                         ref="section 3.1", bound="> 0",
+                                         plausible=(1.0, 1000000000.0))
     encoder_counts_lower: float = _param(40000.0, "counts / rev", "lower-disc encoder "
                                          "resolution, 4 x 10000", ref="section 3.1",
-                                         bound="> 0")
+                                         bound="> 0", plausible=(1.0, 1000000000.0))
     lvdt_noise_std: float = _param(2.0e-5, "m", "std of the white noise on each LVDT "
-                                   "reading x0, y0", bound=">= 0")
+                                   "reading x0, y0", bound=">= 0", plausible=(0.0, 0.1))
     brake_force_noise_std: float = _param(0.0, "N", "std of the white noise on the brake "
-                                          "force sensor", bound=">= 0")
+                                          "force sensor", bound=">= 0", plausible=(0.0, 1000.0))
     sensor_seed: int = _param(0, "", "seed of the sensor noise generator (same seed, same "
                               "noise)")
 
@@ -347,6 +380,12 @@ def _check_physics(p: RigParameters, source: str) -> None:
         value = getattr(p, key)
         if (info.bound == "> 0" and value <= 0) or (info.bound == ">= 0" and value < 0):
             raise bad(key, f"must be {info.bound}")
+        if info.plausible is not None:
+            lo, hi = info.plausible
+            for v in (value if info.kind == "list" else (value,)):
+                if not lo <= v <= hi:
+                    raise bad(key, f"{'element ' + repr(v) + ' ' if info.kind == 'list' else ''}"
+                              f"not in {info.range_text}: {PLAUSIBLE_WHY}")
     for law in (upper_friction(p), lower_friction(p)):
         problem = law.problem()
         if problem is not None:
@@ -444,6 +483,9 @@ def resolve_config(path_or_name: str | Path) -> Path:
     p = Path(path_or_name)
     if p.is_file():
         return p
+    if p.is_dir():
+        raise ParameterError(f"config {str(path_or_name)!r}: is a directory, expected a "
+                             "YAML file (or torsional|full)")
     if not p.suffix and p.parent == Path("."):
         d = config_dir()
         if d is not None and (d / f"{p.name}.yaml").is_file():
@@ -460,9 +502,14 @@ def load_parameters(path: str | Path, overrides: Mapping[str, Any] | None = None
     path = resolve_config(path)
     source = str(path)
     try:
-        text = path.read_text()
+        raw = path.read_bytes()
     except OSError as exc:
         raise ParameterError(f"{source}: cannot read ({exc.strerror})") from None
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ParameterError(f"{source}: not UTF-8 text (byte 0x{raw[exc.start]:02x} at "
+                             f"{exc.start}); expected a YAML file") from None
     try:
         doc = yaml.load(text, Loader=_Loader)
     except yaml.YAMLError as exc:
@@ -489,4 +536,4 @@ def to_yaml(params: RigParameters, node: str = "/**") -> str:
 
 __all__ = ["RigParameters", "ParameterError", "load_parameters", "parameters_from_mapping",
            "parse_override", "to_yaml", "resolve_config", "config_dir", "PARAMETER_NAMES",
-           "PARAMETERS", "ParameterInfo", "REQUIRED", "MODELS"]
+           "PARAMETERS", "ParameterInfo", "REQUIRED", "MODELS", "PLAUSIBLE_WHY"]

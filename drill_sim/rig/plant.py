@@ -27,6 +27,19 @@ voltage). An action dated at or before the current time acts now (the sample at 
 current time has been taken). Actions of one instant act in this order: the end of a
 hold, the command timeout, then the commands in the order they arrived; a voltage
 command followed by another at the same instant never acts (``counts.superseded``).
+
+What it is sent cannot break it (docs/robustness.md). Commands are checked at the
+boundary: a voltage must be a finite number (then saturated at ``voltage_limit``), a
+hold lasts ``0 < s <= HOLD_MAX_S``, a kick is at most :func:`kick_limit` (KICK_FACTOR
+times the largest speed the motor can drive the rig to); a refusal is a
+CommandRejected whose notice names the value and the reason. The rig parameters have
+their plausible ranges (:data:`drill_sim.model.parameters.PARAMETERS`). Whatever still
+fails inside a tick (an overflow or other arithmetic error, a SimulationError such as
+a step size underflow, a tick needing more than MAX_STEPS_PER_TICK integrator steps, a
+state that is not finite or beyond STATE_LIMITS) trips the plant: :meth:`advance`
+returns the samples up to the last good tick with an "error" notice of kind "fault"
+naming the cause, and the rig is at rest at 0 V (``fault`` holds the notice; commands
+are refused, the ticks go on at rest) until :meth:`reset`.
 """
 
 from __future__ import annotations
@@ -37,7 +50,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from drill_sim.io.topics import HOLD_LOWER, KICK_LOWER, SET_LATERAL_FIXED
+from drill_sim.io.topics import HOLD_LOWER, KICK_LOWER, MOTOR_VOLTAGE, SET_LATERAL_FIXED
 from drill_sim.measure.sensors import SensorConfig, Sensors
 from drill_sim.model.inputs import FixLateral, Hold, InputError, Kick, ReleaseLateral, Voltage
 from drill_sim.model.models import make_model
@@ -47,6 +60,32 @@ from drill_sim.simulate.simulator import Event, Segment, SimulationError, Simula
 
 #: columns of :attr:`PlantSamples.true_state`
 TRUE_STATE_NAMES = ("theta_u", "theta_l", "x", "y", "omega_u", "omega_l", "xdot", "ydot")
+
+HOLD_MAX_S = 3600.0        # longest hold of the lower disc, s (an hour of plant time)
+KICK_FACTOR = 5.0          # a kick is at most this many times the largest reachable speed
+KICK_CAP = 1000.0          # rad/s: the kick limit when no viscous friction bounds the speed
+#: simulator steps one tick may take before it counts as "taking far too long" (at some
+#: 20 us a step, about 0.4 s of wall time for one tick)
+MAX_STEPS_PER_TICK = 20_000
+#: |state entry| beyond which the state is not physical (a disc at 10^4 rad/s spins at
+#: some 95000 rpm, a lateral excursion of 1 m leaves the rig): trips the plant
+STATE_LIMITS = {"alpha": 1e4, "omega_u": 1e4, "omega_l": 1e4, "x": 1.0, "y": 1.0,
+                "xdot": 1e3, "ydot": 1e3}
+#: what counts as a numerical failure inside a tick (InputError, a ValueError, too:
+#: a state the simulator refuses)
+TICK_FAILURES = (SimulationError, ArithmeticError, ValueError)
+
+
+def max_speed(params: RigParameters) -> float:
+    """The largest steady speed the motor can drive the rig to, rad/s: k_m u_max over the
+    viscous friction of both discs (3.26, 4.2), inf if there is none."""
+    b = params.b_u - abs(params.db_u) + params.b_l
+    return params.k_m * params.voltage_limit / b if b > 0 else math.inf
+
+
+def kick_limit(params: RigParameters) -> float:
+    """The largest kick accepted, rad/s: KICK_FACTOR x :func:`max_speed`, at most KICK_CAP."""
+    return min(KICK_FACTOR * max_speed(params), KICK_CAP)
 
 
 @dataclass
@@ -105,6 +144,7 @@ class PlantStatus:
     applied_voltage: float
     commanded_voltage: float
     timed_out: bool
+    fault: str = ""              # the cause of a trip, until reset ("" = none)
 
 
 def check_rate(rate: float) -> float:
@@ -151,6 +191,7 @@ class RigPlant:
         self._notices: list[Notice] = []   # to report with the next samples
         self._stick = (True, True)         # at the last tick
         self._next_due = math.inf          # earliest pending action
+        self.fault: Notice | None = None   # the trip, until reset
 
     # ------------------------------------------------------------------ clock
     @property
@@ -184,6 +225,7 @@ class RigPlant:
         self.counts.received += 1
         try:
             u = self.amplifier.check(t, voltage, self._accepted)
+            self._refuse_if_tripped(t, MOTOR_VOLTAGE, u, "V", "voltage_rejected")
         except CommandRejected:
             self.counts.rejected += 1
             raise
@@ -192,22 +234,39 @@ class RigPlant:
 
     def hold(self, t: float, seconds: float) -> None:
         """Queue a hold of the lower disc for ``seconds`` from plant time ``t``
-        (figure 4.18c); CommandRejected unless ``seconds`` is a positive number."""
-        if not (_is_number(seconds) and math.isfinite(seconds) and seconds > 0):
+        (figure 4.18c); CommandRejected unless ``0 < seconds <= HOLD_MAX_S``."""
+        if not (_is_number(seconds) and math.isfinite(seconds) and 0 < seconds <= HOLD_MAX_S):
             raise CommandRejected(Notice(t, "warning", "hold_rejected",
                                          f"{HOLD_LOWER} = {seconds!r} s rejected: the hold "
-                                         "duration must be a positive number of seconds"))
+                                         "duration must be a number of seconds in "
+                                         f"(0, {HOLD_MAX_S:g}]"))
+        self._refuse_if_tripped(t, HOLD_LOWER, seconds, "s", "hold_rejected")
         self._push(t, "hold", float(seconds))
 
     def kick(self, t: float, delta_omega: float) -> None:
         """Queue a kick adding ``delta_omega`` rad/s to omega_l at plant time ``t``;
-        CommandRejected unless it is a finite number (a kick while the lower disc is
-        held is refused when it comes due, with a warning notice)."""
+        CommandRejected unless it is a finite number of at most :func:`kick_limit` (a
+        kick while the lower disc is held is refused when it comes due, with a warning
+        notice)."""
         if not (_is_number(delta_omega) and math.isfinite(delta_omega)):
             raise CommandRejected(Notice(t, "warning", "kick_rejected",
                                          f"{KICK_LOWER} = {delta_omega!r} rad/s rejected: "
                                          "not a finite number"))
+        limit = kick_limit(self.params)
+        if abs(delta_omega) > limit:
+            raise CommandRejected(Notice(
+                t, "warning", "kick_rejected", f"{KICK_LOWER} = {delta_omega!r} rad/s "
+                f"rejected: beyond +-{limit:.4g} rad/s, {KICK_FACTOR:g} times the largest "
+                f"speed the motor can drive this rig to ({max_speed(self.params):.4g} rad/s "
+                f"at {self.params.voltage_limit:g} V)"))
+        self._refuse_if_tripped(t, KICK_LOWER, delta_omega, "rad/s", "kick_rejected")
         self._push(t, "kick", float(delta_omega))
+
+    def _refuse_if_tripped(self, t: float, topic: str, value, unit: str, kind: str) -> None:
+        if self.fault is not None:
+            raise CommandRejected(Notice(
+                t, "warning", kind, f"{topic} = {value!r} {unit} rejected: the plant tripped "
+                f"at t = {self.fault.t:.6f} s ({self.fault.text}); call reset to resume"))
 
     def _push(self, t: float, kind: str, value: float) -> None:
         if not (_is_number(t) and math.isfinite(t)):
@@ -219,8 +278,9 @@ class RigPlant:
     # ------------------------------------------------------------------ ticks
     def advance(self, n_ticks: int, true_state: bool = False) -> PlantSamples:
         """Run ``n_ticks`` ticks, applying the queued commands at their times; the
-        samples (with the exact state when ``true_state``). SimulationError if the
-        simulation cannot go on (then :meth:`reset`)."""
+        samples (with the exact state when ``true_state``). A numerical failure trips the
+        plant (module docstring): then fewer samples come back, the last good ones, with
+        the fault notice."""
         if isinstance(n_ticks, bool) or not isinstance(n_ticks, (int, np.integer)) \
                 or n_ticks < 0:
             raise InputError(f"n_ticks = {n_ticks!r}: must be an integer >= 0")
@@ -232,13 +292,16 @@ class RigPlant:
         segments: list[Segment] = []
         keys: dict = {}
         notices, self._notices = self._notices, []
+        k0, done, cause = self._k, n, None
         # the hot loop: one comparison per tick unless an action is due (kept inline)
         try:
             for i in range(n):
+                done = i
                 self._k += 1
                 t = self._t_base + self._k / rate
                 if self._next_due <= t:
                     self._run_due(t, notices)
+                sim.step_limit = sim.n_steps + MAX_STEPS_PER_TICK
                 sim.advance(t, self.volt)
                 times[i] = t
                 Y[i] = sim.y
@@ -247,14 +310,36 @@ class RigPlant:
                     keys[key] = len(segments)
                     segments.append(Segment(t, t, key[0], self.volt))
                 seg_idx[i] = keys[key]
-        except SimulationError:
-            self._notices = notices + self._notices
-            raise
-        self.n_ticks += n
+            done = n
+        except TICK_FAILURES as exc:
+            cause = f"{type(exc).__name__}: {exc}"
+        bad = _unphysical(model.state_names, Y[:done])
+        if bad is not None:
+            done, cause = bad[0], f"state not physical at t = {times[bad[0]]!r} s: {bad[1]}"
         events = tuple(sim.events)
         sim.events.clear()                   # streaming: the events are handed out here
+        if cause is not None:
+            self._k = k0 + done              # the last good tick
+            self._trip(cause, notices)
+            times, Y, seg_idx = times[:done], Y[:done], seg_idx[:done]
+            # segments are numbered in order of first use: the used ones are a prefix
+            segments = segments[:int(seg_idx.max()) + 1] if done else []
+        self.n_ticks += done
         return self._samples(Trajectory.build(model, times, Y, seg_idx, segments),
                              true_state, tuple(notices), events)
+
+    def trip(self, cause: str) -> Notice:
+        """Put the rig into its safe state now (at rest, 0 V, commands refused until
+        :meth:`reset`) because of ``cause``; the fault notice, for the caller to report."""
+        self._trip(cause, [])
+        return self.fault
+
+    def _trip(self, cause: str, notices: list[Notice]) -> None:
+        self._rest()
+        self.fault = Notice(self.t, "error", "fault", f"plant tripped at t = {self.t:.6f} s: "
+                            f"{cause}; the rig is at rest at 0 V, commands are refused "
+                            "until reset")
+        notices.append(self.fault)
 
     def advance_to(self, t: float, true_state: bool = False) -> PlantSamples:
         """Run every tick up to plant time ``t`` (s); see :meth:`advance`."""
@@ -341,9 +426,17 @@ class RigPlant:
     # ------------------------------------------------------------------ state changes
     def reset(self) -> str:
         """Rest (angles, speeds, lateral state 0), no hold, no queued commands, 0 V until
-        the next command; the message to report."""
+        the next command, a trip cleared; the message to report."""
+        self._rest()
+        was = self.fault
+        self.fault = None
+        return (f"rig at rest at t = {self.t:.6f} s, 0 V until the next command"
+                + (f" (trip of t = {was.t:.6f} s cleared)" if was is not None else ""))
+
+    def _rest(self) -> None:
+        """At rest at the last tick's time, nothing held or queued, 0 V."""
         fixed = self.sim.fixed
-        self.sim = Simulator(self.model, t0=self.sim.t, keep_dense=False,
+        self.sim = Simulator(self.model, t0=self.t, keep_dense=False,
                              lateral_fixed=fixed if self.model.has_lateral else None)
         self.sensors.reset()
         self.hold_end = None
@@ -352,7 +445,6 @@ class RigPlant:
         self._accepted = 0.0
         self.volt = Voltage.make(0.0, self.params.voltage_limit)
         self._next_due = self._due()
-        return f"rig at rest at t = {self.sim.t:.6f} s, 0 V until the next command"
 
     def set_lateral(self, fixed: bool) -> str:
         """Fix (True) or release (False) the x/y constraints now (figure 5.22); the
@@ -393,7 +485,25 @@ class RigPlant:
                            lateral_fixed=bool(self.sim.fixed), held=self.hold_end is not None,
                            applied_voltage=self.volt.constant,
                            commanded_voltage=self.amplifier.command,
-                           timed_out=self.amplifier.timed_out)
+                           timed_out=self.amplifier.timed_out,
+                           fault=self.fault.text if self.fault is not None else "")
+
+
+def _unphysical(names: tuple[str, ...], Y: np.ndarray) -> tuple[int, str] | None:
+    """(first row, what) of the states ``Y`` (rows, columns ``names``) that are not
+    finite or beyond STATE_LIMITS; None when all are physical (one vector pass)."""
+    if not Y.size:
+        return None
+    limits = np.array([STATE_LIMITS.get(n, math.inf) for n in names])
+    with np.errstate(invalid="ignore"):
+        bad = ~np.isfinite(Y) | (np.abs(Y) > limits)
+    if not bad.any():
+        return None
+    row = int(np.flatnonzero(bad.any(axis=1))[0])
+    col = int(np.flatnonzero(bad[row])[0])
+    value = float(Y[row, col])
+    why = "not finite" if not math.isfinite(value) else f"beyond +-{limits[col]:g}"
+    return row, f"{names[col]} = {value!r} ({why})"
 
 
 def _is_number(value) -> bool:
@@ -401,5 +511,6 @@ def _is_number(value) -> bool:
         value, bool)
 
 
-__all__ = ["CommandCounts", "CommandRejected", "Notice", "PlantSamples", "PlantStatus",
-           "RigPlant", "TRUE_STATE_NAMES", "check_rate", "map_state"]
+__all__ = ["CommandCounts", "CommandRejected", "HOLD_MAX_S", "KICK_FACTOR", "MAX_STEPS_PER_TICK",
+           "Notice", "PlantSamples", "PlantStatus", "RigPlant", "STATE_LIMITS",
+           "TRUE_STATE_NAMES", "check_rate", "kick_limit", "map_state", "max_speed"]

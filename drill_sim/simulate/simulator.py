@@ -236,6 +236,9 @@ class Simulator:
         self.atol_list = self.atol.tolist()
         self.max_step = float(max_step)
         self.event_tol = float(event_tol)
+        #: SimulationError once n_steps passes this (a caller's budget against a step
+        #: size that collapses without underflowing; RigPlant sets it per tick)
+        self.step_limit = math.inf
         self.t = float(t0)
         self.y = y
         if lateral_fixed is None:
@@ -595,6 +598,7 @@ class Simulator:
         err_old = self._err_old
         step = method.step
         lookahead = not self.keep_dense
+        step_limit = self.step_limit
         while True:
             remaining = t_end - t
             if remaining <= 0:
@@ -613,6 +617,9 @@ class Simulator:
                                           f"{self.mode}")
                 continue
             self.n_steps += 1
+            if self.n_steps > step_limit:
+                raise SimulationError(f"step budget exhausted at t = {t!r} s in mode "
+                                      f"{self.mode}: step size {h:.3g} s")
             # cheap screen first: a speed event needs a sign change or a turning point
             look = always
             for idx, sg in speed:

@@ -16,6 +16,7 @@ from drill_rig.params import (
 )
 from drill_sim.model.parameters import (
     PARAMETER_NAMES,
+    PARAMETERS,
     ParameterError,
     RigParameters,
     load_parameters,
@@ -36,7 +37,8 @@ def test_every_rig_parameter_has_a_typed_descriptor_with_its_unit():
     assert rig_descriptor("sensor_seed").type == ParameterType.PARAMETER_INTEGER
     k_theta = rig_descriptor("k_theta")
     assert k_theta.type == ParameterType.PARAMETER_DOUBLE
-    assert k_theta.floating_point_range[0].from_value == 0.0
+    rng = k_theta.floating_point_range[0]     # the plausible range of the metadata
+    assert (rng.from_value, rng.to_value) == PARAMETERS["k_theta"].plausible == (1e-9, 1e4)
     assert "N m / rad" in k_theta.description
     assert rig_descriptor("nn_T").dynamic_typing     # an empty list has no ROS type
 
@@ -51,7 +53,8 @@ def test_descriptors_are_read_from_the_parameter_metadata():
         assert d.description == info.description, name
         if info.kind == "float":
             assert d.additional_constraints == (info.bound or ""), name
-            assert bool(d.floating_point_range) == (info.bound is not None), name
+            assert [(r.from_value, r.to_value) for r in d.floating_point_range] == [
+                info.plausible], name
     for name in ("friction_law", "upper_friction_law"):
         d = rig_descriptor(name)
         assert d.type == ParameterType.PARAMETER_STRING

@@ -314,7 +314,7 @@ def test_sensor_csv_has_quantised_angles_and_true_state_columns(capsys):
     for name in TRUE_STATE[1:] + LATERAL + ["brake_force"]:
         assert f"{name}_true" in cols, name
     assert np.ptp(cols["theta_l"]) > 1.0                 # the disc turned
-    for key, counts in (("theta_l", 40000.0), ("theta_u", 54934.26)):
+    for key, counts in (("theta_l", 40000.0), ("theta_u", 4000 * 3969 / 289)):
         steps = cols[key] / (2 * np.pi / counts)
         np.testing.assert_allclose(steps, np.round(steps), atol=1e-5, err_msg=key)
         err = cols[key] - cols[f"{key}_true"]

@@ -1,6 +1,8 @@
 """The parsing every drill-sim command shares: numbers named by their option, negative
 numbers taken as values, usage errors as one CliError."""
 
+import re
+
 import pytest
 
 from drill_sim.cli import COMMANDS, build_parser
@@ -41,8 +43,15 @@ def test_parse_positive_and_parse_pair():
 def test_check_folder_names_the_missing_folder(tmp_path):
     check_folder(str(tmp_path / "out.csv"), "--output")
     check_folder(None, "--output")
-    with pytest.raises(CliError, match=r"--json '.*no/x.json': folder '.*no' does not exist"):
+    with pytest.raises(CliError, match=r"--json '.*no/x.json': parent folder '.*no' does not "
+                                       "exist"):
         check_folder(str(tmp_path / "no" / "x.json"), "--json")
+    assert not (tmp_path / "out.csv").exists()       # the probe leaves nothing behind
+    for path, why in (("/dev/full", "--output '/dev/full': No space left on device"),
+                      ("/proc/x.csv", "kernel pseudo file system"),
+                      (str(tmp_path), "is a folder, expected a file name")):
+        with pytest.raises(CliError, match=re.escape(why)):
+            check_folder(path, "--output")
 
 
 def test_the_parser_takes_negative_numbers_as_values_and_raises_usage_errors():

@@ -285,8 +285,10 @@ def test_an_existing_or_unwritable_bag_folder_is_refused_and_left_alone(tmp_path
         BagWriter(tmp_path / "no" / "such" / "bag")
     blocker = tmp_path / "a_file"
     blocker.write_text("x")
-    with pytest.raises(BagError, match="does not exist"):
+    with pytest.raises(BagError, match="'.*a_file' is not a folder"):
         BagWriter(blocker / "bag")
+    with pytest.raises(BagError, match="kernel pseudo file system"):
+        BagWriter("/proc/drill_bag")
     with pytest.raises(BagError, match="split_duration"):
         BagWriter(tmp_path / "x", split_duration=0.0)
 

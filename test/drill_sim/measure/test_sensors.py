@@ -16,7 +16,7 @@ from drill_sim.measure.sensors import (
 from drill_sim.model.parameters import RigParameters
 
 
-@pytest.mark.parametrize("counts", [54934.26, 40000.0])
+@pytest.mark.parametrize("counts", [4000 * 3969 / 289, 40000.0])
 def test_quantisation_step_is_two_pi_over_counts_and_error_in_minus_step_to_zero(counts):
     theta = np.linspace(-0.5, 2.0, 200_001)   # finer than one step
     q = quantize_angle(theta, counts)
@@ -28,9 +28,12 @@ def test_quantisation_step_is_two_pi_over_counts_and_error_in_minus_step_to_zero
 
 
 def test_upper_encoder_counts_are_4000_times_gear_ratio():
-    assert round(4 * 1000 * 3969 / 289, 2) == 54934.26
-    assert COUNTS_UPPER == round(4 * 1000 * GEAR_RATIO, 2)
-    assert SensorConfig().counts_upper == RigParameters().encoder_counts_upper == 54934.26
+    # the rig counts whole motor-encoder pulses: one count is 2 pi / (4000 n) exactly
+    assert COUNTS_UPPER == 4 * 1000 * GEAR_RATIO == 4000 * 3969 / 289
+    assert SensorConfig().counts_upper == RigParameters().encoder_counts_upper == COUNTS_UPPER
+    from drill_sim.model.parameters import load_parameters
+    for config in ("torsional", "full"):       # the shipped files carry the exact ratio
+        assert load_parameters(config).encoder_counts_upper == COUNTS_UPPER
 
 
 def test_constant_whirl_in_co_rotating_frame_is_a_circle_at_omega_in_fixed_frame():
@@ -117,7 +120,7 @@ def test_torsional_model_reading_has_no_lvdt_and_quantised_angles():
     t, tu, tl, T, _, _ = _motion(100)
     out = Sensors().read(t, tu, tl, T)
     assert out.x0 is None and out.y0 is None
-    np.testing.assert_array_equal(out.theta_u, quantize_angle(tu, 54934.26))
+    np.testing.assert_array_equal(out.theta_u, quantize_angle(tu, COUNTS_UPPER))
     np.testing.assert_array_equal(out.theta_l, quantize_angle(tl, 40000.0))
 
 

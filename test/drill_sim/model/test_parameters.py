@@ -373,8 +373,29 @@ def test_every_field_carries_its_metadata_in_field_order():
     assert (kinds["nn_T"], kinds["lateral_fixed"], kinds["sensor_seed"]) == ("list", "bool",
                                                                             "int")
     assert PARAMETERS["k_theta"].description == (
-        "k_theta, torsional stiffness of the string, N m / rad (3.33)")
+        "k_theta, torsional stiffness of the string, N m / rad (3.33); plausible "
+        "[1e-09, 10000] N m / rad")
     assert PARAMETERS["dT_su"].bound is None and PARAMETERS["J_u"].bound == "> 0"
+
+
+def test_every_number_has_a_plausible_range_holding_its_default_and_enforced():
+    """Inertias, stiffnesses, friction levels ... within decades around the thesis values:
+    the range is on the field, the default lies in it, a value outside is refused with
+    the range and the reason."""
+    from drill_sim.model.parameters import PARAMETERS, PLAUSIBLE_WHY
+
+    for name, info in PARAMETERS.items():
+        if info.kind not in ("float", "list"):
+            continue
+        lo, hi = info.plausible
+        assert math.isfinite(lo) and math.isfinite(hi) and lo < hi, name
+        for v in (info.default if info.kind == "list" else (info.default,)):
+            assert lo <= v <= hi, name
+    for name, value in (("J_u", 1e-300), ("k_theta", 1e12), ("T_sl", 1e300),
+                        ("voltage_limit", 1e6)):
+        with pytest.raises(ParameterError, match=re.escape(f"'{name}' = {value!r}: not in [")
+                                                 + ".*" + re.escape(PLAUSIBLE_WHY)):
+            RigParameters().replace(**{name: value})
 
 
 def test_the_bounds_of_the_metadata_are_enforced_with_the_bound_in_the_message():
