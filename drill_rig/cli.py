@@ -53,6 +53,9 @@ def main(argv=None) -> int:
     if name not in SUBCOMMANDS:
         print(f"drill-rig: error: unknown subcommand {name!r}\n{_usage()}", file=sys.stderr)
         return 2
+    from drill_rig.lifeline import die_with_parent
+
+    die_with_parent()       # a child of up/experiment/demo ends with its parent
     module = importlib.import_module(SUBCOMMANDS[name][0])
     return module.main(rest)
 

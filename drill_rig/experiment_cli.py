@@ -113,7 +113,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--sim-time", action="store_true", help="plants run in simulated time")
     p.add_argument("--rate", type=float, default=None, help="plant sample rate, Hz")
     p.add_argument("--bag", help="record a bag per plant into this folder")
-    p.add_argument("--output", help="results CSV (required for a sweep)")
+    p.add_argument("--output", help="results CSV (required for a sweep); each step's row "
+                   "is written when the step ends")
+    p.add_argument("--resume", action="store_true", help="keep the rows already in "
+                   "--output (a run that crashed or was stopped) and run only the steps "
+                   "missing, each plant led onto its branch by unrecorded lead-in steps")
     p.add_argument("--plot", help="experimental bifurcation diagram (PNG)")
     p.add_argument("--stall-timeout", type=float, default=15.0,
                    help="error if a plant stops publishing this long, s")
@@ -155,8 +159,7 @@ def parse_args(argv) -> tuple[argparse.Namespace, dict]:
         raise SweepError("--schedule needs --bag DIR (the record is the product)")
     if args.output is not None and Path(args.output).suffix.lower() != ".csv":
         raise SweepError(f"--output {args.output!r}: expected a .csv file name")
-    if args.bag is not None and Path(args.bag).exists() and any(Path(args.bag).iterdir()):
-        raise SweepError(f"--bag {args.bag!r}: folder exists and is not empty")
+    _check_outputs(args)
     params = {"voltages": voltages, "directions": list(directions), "settle": args.settle,
               "first_settle": args.first_settle, "record": args.record or 0.0,
               "record_low": args.record_low or 0.0,
@@ -164,6 +167,46 @@ def parse_args(argv) -> tuple[argparse.Namespace, dict]:
               "schedule": args.schedule or "", "stall_timeout": args.stall_timeout,
               "command_subscribers": 2 if args.bag is not None and args.attach is None else 1}
     return args, params
+
+
+def _check_outputs(args) -> None:
+    """Every path the run writes, tried before anything starts (drill_sim.io.paths)."""
+    from drill_sim.io.paths import OutputPathError, check_output_dir, check_output_file
+
+    try:
+        if args.resume:
+            if args.output is None or not Path(args.output).is_file():
+                raise SweepError(f"--resume: --output {args.output!r} does not exist "
+                                 "(nothing to resume)")
+        if args.output is not None:
+            check_output_file(args.output, "--output")
+        if args.plot is not None:
+            check_output_file(args.plot, "--plot")
+        if args.bag is not None:
+            bag = Path(args.bag)
+            if bag.exists() and bag.is_dir() and any(bag.iterdir()):
+                raise SweepError(f"--bag {args.bag!r}: folder exists and is not empty"
+                                 + (" (a resumed run records into a new --bag)"
+                                    if args.resume else ""))
+            check_output_dir(bag, "--bag", new=not bag.exists())
+    except OutputPathError as exc:
+        raise SweepError(str(exc)) from None
+
+
+def resumed_rows(path, plans) -> list[StepResult]:
+    """The rows of an earlier run's CSV, each checked against the step of the same index
+    in this sweep's ``plans`` (same voltage and direction); SweepError naming the row."""
+    from drill_sim.experiment.sweep import read_results_csv
+
+    steps = {s.index: s for plan in plans for s in plan.steps if not s.lead_in}
+    rows = read_results_csv(path)
+    for line, r in enumerate(rows, start=2):
+        s = steps.get(r.step)
+        if s is None or s.direction != r.direction or abs(s.voltage - r.voltage) > 1e-9:
+            raise SweepError(f"--resume: {path}: line {line} (step {r.step}, u = "
+                             f"{r.voltage:g} V {r.direction}) is not a step of this sweep; "
+                             "resume with the options of the run that wrote it")
+    return rows
 
 
 def _load_config(args):
@@ -216,9 +259,20 @@ def main(argv=None) -> int:
             params["voltage_limit"] = float(rig.voltage_limit)
         full = {**_defaults(), **params}
         plans = make_plans(full, check_config(full))
+        done = []
+        if args.resume:
+            done = resumed_rows(args.output, plans)
+            params["skip_steps"] = ",".join(str(r.step) for r in done)
+            full = {**_defaults(), **params}
+            plans = make_plans(full, check_config(full))
+            print(f"{PROG}: resuming: {len(done)} steps in {args.output} kept, "
+                  f"{sum(len(p.recorded) for p in plans)} to run", flush=True)
     except (SweepError, InputError, ValueError) as exc:
         return error_exit(str(exc))
-    return run_experiment(args, params, plans, config_path if rig else None, rig)
+    if args.resume and not plans:
+        print(f"{PROG}: every step of the sweep is in {args.output}; nothing to run")
+        return 0
+    return run_experiment(args, params, plans, config_path if rig else None, rig, done)
 
 
 READY_TIMEOUT_S = 60.0   # a loaded 2-core machine may take this long to start rclpy
@@ -297,13 +351,22 @@ def dead_check(group):
     return dead
 
 
-def run_experiment(args, params: dict, plans, config_path, rig) -> int:
-    """Start the children (unless --attach), run the node, write CSV and plot."""
+def run_experiment(args, params: dict, plans, config_path, rig, done=()) -> int:
+    """Start the children (unless --attach), run the node writing each step's row when it
+    ends (``done``: rows of an earlier run kept), then the whole CSV and the plot."""
     from drill_rig.processes import ProcessError
+    from drill_sim.experiment.sweep import ResultsCsv
 
     group = None
     results, error = [], None
     stopped: list[int] = []
+    table = None
+    if args.output is not None and not params["schedule"]:
+        try:
+            table = ResultsCsv(args.output, done)
+        except OSError as exc:
+            from drill_sim.io.paths import describe_os_error
+            return error_exit(describe_os_error(exc, "--output", args.output))
 
     def on_signal(signum, _frame):
         # only note it: raising inside an rclpy callback would surface as a RuntimeError
@@ -325,9 +388,13 @@ def run_experiment(args, params: dict, plans, config_path, rig) -> int:
                   f"longest run {max(p.duration for p in plans):.0f} s of plant time",
                   flush=True)
         results, error = run_sweep(params, alive=dead_check(group) if group is not None
-                                   else None)
+                                   else None,
+                                   progress=(lambda node: table.add(node.results))
+                                   if table is not None else None)
     except KeyboardInterrupt:
-        print(f"{PROG}: interrupted; stopping the plants", file=sys.stderr)
+        kept = f"; {len(table.rows)} finished steps are in {args.output} (--resume " \
+            "continues)" if table is not None and table.rows else ""
+        print(f"{PROG}: interrupted; stopping the plants{kept}", file=sys.stderr)
         return 130
     except (SweepError, ProcessError, InputError) as exc:
         return error_exit(str(exc))
@@ -337,8 +404,12 @@ def run_experiment(args, params: dict, plans, config_path, rig) -> int:
         for s, h in old.items():
             signal.signal(s, h)
     wall = time.monotonic() - t_wall
+    if table is not None:
+        table.add(results)
+        results = table.finish()
     if results:
-        write_results_csv(args.output, results)
+        if table is None:
+            write_results_csv(args.output, results)
         if args.plot:
             plot_experiment(results, args.plot, title=f"{rig.model if rig else ''} "
                             "experimental bifurcation diagram (figure 4.17)")

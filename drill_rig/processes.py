@@ -34,7 +34,9 @@ API:
   exit codes by name.
 * ``node_env(env=None, domain_id=None) -> dict``: the environment children get
   (with ``FASTDDS_DEFAULT_PROFILES_FILE`` = :func:`fastdds_profile`, the shipped
-  ``config/fastdds_localhost.xml``, unless the caller's environment names a profile).
+  ``config/fastdds_localhost.xml``, unless the caller's environment names a profile,
+  and ``DRILL_RIG_PARENT_PID``: every child dies with this process however it dies,
+  SIGKILL included, :mod:`drill_rig.lifeline`).
 
 :class:`ProcessError` is raised when a child dies or is not ready in time; its message
 carries the child's last output lines.
@@ -55,6 +57,7 @@ from collections.abc import Callable, Mapping, Sequence
 from typing import TextIO
 
 from drill_rig import interface as itf
+from drill_rig.lifeline import PARENT_ENV
 from drill_rig.transport.fastdds import fastdds_profile, use_profile
 from drill_rig.transport.status import StatusMonitor
 
@@ -101,6 +104,7 @@ def node_env(env: Mapping[str, str] | None = None, domain_id: int | None = None)
             raise ValueError(f"domain_id = {domain_id!r}: must be an integer in [0, 232]")
         out["ROS_DOMAIN_ID"] = str(int(domain_id))
     out["PYTHONUNBUFFERED"] = "1"
+    out[PARENT_ENV] = str(os.getpid())      # the child dies with us (drill_rig.lifeline)
     return out
 
 

@@ -36,6 +36,41 @@ def error_exit(message: object) -> int:
     return 2
 
 
+def check_params_files(ros_args: list[str]) -> str | None:
+    """The one-line problem of the first ``--params-file FILE`` of ``ros_args`` that rcl
+    would refuse with a traceback (missing, a folder, not UTF-8, malformed YAML, not a
+    mapping of node sections); None when all look readable."""
+    import yaml
+
+    files = [ros_args[i + 1] for i, a in enumerate(ros_args[:-1]) if a == "--params-file"]
+    if ros_args and ros_args[-1] == "--params-file":
+        return "--params-file: expected a file name after it"
+    for path in files:
+        where = f"--params-file {path!r}"
+        try:
+            with open(path, "rb") as fh:
+                raw = fh.read()
+        except IsADirectoryError:
+            return f"{where}: is a directory, expected a YAML file"
+        except OSError as exc:
+            return f"{where}: {exc.strerror}"
+        try:
+            doc = yaml.safe_load(raw.decode("utf-8"))
+        except UnicodeDecodeError as exc:
+            return f"{where}: not UTF-8 text (byte 0x{raw[exc.start]:02x} at {exc.start})"
+        except yaml.YAMLError as exc:
+            mark = getattr(exc, "problem_mark", None)
+            at = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
+            problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
+            return f"{where}: malformed YAML{at}: {problem}"
+        if not isinstance(doc, dict) or not all(
+                isinstance(v, dict) and isinstance(v.get("ros__parameters"), dict)
+                for v in doc.values()):
+            return (f"{where}: expected '<node or /**>: ros__parameters: {{...}}' sections "
+                    "(the ROS 2 parameter-file layout)")
+    return None
+
+
 def run_node(make: Callable[[], object], name: str, ros_args: list[str],
              executor: str = "single") -> int:
     """Build the node with ``make()`` and spin it until SIGINT/SIGTERM; the exit code.
@@ -57,7 +92,19 @@ def run_node(make: Callable[[], object], name: str, ros_args: list[str],
     from rclpy.node import Node
     from rclpy.signals import SignalHandlerOptions
 
-    rclpy.init(args=[name] + list(ros_args), signal_handler_options=SignalHandlerOptions.NO)
+    problem = check_params_files(list(ros_args))
+    if problem is not None:
+        for s, handler in previous.items():
+            signal.signal(s, handler)
+        return error_exit(problem)
+    try:
+        rclpy.init(args=[name] + list(ros_args),
+                   signal_handler_options=SignalHandlerOptions.NO)
+    except Exception as exc:  # noqa: BLE001 - rcl's RCLError: one line, not a traceback
+        for s, handler in previous.items():
+            signal.signal(s, handler)
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        return error_exit(f"--ros-args {' '.join(ros_args[1:])!r}: {first}")
     wrapper = node = None
     code = 0
     try:

@@ -39,6 +39,7 @@ from drill_sim.experiment.sweep import (
     parse_directions,
     parse_perturbations,
     plan_sweep,
+    resume_plans,
     split_plan,
 )
 from drill_sim.io.topics import HOLD_LOWER, KICK_LOWER, MOTOR_VOLTAGE
@@ -85,6 +86,9 @@ PARAMETERS = {
                             "plant's motor_voltage has this many subscribers: 1 = the "
                             "plant, 2 = the plant and a recorder"),
     "output": ("", "node mode (ros2 run ... --ros-args): write the results CSV here"),
+    "skip_steps": ("", "comma-separated indexes of steps recorded by an earlier run "
+                   "(drill-rig experiment --resume): not run again, the plants are led "
+                   "onto their branch by lead-in steps (sweep.resume_plans)"),
 }
 
 @dataclass
@@ -396,7 +400,22 @@ def make_plans(p: dict, checked: dict) -> list[SweepPlan]:
                       record=p["record"] or None, first_settle=p["first_settle"],
                       perturbation=checked["perturbation"],
                       record_low=p["record_low"] or None)
-    return split_plan(plan, len(checked["namespaces"]), checked["namespaces"])
+    plans = split_plan(plan, len(checked["namespaces"]), checked["namespaces"])
+    done = parse_steps(p.get("skip_steps", ""))
+    return resume_plans(plans, done) if done else plans
+
+
+def parse_steps(text: str) -> set[int]:
+    """'0,1,5' -> {0, 1, 5}; InputError naming a bad entry."""
+    out = set()
+    for item in (part.strip() for part in str(text or "").split(",")):
+        if item:
+            try:
+                out.add(int(item))
+            except ValueError:
+                raise InputError(f"skip_steps = {text!r}: {item!r} is not a step "
+                                 "index") from None
+    return out
 
 
 __all__ = ["SweepController", "Actions", "PARAMETERS", "check_config", "make_plans", "RESEND",

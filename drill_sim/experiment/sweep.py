@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import csv
 import math
+import os
 from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
 
@@ -289,6 +290,42 @@ def split_plan(plan: SweepPlan, n_plants: int, namespaces=None) -> list[SweepPla
     return plans
 
 
+def resume_plans(plans: list[SweepPlan], done: set[int]) -> list[SweepPlan]:
+    """The plans without the steps already recorded (``done``: their indexes), for a
+    rerun that picks up where a crash or Ctrl-C left off.
+
+    A plant resumes at its first step not done; the steps before it are not recorded
+    again, but, as for a chunk of :func:`split_plan`, it is brought onto its branch by two
+    lead-in steps (settled, not recorded): the first voltage of that direction and the
+    voltage just before the resumed one. A plan with nothing left is dropped. The
+    resumed plant starts from rest, so on a branch that a sweep reaches only through
+    its history (a hysteresis loop) the lead-ins are what keeps the resumed step on it.
+    """
+    out = []
+    for plan in plans:
+        steps = list(plan.steps)
+        todo = [k for k, s in enumerate(steps) if not s.lead_in and s.index not in done]
+        if not todo:
+            continue
+        j = todo[0]
+        if j == 0 or all(s.index not in done for s in steps[:j] if not s.lead_in):
+            out.append(plan)
+            continue
+        step = steps[j]
+        same = [s for s in steps[:j] if s.direction == step.direction]
+        lead = []
+        if same:
+            first, prev = same[0], same[-1]
+            lead.append(replace(first, lead_in=True, perturbation=None,
+                                settle=max(first.settle, step.settle)))
+            if prev.voltage != first.voltage:
+                lead.append(replace(prev, lead_in=True, perturbation=None))
+        rest = [s for s in steps[j + 1:] if s.lead_in or s.index not in done]
+        out.append(SweepPlan(tuple(lead + [replace(step, settle=max(step.settle, SETTLE))]
+                                   + rest), plan.namespace))
+    return out
+
+
 def default_namespaces(n_plants: int) -> list[str]:
     """"/rig1", "/rig2", ... (one plant: "/rig1" too, so names never clash with a bare
     plant someone else runs)."""
@@ -373,6 +410,40 @@ def write_results_csv(path: str | Path, rows) -> None:
         for r in rows:
             d = r.row()
             w.writerow([_fmt(d[k]) for k in CSV_COLUMNS])
+
+
+class ResultsCsv:
+    """The results CSV written as the experiment goes: each row is appended (flushed and
+    synced to disk) when its step ends, so a crash or Ctrl-C loses at most the step in
+    progress. ``rows``: rows already in the file (a resumed run keeps them); a new file
+    gets the header at once. OSError (from opening) if the path cannot be written."""
+
+    def __init__(self, path: str | Path, rows=()) -> None:
+        self.path = Path(path)
+        self.rows = {r.step: r for r in rows}
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        if not self.rows:
+            write_results_csv(self.path, [])
+
+    def add(self, rows) -> int:
+        """Append the rows not written yet; how many were new."""
+        new = [r for r in rows if r.step not in self.rows]
+        if new:
+            with self.path.open("a", newline="") as fh:
+                w = csv.writer(fh)
+                for r in new:
+                    d = r.row()
+                    w.writerow([_fmt(d[k]) for k in CSV_COLUMNS])
+                    self.rows[r.step] = r
+                fh.flush()
+                os.fsync(fh.fileno())
+        return len(new)
+
+    def finish(self) -> list[StepResult]:
+        """Rewrite the file with every row in step order; the rows."""
+        rows = sorted(self.rows.values(), key=lambda r: r.step)
+        write_results_csv(self.path, rows)
+        return rows
 
 
 _TYPES = {f.name: f.type for f in fields(StepResult)}
@@ -541,4 +612,5 @@ __all__ = ["RECORD", "RECORD_LOW", "LOW_VOLTAGE", "SETTLE", "FIRST_SETTLE", "CSV
            "SweepError", "Perturbation", "parse_perturbations", "SweepStep", "SweepPlan",
            "parse_voltages", "voltage_range", "parse_directions", "record_window",
            "plan_sweep", "split_plan", "default_namespaces", "StepResult", "classify_step",
-           "simulate_plan", "write_results_csv", "read_results_csv", "plot_experiment"]
+           "simulate_plan", "write_results_csv", "read_results_csv", "plot_experiment",
+           "ResultsCsv", "resume_plans"]
