@@ -104,7 +104,7 @@ def main(argv=None) -> int:
                     READY_TIMEOUT_S)
             plant_ros = plant_ros_args[1:] if plant_ros_args else []
             gate = subscriber_gate(bool(args.bag), not args.no_filter)
-            if args.sim_time and gate:
+            if gate:      # in real time too: the bag starts at the first sample
                 plant_ros = ["-p", f"wait_for_subscribers:={gate}", *plant_ros]
             group.start("plant", plant_args, namespace=ns, ros_args=plant_ros).wait_ready(
                 READY_TIMEOUT_S)

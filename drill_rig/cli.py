@@ -5,6 +5,7 @@
     drill-rig experiment --config FILE (--voltages V1,V2,... | --range A B STEP) ...
     drill-rig analyze BAG ...
     drill-rig play BAG [--rate X]
+    drill-rig bag recover BAG [--output DIR]
 
 Each subcommand is the ``main(argv)`` of one module of drill_rig, imported only when it
 is used (so ``drill-rig analyze`` does not load rclpy). ``ros2 run drill_rig plant`` runs
@@ -35,6 +36,7 @@ SUBCOMMANDS = {
     "up": ("drill_rig.bringup", "start plant, filter (and recorder) as processes"),
     "analyze": ("drill_rig.analyze", "classification and plots from a bag"),
     "play": ("drill_rig.play", "republish a bag with /clock"),
+    "bag": ("drill_rig.bag_cli", "bag tools: recover BAG (a clean copy of a damaged bag)"),
 }
 
 

@@ -314,9 +314,9 @@ def start_plants(config: str, namespaces, sim_time: bool, bag: str | None = None
             plant = ["--config", str(config)] + (["--sim-time"] if sim_time else [])
             if rate is not None:
                 plant += ["--rate", repr(float(rate))]
-            gate = (["-p", "wait_for_subscribers:="
-                     f"{subscriber_gate(bag is not None, experiment=experiment)}"]
-                    if sim_time else [])
+            # real time too (no pace topics there): a bag starts at the plant's first sample
+            gate = ["-p", "wait_for_subscribers:="
+                    f"{subscriber_gate(bag is not None, experiment=experiment and sim_time)}"]
             truth = ["-p", "publish_true_state:=true"] if true_state else []
             group.start("plant", plant, namespace=ns,
                         ros_args=clock + gate + truth + list(plant_ros_args)

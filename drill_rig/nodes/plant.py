@@ -29,8 +29,9 @@ Time (:mod:`drill_rig.transport.pacing`): in real-time mode (the default) a wall
 timer advances the plant by the elapsed wall time. In simulated-time mode
 (``sim_time:=true``) the node also publishes ``/clock`` and runs at ``real_time_factor``
 times real time, or, with 0 (the default), as fast as its reliable subscribers
-acknowledge and its followers (``pace_topic``) keep up; ``wait_for_subscribers`` holds
-the clock at 0 until named peers have matched (:mod:`drill_rig.transport.gate`).
+acknowledge and its followers (``pace_topic``) keep up. In both modes
+``wait_for_subscribers`` holds the plant's time at 0 until named peers have matched
+(:mod:`drill_rig.transport.gate`), so a recorder started beside it has the first sample.
 
 Every rig parameter of :class:`drill_sim.model.parameters.RigParameters` is a ROS parameter
 and can be changed at run time; the model is rebuilt keeping the state. Setting
@@ -108,9 +109,9 @@ PLANT_PARAMETERS = (
               "may run ahead of pace_topic", minimum=0.0, exclusive_minimum=True),
     NodeParam("config", "", "rig config (torsional|full|FILE); setting it at run time "
               "loads every rig parameter of that file"),
-    NodeParam("wait_for_subscribers", "", "sim-time mode: 'TOPIC[:N],...' of our sensor "
-              "topics (or pace topics); the clock stays at 0 until each has at least N "
-              "(default 1) matched subscribers (a recorder, the filter), or publishers (the "
+    NodeParam("wait_for_subscribers", "", "'TOPIC[:N],...' of our sensor topics (or, in "
+              "sim-time mode, pace topics); the plant's time stays at 0 until each has at "
+              "least N (default 1) matched subscribers (a recorder, the filter), or publishers (the "
               f"experiment's progress), at most {START_WAIT_S:g} s ('' = start at once)",
               read_only=True),
 )
@@ -197,7 +198,7 @@ class PlantNode(Node):
                                   lambda text: self.get_logger().warning(
                                       text, throttle_duration_sec=10.0))
         gate = parse_subscriber_gate(own["wait_for_subscribers"], peers)
-        self.gate = StartGate(gate if self.sim_time else {})
+        self.gate = StartGate(gate)     # real time too: a bag holds the run from its start
         self.schedule = TickSchedule(
             self.sim_time, own["real_time_factor"], followers,
             lambda: wait_for_acks(self._reliable, ACK_TIMEOUT_S),

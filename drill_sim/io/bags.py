@@ -29,6 +29,7 @@ import heapq
 import shutil
 import struct
 import warnings
+import zlib
 from collections import defaultdict
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
@@ -48,6 +49,12 @@ SAME_TIME_BASE_S = 0.1
 _MCAP_MESSAGE = struct.Struct("<BQHIQQ")
 #: rosbags' McapWriter closes a chunk once it holds more than this (bytes)
 _MCAP_CHUNK_SIZE = 2**20
+#: BagWriter also closes a chunk once it spans this much log time (ns), and hands the
+#: closed chunk to the kernel at once: a recorder killed with SIGKILL loses at most the
+#: open chunk, i.e. the last CHUNK_MAX_S of log time (or 1 MiB, ~2 s at the rig's 1 kHz
+#: streams), plus the messages it had not yet taken from DDS
+CHUNK_MAX_S = 1.0
+_CHUNK_MAX_NS = int(CHUNK_MAX_S * 1e9)
 #: a voltage message is placed at the stamp of the joint_states received just before it,
 #: unless its log time says it came more than this much later (s)
 VOLTAGE_MATCH_S = 0.05
@@ -364,7 +371,8 @@ class BagWriter:
             offsets.append(pos)
             pos += 31 + len(parts[k + 1])     # a Message record: 31 bytes + data
         bio.write(b"".join(parts))
-        if bio.tell() > _MCAP_CHUNK_SIZE:
+        times = self._times
+        if bio.tell() > _MCAP_CHUNK_SIZE or (times and times[-1] - times[0] >= _CHUNK_MAX_NS):
             self._close_chunk(writer)
 
     def _close_chunk(self, writer) -> None:
@@ -389,7 +397,8 @@ class BagWriter:
         raw = chunk.bio.getvalue()
         compressed = st.compressor(raw)
         comp = st.compression.encode()
-        body = (struct.pack("<QQQI", start, end, len(raw), 0)
+        # with the CRC of the records: a damaged chunk is found (drill_sim.io.mcap_salvage)
+        body = (struct.pack("<QQQI", start, end, len(raw), zlib.crc32(raw))
                 + struct.pack("<I", len(comp)) + comp + struct.pack("<Q", len(compressed)))
         out = st.bio
         chunk_start = out.tell()
@@ -421,6 +430,7 @@ class BagWriter:
         rec.write(struct.pack("<QQ", len(compressed), len(raw)))
         st.chunks.append(rec)
         st.chunk = type(chunk)(2**63 - 1, 0, BytesIO(), defaultdict(list))
+        out.flush()          # to the kernel: a SIGKILL of this process cannot lose it
 
     def write_msg(self, topic: str, t_ns: int, msg) -> None:
         """Serialize ``msg`` (a rosbags message of the topic's type) and write it."""
@@ -518,37 +528,30 @@ def _recover_mcap(file: Path, store) -> tuple[list[tuple[int, str, bytes]], dict
 
     Returns (messages as (log_ns, topic, data), topic -> type, how it ended).
     """
-    from mcap.exceptions import McapError
-    from mcap.records import Channel, Footer, Message, Schema
-    from mcap.stream_reader import StreamReader
     from rosbags.typesys import get_types_from_msg
 
-    schemas: dict[int, str] = {}
-    channels: dict[int, tuple[str, str]] = {}
-    msgs: list[tuple[int, str, bytes]] = []
-    ended = "ends without a footer"
+    from drill_sim.io.mcap_salvage import salvage
+
     try:
-        with file.open("rb") as fh:
-            for rec in StreamReader(fh, record_size_limit=1 << 30).records:
-                if isinstance(rec, Schema):
-                    schemas[rec.id] = rec.name
-                    if rec.name not in store.types and rec.encoding == "ros2msg":
-                        try:
-                            store.register(get_types_from_msg(rec.data.decode(), rec.name))
-                        except Exception:  # noqa: BLE001 -- unknown type: keep raw bytes
-                            pass
-                elif isinstance(rec, Channel):
-                    channels[rec.id] = (rec.topic, schemas.get(rec.schema_id, ""))
-                elif isinstance(rec, Message) and rec.channel_id in channels:
-                    msgs.append((rec.log_time, channels[rec.channel_id][0], bytes(rec.data)))
-                elif isinstance(rec, Footer):
-                    ended = "complete"
-    except (McapError, EOFError, OSError, ValueError, struct.error) as err:
-        ended = f"truncated ({type(err).__name__}{': ' + str(err) if str(err) else ''})"
-    except Exception as err:  # noqa: BLE001 -- corrupt data of any kind ends the recovery
-        ended = f"corrupt ({type(err).__name__}: {err})"
-    types = dict(channels.values())
-    return msgs, types, ended
+        s = salvage(file)
+    except OSError as err:
+        return [], {}, f"unreadable ({err.strerror})"
+    for name, encoding, data in s.schemas.values():
+        if name not in store.types and encoding == "ros2msg":
+            try:
+                store.register(get_types_from_msg(data.decode(), name))
+            except Exception:  # noqa: BLE001 -- unknown type: keep raw bytes
+                pass
+    topic_of = {cid: topic for cid, (topic, _, _) in s.channels.items()}
+    msgs = [(t, topic_of[cid], data) for t, cid, data in s.messages if cid in topic_of]
+    skipped = "; ".join(str(k) for k in s.skipped)
+    if s.complete and not s.skipped:
+        ended = "complete"
+    elif s.complete:
+        ended = f"has damaged regions, skipped: {skipped}"
+    else:
+        ended = "truncated (no footer" + (f"; skipped {skipped}" if skipped else "") + ")"
+    return msgs, s.topic_types(), ended
 
 
 def _mcap_files(path: Path) -> list[Path]:
@@ -583,12 +586,21 @@ def open_bag(path) -> Bag:
     topics: dict[str, str] = {}
     counts: dict[str, int] = {}
     indexed: list[Path] = []
+    damaged: dict = {}
     if listed is not None:
         missing = [p for p in listed if not p.is_file()]
         if missing:
             notes.append(f"files listed in {METADATA} are missing: "
                          + ", ".join(p.name for p in missing))
         else:
+            from drill_sim.io.mcap_salvage import check
+
+            damaged = {p: check(p) for p in listed}
+            damaged = {p: d for p, d in damaged.items() if d}
+        if listed is not None and not missing and damaged:
+            notes.append("damaged split(s) " + ", ".join(p.name for p in damaged)
+                         + ": reading every file record by record, skipping what is damaged")
+        elif listed is not None and not missing:
             try:
                 from rosbags.highlevel import AnyReader
 
