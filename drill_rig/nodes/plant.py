@@ -112,7 +112,8 @@ PLANT_PARAMETERS = (
     NodeParam("wait_for_subscribers", "", "'TOPIC[:N],...' of our sensor topics (or, in "
               "sim-time mode, pace topics); the plant's time stays at 0 until each has at "
               "least N (default 1) matched subscribers (a recorder, the filter), or "
-              f"publishers (the experiment's progress), at most {START_WAIT_S:g} s ('' = start at once)",
+              f"publishers (the experiment's progress), at most {START_WAIT_S:g} s "
+              "('' = start at once)",
               read_only=True),
 )
 _NODE_ROWS = {row.name: row for row in PLANT_PARAMETERS}
