@@ -30,7 +30,7 @@ setup(
     install_requires=["numpy", "scipy", "pyyaml", "matplotlib", "rosbags", "mcap"],
     # import-linter: the layering contract of .importlinter (scripts/test runs lint-imports);
     # grimp, its import graph, is used directly by test/test_layering.py
-    extras_require={"dev": ["pytest", "ruff", "import-linter", "grimp"]},
+    extras_require={"dev": ["pytest", "hypothesis", "ruff", "import-linter", "grimp"]},
     zip_safe=True,
     entry_points={
         "console_scripts": [

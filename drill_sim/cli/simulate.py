@@ -77,10 +77,22 @@ def initial_state(model, items) -> np.ndarray:
     return np.asarray(y0)
 
 
-def perturbations(args: argparse.Namespace, duration: float) -> list:
-    """Hold, Kick, ReleaseLateral and FixLateral from the options, none after the run."""
+def perturbations(args: argparse.Namespace, duration: float, params=None) -> list:
+    """Hold, Kick, ReleaseLateral and FixLateral from the options, none after the run;
+    with ``params``, kicks and holds within the plant's bounds (drill_sim.rig.plant:
+    kick_limit, HOLD_MAX_S), else CliError naming the option and value."""
+    from drill_sim.rig.plant import HOLD_MAX_S, KICK_FACTOR, kick_limit
+
     out = [Hold(*parse_pair(text, "--hold")) for text in args.hold or []]
     out += [Kick(*parse_pair(text, "--kick")) for text in args.kick or []]
+    if params is not None:
+        limit = kick_limit(params)
+        for text, p in zip((args.hold or []) + (args.kick or []), out, strict=True):
+            if isinstance(p, Kick) and abs(p.delta_omega) > limit:
+                raise CliError(f"--kick {text!r}: beyond +-{limit:.4g} rad/s ({KICK_FACTOR:g} "
+                               "times the largest speed the motor can drive this rig to)")
+            if isinstance(p, Hold) and p.duration > HOLD_MAX_S:
+                raise CliError(f"--hold {text!r}: longer than {HOLD_MAX_S:g} s")
     out += [ReleaseLateral(parse_float(text, "--release-lateral"))
             for text in args.release_lateral or []]
     out += [FixLateral(parse_float(text, "--fix-lateral")) for text in args.fix_lateral or []]
@@ -118,7 +130,7 @@ def run(args: argparse.Namespace) -> int:
         voltage = parse_float(args.voltage, "--voltage")
     else:
         voltage = read_schedule(args.schedule)
-    kicks = perturbations(args, duration)
+    kicks = perturbations(args, duration, params)
     model = make_model(params)
     y0 = initial_state(model, args.init)
     out = Path(args.output)
