@@ -211,7 +211,7 @@ def main(argv=None) -> int:
             plant_ros = remaps + plant_own + (plant_ros_args[1:] if plant_ros_args else [])
             gate = subscriber_gate(bool(args.bag), not args.no_filter,
                                    controller=args.controller is not None)
-            if args.sim_time and gate:
+            if gate:      # in real time too: the bag starts at the first sample
                 plant_ros = ["-p", f"wait_for_subscribers:={gate}", *plant_ros]
             group.start("plant", plant_args, namespace=ns, ros_args=plant_ros).wait_ready(
                 READY_TIMEOUT_S)

@@ -5,6 +5,7 @@
     drill-rig experiment --config FILE (--voltages V1,V2,... | --range A B STEP) ...
     drill-rig analyze BAG ...
     drill-rig play BAG [--rate X]
+    drill-rig bag recover BAG [--output DIR]
 
 Each subcommand is the ``main(argv)`` of one module of drill_rig, imported only when it
 is used (so ``drill-rig analyze`` does not load rclpy). ``ros2 run drill_rig plant`` runs
@@ -37,6 +38,7 @@ SUBCOMMANDS = {
     "up": ("drill_rig.bringup", "start plant, filter (and recorder) as processes"),
     "analyze": ("drill_rig.analyze", "classification and plots from a bag"),
     "play": ("drill_rig.play", "republish a bag with /clock"),
+    "bag": ("drill_rig.bag_cli", "bag tools: recover BAG (a clean copy of a damaged bag)"),
 }
 
 
@@ -55,6 +57,9 @@ def main(argv=None) -> int:
     if name not in SUBCOMMANDS:
         print(f"drill-rig: error: unknown subcommand {name!r}\n{_usage()}", file=sys.stderr)
         return 2
+    from drill_rig.lifeline import die_with_parent
+
+    die_with_parent()       # a child of up/experiment/demo ends with its parent
     module = importlib.import_module(SUBCOMMANDS[name][0])
     return module.main(rest)
 

@@ -42,8 +42,9 @@ the plant then waits for, saying so) and the stamps are that clock (epoch + plan
 ``use_sim_time`` says; ``/clock`` at most ``clock_hz`` times per second of plant and of
 wall-clock time), stamps are plant time, and it runs at ``real_time_factor``
 times real time, or, with 0 (the default), as fast as its reliable subscribers
-acknowledge and its followers (``pace_topic``) keep up; ``wait_for_subscribers`` holds
-the clock at 0 until named peers have matched (:mod:`drill_rig.transport.gate`).
+acknowledge and its followers (``pace_topic``) keep up. In both modes
+``wait_for_subscribers`` holds the plant's time at 0 until named peers have matched
+(:mod:`drill_rig.transport.gate`), so a recorder started beside it has the first sample.
 Lock-step (``lockstep:=true``, :mod:`drill_rig.transport.lockstep`): after each control
 period's sample the plant waits for every registered controller's answer.
 
@@ -107,7 +108,6 @@ from drill_sim.model.parameters import (
     load_parameters,
 )
 from drill_sim.rig.plant import CommandRejected, RigPlant
-from drill_sim.simulate.simulator import SimulationError
 
 PLANT_PARAMETERS = (
     NodeParam("rate", 1000.0, "sample rate of the sensor topics (plant time), Hz",
@@ -138,10 +138,11 @@ PLANT_PARAMETERS = (
               "may run ahead of pace_topic", minimum=0.0, exclusive_minimum=True),
     NodeParam("config", "", "rig config (torsional|full|FILE); setting it at run time "
               "loads every rig parameter of that file"),
-    NodeParam("wait_for_subscribers", "", "sim-time mode: 'TOPIC[:N],...' of our sensor "
-              "topics (or pace topics); the clock stays at 0 until each has at least N "
-              "(default 1) matched subscribers (a recorder, the filter), or publishers (the "
-              f"experiment's progress), at most {START_WAIT_S:g} s ('' = start at once)",
+    NodeParam("wait_for_subscribers", "", "'TOPIC[:N],...' of our sensor topics (or, in "
+              "sim-time mode, pace topics); the plant's time stays at 0 until each has at "
+              "least N (default 1) matched subscribers (a recorder, the filter), or "
+              f"publishers (the experiment's progress), at most {START_WAIT_S:g} s "
+              "('' = start at once)",
               read_only=True),
     NodeParam("lockstep", False, "lock-step mode (implies sim_time): after each control "
               "period's sample the plant waits until every registered controller has "
@@ -293,7 +294,7 @@ class PlantNode(Node):
                             (self.pubs[interface.JOINT_STATES].get_subscription_count, 1))
             gate[f"{interface.JOINT_COMMANDS}|{interface.MOTOR_VOLTAGE}"] = (
                 self._command_publishers, 1)
-        self.gate = StartGate(gate if self.sim_time else {})
+        self.gate = StartGate(gate)     # real time too: a bag holds the run from its start
         self._settle_until = 0.0
         self.registry = Registry(own["lockstep_timeout"], self._report_drop)
         # real time: the ticks follow the node's ROS clock (system time, or /clock under
@@ -367,9 +368,10 @@ class PlantNode(Node):
                 self._run_lockstep()
             else:
                 self._run_batches()
-        except SimulationError as exc:
-            self.get_logger().error(f"simulation failed: {exc}; resetting to rest")
-            self.rig.reset()
+        except Exception as exc:  # noqa: BLE001 - the node keeps serving (docs/robustness.md)
+            # RigPlant trips itself on a numerical failure; anything else trips it here
+            notice = self.rig.trip(f"{type(exc).__name__} in the tick: {exc}")
+            self.get_logger().error(notice.text)
         if self.status.state == "starting" and self.rig.n_ticks:
             self.status.set("ready", **self._status_detail(t=self.rig.t))
 
@@ -609,6 +611,8 @@ class PlantNode(Node):
             level, message = DiagnosticStatus.WARN, self.registry.last_drop
         if self._waiting_for_clock:
             level, message = DiagnosticStatus.WARN, "waiting for /clock (use_sim_time)"
+        if s.fault:
+            level, message = DiagnosticStatus.ERROR, s.fault
         counts = self.rig.counts
         values = {
             "rate_hz": f"{ticks / wall:.1f}", "rate_setpoint_hz": f"{self.rig.rate:g}",
@@ -627,6 +631,7 @@ class PlantNode(Node):
             "voltage_limit": f"{self.rig.params.voltage_limit:g}",
             "command_timeout": f"{self.rig.command_timeout:g}",
             "stamp_epoch_ns": str(self.streams.epoch_ns),
+            "fault": s.fault,
         }
         status = DiagnosticStatus(level=level, name=self.get_fully_qualified_name(),
                                   message=message, hardware_id="drill_rig simulated rig",

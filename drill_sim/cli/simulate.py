@@ -15,7 +15,9 @@ from drill_sim.cli.common import (
     CliError,
     add_config,
     add_controller_options,
+    check_duration,
     check_folder,
+    check_samples,
     load_config,
     make_law,
     parse_float,
@@ -88,10 +90,22 @@ def initial_state(model, items) -> np.ndarray:
     return np.asarray(y0)
 
 
-def perturbations(args: argparse.Namespace, duration: float) -> list:
-    """Hold, Kick, ReleaseLateral and FixLateral from the options, none after the run."""
+def perturbations(args: argparse.Namespace, duration: float, params=None) -> list:
+    """Hold, Kick, ReleaseLateral and FixLateral from the options, none after the run;
+    with ``params``, kicks and holds within the plant's bounds (drill_sim.rig.plant:
+    kick_limit, HOLD_MAX_S), else CliError naming the option and value."""
+    from drill_sim.rig.plant import HOLD_MAX_S, KICK_FACTOR, kick_limit
+
     out = [Hold(*parse_pair(text, "--hold")) for text in args.hold or []]
     out += [Kick(*parse_pair(text, "--kick")) for text in args.kick or []]
+    if params is not None:
+        limit = kick_limit(params)
+        for text, p in zip((args.hold or []) + (args.kick or []), out, strict=True):
+            if isinstance(p, Kick) and abs(p.delta_omega) > limit:
+                raise CliError(f"--kick {text!r}: beyond +-{limit:.4g} rad/s ({KICK_FACTOR:g} "
+                               "times the largest speed the motor can drive this rig to)")
+            if isinstance(p, Hold) and p.duration > HOLD_MAX_S:
+                raise CliError(f"--hold {text!r}: longer than {HOLD_MAX_S:g} s")
     out += [ReleaseLateral(parse_float(text, "--release-lateral"))
             for text in args.release_lateral or []]
     out += [FixLateral(parse_float(text, "--fix-lateral")) for text in args.fix_lateral or []]
@@ -145,12 +159,20 @@ def run_controller(args: argparse.Namespace, params, duration: float, rate: floa
     print(f"wrote {args.output} ({cols['t'].size} rows, {run.command_t.size} commands)"
           + (f" and {args.plot}" if args.plot else ""))
     return 0
+def params_columns(params, sensors: bool) -> tuple[str, ...]:
+    """The CSV's columns, roughly (for the cost estimate): t, u, the state, and with
+    ``sensors`` the readings and the true state beside them."""
+    states = make_model(params).state_names
+    readings = ("theta_u", "theta_l", "omega_u", "omega_l", "x0", "y0", "brake_force")
+    return ("t", "u", *states, "stick_upper", "stick_lower") + (readings if sensors else ())
 
 
 def run(args: argparse.Namespace) -> int:
     params = load_config(args)
-    duration = parse_positive(args.duration, "--duration", "s")
+    duration = check_duration(parse_positive(args.duration, "--duration", "s"))
     rate = _sample_rate(args)
+    # a column per state and its derivative-like companions (truth) or readings (sensors)
+    check_samples(rate, duration, len(params_columns(params, args.sensors)))
     if args.controller is not None:
         return run_controller(args, params, duration, rate)
     for opt in ("controllers", "setpoint", "gain", "control_period"):
@@ -160,7 +182,7 @@ def run(args: argparse.Namespace) -> int:
         voltage = parse_float(args.voltage, "--voltage")
     else:
         voltage = read_schedule(args.schedule)
-    kicks = perturbations(args, duration)
+    kicks = perturbations(args, duration, params)
     model = make_model(params)
     y0 = initial_state(model, args.init)
     out = Path(args.output)
