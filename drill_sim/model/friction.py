@@ -46,6 +46,8 @@ from typing import TYPE_CHECKING, ClassVar
 
 import numpy as np
 
+from drill_sim.model import equations as eq
+
 if TYPE_CHECKING:  # friction.py is imported by parameters.py, not the other way round
     from drill_sim.model.parameters import RigParameters
 
@@ -64,6 +66,13 @@ class FrictionLaw:
     name: ClassVar[str] = ""
     disc: ClassVar[str] = ""
     reference: ClassVar[str] = ""
+    #: id of the law's compiled form in :mod:`drill_sim.model.equations` (lower laws), or
+    #: None: a law without one runs on the simulator's Python path
+    kernel_id: ClassVar[int | None] = None
+
+    def kernel_parameters(self) -> np.ndarray:
+        """The parameter array of the compiled form (see ``kernel_id``)."""
+        return np.zeros(0)
 
     @property
     def lo(self) -> float:  # pragma: no cover - every disc's base overrides it
@@ -184,6 +193,12 @@ class LowerFriction(FrictionLaw):
         return np.where(w == 0, np.clip(T_ext, self.lo, self.hi), self.slip_torque(w))
 
 
+def _equations(xp):
+    """The law formulas of :mod:`drill_sim.model.equations` for floats (xp = math) or
+    arrays (xp = numpy)."""
+    return eq if xp is math else eq.vectorised
+
+
 # ------------------------------------------------------------------------ registry
 _REGISTRY: dict[str, dict[str, type[FrictionLaw]]] = {disc: {} for disc in LAW_PARAMETER}
 _BASES = {"lower": LowerFriction, "upper": UpperFriction}
@@ -295,9 +310,14 @@ class StribeckFriction(LowerFriction):
     def T_s(self) -> float:
         return self.T_sl
 
+    kernel_id: ClassVar[int] = eq.STRIBECK
+
+    def kernel_parameters(self) -> np.ndarray:
+        return np.array([self.T_sl, self.T_cl, self.omega_sl, self.delta_sl, self.b_l])
+
     def magnitude(self, w_abs, xp=np):
-        return (self.T_cl + (self.T_sl - self.T_cl)
-                * xp.exp(-(abs(w_abs) / self.omega_sl) ** self.delta_sl) + self.b_l * w_abs)
+        return _equations(xp).stribeck_magnitude(w_abs, self.T_sl, self.T_cl, self.omega_sl,
+                                                 self.delta_sl, self.b_l)
 
     def magnitude_slope(self, w_abs, xp=np):
         a = abs(w_abs) / self.omega_sl
@@ -326,8 +346,13 @@ class CoulombFriction(LowerFriction):
     def T_s(self) -> float:
         return self.T_sl
 
+    kernel_id: ClassVar[int] = eq.COULOMB
+
+    def kernel_parameters(self) -> np.ndarray:
+        return np.array([self.T_sl])
+
     def magnitude(self, w_abs, xp=np):
-        return self.T_sl + 0.0 * w_abs
+        return _equations(xp).coulomb_magnitude(w_abs, self.T_sl)
 
     def magnitude_slope(self, w_abs, xp=np):
         return 0.0 * w_abs
@@ -351,8 +376,13 @@ class CoulombViscousFriction(LowerFriction):
     def T_s(self) -> float:
         return self.T_sl
 
+    kernel_id: ClassVar[int] = eq.COULOMB_VISCOUS
+
+    def kernel_parameters(self) -> np.ndarray:
+        return np.array([self.T_sl, self.b_l])
+
     def magnitude(self, w_abs, xp=np):
-        return self.T_sl + self.b_l * w_abs
+        return _equations(xp).coulomb_viscous_magnitude(w_abs, self.T_sl, self.b_l)
 
     def magnitude_slope(self, w_abs, xp=np):
         return self.b_l + 0.0 * w_abs
@@ -380,11 +410,13 @@ class NeuralFriction(LowerFriction):
     def T_s(self) -> float:
         return self.T_sl
 
+    kernel_id: ClassVar[int] = eq.NEURAL
+
+    def kernel_parameters(self) -> np.ndarray:
+        return np.array([self.T_sl, self.b_l, len(self.nn_T), *self.nn_T, *self.nn_w], float)
+
     def magnitude(self, w_abs, xp=np):
-        total = self.T_sl + self.b_l * w_abs
-        for T, w in zip(self.nn_T, self.nn_w, strict=True):
-            total = total + T * xp.tanh(w * w_abs)
-        return total
+        return _equations(xp).neural_magnitude(w_abs, self.T_sl, self.b_l, self.nn_T, self.nn_w)
 
     def magnitude_slope(self, w_abs, xp=np):
         total = self.b_l + 0.0 * w_abs

@@ -34,6 +34,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from drill_sim.model import equations as eq
 from drill_sim.model.friction import (
     BearingFriction,
     LowerFriction,
@@ -43,6 +44,11 @@ from drill_sim.model.friction import (
     upper_friction,
 )
 from drill_sim.model.parameters import RigParameters
+
+
+def _eqs(xp):
+    """The equations for floats (xp = math) or arrays (xp = numpy)."""
+    return eq if xp is math else eq.vectorised
 
 
 @dataclass(frozen=True)
@@ -73,28 +79,24 @@ class RigModel:
         self.lower: LowerFriction = lower_friction(params)
         self.bearing: BearingFriction = bearing_friction(params)
         self.n = len(self.state_names)
-        p = params
-        self._k_m, self._k_th, self._J_u = p.k_m, p.k_theta, p.J_u
-        self._J_lock = p.J_A_eff  # lower inertia about its axis, laterally fixed
-        # slip branches of the upper law as (offset, slope) per sign: T_fu = c + d w
-        self._up = {s: (self.upper.offset(s), self.upper.slope_of(s)) for s in (1, -1)}
+        #: the parameter array of drill_sim.model.equations (as a list for scalar Python)
+        self.equation_parameters = eq.model_parameters(self)
+        self._P = self.equation_parameters.tolist()
         self._mag = self.lower.magnitude
 
     # -- upper disc: independent of the lower disc in both models (first eq. of 4.1/5.1)
     def upper_holding_torque(self, alpha, u):
         """Friction torque that keeps omega_u = 0: k_m u + k_theta alpha (N m)."""
-        return self._k_m * u + self._k_th * alpha
+        return eq.upper_acc(self._P, alpha, 0.0, u, 0)[1]
 
     def upper_acceleration(self, alpha, omega_u, u, s_u, xp=math):
         """d(omega_u)/dt and T_fu for upper mode s_u."""
-        if s_u == 0:
-            return 0.0 * omega_u, self.upper_holding_torque(alpha, u)
-        c, d = self._up[s_u]
-        T_fu = c + d * omega_u
-        return (self._k_m * u + self._k_th * alpha - T_fu) / self._J_u, T_fu
+        return _eqs(xp).upper_acc(self._P, alpha, omega_u, u, s_u)
 
     def lower_slip_torque(self, omega_l, s_l, xp=math):
-        """T_fl on the slip branch of sign s_l (N m)."""
+        """T_fl on the slip branch of sign s_l (N m); 0 for s_l = 0."""
+        if s_l == 0:
+            return 0.0 * omega_l
         return s_l * self._mag(s_l * omega_l, xp)
 
     def state_scale(self) -> np.ndarray:
@@ -117,34 +119,20 @@ class TorsionalModel(RigModel):
     def accelerations(self, y, u, s_u, s_l, fixed=True, xp=math) -> Accelerations:
         """All accelerations and friction torques in mode (s_u, s_l); y is the state
         (a length-4 sequence; its entries may be arrays when xp is numpy)."""
-        alpha, omega_u, omega_l = y[1], y[2], y[3]
-        dwu, T_fu = self.upper_acceleration(alpha, omega_u, u, s_u, xp)
-        if s_l == 0:
-            T_fl = -self._k_th * alpha
-            dwl = 0.0 * omega_l
-        else:
-            T_fl = self.lower_slip_torque(omega_l, s_l, xp)
-            dwl = (-self._k_th * alpha - T_fl) / self._J_lock
-        zero = 0.0 * omega_l
+        dwu, dwl, T_fu, T_fl = _eqs(xp).torsional_acc(
+            self._P, y[1], y[2], y[3], u, s_u, s_l, self.lower_slip_torque(y[3], s_l, xp))
+        zero = 0.0 * y[3]
         return Accelerations(dwu, dwl, zero, zero, T_fu, T_fl)
 
     def lower_holding_torque(self, y, u, s_u, fixed=True, xp=math):
         """Friction torque that keeps omega_l = 0: -k_theta alpha (N m)."""
-        return -self._k_th * y[1]
+        return _eqs(xp).torsional_acc(self._P, y[1], y[2], y[3], u, s_u, 0, 0.0)[3]
 
     def rhs(self, y, u, s_u, s_l, fixed=True) -> tuple:
-        """dy/dt in mode (s_u, s_l), scalar fast path (y: float sequence)."""
-        alpha, omega_u, omega_l = y[1], y[2], y[3]
-        k_th = self._k_th
-        if s_u == 0:
-            dwu = 0.0
-        else:
-            c, d = self._up[s_u]
-            dwu = (self._k_m * u + k_th * alpha - c - d * omega_u) / self._J_u
-        if s_l == 0:
-            dwl = 0.0
-        else:
-            dwl = (-k_th * alpha - s_l * self._mag(s_l * omega_l, math)) / self._J_lock
+        """dy/dt in mode (s_u, s_l) (4.1), scalar path (y: float sequence)."""
+        omega_u, omega_l = y[2], y[3]
+        T = s_l * self._mag(s_l * omega_l, math) if s_l else 0.0
+        dwu, dwl, _, _ = eq.torsional_acc(self._P, y[1], omega_u, omega_l, u, s_u, s_l, T)
         return (omega_u, omega_l - omega_u, dwu, dwl)
 
     def state_scale(self) -> np.ndarray:
@@ -174,45 +162,14 @@ class FullModel(RigModel):
 
     def __init__(self, params: RigParameters):
         super().__init__(params)
-        p = params
-        self._M = p.m_r_eff + p.m_t
-        self._eps = p.m_r_eff * p.e_eff          # m_r e, kg m
-        self._J = p.J_C_eff + p.m_r_eff * p.e_eff ** 2
-        self._k, self._b = p.k_lat, p.b_lat
-        self._Jred = self._J - self._eps ** 2 / self._M   # > 0: J_C + m_r e^2 m_t / M
+        P = self.equation_parameters
+        self._M, self._eps, self._J = P[eq.M_TOT], P[eq.EPS], P[eq.J_LOW]
 
     def _acc(self, y, u, s_u, s_l, fixed, xp):
-        """(domega_u, domega_l, xddot, yddot, T_fu, T_fl) of (5.1) in one pass.
-
-        With the lower disc stuck, d(omega_l)/dt = 0 is the extra equation and
-        T_fl the unknown (the holding torque). Written out in full because the
-        simulator calls it for every Runge-Kutta stage.
-        """
-        alpha, x, y_, wu, wl, xd, yd = y[1], y[2], y[3], y[4], y[5], y[6], y[7]
-        k_th = self._k_th
-        dwu, T_fu = self.upper_acceleration(alpha, wu, u, s_u, xp)
-        zero = 0.0 * wl
-        if fixed:
-            if s_l == 0:
-                return dwu, zero, zero, zero, T_fu, -k_th * alpha
-            T_fl = self.lower_slip_torque(wl, s_l, xp)
-            return dwu, (-k_th * alpha - T_fl) / self._J, zero, zero, T_fu, T_fl
-        M, eps, k, b = self._M, self._eps, self._k, self._b
-        c, s = xp.cos(alpha), xp.sin(alpha)
-        wu2, wl2 = wu * wu, wl * wl
-        # r2, r3: lateral equations with the omega_l-dot terms moved left (module doc)
-        r2 = M * (dwu * y_ + 2.0 * wu * yd + wu2 * x) - b * (xd - wu * y_) - k * x + eps * c * wl2
-        r3 = -M * (dwu * x + 2.0 * wu * xd - wu2 * y_) - b * (yd + wu * x) - k * y_ + eps * s * wl2
-        # r4: lower-disc equation without T_fl
-        r4 = (-eps * dwu * (x * c + y_ * s) - 2.0 * eps * wu * (xd * c + yd * s)
-              - eps * wu2 * (x * s - y_ * c) - k_th * alpha)
-        if s_l == 0:
-            xdd, ydd = r2 / M, r3 / M
-            return dwu, zero, xdd, ydd, T_fu, r4 + eps * (s * xdd - c * ydd)
-        T_fl = self.lower_slip_torque(wl, s_l, xp)
-        es, ec = eps * s, eps * c
-        dwl = (r4 - T_fl + (es * r2 - ec * r3) / M) / self._Jred
-        return dwu, dwl, (r2 + es * dwl) / M, (r3 - ec * dwl) / M, T_fu, T_fl
+        """(domega_u, domega_l, xddot, yddot, T_fu, T_fl) of (5.1) (equations.full_acc)."""
+        T = self.lower_slip_torque(y[5], s_l, xp) if s_l else 0.0
+        return _eqs(xp).full_acc(self._P, y[1], y[2], y[3], y[4], y[5], y[6], y[7], u, s_u,
+                                 s_l, fixed, T)
 
     def accelerations(self, y, u, s_u, s_l, fixed=False, xp=math) -> Accelerations:
         return Accelerations(*self._acc(y, u, s_u, s_l, fixed, xp))
@@ -223,7 +180,7 @@ class FullModel(RigModel):
         return self._acc(y, u, s_u, 0, fixed, xp)[5]
 
     def rhs(self, y, u, s_u, s_l, fixed=False) -> tuple:
-        """dy/dt in mode (s_u, s_l, fixed), scalar path (y: float sequence)."""
+        """dy/dt in mode (s_u, s_l, fixed) (5.1), scalar path (y: float sequence)."""
         dwu, dwl, xdd, ydd, _, _ = self._acc(y, u, s_u, s_l, fixed, math)
         wu, wl = y[4], y[5]
         if fixed:

@@ -69,6 +69,9 @@ def default_method(model) -> str:
     return DEFAULT_METHODS.get(getattr(model, "name", None), "DOP853")
 
 
+_UNSET = object()
+
+
 class SimulationError(RuntimeError):
     """The simulation cannot go on (e.g. endless switching at one instant)."""
 
@@ -119,62 +122,89 @@ class Mode:
 class _Steps:
     """Accepted steps of the run, kept for dense output.
 
-    Each record is (t0, h, y0, K, segment, fun, y1): the Runge-Kutta stages are
-    kept as they come and turned into interpolation coefficients only for the
-    steps a caller samples (DOP853 needs three more right-hand sides for that).
+    Stored as arrays (step start t0, size h, start state y0, dense-output coefficients
+    Q: y(t0 + s h) = y0 + Q @ [s, ..., s^d], segment index), in blocks as the compiled
+    kernel hands them over. Steps of the Python step loop come as records
+    (t0, h, y0, K, segment, fun, y1) whose coefficients are computed when the steps are
+    first sampled (DOP853 needs three more right-hand sides for that); closed-form phases
+    (records whose stages K are None) evaluate their exact solution (``fun.states``).
     """
 
     def __init__(self, method: rk.Method = rk.DOP853):
         self.method = method
-        self.records: list = []
-        self._t0: np.ndarray | None = None
-        self._dense: dict = {}
+        self.count = 0
+        self._blocks: list = []        # (t0, h, y0, Q, seg) arrays
+        self._pending: list = []       # Python-loop records not yet in a block
+        self._analytic: dict = {}      # step index -> closed-form phase
+        self._cache = None
+
+    @property
+    def records(self) -> int:
+        """Number of steps kept (0: nothing kept)."""
+        return self.count
 
     def add(self, t0, h, y0, K, seg, fun, y1):
-        self.records.append((t0, h, y0, K, seg, fun, y1))
-        self._t0 = None
+        self._pending.append((t0, h, y0, K, seg, fun, y1))
+        self.count += 1
+        self._cache = None
 
-    def coefficients(self, i: int) -> np.ndarray:
-        Cm = self._dense.get(i)
-        if Cm is None:
-            t0, h, y0, K, _, fun, y1 = self.records[i]
-            Cm = self._dense[i] = self.method.dense(fun, t0, y0, h, K, y1)
-        return Cm
+    def add_block(self, t0, h, y0, Q, seg: int):
+        self._flush()
+        m = t0.size
+        self._blocks.append((t0.copy(), h.copy(), y0.copy(), Q.copy(), np.full(m, seg)))
+        self.count += m
+        self._cache = None
+
+    def _flush(self):
+        if not self._pending:
+            return
+        recs, self._pending = self._pending, []
+        first = self.count - len(recs)
+        n = len(recs[0][2])
+        d = 4 if self.method is rk.DP5 else 7
+        Q = np.zeros((len(recs), n, d))
+        for j, (t0, h, y0, K, _, fun, y1) in enumerate(recs):
+            if K is None:
+                self._analytic[first + j] = fun
+            else:
+                Q[j] = self.method.dense(fun, t0, y0, h, K, y1)
+        self._blocks.append((np.array([r[0] for r in recs], float),
+                             np.array([r[1] for r in recs], float),
+                             np.array([r[2] for r in recs], float), Q,
+                             np.array([r[4] for r in recs], int)))
+
+    def arrays(self):
+        """(t0, h, y0, Q, seg) of every step kept."""
+        if self._cache is None:
+            self._flush()
+            if len(self._blocks) > 1:
+                self._blocks = [tuple(np.concatenate(parts) for parts in zip(*self._blocks))]
+            self._cache = self._blocks[0]
+        return self._cache
 
     def starts(self) -> np.ndarray:
-        if self._t0 is None or self._t0.size != len(self.records):
-            self._t0 = np.fromiter((r[0] for r in self.records), float, len(self.records))
-        return self._t0
+        return self.arrays()[0]
 
     def evaluate(self, k: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """States at times t inside steps k (arrays), and their segment indices.
-
-        Polynomial steps use their interpolant; closed-form phases (records whose
-        stages are None) evaluate their exact solution."""
-        n = len(self.records[0][2])
-        Y = np.empty((t.size, n))
-        seg = np.array([self.records[i][4] for i in k], dtype=int)
-        analytic = np.array([self.records[i][3] is None for i in k], dtype=bool)
+        """States at times t inside steps k (arrays), and their segment indices."""
+        t0, h, y0, Q, seg = self.arrays()
+        Y = np.empty((t.size, y0.shape[1]))
+        analytic = (np.isin(k, np.fromiter(self._analytic, int, len(self._analytic)))
+                    if self._analytic else np.zeros(k.size, bool))
         for i in np.unique(k[analytic]):
             sel = k == i
-            Y[sel] = self.records[i][5].states(t[sel])
+            Y[sel] = self._analytic[int(i)].states(t[sel])
         poly = ~analytic
         if poly.any():
-            kp, tp = k[poly], t[poly]
-            uniq, inv = np.unique(kp, return_inverse=True)
-            recs = [self.records[i] for i in uniq]
-            t0 = np.array([r[0] for r in recs])
-            h = np.array([r[1] for r in recs])
-            y0 = np.array([r[2] for r in recs], dtype=float)
-            Cm = np.array([self.coefficients(int(i)) for i in uniq])  # (m, n, d)
-            s = (tp - t0[inv]) / h[inv]
-            powers = s[:, None] ** np.arange(1, Cm.shape[2] + 1)
-            Y[poly] = y0[inv] + np.einsum("knj,kj->kn", Cm[inv], powers)
-        return Y, seg
+            kp = k[poly]
+            s = (t[poly] - t0[kp]) / h[kp]
+            powers = s[:, None] ** np.arange(1, Q.shape[2] + 1)
+            Y[poly] = y0[kp] + np.einsum("knj,kj->kn", Q[kp], powers)
+        return Y, seg[k]
 
     def span(self) -> tuple[float, float]:
-        first, last = self.records[0], self.records[-1]
-        return first[0], last[0] + last[1]
+        t0, h = self.arrays()[:2]
+        return t0[0], t0[-1] + h[-1]
 
 
 class _Ahead:
@@ -188,7 +218,7 @@ class _Ahead:
         self.h_next, self.err_old, self.method, self._Q = h_next, err_old, method, Q
 
     def state(self, t: float) -> np.ndarray:
-        if self._Q is None:
+        if self._Q is None:  # a step of the Python loop
             self._Q = self.method.dense(self.fun, self.t0, self.y0, self.h, self.K, self.y1)
         return rk.evaluate(self.y0, self._Q, (t - self.t0) / self.h)
 
@@ -281,6 +311,8 @@ class Simulator:
         #: returns the event record, see ``stopped``
         self.stop_events: frozenset = frozenset()
         self.stopped: Event | None = None
+        self._kernel = _UNSET            # the compiled kernel, decided at the first phase
+        self._kernel_note = None
 
     # ------------------------------------------------------------------ helpers
     @staticmethod
@@ -565,8 +597,12 @@ class Simulator:
                 return self._closed_form_stick(t_end, voltage)
             except ArithmeticError:
                 pass                      # repeated eigenvalue: integrate numerically
+        kern = self._kernel_for(voltage)
+        if kern is not None:
+            return self._phase_kernel(kern, t_end, voltage, ahead)
         if ahead is not None:             # continue from the end of the step taken ahead
-            fun, t, y, f = ahead.fun, ahead.t1, ahead.y1, ahead.f1
+            fun = ahead.fun or self._phase_function(voltage)
+            t, y, f = ahead.t1, list(ahead.y1), list(ahead.f1)
             self._h, self._err_old = ahead.h_next, ahead.err_old
         else:
             fun = self._phase_function(voltage)
@@ -650,6 +686,142 @@ class Simulator:
             err_old = max(err, 1e-4)
         self._h, self._err_old = h, err_old
         self.t, self.y = t, np.array(y, dtype=float)
+        self._close_segment()
+        return None
+
+    # ------------------------------------------------------------------ compiled kernel
+    @property
+    def backend(self) -> str:
+        """``kernel`` if the phases are integrated by the compiled kernel
+        (:mod:`drill_sim.simulate.kernel`), else ``python (<why>)``; decided at the first
+        phase (None before)."""
+        if self._kernel is _UNSET:
+            return None
+        return "kernel" if self._kernel is not None else f"python ({self._kernel_note})"
+
+    def _kernel_for(self, voltage: Voltage):
+        """The kernel module if this phase can run on it, else None."""
+        if self._kernel is _UNSET:
+            self._setup_kernel()
+        if self._kernel is None or voltage.kind == "function" or self.user_events:
+            return None
+        return self._kernel
+
+    def _setup_kernel(self):
+        from drill_sim.simulate import backend
+
+        m, law = self.model, self.model.lower
+        self._kernel, self._kernel_note = None, None
+        if m.name not in ("torsional", "full"):
+            self._kernel_note = f"model {m.name!r} has no compiled form"
+            return
+        if law.kernel_id is None:
+            self._kernel_note = (f"lower friction law {law.name!r} has no compiled form "
+                                 "(FrictionLaw.kernel_id)")
+            return
+        kern = backend.kernel()
+        if kern is None:
+            self._kernel_note = backend.reason()
+            return
+        n, cap = self.n, (4096 if self.keep_dense else 0)
+        d = 4 if self.method is rk.DP5 else 7
+        self._kb = {
+            "mid": 0 if m.name == "torsional" else 1, "P": m.equation_parameters,
+            "lid": int(law.kernel_id), "L": np.asarray(law.kernel_parameters(), float),
+            "meth": kern.DP5 if self.method is rk.DP5 else kern.DOP853,
+            "ns": 6 if self.method is rk.DP5 else 12,
+            "spd": np.array([c.speed for c in self.contacts], np.int64),
+            "lo": np.array([c.law.lo for c in self.contacts], float),
+            "hi": np.array([c.law.hi for c in self.contacts], float),
+            "atol": np.ascontiguousarray(self.atol, float),
+            "bt0": np.empty(cap), "bh": np.empty(cap),
+            "by0": np.empty((cap, n)), "bQ": np.empty((cap, n, d)),
+            "K": np.zeros((kern.N_STAGE_ROWS, n)), "Q": np.zeros((n, d)),
+            "ytmp": np.empty(n), "ynew": np.empty(n), "yout": np.empty(n),
+            "volt": (None, None, None),
+        }
+        self._kernel = kern
+
+    def _voltage_arrays(self, voltage: Voltage):
+        """(ts, us) of the piecewise-constant voltage as the kernel takes it."""
+        key, ts, us = self._kb["volt"]
+        if key is not voltage:
+            if voltage.kind == "constant":
+                ts, us = np.array([-math.inf]), np.array([float(voltage.constant)])
+            else:
+                ts = np.ascontiguousarray(voltage.schedule.t, float)
+                us = np.ascontiguousarray(voltage.schedule.u, float)
+            self._kb["volt"] = (voltage, ts, us)
+        return ts, us
+
+    def _phase_kernel(self, kern, t_end: float, voltage: Voltage, ahead):
+        """_phase on the compiled kernel (same steps, events and step-size control)."""
+        kb = self._kb
+        upper, lower = self.contacts
+        chk = np.array([kern.SPEED if c.sign != 0 else
+                        (kern.NO_CHECK if c.holdable and self.held else kern.STICK)
+                        for c in self.contacts], np.int64)
+        sgn = np.array([upper.sign, lower.sign], np.int64)
+        ts, us = self._voltage_arrays(voltage)
+        if ahead is not None:
+            t, y, f = ahead.t1, np.array(ahead.y1, float), np.array(ahead.f1, float)
+            have_f, h_prev, err_old, fresh = True, ahead.h_next, ahead.err_old, False
+        else:
+            t, y, f = self.t, np.array(self.y, float), np.empty(self.n)
+            have_f, h_prev, err_old, fresh = False, self._h or 0.0, self._err_old, self._fresh
+        store = self.keep_dense
+        seg = len(self.segments) - 1
+        can_rest = voltage.kind == "constant"
+        K = kb["K"]
+        while True:
+            (status, n_stored, t_k, h, h_next, err_old, n_steps, n_rej, n_rhs, t_ev, ev_c,
+             ev_kind, detail) = kern.phase(
+                kb["meth"], kb["mid"], kb["P"], kb["lid"], kb["L"], upper.sign, lower.sign,
+                self.fixed, chk, sgn, kb["spd"], kb["lo"], kb["hi"], ts, us, t, y, f, have_f,
+                0.0, float(h_prev), fresh, float(err_old), float(t_end), self.rtol,
+                kb["atol"], self.max_step, self.event_tol, not store, can_rest, store,
+                kb["bt0"], kb["bh"], kb["by0"], kb["bQ"], K, kb["Q"], kb["ytmp"],
+                kb["ynew"], kb["yout"])
+            self.n_steps += n_steps
+            self.n_rejected += n_rej
+            self.n_rhs += n_rhs
+            if n_stored:
+                self.steps.add_block(kb["bt0"][:n_stored], kb["bh"][:n_stored],
+                                     kb["by0"][:n_stored], kb["bQ"][:n_stored], seg)
+            if status != kern.FULL:
+                break
+            t, have_f, h_prev, fresh, can_rest = t_k, True, h, False, False
+        if status == kern.REST:
+            # at rest in this mode with a constant input: nothing changes until t_end
+            # (the holding torques are constant too, so no event can occur)
+            if store:
+                self.steps.add_block(np.array([t]), np.array([t_end - t]), y[None, :],
+                                     np.zeros((1,) + kb["Q"].shape), seg)
+            self.t = t_end
+            self._close_segment()
+            return None
+        self._fresh = False
+        if status == kern.UNDERFLOW:
+            raise SimulationError(f"step size underflow at t = {t_k!r} s in mode {self.mode}")
+        event = None
+        if ev_c >= 0 and math.isfinite(t_ev):
+            c = self.contacts[ev_c]
+            ev = SpeedZero(c, c.sign) if ev_kind == kern.SPEED else StickLimit(c, voltage)
+            event = (t_ev, ev, detail)
+        if status == kern.AHEAD:
+            self._ahead = _Ahead(t_k, h, y.copy(), None, kb["ynew"].copy(),
+                                 K[kb["ns"]].copy(), None, voltage, self.mode, event, h_next,
+                                 err_old, self.method, kb["Q"].copy())
+            self._h, self._err_old = h_next, err_old
+            self.t, self.y = t_end, kb["yout"].copy()
+            self._close_segment()
+            return None
+        self._h, self._err_old = h, err_old
+        if status == kern.EVENT:
+            self.t, self.y = t_ev, kb["yout"].copy()
+            self._close_segment()
+            return event
+        self.t, self.y = t_k, y
         self._close_segment()
         return None
 

@@ -1,0 +1,598 @@
+"""The compiled simulation kernel (numba): a phase of constant mode, start to event.
+
+:func:`phase` integrates the rig's equations (:mod:`drill_sim.model.equations`, compiled
+here from that one source) in one stick/slip mode with the embedded Runge-Kutta pairs of
+:mod:`drill_sim.simulate.rk` (the same tableaux, error norms, step-size control and dense
+output), and locates the mode's events on each accepted step's interpolant exactly as
+the simulator's Python step loop does:
+
+* a slipping disc's speed reaching 0, also when it dips through 0 and back within one
+  step (turning point of the interpolant);
+* a stuck disc's holding torque leaving its stick interval (tested at the step's ends
+  and middle, located on the interpolant);
+
+to ``event_tol`` seconds, returned on the far side of the crossing. It returns to Python
+only at the phase's end: an event, the end time, a step kept past the end time for a
+streaming caller, or a full step buffer. The event bookkeeping (mode decisions, event
+records, perturbations, schedules, the closed-form stick phase of the torsional model,
+user events) stays in :class:`drill_sim.simulate.simulator.Simulator`.
+
+The voltage is piecewise constant, u(t) = us[i] for ts[i] <= t < ts[i+1] (a constant is
+one piece). Lower friction laws enter as a law id and a parameter array
+(``FrictionLaw.kernel_id``, ``kernel_parameters``).
+
+Compiled code is cached on disk (:mod:`drill_sim.simulate.backend` chooses the folder and
+decides when the kernel is used); this module imports numba and is imported only
+through that module.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+from drill_sim.model import equations as _eq
+from drill_sim.simulate import dop853_coefficients as _d8
+from drill_sim.simulate import rk
+
+njit = numba.njit(cache=True, nogil=True)
+
+# the equations, compiled from their one source (calls between them go to compiled code)
+_ns = dict(vars(_eq))
+for _name in _eq.FUNCTIONS:
+    _fn = getattr(_eq, _name)
+    _ns[_name] = njit(type(_fn)(_fn.__code__, _ns, _name, _fn.__defaults__))
+lower_magnitude = _ns["lower_magnitude"]
+upper_acc = _ns["upper_acc"]
+torsional_acc = _ns["torsional_acc"]
+full_acc = _ns["full_acc"]
+
+# ------------------------------------------------------------------ tableaux (rk.py)
+DP5, DOP853 = 0, 1                       # method ids
+_DP5_S = 6
+_DP5_C = np.array(rk._DP5_C)
+_DP5_A = np.zeros((7, 7))
+for _i, _row in enumerate(rk._DP5_A):
+    _DP5_A[_i, :len(_row)] = _row
+_DP5_B = np.array(rk._DP5_B)
+_DP5_E = np.array(rk._DP5_E)
+_DP5_P = np.array(rk.DP5_P, dtype=float)
+_D8_S = _d8.N_STAGES
+_D8_C = np.array(_d8.C, dtype=float)
+_D8_A = np.array(_d8.A, dtype=float)
+_D8_B = np.array(_d8.B, dtype=float)
+_D8_E5 = np.array(_d8.E5, dtype=float)
+_D8_E3 = np.array(_d8.E3, dtype=float)
+_D8_D = np.array(_d8.D, dtype=float)
+_D8_BASIS = np.array(rk.DOP853_BASIS, dtype=float)
+#: stage rows a step needs (DOP853 with its three extra dense-output stages)
+N_STAGE_ROWS = _d8.N_STAGES_EXTENDED
+#: dense-output degree per method
+DEGREE = (4, 7)
+#: (error_order, safety, min_factor, max_factor, beta) per method, as rk.METHODS
+_CONTROL = np.array([[m.error_order, m.safety, m.min_factor, m.max_factor, m.beta]
+                     for m in (rk.DP5, rk.DOP853)], dtype=float)
+
+# phase() statuses
+END, EVENT, AHEAD, FULL, REST, UNDERFLOW = range(6)
+# event checks per contact
+NO_CHECK, SPEED, STICK = 0, 1, 2
+_G_SPEED, _G_SLOPE, _G_STICK = 0, 1, 2
+_EPS = 2.220446049250313e-16
+
+
+# ------------------------------------------------------------------ model
+@njit
+def voltage_at(t, ts, us):
+    """Piecewise-constant voltage: us[i] for ts[i] <= t < ts[i+1] (the last value holds)."""
+    i = np.searchsorted(ts, t, side="right") - 1
+    if i < 0:
+        i = 0
+    return us[i]
+
+
+@njit
+def rhs(mid, P, lid, L, y, u, s_u, s_l, fixed, out):
+    """dy/dt of model ``mid`` (0 torsional (4.1), 1 full (5.1)) in mode (s_u, s_l, fixed)
+    into ``out``."""
+    if mid == 0:
+        T = 0.0
+        if s_l != 0:
+            T = s_l * lower_magnitude(lid, L, s_l * y[3])
+        dwu, dwl, _, _ = torsional_acc(P, y[1], y[2], y[3], u, s_u, s_l, T)
+        out[0] = y[2]
+        out[1] = y[3] - y[2]
+        out[2] = dwu
+        out[3] = dwl
+        return
+    T = 0.0
+    if s_l != 0:
+        T = s_l * lower_magnitude(lid, L, s_l * y[5])
+    dwu, dwl, xdd, ydd, _, _ = full_acc(P, y[1], y[2], y[3], y[4], y[5], y[6], y[7], u,
+                                        s_u, s_l, fixed, T)
+    out[0] = y[4]
+    out[1] = y[5] - y[4]
+    out[4] = dwu
+    out[5] = dwl
+    if fixed:
+        out[2] = 0.0
+        out[3] = 0.0
+        out[6] = 0.0
+        out[7] = 0.0
+    else:
+        out[2] = y[6]
+        out[3] = y[7]
+        out[6] = xdd
+        out[7] = ydd
+
+
+@njit
+def holding(which, mid, P, y, u, s_u, fixed):
+    """Holding torque of a stuck disc: ``which`` 0 upper, 1 lower (N m)."""
+    if which == 0:
+        return upper_acc(P, y[1], 0.0, u, 0)[1]
+    if mid == 0:
+        return torsional_acc(P, y[1], y[2], y[3], u, s_u, 0, 0.0)[3]
+    return full_acc(P, y[1], y[2], y[3], y[4], y[5], y[6], y[7], u, s_u, 0, fixed, 0.0)[5]
+
+
+# ------------------------------------------------------------------ Runge-Kutta
+@njit
+def _step(meth, mid, P, lid, L, s_u, s_l, fixed, ts, us, t, y, h, rtol, atol, K, ytmp,
+          y_new):
+    """One step from (t, y) with K[0] = f(t, y): fills K's stages and y_new, returns the
+    error norm (rk._generate_step)."""
+    n = y.size
+    if meth == DP5:
+        A, B, C, ns = _DP5_A, _DP5_B, _DP5_C, _DP5_S
+    else:
+        A, B, C, ns = _D8_A, _D8_B, _D8_C, _D8_S
+    for s in range(1, ns):
+        for i in range(n):
+            acc = 0.0
+            for j in range(s):
+                a = A[s, j]
+                if a != 0.0:
+                    acc += a * K[j, i]
+            ytmp[i] = y[i] + h * acc
+        ts_ = t + C[s] * h
+        rhs(mid, P, lid, L, ytmp, voltage_at(ts_, ts, us), s_u, s_l, fixed, K[s])
+    for i in range(n):
+        acc = 0.0
+        for j in range(ns):
+            b = B[j]
+            if b != 0.0:
+                acc += b * K[j, i]
+        y_new[i] = y[i] + h * acc
+    rhs(mid, P, lid, L, y_new, voltage_at(t + h, ts, us), s_u, s_l, fixed, K[ns])
+    if meth == DP5:
+        acc = 0.0
+        for i in range(n):
+            e = 0.0
+            for j in range(ns + 1):
+                c = _DP5_E[j]
+                if c != 0.0:
+                    e += c * K[j, i]
+            z = h * e / (atol[i] + rtol * max(abs(y[i]), abs(y_new[i])))
+            acc += z * z
+        return math.sqrt(acc / n)
+    a5 = 0.0
+    a3 = 0.0
+    for i in range(n):
+        sc = atol[i] + rtol * max(abs(y[i]), abs(y_new[i]))
+        e5 = 0.0
+        e3 = 0.0
+        for j in range(ns + 1):
+            c5 = _D8_E5[j]
+            if c5 != 0.0:
+                e5 += c5 * K[j, i]
+            c3 = _D8_E3[j]
+            if c3 != 0.0:
+                e3 += c3 * K[j, i]
+        z5 = e5 / sc
+        z3 = e3 / sc
+        a5 += z5 * z5
+        a3 += z3 * z3
+    if a5 == 0.0 and a3 == 0.0:
+        return 0.0
+    return abs(h) * a5 / math.sqrt((a5 + 0.01 * a3) * n)
+
+
+@njit
+def dense(meth, mid, P, lid, L, s_u, s_l, fixed, ts, us, t0, y0, h, K, y1, Q, ytmp):
+    """Dense-output coefficients Q (n x d) of an accepted step:
+    y(t0 + s h) = y0 + Q @ [s, ..., s^d] (rk's _dense_dp5, _dense_dop853)."""
+    n = y0.size
+    if meth == DP5:
+        for i in range(n):
+            for j in range(4):
+                acc = 0.0
+                for k in range(7):
+                    acc += K[k, i] * _DP5_P[k, j]
+                Q[i, j] = h * acc
+        return 0
+    for s in range(_D8_S + 1, N_STAGE_ROWS):
+        for i in range(n):
+            acc = 0.0
+            for j in range(s):
+                a = _D8_A[s, j]
+                if a != 0.0:
+                    acc += a * K[j, i]
+            ytmp[i] = y0[i] + h * acc
+        tt = t0 + _D8_C[s] * h
+        rhs(mid, P, lid, L, ytmp, voltage_at(tt, ts, us), s_u, s_l, fixed, K[s])
+    F = np.empty(7)
+    for i in range(n):
+        dy = y1[i] - y0[i]
+        f0, f1 = K[0, i], K[_D8_S, i]
+        F[0] = dy
+        F[1] = h * f0 - dy
+        F[2] = 2.0 * dy - h * (f1 + f0)
+        for r in range(4):
+            acc = 0.0
+            for k in range(N_STAGE_ROWS):
+                acc += _D8_D[r, k] * K[k, i]
+            F[3 + r] = h * acc
+        for j in range(7):
+            acc = 0.0
+            for r in range(7):
+                acc += F[r] * _D8_BASIS[r, j]
+            Q[i, j] = acc
+    return N_STAGE_ROWS - _D8_S - 1
+
+
+@njit
+def component(Q, y0, i, x):
+    """Dense output of state entry i at step fraction x (Horner)."""
+    acc = 0.0
+    for j in range(Q.shape[1] - 1, -1, -1):
+        acc = (acc + Q[i, j]) * x
+    return y0[i] + acc
+
+
+@njit
+def evaluate(Q, y0, x, out):
+    for i in range(y0.size):
+        out[i] = component(Q, y0, i, x)
+
+
+@njit
+def _accepted_factor(meth, err, err_old):
+    order, safety, fmin, fmax, beta = (_CONTROL[meth, 0], _CONTROL[meth, 1], _CONTROL[meth, 2],
+                                       _CONTROL[meth, 3], _CONTROL[meth, 4])
+    if err <= 0.0:
+        return fmax
+    fac = err ** (1.0 / (order + 1) - 0.75 * beta) / err_old ** beta
+    return min(fmax, max(fmin, safety / fac))
+
+
+@njit
+def _rejected_factor(meth, err):
+    order, safety, fmin, beta = (_CONTROL[meth, 0], _CONTROL[meth, 1], _CONTROL[meth, 2],
+                                 _CONTROL[meth, 4])
+    if not math.isfinite(err):
+        return fmin
+    return min(1.0, max(fmin, safety * err ** (-(1.0 / (order + 1) - 0.75 * beta))))
+
+
+@njit
+def initial_step(mid, P, lid, L, s_u, s_l, fixed, ts, us, t, y, f, rtol, atol, max_step,
+                 error_order, ytmp, f1):
+    """Starting step size (rk.initial_step)."""
+    n = y.size
+    d0 = 0.0
+    d1 = 0.0
+    for i in range(n):
+        sc = atol[i] + abs(y[i]) * rtol
+        d0 += (y[i] / sc) ** 2
+        d1 += (f[i] / sc) ** 2
+    d0 = math.sqrt(d0 / n)
+    d1 = math.sqrt(d1 / n)
+    h0 = 1e-6 if d0 < 1e-5 or d1 < 1e-5 else 0.01 * d0 / d1
+    h0 = min(h0, max_step)
+    for i in range(n):
+        ytmp[i] = y[i] + h0 * f[i]
+    rhs(mid, P, lid, L, ytmp, voltage_at(t + h0, ts, us), s_u, s_l, fixed, f1)
+    d2 = 0.0
+    for i in range(n):
+        sc = atol[i] + abs(y[i]) * rtol
+        d2 += ((f1[i] - f[i]) / sc) ** 2
+    d2 = math.sqrt(d2 / n) / h0
+    if d1 <= 1e-15 and d2 <= 1e-15:
+        h1 = max(1e-6, h0 * 1e-3)
+    else:
+        h1 = (0.01 / max(d1, d2)) ** (1.0 / (error_order + 1))
+    return min(100 * h0, h1, max_step)
+
+
+# ------------------------------------------------------------------ event location
+@njit
+def _g(code, t, ctx):
+    """The event functions located on a step's interpolant: code _G_SPEED s*omega,
+    _G_SLOPE d(omega)/dx, _G_STICK sign*(bound - holding torque)."""
+    t0, h, y0, Q, idx, sg, bound, which, mid, P, s_u, fixed, ts, us, ytmp = ctx
+    x = (t - t0) / h
+    if code == _G_SPEED:
+        return sg * component(Q, y0, idx, x)
+    if code == _G_SLOPE:
+        acc = 0.0
+        for j in range(Q.shape[1] - 1, -1, -1):
+            acc = acc * x + (j + 1) * Q[idx, j]
+        return acc
+    evaluate(Q, y0, x, ytmp)
+    return sg * (bound - holding(which, mid, P, ytmp, voltage_at(t, ts, us), s_u, fixed))
+
+
+@njit
+def brent(code, ctx, a, b, xtol, fa, fb, maxiter=200):
+    """Brent's root of _g(code) in [a, b] (roots.brent_root); f(a), f(b) of opposite sign."""
+    if fa == 0.0:
+        return a
+    if fb == 0.0:
+        return b
+    c, fc = a, fa
+    d = e = b - a
+    for _ in range(maxiter):
+        if (fb > 0) == (fc > 0):
+            c, fc = a, fa
+            d = e = b - a
+        if abs(fc) < abs(fb):
+            a, b, c = b, c, b
+            fa, fb, fc = fb, fc, fb
+        tol = 2.0 * _EPS * abs(b) + 0.5 * xtol
+        m = 0.5 * (c - b)
+        if abs(m) <= tol or fb == 0.0:
+            return b
+        if abs(e) >= tol and abs(fa) > abs(fb):
+            s = fb / fa
+            if a == c:
+                p, q = 2.0 * m * s, 1.0 - s
+            else:
+                q, r = fa / fc, fb / fc
+                p = s * (2.0 * m * q * (q - r) - (b - a) * (r - 1.0))
+                q = (q - 1.0) * (r - 1.0) * (s - 1.0)
+            if p > 0:
+                q = -q
+            else:
+                p = -p
+            if 2.0 * p < min(3.0 * m * q - abs(tol * q), abs(e * q)):
+                e, d = d, p / q
+            else:
+                d = e = m
+        else:
+            d = e = m
+        a, fa = b, fb
+        b += d if abs(d) > tol else math.copysign(tol, m)
+        fb = _g(code, b, ctx)
+    return b
+
+
+@njit
+def _root(code, ctx, a, b, at_end, xtol):
+    """First time in (a, b] where g <= 0, on the far side of the crossing
+    (Simulator._root)."""
+    if at_end:
+        return b
+    ga = _g(code, a, ctx)
+    if ga <= 0:
+        return a
+    gb = _g(code, b, ctx)
+    if gb > 0:
+        return b
+    r = brent(code, ctx, a, b, xtol, ga, gb)
+    step = xtol
+    while _g(code, r, ctx) > 0 and r < b:
+        r = min(b, r + step)
+        step *= 2.0
+    return r
+
+
+@njit
+def _find_event(meth, mid, P, lid, L, s_u, s_l, fixed, ts, us, chk, sgn, spd, lo, hi,
+                t0, y0, f0, h, y1, f1, K, Q, have_Q, ytmp, event_tol):
+    """Earliest event in the accepted step [t0, t0 + h] (Simulator._find_event):
+    (found, t, contact, check kind, detail, have_Q, extra RHS calls)."""
+    t1 = t0 + h
+    best_t = np.inf
+    best_c = -1
+    best_kind = 0
+    best_detail = 0
+    n_rhs = 0
+    for c in range(2):
+        kind = chk[c]
+        if kind == NO_CHECK:
+            continue
+        if kind == SPEED:
+            idx, s = spd[c], sgn[c]
+            g0, g1 = s * y0[idx], s * y1[idx]
+            ctx = (t0, h, y0, Q, idx, float(s), 0.0, c, mid, P, s_u, fixed, ts, us, ytmp)
+            if g0 > 0 and g1 <= 0:
+                if not have_Q:
+                    n_rhs += dense(meth, mid, P, lid, L, s_u, s_l, fixed, ts, us, t0, y0, h,
+                                   K, y1, Q, ytmp)
+                    have_Q = True
+                tr = _root(_G_SPEED, ctx, t0, t1, g1 == 0, event_tol)
+            elif (g0 > 0 and g1 > 0 and s * f0[idx] < 0 and s * f1[idx] > 0
+                  and min(g0, g1) < 2.0 * h * max(-s * f0[idx], s * f1[idx])):
+                # a turning point inside the step, close enough to zero to dip through
+                if not have_Q:
+                    n_rhs += dense(meth, mid, P, lid, L, s_u, s_l, fixed, ts, us, t0, y0, h,
+                                   K, y1, Q, ytmp)
+                    have_Q = True
+                fa = _g(_G_SLOPE, t0, ctx)
+                fb = _g(_G_SLOPE, t1, ctx)
+                if fa != 0.0 and fb != 0.0 and (fa > 0) == (fb > 0):
+                    continue
+                tm = brent(_G_SLOPE, ctx, t0, t1, event_tol, fa, fb)
+                if s * component(Q, y0, idx, (tm - t0) / h) > 0:
+                    continue
+                tr = _root(_G_SPEED, ctx, t0, tm, False, event_tol)
+            else:
+                continue
+            if tr < best_t:
+                best_t, best_c, best_kind, best_detail = tr, c, SPEED, 0
+            continue
+        # STICK: the holding torque at both ends and the middle (cubic Hermite)
+        T0 = holding(c, mid, P, y0, voltage_at(t0, ts, us), s_u, fixed)
+        T1 = holding(c, mid, P, y1, voltage_at(t1, ts, us), s_u, fixed)
+        x = 0.5
+        h00 = 2 * x ** 3 - 3 * x * x + 1
+        h10 = x ** 3 - 2 * x * x + x
+        h01 = -2 * x ** 3 + 3 * x * x
+        h11 = x ** 3 - x * x
+        for i in range(y0.size):
+            ytmp[i] = h00 * y0[i] + h10 * h * f0[i] + h01 * y1[i] + h11 * h * f1[i]
+        Tm = holding(c, mid, P, ytmp, voltage_at(t0 + 0.5 * h, ts, us), s_u, fixed)
+        cand_t = np.inf
+        cand_detail = 0
+        for k in range(2):
+            bound = hi[c] if k == 0 else lo[c]
+            sign = 1 if k == 0 else -1
+            ga, gm, gb = sign * (bound - T0), sign * (bound - Tm), sign * (bound - T1)
+            if gm < 0 and ga >= 0:
+                a, b = t0, t0 + 0.5 * h
+            elif gb < 0 and gm >= 0:
+                a, b = t0 + 0.5 * h, t1
+            else:
+                continue
+            if not have_Q:
+                n_rhs += dense(meth, mid, P, lid, L, s_u, s_l, fixed, ts, us, t0, y0, h, K,
+                               y1, Q, ytmp)
+                have_Q = True
+            ctx = (t0, h, y0, Q, 0, float(sign), bound, c, mid, P, s_u, fixed, ts, us, ytmp)
+            tr = _root(_G_STICK, ctx, a, b, False, event_tol)
+            if tr < cand_t:
+                cand_t, cand_detail = tr, sign
+        if cand_t < best_t:
+            best_t, best_c, best_kind, best_detail = cand_t, c, STICK, cand_detail
+    return best_c >= 0, best_t, best_c, best_kind, best_detail, have_Q, n_rhs
+
+
+# ------------------------------------------------------------------ the phase loop
+@njit
+def phase(meth, mid, P, lid, L, s_u, s_l, fixed, chk, sgn, spd, lo, hi, ts, us,
+          t, y, f, have_f, h, h_prev, fresh, err_old, t_end, rtol, atol, max_step, event_tol,
+          lookahead, can_rest, store, bt0, bh, by0, bQ, K, Q, ytmp, y_new, y_out):
+    """Integrate from (t, y) in mode (s_u, s_l, fixed) until t_end or the first event
+    (Simulator._phase). ``y`` and ``f`` (f(t, y) if ``have_f``) are updated in place;
+    accepted steps go to the buffers bt0, bh, by0, bQ when ``store``.
+
+    Returns (status, n_stored, t, h, h_next, err_old, n_steps, n_rejected, n_rhs, t_event,
+    event contact, event kind, event detail):
+
+    * END: t = t_end, y the state there;
+    * EVENT: the state just past the event is in y_out (t = t_event); h is the step
+      size in use, err_old unchanged;
+    * AHEAD (``lookahead``): the step from (t, y) of size h reaching past t_end is kept:
+      y_new, K[stage n_s] = f there, Q its dense output, y_out the state at t_end,
+      h_next the next step size, err_old max(its error, 1e-4); an event after t_end in
+      it is returned too (else t_event = inf);
+    * FULL: the step buffer is full; call again from (t, y, f) with have_f, not fresh;
+    * REST: f(t, y) = 0 under a constant voltage (``can_rest``): nothing moves;
+    * UNDERFLOW: the step size fell below 1e-14 t.
+    """
+    n = y.size
+    n_steps = 0
+    n_rej = 0
+    n_rhs = 0
+    n_stored = 0
+    ns = _DP5_S if meth == DP5 else _D8_S
+    f_new = K[ns]
+    if not have_f:
+        rhs(mid, P, lid, L, y, voltage_at(t, ts, us), s_u, s_l, fixed, f)
+        n_rhs += 1
+    if can_rest:
+        moving = False
+        for i in range(n):
+            if f[i] != 0.0:
+                moving = True
+        if not moving:
+            return (REST, 0, t, h, h, err_old, 0, 0, n_rhs, 0.0, -1, 0, 0)
+    if fresh or h_prev == 0.0:
+        h0 = initial_step(mid, P, lid, L, s_u, s_l, fixed, ts, us, t, y, f, rtol, atol,
+                          max_step, _CONTROL[meth, 0], ytmp, y_new)
+        n_rhs += 1
+        h = min(h_prev, h0) if h_prev != 0.0 else h0
+    else:
+        h = h_prev
+    always = chk[0] == STICK or chk[1] == STICK
+    err = 0.0
+    while True:
+        if store and n_stored >= bt0.size:
+            return (FULL, n_stored, t, h, h, err_old, n_steps, n_rej, n_rhs, 0.0, -1, 0, 0)
+        remaining = t_end - t
+        if remaining <= 0:
+            break
+        if h > max_step:
+            h = max_step
+        last = h >= remaining * (1 - 1e-12)
+        if last and not lookahead:
+            h = remaining
+        for i in range(n):
+            K[0, i] = f[i]
+        err = _step(meth, mid, P, lid, L, s_u, s_l, fixed, ts, us, t, y, h, rtol, atol, K,
+                    ytmp, y_new)
+        n_rhs += ns
+        if not err <= 1.0:
+            n_rej += 1
+            h *= _rejected_factor(meth, err)
+            if h < 1e-14 * max(1.0, abs(t)):
+                return (UNDERFLOW, n_stored, t, h, h, err_old, n_steps, n_rej, n_rhs, 0.0,
+                        -1, 0, 0)
+            continue
+        n_steps += 1
+        look = always
+        for c in range(2):
+            if chk[c] == SPEED:
+                idx, sg = spd[c], sgn[c]
+                if sg * y_new[idx] <= 0 or (sg * f[idx] < 0 and sg * f_new[idx] > 0):
+                    look = True
+        have_Q = False
+        found = False
+        t_ev, ev_c, ev_kind, ev_detail = 0.0, -1, 0, 0
+        if look:
+            found, t_ev, ev_c, ev_kind, ev_detail, have_Q, extra = _find_event(
+                meth, mid, P, lid, L, s_u, s_l, fixed, ts, us, chk, sgn, spd, lo, hi,
+                t, y, f, h, y_new, f_new, K, Q, have_Q, ytmp, event_tol)
+            n_rhs += extra
+        if lookahead and t + h > t_end and (not found or t_ev > t_end):
+            if not have_Q:
+                n_rhs += dense(meth, mid, P, lid, L, s_u, s_l, fixed, ts, us, t, y, h, K,
+                               y_new, Q, ytmp)
+            evaluate(Q, y, (t_end - t) / h, y_out)
+            h_next = h * _accepted_factor(meth, err, err_old)
+            return (AHEAD, n_stored, t, h, h_next, max(err, 1e-4), n_steps, n_rej, n_rhs,
+                    t_ev if found else np.inf, ev_c, ev_kind, ev_detail)
+        if found:
+            if t_ev > t:
+                if not have_Q:
+                    n_rhs += dense(meth, mid, P, lid, L, s_u, s_l, fixed, ts, us, t, y, h,
+                                   K, y_new, Q, ytmp)
+                if store:
+                    bt0[n_stored] = t
+                    bh[n_stored] = h
+                    by0[n_stored] = y
+                    bQ[n_stored] = Q
+                    n_stored += 1
+                evaluate(Q, y, (t_ev - t) / h, y_out)
+            else:
+                y_out[:] = y
+            return (EVENT, n_stored, t_ev, h, h, err_old, n_steps, n_rej, n_rhs, t_ev,
+                    ev_c, ev_kind, ev_detail)
+        if store:
+            if not have_Q:
+                n_rhs += dense(meth, mid, P, lid, L, s_u, s_l, fixed, ts, us, t, y, h, K,
+                               y_new, Q, ytmp)
+            bt0[n_stored] = t
+            bh[n_stored] = h
+            by0[n_stored] = y
+            bQ[n_stored] = Q
+            n_stored += 1
+        t = t_end if last else t + h
+        y[:] = y_new
+        f[:] = f_new
+        h *= _accepted_factor(meth, err, err_old)
+        err_old = max(err, 1e-4)
+    return (END, n_stored, t, h, h, err_old, n_steps, n_rej, n_rhs, 0.0, -1, 0, 0)
