@@ -27,7 +27,7 @@ setup(
     ],
     python_requires=">=3.10",
     # no ROS wheel: drill_sim runs without ROS; mcap: drill_sim.io.bags reads bags with it
-    install_requires=["numpy", "scipy", "pyyaml", "matplotlib", "rosbags", "mcap"],
+    install_requires=["numpy", "scipy", "pyyaml", "matplotlib", "rosbags", "mcap", "numba"],
     # import-linter: the layering contract of .importlinter (scripts/test runs lint-imports);
     # grimp, its import graph, is used directly by test/test_layering.py
     extras_require={"dev": ["pytest", "ruff", "import-linter", "grimp"]},

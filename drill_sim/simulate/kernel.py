@@ -28,6 +28,7 @@ through that module.
 
 from __future__ import annotations
 
+import cmath
 import math
 
 import numba
@@ -596,3 +597,177 @@ def phase(meth, mid, P, lid, L, s_u, s_l, fixed, chk, sgn, spd, lo, hi, ts, us,
         h *= _accepted_factor(meth, err, err_old)
         err_old = max(err, 1e-4)
     return (END, n_stored, t, h, h, err_old, n_steps, n_rej, n_rhs, 0.0, -1, 0, 0)
+
+
+# ------------------------------------------------------------------ packed entry point
+#: entries of the integer array of run_phase (inputs, then outputs)
+(I_METH, I_MID, I_LID, I_SU, I_SL, I_FIXED, I_CHK, _, I_SGN, _, I_SPD, _, I_HAVE_F, I_FRESH,
+ I_LOOKAHEAD, I_CAN_REST, I_STORE, I_STATUS, I_STORED, I_STEPS, I_REJECTED, I_RHS, I_EV_C,
+ I_EV_KIND, I_EV_DETAIL) = range(25)
+N_INT = 25
+#: entries of the float array of run_phase (inputs, then outputs)
+(F_T, F_H_PREV, F_ERR_OLD, F_T_END, F_RTOL, F_MAX_STEP, F_EVENT_TOL, F_LO, _, F_HI, _, F_T_OUT,
+ F_H, F_H_NEXT, F_ERR_OLD_OUT, F_T_EV) = range(16)
+N_FLOAT = 16
+#: rows of the work array W of run_phase
+W_Y, W_F, W_TMP, W_NEW, W_OUT = range(5)
+
+
+@njit
+def run_phase(ip, fp, P, L, ts, us, atol, W, K, Q, bth, by0, bQ):
+    """:func:`phase` with its scalars packed into ``ip`` (int64) and ``fp`` (float64) and
+    its state vectors into the rows of ``W`` (few arguments: a call from Python costs
+    less); the outputs go to the output entries of ``ip`` and ``fp``."""
+    (status, n_stored, t, h, h_next, err_old, n_steps, n_rej, n_rhs, t_ev, ev_c, ev_kind,
+     ev_detail) = phase(
+        ip[I_METH], ip[I_MID], P, ip[I_LID], L, ip[I_SU], ip[I_SL], ip[I_FIXED] != 0,
+        ip[I_CHK:I_CHK + 2], ip[I_SGN:I_SGN + 2], ip[I_SPD:I_SPD + 2], fp[F_LO:F_LO + 2],
+        fp[F_HI:F_HI + 2], ts, us, fp[F_T], W[W_Y], W[W_F], ip[I_HAVE_F] != 0, 0.0,
+        fp[F_H_PREV], ip[I_FRESH] != 0, fp[F_ERR_OLD], fp[F_T_END], fp[F_RTOL], atol,
+        fp[F_MAX_STEP], fp[F_EVENT_TOL], ip[I_LOOKAHEAD] != 0, ip[I_CAN_REST] != 0,
+        ip[I_STORE] != 0, bth[0], bth[1], by0, bQ, K, Q, W[W_TMP], W[W_NEW], W[W_OUT])
+    ip[I_STATUS], ip[I_STORED], ip[I_STEPS], ip[I_REJECTED], ip[I_RHS] = (
+        status, n_stored, n_steps, n_rej, n_rhs)
+    ip[I_EV_C], ip[I_EV_KIND], ip[I_EV_DETAIL] = ev_c, ev_kind, ev_detail
+    fp[F_T_OUT], fp[F_H], fp[F_H_NEXT], fp[F_ERR_OLD_OUT], fp[F_T_EV] = (
+        t, h, h_next, err_old, t_ev)
+    return status
+
+
+# ------------------------------------------------------------------ closed-form stick phase
+@njit
+def _g_stick(code, tau, ctx):
+    """The stick phase's event functions of tau (stick_phase.py): code 0 s_u omega_u,
+    1 hi + k alpha (release at the upper bound), 2 -k alpha - lo (lower bound)."""
+    l1, l2, a1, a2, alpha_star, k, lo, hi, s_u = ctx
+    e1, e2 = cmath.exp(l1 * tau), cmath.exp(l2 * tau)
+    if code == 0:
+        return s_u * -(l1 * a1 * e1 + l2 * a2 * e2).real
+    alpha = alpha_star + (a1 * e1 + a2 * e2).real
+    if code == 1:
+        return hi + k * alpha
+    return -k * alpha - lo
+
+
+@njit
+def _brent_stick(code, ctx, a, b, xtol, fa, fb, maxiter=200):
+    """brent() on _g_stick."""
+    if fa == 0.0:
+        return a
+    if fb == 0.0:
+        return b
+    c, fc = a, fa
+    d = e = b - a
+    for _ in range(maxiter):
+        if (fb > 0) == (fc > 0):
+            c, fc = a, fa
+            d = e = b - a
+        if abs(fc) < abs(fb):
+            a, b, c = b, c, b
+            fa, fb, fc = fb, fc, fb
+        tol = 2.0 * _EPS * abs(b) + 0.5 * xtol
+        m = 0.5 * (c - b)
+        if abs(m) <= tol or fb == 0.0:
+            return b
+        if abs(e) >= tol and abs(fa) > abs(fb):
+            s = fb / fa
+            if a == c:
+                p, q = 2.0 * m * s, 1.0 - s
+            else:
+                q, r = fa / fc, fb / fc
+                p = s * (2.0 * m * q * (q - r) - (b - a) * (r - 1.0))
+                q = (q - 1.0) * (r - 1.0) * (s - 1.0)
+            if p > 0:
+                q = -q
+            else:
+                p = -p
+            if 2.0 * p < min(3.0 * m * q - abs(tol * q), abs(e * q)):
+                e, d = d, p / q
+            else:
+                d = e = m
+        else:
+            d = e = m
+        a, fa = b, fb
+        b += d if abs(d) > tol else math.copysign(tol, m)
+        fb = _g_stick(code, b, ctx)
+    return b
+
+
+@njit
+def _extremum(is_complex, l1, l2, s1, s2):
+    """tau where d/dtau (s1 e^{l1 tau} + s2 e^{l2 tau}) = 0, or -1 (stick_phase.extremum)."""
+    if is_complex:
+        return -1.0
+    num, den = -(s2.real * l2.real), s1.real * l1.real
+    if den == 0.0 or num / den <= 0.0:
+        return -1.0
+    return math.log(num / den) / (l1.real - l2.real)
+
+
+@njit
+def _first_crossing(code, ctx, span, split, xtol, is_complex, step):
+    """First tau in (0, span] where _g_stick(code) changes from > 0 to <= 0, or -1
+    (TorsionalStickPhase.first_crossing: monotone brackets, the extremum as a split)."""
+    n = max(1, int(math.ceil(span / step))) if is_complex else 1
+    use_split = 0.0 < split < span
+    a = 0.0
+    ga = _g_stick(code, a, ctx)
+    i = 1
+    while i <= n:
+        b = span if i == n else i * (span / n)
+        if use_split and a < split < b:
+            b = split
+            use_split = False
+        else:
+            if use_split and b == split:
+                use_split = False
+            i += 1
+        gb = _g_stick(code, b, ctx)
+        if ga > 0 >= gb:
+            r = _brent_stick(code, ctx, a, b, xtol, ga, gb)
+            dt = xtol
+            while _g_stick(code, r, ctx) > 0 and r < b:
+                r = min(b, r + dt)
+                dt *= 2.0
+            return r
+        a, ga = b, gb
+    return -1.0
+
+
+@njit
+def stick_phase_event(P, u, s_u, alpha0, omega_u0, span, lo, hi, xtol):
+    """First event of the torsional model's lower-stick phase, solved in closed form
+    (drill_sim.simulate.stick_phase): (status, tau, which, detail); status -1: repeated
+    eigenvalue (no closed form), 0: no event within span, 1: ``which`` 0 the upper disc
+    stops, 1 the holding torque reaches the bound ``detail`` (+1 upper, -1 lower)."""
+    if s_u > 0:
+        c, d = P[_eq.C_POS], P[_eq.D_POS]
+    else:
+        c, d = P[_eq.C_NEG], P[_eq.D_NEG]
+    J, k = P[_eq.J_U], P[_eq.K_TH]
+    alpha_star = (c - P[_eq.K_M] * u) / k
+    disc = cmath.sqrt(complex((d / J) ** 2 - 4.0 * k / J, 0.0))
+    l1, l2 = (-d / J + disc) / 2.0, (-d / J - disc) / 2.0
+    if abs(l1 - l2) < 1e-9 * max(1.0, abs(l1)):
+        return -1, 0.0, -1, 0
+    da = alpha0 - alpha_star
+    a1 = (omega_u0 + l2 * da) / (l2 - l1)
+    a2 = da - a1
+    is_complex = abs(disc.imag) > 0.0
+    step = 0.25 * math.pi / abs(l1.imag) if is_complex else 1.0
+    ctx = (l1, l2, a1, a2, alpha_star, k, lo, hi, float(s_u))
+    best_tau, best_rank, best_which, best_detail = np.inf, 3, -1, 0
+    tau = _first_crossing(0, ctx, span, _extremum(is_complex, l1, l2, -l1 * a1, -l2 * a2),
+                          xtol, is_complex, step)
+    if tau >= 0.0:
+        best_tau, best_rank, best_which, best_detail = tau, 2, 0, 0
+    split = _extremum(is_complex, l1, l2, a1, a2)
+    for code in (1, 2):
+        sign = 1 if code == 1 else -1
+        rank = (1 + sign) // 2
+        tau = _first_crossing(code, ctx, span, split, xtol, is_complex, step)
+        if tau >= 0.0 and (tau < best_tau or (tau == best_tau and rank < best_rank)):
+            best_tau, best_rank, best_which, best_detail = tau, rank, 1, sign
+    if best_which < 0:
+        return 0, 0.0, -1, 0
+    return 1, best_tau, best_which, best_detail

@@ -42,7 +42,7 @@ import numpy as np
 
 from drill_sim.model.friction import brake_torque
 from drill_sim.model.inputs import InputError, Perturbation, Voltage, check_perturbation
-from drill_sim.model.models import RigModel
+from drill_sim.model.models import FullModel, RigModel, TorsionalModel
 from drill_sim.simulate import rk
 from drill_sim.simulate.events import (
     EventFunction,
@@ -151,7 +151,7 @@ class _Steps:
     def add_block(self, t0, h, y0, Q, seg: int):
         self._flush()
         m = t0.size
-        self._blocks.append((t0.copy(), h.copy(), y0.copy(), Q.copy(), np.full(m, seg)))
+        self._blocks.append((t0.copy(), h.copy(), y0.copy(), Q.copy(), seg))
         self.count += m
         self._cache = None
 
@@ -172,14 +172,18 @@ class _Steps:
                              np.array([r[1] for r in recs], float),
                              np.array([r[2] for r in recs], float), Q,
                              np.array([r[4] for r in recs], int)))
+        # (a block's segment: one index for a kernel block, an array for these records)
 
     def arrays(self):
         """(t0, h, y0, Q, seg) of every step kept."""
         if self._cache is None:
             self._flush()
-            if len(self._blocks) > 1:
-                self._blocks = [tuple(np.concatenate(parts) for parts in zip(*self._blocks))]
-            self._cache = self._blocks[0]
+            blocks = [b[:4] + (np.broadcast_to(np.asarray(b[4], int), b[0].shape),)
+                      for b in self._blocks]
+            if len(blocks) > 1:
+                blocks = [tuple(np.concatenate(parts) for parts in zip(*blocks))]
+            self._blocks = blocks
+            self._cache = blocks[0]
         return self._cache
 
     def starts(self) -> np.ndarray:
@@ -191,9 +195,13 @@ class _Steps:
         Y = np.empty((t.size, y0.shape[1]))
         analytic = (np.isin(k, np.fromiter(self._analytic, int, len(self._analytic)))
                     if self._analytic else np.zeros(k.size, bool))
-        for i in np.unique(k[analytic]):
-            sel = k == i
-            Y[sel] = self._analytic[int(i)].states(t[sel])
+        if analytic.any():
+            where = np.flatnonzero(analytic)
+            order = where[np.argsort(k[where], kind="stable")]
+            ks = k[order]
+            cuts = np.flatnonzero(np.diff(ks)) + 1
+            for part in np.split(order, cuts):
+                Y[part] = self._analytic[int(k[part[0]])].states(t[part])
         poly = ~analytic
         if poly.any():
             kp = k[poly]
@@ -710,12 +718,12 @@ class Simulator:
     def _setup_kernel(self):
         from drill_sim.simulate import backend
 
-        m, law = self.model, self.model.lower
+        m, law = self.model, getattr(self.model, "lower", None)
         self._kernel, self._kernel_note = None, None
-        if m.name not in ("torsional", "full"):
-            self._kernel_note = f"model {m.name!r} has no compiled form"
+        if type(m).rhs not in (TorsionalModel.rhs, FullModel.rhs):
+            self._kernel_note = f"model {type(m).__name__} has no compiled form"
             return
-        if law.kernel_id is None:
+        if getattr(law, "kernel_id", None) is None:
             self._kernel_note = (f"lower friction law {law.name!r} has no compiled form "
                                  "(FrictionLaw.kernel_id)")
             return
@@ -725,20 +733,23 @@ class Simulator:
             return
         n, cap = self.n, (4096 if self.keep_dense else 0)
         d = 4 if self.method is rk.DP5 else 7
+        ip, fp = np.zeros(kern.N_INT, np.int64), np.zeros(kern.N_FLOAT)
+        ip[kern.I_METH] = kern.DP5 if self.method is rk.DP5 else kern.DOP853
+        ip[kern.I_MID] = 0 if type(m).rhs is TorsionalModel.rhs else 1
+        ip[kern.I_LID] = int(law.kernel_id)
+        ip[kern.I_SPD:kern.I_SPD + 2] = [c.speed for c in self.contacts]
+        ip[kern.I_LOOKAHEAD], ip[kern.I_STORE] = (not self.keep_dense), self.keep_dense
+        fp[kern.F_RTOL], fp[kern.F_MAX_STEP] = self.rtol, self.max_step
+        fp[kern.F_EVENT_TOL] = self.event_tol
+        fp[kern.F_LO:kern.F_LO + 2] = [c.law.lo for c in self.contacts]
+        fp[kern.F_HI:kern.F_HI + 2] = [c.law.hi for c in self.contacts]
         self._kb = {
-            "mid": 0 if m.name == "torsional" else 1, "P": m.equation_parameters,
-            "lid": int(law.kernel_id), "L": np.asarray(law.kernel_parameters(), float),
-            "meth": kern.DP5 if self.method is rk.DP5 else kern.DOP853,
-            "ns": 6 if self.method is rk.DP5 else 12,
-            "spd": np.array([c.speed for c in self.contacts], np.int64),
-            "lo": np.array([c.law.lo for c in self.contacts], float),
-            "hi": np.array([c.law.hi for c in self.contacts], float),
-            "atol": np.ascontiguousarray(self.atol, float),
-            "bt0": np.empty(cap), "bh": np.empty(cap),
-            "by0": np.empty((cap, n)), "bQ": np.empty((cap, n, d)),
+            "ip": ip, "fp": fp, "P": m.equation_parameters,
+            "L": np.ascontiguousarray(law.kernel_parameters(), float),
+            "atol": np.ascontiguousarray(self.atol, float), "W": np.zeros((5, n)),
             "K": np.zeros((kern.N_STAGE_ROWS, n)), "Q": np.zeros((n, d)),
-            "ytmp": np.empty(n), "ynew": np.empty(n), "yout": np.empty(n),
-            "volt": (None, None, None),
+            "bth": np.empty((2, cap)), "by0": np.empty((cap, n)), "bQ": np.empty((cap, n, d)),
+            "ns": 6 if self.method is rk.DP5 else 12, "volt": (None, None, None),
         }
         self._kernel = kern
 
@@ -757,71 +768,80 @@ class Simulator:
     def _phase_kernel(self, kern, t_end: float, voltage: Voltage, ahead):
         """_phase on the compiled kernel (same steps, events and step-size control)."""
         kb = self._kb
+        ip, fp, W, K = kb["ip"], kb["fp"], kb["W"], kb["K"]
         upper, lower = self.contacts
-        chk = np.array([kern.SPEED if c.sign != 0 else
-                        (kern.NO_CHECK if c.holdable and self.held else kern.STICK)
-                        for c in self.contacts], np.int64)
-        sgn = np.array([upper.sign, lower.sign], np.int64)
+        ip[kern.I_SU], ip[kern.I_SL], ip[kern.I_FIXED] = upper.sign, lower.sign, self.fixed
+        ip[kern.I_SGN], ip[kern.I_SGN + 1] = upper.sign, lower.sign
+        for i, c in enumerate(self.contacts):
+            ip[kern.I_CHK + i] = (kern.SPEED if c.sign != 0 else
+                                  (kern.NO_CHECK if c.holdable and self.held else kern.STICK))
         ts, us = self._voltage_arrays(voltage)
         if ahead is not None:
-            t, y, f = ahead.t1, np.array(ahead.y1, float), np.array(ahead.f1, float)
-            have_f, h_prev, err_old, fresh = True, ahead.h_next, ahead.err_old, False
+            W[kern.W_Y], W[kern.W_F] = ahead.y1, ahead.f1
+            fp[kern.F_T], fp[kern.F_H_PREV], fp[kern.F_ERR_OLD] = (ahead.t1, ahead.h_next,
+                                                                   ahead.err_old)
+            ip[kern.I_HAVE_F], ip[kern.I_FRESH] = 1, 0
         else:
-            t, y, f = self.t, np.array(self.y, float), np.empty(self.n)
-            have_f, h_prev, err_old, fresh = False, self._h or 0.0, self._err_old, self._fresh
+            W[kern.W_Y] = self.y
+            fp[kern.F_T], fp[kern.F_H_PREV], fp[kern.F_ERR_OLD] = (self.t, self._h or 0.0,
+                                                                   self._err_old)
+            ip[kern.I_HAVE_F], ip[kern.I_FRESH] = 0, self._fresh
+        fp[kern.F_T_END] = t_end
+        ip[kern.I_CAN_REST] = voltage.kind == "constant"
         store = self.keep_dense
         seg = len(self.segments) - 1
-        can_rest = voltage.kind == "constant"
-        K = kb["K"]
+        P, L, atol, Q, bth, by0, bQ = (kb["P"], kb["L"], kb["atol"], kb["Q"], kb["bth"],
+                                       kb["by0"], kb["bQ"])
         while True:
-            (status, n_stored, t_k, h, h_next, err_old, n_steps, n_rej, n_rhs, t_ev, ev_c,
-             ev_kind, detail) = kern.phase(
-                kb["meth"], kb["mid"], kb["P"], kb["lid"], kb["L"], upper.sign, lower.sign,
-                self.fixed, chk, sgn, kb["spd"], kb["lo"], kb["hi"], ts, us, t, y, f, have_f,
-                0.0, float(h_prev), fresh, float(err_old), float(t_end), self.rtol,
-                kb["atol"], self.max_step, self.event_tol, not store, can_rest, store,
-                kb["bt0"], kb["bh"], kb["by0"], kb["bQ"], K, kb["Q"], kb["ytmp"],
-                kb["ynew"], kb["yout"])
-            self.n_steps += n_steps
-            self.n_rejected += n_rej
-            self.n_rhs += n_rhs
+            status = kern.run_phase(ip, fp, P, L, ts, us, atol, W, K, Q, bth, by0, bQ)
+            self.n_steps += int(ip[kern.I_STEPS])
+            self.n_rejected += int(ip[kern.I_REJECTED])
+            self.n_rhs += int(ip[kern.I_RHS])
+            n_stored = int(ip[kern.I_STORED])
             if n_stored:
-                self.steps.add_block(kb["bt0"][:n_stored], kb["bh"][:n_stored],
-                                     kb["by0"][:n_stored], kb["bQ"][:n_stored], seg)
+                self.steps.add_block(bth[0, :n_stored], bth[1, :n_stored], by0[:n_stored],
+                                     bQ[:n_stored], seg)
             if status != kern.FULL:
                 break
-            t, have_f, h_prev, fresh, can_rest = t_k, True, h, False, False
+            fp[kern.F_T], fp[kern.F_H_PREV] = fp[kern.F_T_OUT], fp[kern.F_H]
+            ip[kern.I_HAVE_F], ip[kern.I_FRESH], ip[kern.I_CAN_REST] = 1, 0, 0
         if status == kern.REST:
             # at rest in this mode with a constant input: nothing changes until t_end
             # (the holding torques are constant too, so no event can occur)
             if store:
-                self.steps.add_block(np.array([t]), np.array([t_end - t]), y[None, :],
-                                     np.zeros((1,) + kb["Q"].shape), seg)
+                t = float(fp[kern.F_T])
+                self.steps.add_block(np.array([t]), np.array([t_end - t]), W[kern.W_Y][None],
+                                     np.zeros((1,) + Q.shape), seg)
             self.t = t_end
             self._close_segment()
             return None
         self._fresh = False
+        t_k, h = float(fp[kern.F_T_OUT]), float(fp[kern.F_H])
         if status == kern.UNDERFLOW:
             raise SimulationError(f"step size underflow at t = {t_k!r} s in mode {self.mode}")
         event = None
-        if ev_c >= 0 and math.isfinite(t_ev):
+        ev_c, t_ev = int(ip[kern.I_EV_C]), float(fp[kern.F_T_EV])
+        if ev_c >= 0 and t_ev != math.inf:
             c = self.contacts[ev_c]
-            ev = SpeedZero(c, c.sign) if ev_kind == kern.SPEED else StickLimit(c, voltage)
-            event = (t_ev, ev, detail)
+            ev = SpeedZero(c, c.sign) if ip[kern.I_EV_KIND] == kern.SPEED else StickLimit(
+                c, voltage)
+            event = (t_ev, ev, int(ip[kern.I_EV_DETAIL]))
+        err_old = float(fp[kern.F_ERR_OLD_OUT])
         if status == kern.AHEAD:
-            self._ahead = _Ahead(t_k, h, y.copy(), None, kb["ynew"].copy(),
+            h_next = float(fp[kern.F_H_NEXT])
+            self._ahead = _Ahead(t_k, h, W[kern.W_Y].copy(), None, W[kern.W_NEW].copy(),
                                  K[kb["ns"]].copy(), None, voltage, self.mode, event, h_next,
-                                 err_old, self.method, kb["Q"].copy())
+                                 err_old, self.method, Q.copy())
             self._h, self._err_old = h_next, err_old
-            self.t, self.y = t_end, kb["yout"].copy()
+            self.t, self.y = t_end, W[kern.W_OUT].copy()
             self._close_segment()
             return None
         self._h, self._err_old = h, err_old
         if status == kern.EVENT:
-            self.t, self.y = t_ev, kb["yout"].copy()
+            self.t, self.y = t_ev, W[kern.W_OUT].copy()
             self._close_segment()
             return event
-        self.t, self.y = t_k, y
+        self.t, self.y = t_k, W[kern.W_Y].copy()
         self._close_segment()
         return None
 
@@ -830,6 +850,17 @@ class Simulator:
         m = self.model
         ph = TorsionalStickPhase(m, self.t, self.y, voltage.constant, self.s_u)
         span = t_end - self.t
+        kern = self._kernel_for(voltage)
+        if kern is not None:      # the same search, compiled
+            status, tau, which, detail = kern.stick_phase_event(
+                m.equation_parameters, float(voltage.constant), self.s_u, float(self.y[1]),
+                float(self.y[2]), float(span), float(m.lower.lo), float(m.lower.hi),
+                self.event_tol)
+            upper, lower = self.contacts
+            found = [] if status != 1 else [
+                (tau, 0, SpeedZero(upper, self.s_u) if which == 0 else StickLimit(lower, voltage),
+                 detail)]
+            return self._end_stick(ph, t_end, found)
         k, lo, hi = m.params.k_theta, m.lower.lo, m.lower.hi
         (l1, l2), (a1, a2) = ph.lam, ph.amp
         s_u, tol = self.s_u, self.event_tol
@@ -846,7 +877,13 @@ class Simulator:
             tau = ph.first_crossing(g, span, split_alpha, tol)
             if tau is not None:
                 found.append((tau, (1 + sign) // 2, StickLimit(lower, voltage), sign))
+        return self._end_stick(ph, t_end, found)
+
+    def _end_stick(self, ph, t_end: float, found):
+        """End a closed-form stick phase at its first event (found: (tau, rank, event,
+        detail) candidates) or at t_end."""
         self.n_steps += 1
+        span = t_end - self.t
         t0, y0 = self.t, self.y.tolist()
         if found:
             tau, _, ev, detail = min(found, key=lambda f: f[:2])
@@ -1019,12 +1056,21 @@ class Trajectory:
         stick_u = np.zeros(N, bool)
         stick_l = np.zeros(N, bool)
         fixed = np.zeros(N, bool)
-        for k in np.unique(seg_idx):
-            sel = seg_idx == k
+        # one pass per (mode, voltage) rather than per segment: a long run has hundreds of
+        # segments but a handful of modes
+        present = np.unique(seg_idx)
+        groups: dict = {}
+        group_of = np.zeros(int(present.max()) + 1 if present.size else 1, int)
+        for k in present.tolist():
             seg = segments[k]
-            mode = seg.mode
-            uk = seg.voltage.values(t[sel])
-            cols = [Y[sel, j] for j in range(Y.shape[1])]
+            group_of[k] = groups.setdefault((seg.mode, id(seg.voltage)),
+                                            (len(groups), seg.mode, seg.voltage))[0]
+        g = group_of[seg_idx]
+        for gi, mode, voltage in groups.values():
+            sel = np.flatnonzero(g == gi)
+            uk = voltage.values(t[sel])
+            Ys = Y[sel]
+            cols = [Ys[:, j] for j in range(Y.shape[1])]
             acc = model.accelerations(cols, uk, mode.s_u, mode.s_l, mode.fixed, xp=np)
             u[sel] = uk
             T_fu[sel] = acc.T_fu
