@@ -232,21 +232,33 @@ class RigPlant:
         segments: list[Segment] = []
         keys: dict = {}
         notices, self._notices = self._notices, []
-        # the hot loop: one comparison per tick unless an action is due (kept inline)
+        # the ticks up to the next due action go to the simulator as one block
+        # (Simulator.advance_ticks); a tick with an action due runs the action first
         try:
-            for i in range(n):
-                self._k += 1
-                t = self._t_base + self._k / rate
-                if self._next_due <= t:
-                    self._run_due(t, notices)
-                sim.advance(t, self.volt)
-                times[i] = t
-                Y[i] = sim.y
-                key = (sim.mode, id(self.volt))
-                if key not in keys:
-                    keys[key] = len(segments)
-                    segments.append(Segment(t, t, key[0], self.volt))
-                seg_idx[i] = keys[key]
+            i = 0
+            while i < n:
+                k = self._k + 1 + np.arange(n - i)
+                ts = self._t_base + k / rate
+                if self._next_due <= ts[0]:
+                    self._k += 1
+                    self._run_due(float(ts[0]), notices)
+                    sim.advance(float(ts[0]), self.volt)
+                    block, runs = sim.y[None, :], [(0, sim.mode)]
+                    m = 1
+                else:
+                    m = int(np.searchsorted(ts, self._next_due, side="left"))
+                    block, runs = sim.advance_ticks(ts[:m], self.volt)
+                    self._k += m
+                times[i:i + m] = ts[:m]
+                Y[i:i + m] = block
+                for r, (first, mode) in enumerate(runs):
+                    end = runs[r + 1][0] if r + 1 < len(runs) else m
+                    key = (mode, id(self.volt))
+                    if key not in keys:
+                        keys[key] = len(segments)
+                        segments.append(Segment(ts[first], ts[first], mode, self.volt))
+                    seg_idx[i + first:i + end] = keys[key]
+                i += m
         except SimulationError:
             self._notices = notices + self._notices
             raise

@@ -949,6 +949,83 @@ class Simulator:
                 raise SimulationError(f"endless switching at t = {self.t!r} s "
                                       f"(mode {self.mode}, state {self.y.tolist()})")
 
+    def advance_ticks(self, times: np.ndarray, voltage: Voltage) -> tuple[np.ndarray, list]:
+        """``advance(t, voltage)`` for each t of the increasing ``times`` (a streaming
+        caller's ticks): the state after each, (len(times), n), and the modes as runs
+        [(index of the first tick, Mode), ...].
+
+        Same results as the loop of advance calls; the ticks that fall inside a step
+        already taken past them (``keep_dense=False``) are interpolated together, which
+        is most ticks of a 1 kHz plant."""
+        times = np.asarray(times, dtype=float)
+        Y = np.empty((times.size, self.n))
+        runs: list = []
+        i = 0
+        while i < times.size:
+            j = self._ahead_ticks(times, i, voltage, Y) if not (
+                self.stop_events or self.user_events) else i
+            if j == i:
+                self.advance(float(times[i]), voltage)
+                Y[i] = self.y
+                j = i + 1
+            mode = self.mode
+            if not runs or runs[-1][1] != mode:
+                runs.append((i, mode))
+            i = j
+        return Y, runs
+
+    def _ahead_ticks(self, times, i: int, voltage: Voltage, Y) -> int:
+        """Serve ticks i, i+1, ... from the step taken ahead while advance() would do just
+        that (same mode, no event before the tick, _resolve changing nothing in between);
+        returns the index of the first tick not served."""
+        ahead = self._ahead
+        if ahead is None or self._fresh or ahead.voltage is not voltage:
+            return i
+        if not times[i] >= self.t:
+            raise InputError(f"cannot advance to t = {float(times[i])!r} s from "
+                             f"t = {self.t!r} s")
+        self._resolve(voltage.value(self.t))
+        last = self.segments[-1] if self.segments else None
+        if (ahead.mode != self.mode or last is None or last.t1 != self.t
+                or last.mode != ahead.mode or last.voltage is not voltage):
+            return i
+        limit = ahead.t1 if ahead.event is None else min(ahead.t1, np.nextafter(
+            ahead.event[0], -math.inf))
+        j = i + int(np.searchsorted(times[i:], limit, side="right"))
+        if j == i:
+            return i
+        if ahead._Q is None:
+            ahead.state(ahead.t1)
+        x = (times[i:j] - ahead.t0) / ahead.h
+        Q = ahead._Q
+        block = np.asarray(ahead.y0, float) + (x[:, None] ** np.arange(1, Q.shape[1] + 1)) @ Q.T
+        # the state of each tick but the last is what the next tick's _resolve sees: stop
+        # where it would change a mode (a speed at 0 or of the other sign, a holding torque
+        # outside its stick interval)
+        ok = np.ones(j - i, bool)
+        u = voltage.value(self.t) if voltage.kind == "constant" else voltage.values(times[i:j])
+        for c in self.contacts:
+            if c.holdable and self.held:
+                continue
+            w = block[:, c.speed]
+            if c.sign != 0:
+                ok &= np.sign(w) == c.sign
+            else:
+                if c is self.contacts[0]:
+                    T = self.model.upper_holding_torque(block[:, self.model.ALPHA], u)
+                else:
+                    T = self.model.lower_holding_torque(list(block.T), u, self.contacts[0].sign,
+                                                        self.fixed, xp=np)
+                ok &= (w == 0.0) & (c.law.lo <= T) & (T <= c.law.hi)
+        bad = np.flatnonzero(~ok[:-1])
+        if bad.size:
+            j = i + int(bad[0]) + 1
+        Y[i:j] = block[:j - i]
+        self.stopped = None
+        self.t, self.y = float(times[j - 1]), block[j - i - 1].copy()
+        self._close_segment()
+        return j
+
     def apply(self, perturbation: Perturbation, voltage: Voltage) -> None:
         """Apply a perturbation at the current time: it changes the state
         (``perturbation.perturb(self)``), then the step control restarts and the
