@@ -59,11 +59,13 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--rtol", type=float, default=None,
                    help="relative tolerance (default: simulator.DEFAULT_RTOL for "
                         "fast, 1e-10 for reference, as the CLI)")
+    p.add_argument("--warmup", action="store_true",
+                   help="simulate 1 s first (untimed: loads the compiled kernel)")
     return p.parse_args(argv)
 
 
 def run(config: str, integrator: str, voltage: float, duration: float,
-        rtol: float | None = None) -> dict:
+        rtol: float | None = None, warmup: bool = False) -> dict:
     """Simulate and return the figures of the JSON line (also used in-process)."""
     from drill_sim.measure.cycles import stick_slip_metrics
     from drill_sim.model.models import make_model
@@ -78,6 +80,11 @@ def run(config: str, integrator: str, voltage: float, duration: float,
     if integrator == "reference":
         from drill_sim.simulate.reference import ReferenceSimulator
         kwargs["simulator_class"] = ReferenceSimulator
+    warmup_seconds = None
+    if warmup:   # load the compiled kernel (and its cache) before the timed run
+        t0 = time.perf_counter()
+        simulate(model, 1.0, voltage, rtol=rtol, **kwargs)
+        warmup_seconds = time.perf_counter() - t0
     t0 = time.perf_counter()
     result = simulate(model, duration, voltage, rtol=rtol, **kwargs)
     elapsed = time.perf_counter() - t0
@@ -89,12 +96,13 @@ def run(config: str, integrator: str, voltage: float, duration: float,
         "n_cycles": metrics.n_cycles, "n_steps": sim.n_steps, "n_rejected": sim.n_rejected,
         "n_rhs": sim.n_rhs, "n_events": len(result.events), "max_step": sim.max_step,
         "event_tol": sim.event_tol, "simulate_seconds": elapsed,
+        "backend": sim.backend, "warmup_seconds": warmup_seconds,
     }
 
 
 def main(argv=None) -> int:
     a = parse_args(argv)
-    print(json.dumps(run(a.config, a.integrator, a.voltage, a.duration, a.rtol)))
+    print(json.dumps(run(a.config, a.integrator, a.voltage, a.duration, a.rtol, a.warmup)))
     return 0
 
 

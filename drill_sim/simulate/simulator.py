@@ -256,6 +256,10 @@ class Simulator:
     with a run without them to the integration tolerance.
     """
 
+    #: integrate on the compiled kernel where it can (drill_sim.simulate.backend decides
+    #: whether it is available); False: always the Python step loop
+    use_kernel = True
+
     def __init__(self, model: RigModel, y0=None, t0: float = 0.0, rtol: float = DEFAULT_RTOL,
                  atol=None, max_step: float = 1.0, event_tol: float = 1e-12,
                  lateral_fixed: bool | None = None, keep_dense: bool = True,
@@ -720,6 +724,9 @@ class Simulator:
 
         m, law = self.model, getattr(self.model, "lower", None)
         self._kernel, self._kernel_note = None, None
+        if not self.use_kernel:
+            self._kernel_note = "use_kernel is False"
+            return
         if type(m).rhs not in (TorsionalModel.rhs, FullModel.rhs):
             self._kernel_note = f"model {type(m).__name__} has no compiled form"
             return

@@ -1,0 +1,206 @@
+"""The compiled kernel against the scipy baseline and the Python step loop, in one run.
+
+    .venv/bin/python bench/bench_kernel.py [--repeat 3] [--voltage 3.0] [--compile]
+
+Prints, with the load average at the start and the end:
+
+1. **Simulation only**, 1000 s at ``--voltage`` for both models: the baseline
+   (``--integrator reference``: scipy ``solve_ivp`` DOP853, rtol 1e-10), the Python step
+   loop (``DRILL_SIM_KERNEL=off``) and the compiled kernel (``DRILL_SIM_KERNEL=on``), each
+   a process of ``bench/simulate_run.py --warmup`` (the timed ``simulate()`` call comes
+   after a 1-s run that loads the kernel); the medians, the ratios baseline/kernel and
+   Python/kernel, and the agreement of period and omega_l_max with the baseline.
+2. **10,000 s of the full model** on the kernel (simulate only).
+3. **Whole process** of ``drill-sim simulate --config torsional --duration 1000 --voltage 3
+   --output ...`` (CSV at 100 Hz) with the kernel's cache warm, and with ``DRILL_SIM_KERNEL=off``.
+4. **The plant**: CPU seconds per simulated second of ``RigPlant.advance`` at 1 kHz,
+   kernel and Python loop.
+5. **Where the time goes** in a kernel run: cProfile of the remaining Python
+   (cProfile slows call-heavy Python, so compare rows, not totals).
+
+``--compile`` also measures the first-run compile time: ``python -m
+drill_sim.simulate.backend --warm`` into an empty ``NUMBA_CACHE_DIR`` (about a minute of
+CPU; the machine's load shows in it).
+
+Exits 0 whatever the figures; the machine is shared, so compare ratios of the same run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import cProfile
+import io
+import json
+import os
+import pstats
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+PY = sys.executable
+
+
+def load() -> str:
+    return " ".join(f"{x:.2f}" for x in os.getloadavg())
+
+
+def env(kernel: str, **extra) -> dict:
+    e = dict(os.environ, DRILL_SIM_KERNEL=kernel, PYTHONPATH=str(ROOT), **extra)
+    e.pop("_ROS_WHEELS_BOOTSTRAP_COMPLETE", None)
+    return e
+
+
+def simulate_run(config: str, integrator: str, kernel: str, duration: float,
+                 voltage: float) -> dict:
+    out = subprocess.run([PY, str(ROOT / "bench" / "simulate_run.py"), "--config", config,
+                          "--integrator", integrator, "--duration", str(duration),
+                          "--voltage", str(voltage), "--warmup"],
+                         env=env(kernel), capture_output=True, text=True, check=True)
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def section_simulate(repeat: int, voltage: float) -> None:
+    print(f"1. simulation only, 1000 s at {voltage} V (simulate() seconds, median (min-max) "
+          f"of {repeat}; load {load()})")
+    print(f"{'config':10s} {'baseline':>20s} {'python loop':>20s} {'kernel':>20s} "
+          f"{'base/kern':>9s} {'py/kern':>8s} {'d period':>9s} {'d w_l max':>9s}")
+    for config in ("torsional", "full"):
+        runs = {"reference": [], "python": [], "kernel": []}
+        last = {}
+        for _ in range(repeat):
+            for name, integ, k in (("reference", "reference", "off"), ("python", "fast", "off"),
+                                   ("kernel", "fast", "on")):
+                r = simulate_run(config, integ, k, 1000.0, voltage)
+                runs[name].append(r["simulate_seconds"])
+                last[name] = r
+        med = {k: statistics.median(v) for k, v in runs.items()}
+
+        def fmt(v):
+            return f"{statistics.median(v):.4f} ({min(v):.4f}-{max(v):.4f})"
+
+        ref, ker = last["reference"], last["kernel"]
+        dp = abs(ker["period"] - ref["period"]) / ref["period"]
+        dw = abs(ker["omega_l_max"] - ref["omega_l_max"]) / ref["omega_l_max"]
+        print(f"{config:10s} {fmt(runs['reference']):>20s} {fmt(runs['python']):>20s} "
+              f"{fmt(runs['kernel']):>20s} {med['reference'] / med['kernel']:8.1f}x "
+              f"{med['python'] / med['kernel']:7.1f}x {dp:9.2e} {dw:9.2e}")
+        print(f"{'':10s} steps: baseline {ref['n_steps']}, kernel {ker['n_steps']} "
+              f"({ker['n_rejected']} rejected, {ker['n_events']} events); kernel backend "
+              f"{ker['backend']!r}, first 1-s run {ker['warmup_seconds']:.3f} s")
+
+
+def section_long(voltage: float) -> None:
+    r = simulate_run("full", "fast", "on", 10000.0, voltage)
+    print(f"\n2. full model, 10,000 s at {voltage} V on the kernel: simulate() "
+          f"{r['simulate_seconds']:.3f} s, {r['n_steps']} steps, {r['n_events']} events "
+          f"(load {load()})")
+
+
+def section_process(repeat: int) -> None:
+    print(f"\n3. whole process: drill-sim simulate --config torsional --duration 1000 "
+          f"--voltage 3 --output CSV (wall s, median (min-max) of {repeat}; load {load()})")
+    with tempfile.TemporaryDirectory() as tmp:
+        for kernel in ("on", "off"):
+            times = []
+            for _ in range(repeat):
+                t0 = time.perf_counter()
+                subprocess.run([PY, "-c", CLI, "simulate", "--config", "torsional",
+                                "--duration", "1000", "--voltage", "3", "--output",
+                                f"{tmp}/out.csv"],
+                               env=env(kernel), check=True, capture_output=True)
+                times.append(time.perf_counter() - t0)
+            print(f"   DRILL_SIM_KERNEL={kernel:3s}: {statistics.median(times):.3f} "
+                  f"({min(times):.3f}-{max(times):.3f}) s")
+
+
+# what the drill-sim console script runs (this checkout's, not an installed one's)
+CLI = "import sys; from drill_sim.cli import main; sys.exit(main())"
+
+PLANT = """
+import time
+from drill_sim.model.parameters import load_parameters
+from drill_sim.rig.plant import RigPlant
+for cfg in ("torsional", "full"):
+    p = RigPlant(load_parameters(cfg), rate=1000.0, command_timeout=0.0)
+    p.command(0.0, 3.0)
+    p.advance(1000)
+    t = time.process_time()
+    p.advance(10000)
+    print(cfg, (time.process_time() - t) / 10, p.sim.backend)
+"""
+
+
+def section_plant() -> None:
+    print(f"\n4. plant: CPU s per simulated s, RigPlant.advance at 1 kHz, 3 V (load {load()})")
+    for kernel in ("on", "off"):
+        out = subprocess.run([PY, "-c", PLANT], env=env(kernel), capture_output=True,
+                             text=True, check=True).stdout.split("\n")
+        for line in filter(None, out):
+            cfg, cpu, backend = line.split(" ", 2)
+            print(f"   {cfg:10s} {float(cpu) * 1e3:6.2f} ms  ({backend})")
+
+
+def section_profile(voltage: float) -> None:
+    os.environ["DRILL_SIM_KERNEL"] = "on"
+    from drill_sim.model.models import make_model
+    from drill_sim.model.parameters import load_parameters
+    from drill_sim.simulate.simulator import simulate
+
+    print(f"\n5. where the time goes, kernel, 1000 s at {voltage} V (cProfile, 8 rows)")
+    for config in ("torsional", "full"):
+        model = make_model(load_parameters(config))
+        simulate(model, 1.0, voltage)
+        t0 = time.perf_counter()
+        simulate(model, 1000.0, voltage)
+        plain = time.perf_counter() - t0
+        prof = cProfile.Profile()
+        prof.enable()
+        simulate(model, 1000.0, voltage)
+        prof.disable()
+        s = io.StringIO()
+        pstats.Stats(prof, stream=s).sort_stats("tottime").print_stats(8)
+        rows = [line for line in s.getvalue().splitlines() if line.strip()]
+        start = next(i for i, line in enumerate(rows) if "tottime" in line)
+        print(f"[{config}] simulate {plain:.3f} s unprofiled")
+        for line in rows[start:start + 9]:
+            print("   " + line.replace(str(ROOT) + "/", ""))
+
+
+def section_compile() -> None:
+    with tempfile.TemporaryDirectory() as tmp:
+        t0 = time.perf_counter()
+        out = subprocess.run([PY, "-m", "drill_sim.simulate.backend", "--warm"],
+                             env=env("on", NUMBA_CACHE_DIR=tmp), capture_output=True, text=True,
+                             check=True)
+        wall = time.perf_counter() - t0
+        print(f"\n6. first-run compile into an empty cache: {wall:.1f} s wall, "
+              f"{out.stdout.strip()} (load {load()})")
+
+
+def main() -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--repeat", type=int, default=3)
+    p.add_argument("--voltage", type=float, default=3.0)
+    p.add_argument("--compile", action="store_true", help="also time a compile from scratch")
+    a = p.parse_args()
+    subprocess.run([PY, "-m", "drill_sim.simulate.backend", "--warm"], env=env("on"),
+                   check=True, capture_output=True)
+    print(f"Python {sys.version.split()[0]}, nproc {os.cpu_count()}, "
+          f"{time.strftime('%Y-%m-%d %H:%M:%S')}, load {load()}\n")
+    section_simulate(a.repeat, a.voltage)
+    section_long(a.voltage)
+    section_process(a.repeat)
+    section_plant()
+    section_profile(a.voltage)
+    if a.compile:
+        section_compile()
+    print(f"\nload at the end {load()}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
