@@ -1,15 +1,16 @@
 """The compiled kernel against the scipy baseline and the Python step loop, in one run.
 
     .venv/bin/python bench/bench_kernel.py [--repeat 3] [--voltage 3.0] [--compile]
+                                           [--only simulate|long|process|plant|profile|compile]
 
 Prints, with the load average at the start and the end:
 
-1. **Simulation only**, 1000 s at ``--voltage`` for both models: the baseline
-   (``--integrator reference``: scipy ``solve_ivp`` DOP853, rtol 1e-10), the Python step
-   loop (``DRILL_SIM_KERNEL=off``) and the compiled kernel (``DRILL_SIM_KERNEL=on``), each
-   a process of ``bench/simulate_run.py --warmup`` (the timed ``simulate()`` call comes
-   after a 1-s run that loads the kernel); the medians, the ratios baseline/kernel and
-   Python/kernel, and the agreement of period and omega_l_max with the baseline.
+1. **Simulation only**, 1000 s at ``--voltage`` for both models, in one process after a
+   1-s run that loads the kernel: the baseline (``ReferenceSimulator``: scipy
+   ``solve_ivp`` DOP853, rtol 1e-10, what ``--integrator reference`` runs), the Python step
+   loop (``Simulator.use_kernel = False``) and the compiled kernel, interleaved ``--repeat``
+   times; the minima, the ratios baseline/kernel and Python/kernel, and the agreement of
+   period and omega_l_max with the baseline.
 2. **10,000 s of the full model** on the kernel (simulate only).
 3. **Whole process** of ``drill-sim simulate --config torsional --duration 1000 --voltage 3
    --output ...`` (CSV at 100 Hz) with the kernel's cache warm, and with ``DRILL_SIM_KERNEL=off``.
@@ -64,33 +65,48 @@ def simulate_run(config: str, integrator: str, kernel: str, duration: float,
 
 
 def section_simulate(repeat: int, voltage: float) -> None:
-    print(f"1. simulation only, 1000 s at {voltage} V (simulate() seconds, median (min-max) "
-          f"of {repeat}; load {load()})")
-    print(f"{'config':10s} {'baseline':>20s} {'python loop':>20s} {'kernel':>20s} "
+    """In one process, interleaved (a load burst then hits all three alike): the baseline,
+    the Python step loop (Simulator.use_kernel = False) and the kernel; min over repeats."""
+    os.environ["DRILL_SIM_KERNEL"] = "on"
+    from drill_sim.measure.cycles import stick_slip_metrics
+    from drill_sim.model.models import make_model
+    from drill_sim.model.parameters import load_parameters
+    from drill_sim.simulate.reference import ReferenceSimulator
+    from drill_sim.simulate.simulator import Simulator, simulate
+
+    class PythonLoop(Simulator):
+        use_kernel = False
+
+    cases = (("baseline", {"rtol": 1e-10, "simulator_class": ReferenceSimulator}),
+             ("python", {"simulator_class": PythonLoop}), ("kernel", {}))
+    print(f"1. simulation only, 1000 s at {voltage} V: simulate() seconds, min (median) of "
+          f"{repeat} interleaved runs in one process (load {load()})")
+    print(f"{'config':10s} {'baseline':>17s} {'python loop':>17s} {'kernel':>17s} "
           f"{'base/kern':>9s} {'py/kern':>8s} {'d period':>9s} {'d w_l max':>9s}")
     for config in ("torsional", "full"):
-        runs = {"reference": [], "python": [], "kernel": []}
-        last = {}
+        model = make_model(load_parameters(config))
+        simulate(model, 1.0, voltage)                       # load the kernel
+        times = {name: [] for name, _ in cases}
+        results = {}
         for _ in range(repeat):
-            for name, integ, k in (("reference", "reference", "off"), ("python", "fast", "off"),
-                                   ("kernel", "fast", "on")):
-                r = simulate_run(config, integ, k, 1000.0, voltage)
-                runs[name].append(r["simulate_seconds"])
-                last[name] = r
-        med = {k: statistics.median(v) for k, v in runs.items()}
+            for name, kw in cases:
+                t0 = time.perf_counter()
+                results[name] = simulate(model, 1000.0, voltage, **kw)
+                times[name].append(time.perf_counter() - t0)
+        best = {k: min(v) for k, v in times.items()}
+        m = {k: stick_slip_metrics(r) for k, r in results.items()}
+        dp = abs(m["kernel"].period - m["baseline"].period) / m["baseline"].period
+        dw = abs(m["kernel"].omega_l_max - m["baseline"].omega_l_max) / m["baseline"].omega_l_max
 
         def fmt(v):
-            return f"{statistics.median(v):.4f} ({min(v):.4f}-{max(v):.4f})"
+            return f"{min(v):.4f} ({statistics.median(v):.4f})"
 
-        ref, ker = last["reference"], last["kernel"]
-        dp = abs(ker["period"] - ref["period"]) / ref["period"]
-        dw = abs(ker["omega_l_max"] - ref["omega_l_max"]) / ref["omega_l_max"]
-        print(f"{config:10s} {fmt(runs['reference']):>20s} {fmt(runs['python']):>20s} "
-              f"{fmt(runs['kernel']):>20s} {med['reference'] / med['kernel']:8.1f}x "
-              f"{med['python'] / med['kernel']:7.1f}x {dp:9.2e} {dw:9.2e}")
-        print(f"{'':10s} steps: baseline {ref['n_steps']}, kernel {ker['n_steps']} "
-              f"({ker['n_rejected']} rejected, {ker['n_events']} events); kernel backend "
-              f"{ker['backend']!r}, first 1-s run {ker['warmup_seconds']:.3f} s")
+        print(f"{config:10s} {fmt(times['baseline']):>17s} {fmt(times['python']):>17s} "
+              f"{fmt(times['kernel']):>17s} {best['baseline'] / best['kernel']:8.1f}x "
+              f"{best['python'] / best['kernel']:7.1f}x {dp:9.2e} {dw:9.2e}")
+        k, b = results["kernel"].simulator, results["baseline"].simulator
+        print(f"{'':10s} steps: baseline {b.n_steps}, kernel {k.n_steps} ({k.n_rejected} "
+              f"rejected, {len(results['kernel'].events)} events), backend {k.backend!r}")
 
 
 def section_long(voltage: float) -> None:
@@ -186,18 +202,21 @@ def main() -> int:
     p.add_argument("--repeat", type=int, default=3)
     p.add_argument("--voltage", type=float, default=3.0)
     p.add_argument("--compile", action="store_true", help="also time a compile from scratch")
+    p.add_argument("--only", choices=("simulate", "long", "process", "plant", "profile",
+                                      "compile"),
+                   help="run one section (each stays well under a minute)")
     a = p.parse_args()
     subprocess.run([PY, "-m", "drill_sim.simulate.backend", "--warm"], env=env("on"),
                    check=True, capture_output=True)
     print(f"Python {sys.version.split()[0]}, nproc {os.cpu_count()}, "
           f"{time.strftime('%Y-%m-%d %H:%M:%S')}, load {load()}\n")
-    section_simulate(a.repeat, a.voltage)
-    section_long(a.voltage)
-    section_process(a.repeat)
-    section_plant()
-    section_profile(a.voltage)
-    if a.compile:
-        section_compile()
+    sections = {"simulate": lambda: section_simulate(a.repeat, a.voltage),
+                "long": lambda: section_long(a.voltage),
+                "process": lambda: section_process(a.repeat), "plant": section_plant,
+                "profile": lambda: section_profile(a.voltage), "compile": section_compile}
+    for name, run in sections.items():
+        if a.only == name or (a.only is None and (name != "compile" or a.compile)):
+            run()
     print(f"\nload at the end {load()}")
     return 0
 
