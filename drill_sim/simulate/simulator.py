@@ -58,6 +58,10 @@ from drill_sim.simulate.stick_phase import TorsionalStickPhase
 # with a rtol-1e-10 reference to a few 1e-6 (bench/accuracy_sweep.py), far inside 1e-4.
 DEFAULT_RTOL = 1e-5
 
+#: how far past the requested time a streaming simulator solves a closed-form stick phase
+#: (s): the next ticks then evaluate that solution instead of solving the phase again
+STICK_LOOKAHEAD = 10.0
+
 #: Runge-Kutta pair per model name, else DOP853: RK45 for the 4-state torsional model,
 #: whose cheap right-hand side favours few stage combinations; DOP853 for the 8-state
 #: full model, whose lateral oscillation favours large high-order steps.
@@ -117,6 +121,9 @@ class Mode:
     s_l: int
     fixed: bool
     held: bool = False
+
+
+_MODES: dict = {}     # one Mode object per (s_u, s_l, fixed, held)
 
 
 class _Steps:
@@ -216,7 +223,10 @@ class _Steps:
 
 
 class _Ahead:
-    """A step taken past the requested time by a streaming simulator (see _phase)."""
+    """A step taken past the requested time by a streaming simulator (see _phase), or a
+    closed-form stick phase solved past it (``analytic``: its TorsionalStickPhase)."""
+
+    analytic = None
 
     def __init__(self, t0, h, y0, K, y1, f1, fun, voltage, mode, event, h_next, err_old,
                  method, Q=None):
@@ -225,7 +235,16 @@ class _Ahead:
         self.fun, self.voltage, self.mode, self.event = fun, voltage, mode, event
         self.h_next, self.err_old, self.method, self._Q = h_next, err_old, method, Q
 
+    @classmethod
+    def closed_form(cls, ph, span: float, voltage, mode, event) -> _Ahead:
+        a = cls(ph.t0, span, None, None, None, None, None, voltage, mode, event, None, None,
+                None)
+        a.analytic = ph
+        return a
+
     def state(self, t: float) -> np.ndarray:
+        if self.analytic is not None:
+            return np.array(self.analytic.state(t - self.t0))
         if self._Q is None:  # a step of the Python loop
             self._Q = self.method.dense(self.fun, self.t0, self.y0, self.h, self.K, self.y1)
         return rk.evaluate(self.y0, self._Q, (t - self.t0) / self.h)
@@ -343,7 +362,11 @@ class Simulator:
 
     @property
     def mode(self) -> Mode:
-        return Mode(self.contacts[0].sign, self.contacts[1].sign, self.fixed, self.held)
+        key = (self.contacts[0].sign, self.contacts[1].sign, self.fixed, self.held)
+        mode = _MODES.get(key)
+        if mode is None:
+            mode = _MODES[key] = Mode(*key)
+        return mode
 
     def record(self, kind: str, detail=0.0) -> Event:
         """Add an entry to the run's events at the current time (used by perturbations)."""
@@ -603,8 +626,11 @@ class Simulator:
                 self._ahead = ahead
                 self._close_segment()
                 return None
-        elif (self.model.closed_form_stick and voltage.kind == "constant" and self.s_l == 0
-                and self.s_u != 0 and not self.held and not self.user_events):
+            if ahead.analytic is not None:
+                ahead = None              # a closed-form phase searched to its end: solve again
+        if ahead is None and (self.model.closed_form_stick and voltage.kind == "constant"
+                              and self.s_l == 0 and self.s_u != 0 and not self.held
+                              and not self.user_events):
             try:
                 return self._closed_form_stick(t_end, voltage)
             except ArithmeticError:
@@ -801,10 +827,11 @@ class Simulator:
                                        kb["by0"], kb["bQ"])
         while True:
             status = kern.run_phase(ip, fp, P, L, ts, us, atol, W, K, Q, bth, by0, bQ)
-            self.n_steps += int(ip[kern.I_STEPS])
-            self.n_rejected += int(ip[kern.I_REJECTED])
-            self.n_rhs += int(ip[kern.I_RHS])
-            n_stored = int(ip[kern.I_STORED])
+            out = ip.tolist()
+            self.n_steps += out[kern.I_STEPS]
+            self.n_rejected += out[kern.I_REJECTED]
+            self.n_rhs += out[kern.I_RHS]
+            n_stored = out[kern.I_STORED]
             if n_stored:
                 self.steps.add_block(bth[0, :n_stored], bth[1, :n_stored], by0[:n_stored],
                                      bQ[:n_stored], seg)
@@ -823,19 +850,20 @@ class Simulator:
             self._close_segment()
             return None
         self._fresh = False
-        t_k, h = float(fp[kern.F_T_OUT]), float(fp[kern.F_H])
+        fo = fp.tolist()
+        t_k, h = fo[kern.F_T_OUT], fo[kern.F_H]
         if status == kern.UNDERFLOW:
             raise SimulationError(f"step size underflow at t = {t_k!r} s in mode {self.mode}")
         event = None
-        ev_c, t_ev = int(ip[kern.I_EV_C]), float(fp[kern.F_T_EV])
+        ev_c, t_ev = out[kern.I_EV_C], fo[kern.F_T_EV]
         if ev_c >= 0 and t_ev != math.inf:
             c = self.contacts[ev_c]
-            ev = SpeedZero(c, c.sign) if ip[kern.I_EV_KIND] == kern.SPEED else StickLimit(
+            ev = SpeedZero(c, c.sign) if out[kern.I_EV_KIND] == kern.SPEED else StickLimit(
                 c, voltage)
-            event = (t_ev, ev, int(ip[kern.I_EV_DETAIL]))
-        err_old = float(fp[kern.F_ERR_OLD_OUT])
+            event = (t_ev, ev, out[kern.I_EV_DETAIL])
+        err_old = fo[kern.F_ERR_OLD_OUT]
         if status == kern.AHEAD:
-            h_next = float(fp[kern.F_H_NEXT])
+            h_next = fo[kern.F_H_NEXT]
             self._ahead = _Ahead(t_k, h, W[kern.W_Y].copy(), None, W[kern.W_NEW].copy(),
                                  K[kb["ns"]].copy(), None, voltage, self.mode, event, h_next,
                                  err_old, self.method, Q.copy())
@@ -859,14 +887,24 @@ class Simulator:
         span = t_end - self.t
         kern = self._kernel_for(voltage)
         if kern is not None:      # the same search, compiled
+            # streaming: search past t_end and keep the solution for the next ticks
+            search = span if self.keep_dense else max(span, STICK_LOOKAHEAD)
             status, tau, which, detail = kern.stick_phase_event(
                 m.equation_parameters, float(voltage.constant), self.s_u, float(self.y[1]),
-                float(self.y[2]), float(span), float(m.lower.lo), float(m.lower.hi),
+                float(self.y[2]), float(search), float(m.lower.lo), float(m.lower.hi),
                 self.event_tol)
             upper, lower = self.contacts
             found = [] if status != 1 else [
                 (tau, 0, SpeedZero(upper, self.s_u) if which == 0 else StickLimit(lower, voltage),
                  detail)]
+            if not self.keep_dense and (not found or tau > span):
+                event = (self.t + tau, found[0][2], detail) if found else None
+                self._ahead = _Ahead.closed_form(ph, search, voltage, self.mode, event)
+                self._fresh = False
+                self.n_steps += 1
+                self.t, self.y = t_end, np.array(ph.state(span))
+                self._close_segment()
+                return None
             return self._end_stick(ph, t_end, found)
         k, lo, hi = m.params.k_theta, m.lower.lo, m.lower.hi
         (l1, l2), (a1, a2) = ph.lam, ph.amp
@@ -1001,11 +1039,15 @@ class Simulator:
         j = i + int(np.searchsorted(times[i:], limit, side="right"))
         if j == i:
             return i
-        if ahead._Q is None:
-            ahead.state(ahead.t1)
-        x = (times[i:j] - ahead.t0) / ahead.h
-        Q = ahead._Q
-        block = np.asarray(ahead.y0, float) + (x[:, None] ** np.arange(1, Q.shape[1] + 1)) @ Q.T
+        if ahead.analytic is not None:
+            block = ahead.analytic.states(times[i:j])
+        else:
+            if ahead._Q is None:
+                ahead.state(ahead.t1)
+            x = (times[i:j] - ahead.t0) / ahead.h
+            Q = ahead._Q
+            block = (np.asarray(ahead.y0, float)
+                     + (x[:, None] ** np.arange(1, Q.shape[1] + 1)) @ Q.T)
         # the state of each tick but the last is what the next tick's _resolve sees: stop
         # where it would change a mode (a speed at 0 or of the other sign, a holding torque
         # outside its stick interval)
