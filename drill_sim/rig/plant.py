@@ -247,7 +247,11 @@ class RigPlant:
                     m = 1
                 else:
                     m = int(np.searchsorted(ts, self._next_due, side="left"))
-                    block, runs = sim.advance_ticks(ts[:m], self.volt)
+                    try:
+                        block, runs = sim.advance_ticks(ts[:m], self.volt)
+                    except SimulationError:       # stop at the failing tick, as tick by tick
+                        self._k += int(np.searchsorted(ts[:m], sim.t, side="left")) + 1
+                        raise
                     self._k += m
                 times[i:i + m] = ts[:m]
                 Y[i:i + m] = block
@@ -256,7 +260,8 @@ class RigPlant:
                     key = (mode, id(self.volt))
                     if key not in keys:
                         keys[key] = len(segments)
-                        segments.append(Segment(ts[first], ts[first], mode, self.volt))
+                        t_first = float(ts[first])
+                        segments.append(Segment(t_first, t_first, mode, self.volt))
                     seg_idx[i + first:i + end] = keys[key]
                 i += m
         except SimulationError:
