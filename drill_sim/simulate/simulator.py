@@ -278,6 +278,8 @@ class Simulator:
     #: integrate on the compiled kernel where it can (drill_sim.simulate.backend decides
     #: whether it is available); False: always the Python step loop
     use_kernel = True
+    #: steps the kernel hands over at a time (dense output)
+    kernel_buffer = 4096
 
     def __init__(self, model: RigModel, y0=None, t0: float = 0.0, rtol: float = DEFAULT_RTOL,
                  atol=None, max_step: float = 1.0, event_tol: float = 1e-12,
@@ -764,7 +766,7 @@ class Simulator:
         if kern is None:
             self._kernel_note = backend.reason()
             return
-        n, cap = self.n, (4096 if self.keep_dense else 0)
+        n, cap = self.n, (self.kernel_buffer if self.keep_dense else 0)
         d = 4 if self.method is rk.DP5 else 7
         ip, fp = np.zeros(kern.N_INT, np.int64), np.zeros(kern.N_FLOAT)
         ip[kern.I_METH] = kern.DP5 if self.method is rk.DP5 else kern.DOP853
@@ -838,6 +840,7 @@ class Simulator:
             if status != kern.FULL:
                 break
             fp[kern.F_T], fp[kern.F_H_PREV] = fp[kern.F_T_OUT], fp[kern.F_H]
+            fp[kern.F_ERR_OLD] = fp[kern.F_ERR_OLD_OUT]
             ip[kern.I_HAVE_F], ip[kern.I_FRESH], ip[kern.I_CAN_REST] = 1, 0, 0
         if status == kern.REST:
             # at rest in this mode with a constant input: nothing changes until t_end

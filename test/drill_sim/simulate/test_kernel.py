@@ -20,6 +20,10 @@ class PythonLoop(Simulator):
     use_kernel = False
 
 
+class SmallBuffer(Simulator):
+    kernel_buffer = 7
+
+
 @pytest.fixture
 def kernel(monkeypatch):
     """The kernel module, compiled now if its cache is cold."""
@@ -62,6 +66,20 @@ def test_kernel_and_python_loop_take_the_same_steps_and_find_the_same_events(
     a, b = fast.sample(t), slow.sample(t)
     assert np.allclose(a.states, b.states, rtol=1e-9, atol=1e-10)
     assert np.array_equal(a.stick_lower, b.stick_lower)
+
+
+@pytest.mark.parametrize("config", ["torsional", "full"])
+def test_a_phase_longer_than_the_step_buffer_continues_where_it_stopped(kernel, config,
+                                                                      torsional, full):
+    """Phases of more steps than the kernel's buffer holds are handed over in parts; the
+    step-size control (RK45's uses the previous error too) goes on as if nothing happened."""
+    model = torsional if config == "torsional" else full
+    runs = [simulate(model, 30.0, 3.0, simulator_class=cls) for cls in (SmallBuffer, PythonLoop)]
+    (a, b) = runs
+    assert a.simulator.n_steps == b.simulator.n_steps > 100
+    assert a.simulator.n_rejected == b.simulator.n_rejected
+    t = np.linspace(0.0, 30.0, 601)
+    assert np.allclose(a.sample(t).states, b.sample(t).states, rtol=1e-9, atol=1e-10)
 
 
 def test_stopping_at_the_stick_onset_and_streaming_agree_with_the_python_loop(kernel, full):
