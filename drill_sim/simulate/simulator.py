@@ -42,7 +42,7 @@ import numpy as np
 
 from drill_sim.model.friction import brake_torque
 from drill_sim.model.inputs import InputError, Perturbation, Voltage, check_perturbation
-from drill_sim.model.models import RigModel
+from drill_sim.model.models import FullModel, RigModel, TorsionalModel
 from drill_sim.simulate import rk
 from drill_sim.simulate.events import (
     EventFunction,
@@ -58,6 +58,10 @@ from drill_sim.simulate.stick_phase import TorsionalStickPhase
 # with a rtol-1e-10 reference to a few 1e-6 (bench/accuracy_sweep.py), far inside 1e-4.
 DEFAULT_RTOL = 1e-5
 
+#: how far past the requested time a streaming simulator solves a closed-form stick phase
+#: (s): the next ticks then evaluate that solution instead of solving the phase again
+STICK_LOOKAHEAD = 10.0
+
 #: Runge-Kutta pair per model name, else DOP853: RK45 for the 4-state torsional model,
 #: whose cheap right-hand side favours few stage combinations; DOP853 for the 8-state
 #: full model, whose lateral oscillation favours large high-order steps.
@@ -67,6 +71,9 @@ DEFAULT_METHODS = {"torsional": "RK45"}
 def default_method(model) -> str:
     """The simulator's default Runge-Kutta pair for ``model`` (see DEFAULT_METHODS)."""
     return DEFAULT_METHODS.get(getattr(model, "name", None), "DOP853")
+
+
+_UNSET = object()
 
 
 class SimulationError(RuntimeError):
@@ -116,69 +123,110 @@ class Mode:
     held: bool = False
 
 
+_MODES: dict = {}     # one Mode object per (s_u, s_l, fixed, held)
+
+
 class _Steps:
     """Accepted steps of the run, kept for dense output.
 
-    Each record is (t0, h, y0, K, segment, fun, y1): the Runge-Kutta stages are
-    kept as they come and turned into interpolation coefficients only for the
-    steps a caller samples (DOP853 needs three more right-hand sides for that).
+    Stored as arrays (step start t0, size h, start state y0, dense-output coefficients
+    Q: y(t0 + s h) = y0 + Q @ [s, ..., s^d], segment index), in blocks as the compiled
+    kernel hands them over. Steps of the Python step loop come as records
+    (t0, h, y0, K, segment, fun, y1) whose coefficients are computed when the steps are
+    first sampled (DOP853 needs three more right-hand sides for that); closed-form phases
+    (records whose stages K are None) evaluate their exact solution (``fun.states``).
     """
 
     def __init__(self, method: rk.Method = rk.DOP853):
         self.method = method
-        self.records: list = []
-        self._t0: np.ndarray | None = None
-        self._dense: dict = {}
+        self.count = 0
+        self._blocks: list = []        # (t0, h, y0, Q, seg) arrays
+        self._pending: list = []       # Python-loop records not yet in a block
+        self._analytic: dict = {}      # step index -> closed-form phase
+        self._cache = None
+
+    @property
+    def records(self) -> int:
+        """Number of steps kept (0: nothing kept)."""
+        return self.count
 
     def add(self, t0, h, y0, K, seg, fun, y1):
-        self.records.append((t0, h, y0, K, seg, fun, y1))
-        self._t0 = None
+        self._pending.append((t0, h, y0, K, seg, fun, y1))
+        self.count += 1
+        self._cache = None
 
-    def coefficients(self, i: int) -> np.ndarray:
-        Cm = self._dense.get(i)
-        if Cm is None:
-            t0, h, y0, K, _, fun, y1 = self.records[i]
-            Cm = self._dense[i] = self.method.dense(fun, t0, y0, h, K, y1)
-        return Cm
+    def add_block(self, t0, h, y0, Q, seg: int):
+        self._flush()
+        m = t0.size
+        self._blocks.append((t0.copy(), h.copy(), y0.copy(), Q.copy(), seg))
+        self.count += m
+        self._cache = None
+
+    def _flush(self):
+        if not self._pending:
+            return
+        recs, self._pending = self._pending, []
+        first = self.count - len(recs)
+        n = len(recs[0][2])
+        d = 4 if self.method is rk.DP5 else 7
+        Q = np.zeros((len(recs), n, d))
+        for j, (t0, h, y0, K, _, fun, y1) in enumerate(recs):
+            if K is None:
+                self._analytic[first + j] = fun
+            else:
+                Q[j] = self.method.dense(fun, t0, y0, h, K, y1)
+        self._blocks.append((np.array([r[0] for r in recs], float),
+                             np.array([r[1] for r in recs], float),
+                             np.array([r[2] for r in recs], float), Q,
+                             np.array([r[4] for r in recs], int)))
+        # (a block's segment: one index for a kernel block, an array for these records)
+
+    def arrays(self):
+        """(t0, h, y0, Q, seg) of every step kept."""
+        if self._cache is None:
+            self._flush()
+            blocks = [b[:4] + (np.broadcast_to(np.asarray(b[4], int), b[0].shape),)
+                      for b in self._blocks]
+            if len(blocks) > 1:
+                blocks = [tuple(np.concatenate(parts) for parts in zip(*blocks))]
+            self._blocks = blocks
+            self._cache = blocks[0]
+        return self._cache
 
     def starts(self) -> np.ndarray:
-        if self._t0 is None or self._t0.size != len(self.records):
-            self._t0 = np.fromiter((r[0] for r in self.records), float, len(self.records))
-        return self._t0
+        return self.arrays()[0]
 
     def evaluate(self, k: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """States at times t inside steps k (arrays), and their segment indices.
-
-        Polynomial steps use their interpolant; closed-form phases (records whose
-        stages are None) evaluate their exact solution."""
-        n = len(self.records[0][2])
-        Y = np.empty((t.size, n))
-        seg = np.array([self.records[i][4] for i in k], dtype=int)
-        analytic = np.array([self.records[i][3] is None for i in k], dtype=bool)
-        for i in np.unique(k[analytic]):
-            sel = k == i
-            Y[sel] = self.records[i][5].states(t[sel])
+        """States at times t inside steps k (arrays), and their segment indices."""
+        t0, h, y0, Q, seg = self.arrays()
+        Y = np.empty((t.size, y0.shape[1]))
+        analytic = (np.isin(k, np.fromiter(self._analytic, int, len(self._analytic)))
+                    if self._analytic else np.zeros(k.size, bool))
+        if analytic.any():
+            where = np.flatnonzero(analytic)
+            order = where[np.argsort(k[where], kind="stable")]
+            ks = k[order]
+            cuts = np.flatnonzero(np.diff(ks)) + 1
+            for part in np.split(order, cuts):
+                Y[part] = self._analytic[int(k[part[0]])].states(t[part])
         poly = ~analytic
         if poly.any():
-            kp, tp = k[poly], t[poly]
-            uniq, inv = np.unique(kp, return_inverse=True)
-            recs = [self.records[i] for i in uniq]
-            t0 = np.array([r[0] for r in recs])
-            h = np.array([r[1] for r in recs])
-            y0 = np.array([r[2] for r in recs], dtype=float)
-            Cm = np.array([self.coefficients(int(i)) for i in uniq])  # (m, n, d)
-            s = (tp - t0[inv]) / h[inv]
-            powers = s[:, None] ** np.arange(1, Cm.shape[2] + 1)
-            Y[poly] = y0[inv] + np.einsum("knj,kj->kn", Cm[inv], powers)
-        return Y, seg
+            kp = k[poly]
+            s = (t[poly] - t0[kp]) / h[kp]
+            powers = s[:, None] ** np.arange(1, Q.shape[2] + 1)
+            Y[poly] = y0[kp] + np.einsum("knj,kj->kn", Q[kp], powers)
+        return Y, seg[k]
 
     def span(self) -> tuple[float, float]:
-        first, last = self.records[0], self.records[-1]
-        return first[0], last[0] + last[1]
+        t0, h = self.arrays()[:2]
+        return t0[0], t0[-1] + h[-1]
 
 
 class _Ahead:
-    """A step taken past the requested time by a streaming simulator (see _phase)."""
+    """A step taken past the requested time by a streaming simulator (see _phase), or a
+    closed-form stick phase solved past it (``analytic``: its TorsionalStickPhase)."""
+
+    analytic = None
 
     def __init__(self, t0, h, y0, K, y1, f1, fun, voltage, mode, event, h_next, err_old,
                  method, Q=None):
@@ -187,8 +235,17 @@ class _Ahead:
         self.fun, self.voltage, self.mode, self.event = fun, voltage, mode, event
         self.h_next, self.err_old, self.method, self._Q = h_next, err_old, method, Q
 
+    @classmethod
+    def closed_form(cls, ph, span: float, voltage, mode, event) -> _Ahead:
+        a = cls(ph.t0, span, None, None, None, None, None, voltage, mode, event, None, None,
+                None)
+        a.analytic = ph
+        return a
+
     def state(self, t: float) -> np.ndarray:
-        if self._Q is None:
+        if self.analytic is not None:
+            return np.array(self.analytic.state(t - self.t0))
+        if self._Q is None:  # a step of the Python loop
             self._Q = self.method.dense(self.fun, self.t0, self.y0, self.h, self.K, self.y1)
         return rk.evaluate(self.y0, self._Q, (t - self.t0) / self.h)
 
@@ -217,6 +274,12 @@ class Simulator:
     rest), so that they are checked on every step; the built-in events then agree
     with a run without them to the integration tolerance.
     """
+
+    #: integrate on the compiled kernel where it can (drill_sim.simulate.backend decides
+    #: whether it is available); False: always the Python step loop
+    use_kernel = True
+    #: steps the kernel hands over at a time (dense output)
+    kernel_buffer = 4096
 
     def __init__(self, model: RigModel, y0=None, t0: float = 0.0, rtol: float = DEFAULT_RTOL,
                  atol=None, max_step: float = 1.0, event_tol: float = 1e-12,
@@ -284,6 +347,8 @@ class Simulator:
         #: returns the event record, see ``stopped``
         self.stop_events: frozenset = frozenset()
         self.stopped: Event | None = None
+        self._kernel = _UNSET            # the compiled kernel, decided at the first phase
+        self._kernel_note = None
 
     # ------------------------------------------------------------------ helpers
     @staticmethod
@@ -302,7 +367,11 @@ class Simulator:
 
     @property
     def mode(self) -> Mode:
-        return Mode(self.contacts[0].sign, self.contacts[1].sign, self.fixed, self.held)
+        key = (self.contacts[0].sign, self.contacts[1].sign, self.fixed, self.held)
+        mode = _MODES.get(key)
+        if mode is None:
+            mode = _MODES[key] = Mode(*key)
+        return mode
 
     def record(self, kind: str, detail=0.0) -> Event:
         """Add an entry to the run's events at the current time (used by perturbations)."""
@@ -562,14 +631,21 @@ class Simulator:
                 self._ahead = ahead
                 self._close_segment()
                 return None
-        elif (self.model.closed_form_stick and voltage.kind == "constant" and self.s_l == 0
-                and self.s_u != 0 and not self.held and not self.user_events):
+            if ahead.analytic is not None:
+                ahead = None              # a closed-form phase searched to its end: solve again
+        if ahead is None and (self.model.closed_form_stick and voltage.kind == "constant"
+                              and self.s_l == 0 and self.s_u != 0 and not self.held
+                              and not self.user_events):
             try:
                 return self._closed_form_stick(t_end, voltage)
             except ArithmeticError:
                 pass                      # repeated eigenvalue: integrate numerically
+        kern = self._kernel_for(voltage)
+        if kern is not None:
+            return self._phase_kernel(kern, t_end, voltage, ahead)
         if ahead is not None:             # continue from the end of the step taken ahead
-            fun, t, y, f = ahead.fun, ahead.t1, ahead.y1, ahead.f1
+            fun = ahead.fun or self._phase_function(voltage)
+            t, y, f = ahead.t1, list(ahead.y1), list(ahead.f1)
             self._h, self._err_old = ahead.h_next, ahead.err_old
         else:
             fun = self._phase_function(voltage)
@@ -660,11 +736,189 @@ class Simulator:
         self._close_segment()
         return None
 
+    # ------------------------------------------------------------------ compiled kernel
+    @property
+    def backend(self) -> str:
+        """``kernel`` if the phases are integrated by the compiled kernel
+        (:mod:`drill_sim.simulate.kernel`), else ``python (<why>)``; decided at the first
+        phase (None before)."""
+        if self._kernel is _UNSET:
+            return None
+        return "kernel" if self._kernel is not None else f"python ({self._kernel_note})"
+
+    def _kernel_for(self, voltage: Voltage):
+        """The kernel module if this phase can run on it, else None."""
+        if self._kernel is _UNSET:
+            self._setup_kernel()
+        if self._kernel is None or voltage.kind == "function" or self.user_events:
+            return None
+        return self._kernel
+
+    def _setup_kernel(self):
+        from drill_sim.simulate import backend
+
+        m, law = self.model, getattr(self.model, "lower", None)
+        self._kernel, self._kernel_note = None, None
+        if not self.use_kernel:
+            self._kernel_note = "use_kernel is False"
+            return
+        if type(m).rhs not in (TorsionalModel.rhs, FullModel.rhs):
+            self._kernel_note = f"model {type(m).__name__} has no compiled form"
+            return
+        if getattr(law, "kernel_id", None) is None:
+            self._kernel_note = (f"lower friction law {law.name!r} has no compiled form "
+                                 "(FrictionLaw.kernel_id)")
+            return
+        kern = backend.kernel()
+        if kern is None:
+            self._kernel_note = backend.reason()
+            return
+        n, cap = self.n, (self.kernel_buffer if self.keep_dense else 0)
+        d = 4 if self.method is rk.DP5 else 7
+        ip, fp = np.zeros(kern.N_INT, np.int64), np.zeros(kern.N_FLOAT)
+        ip[kern.I_METH] = kern.DP5 if self.method is rk.DP5 else kern.DOP853
+        ip[kern.I_MID] = 0 if type(m).rhs is TorsionalModel.rhs else 1
+        ip[kern.I_LID] = int(law.kernel_id)
+        ip[kern.I_SPD:kern.I_SPD + 2] = [c.speed for c in self.contacts]
+        ip[kern.I_LOOKAHEAD], ip[kern.I_STORE] = (not self.keep_dense), self.keep_dense
+        fp[kern.F_RTOL], fp[kern.F_MAX_STEP] = self.rtol, self.max_step
+        fp[kern.F_EVENT_TOL] = self.event_tol
+        fp[kern.F_LO:kern.F_LO + 2] = [c.law.lo for c in self.contacts]
+        fp[kern.F_HI:kern.F_HI + 2] = [c.law.hi for c in self.contacts]
+        self._kb = {
+            "ip": ip, "fp": fp, "P": m.equation_parameters,
+            "L": np.ascontiguousarray(law.kernel_parameters(), float),
+            "atol": np.ascontiguousarray(self.atol, float), "W": np.zeros((5, n)),
+            "K": np.zeros((kern.N_STAGE_ROWS, n)), "Q": np.zeros((n, d)),
+            "bth": np.empty((2, cap)), "by0": np.empty((cap, n)), "bQ": np.empty((cap, n, d)),
+            "ns": 6 if self.method is rk.DP5 else 12, "volt": (None, None, None),
+        }
+        self._kernel = kern
+
+    def _voltage_arrays(self, voltage: Voltage):
+        """(ts, us) of the piecewise-constant voltage as the kernel takes it."""
+        key, ts, us = self._kb["volt"]
+        if key is not voltage:
+            if voltage.kind == "constant":
+                ts, us = np.array([-math.inf]), np.array([float(voltage.constant)])
+            else:
+                ts = np.ascontiguousarray(voltage.schedule.t, float)
+                us = np.ascontiguousarray(voltage.schedule.u, float)
+            self._kb["volt"] = (voltage, ts, us)
+        return ts, us
+
+    def _phase_kernel(self, kern, t_end: float, voltage: Voltage, ahead):
+        """_phase on the compiled kernel (same steps, events and step-size control)."""
+        kb = self._kb
+        ip, fp, W, K = kb["ip"], kb["fp"], kb["W"], kb["K"]
+        upper, lower = self.contacts
+        ip[kern.I_SU], ip[kern.I_SL], ip[kern.I_FIXED] = upper.sign, lower.sign, self.fixed
+        ip[kern.I_SGN], ip[kern.I_SGN + 1] = upper.sign, lower.sign
+        for i, c in enumerate(self.contacts):
+            ip[kern.I_CHK + i] = (kern.SPEED if c.sign != 0 else
+                                  (kern.NO_CHECK if c.holdable and self.held else kern.STICK))
+        ts, us = self._voltage_arrays(voltage)
+        if ahead is not None:
+            W[kern.W_Y], W[kern.W_F] = ahead.y1, ahead.f1
+            fp[kern.F_T], fp[kern.F_H_PREV], fp[kern.F_ERR_OLD] = (ahead.t1, ahead.h_next,
+                                                                   ahead.err_old)
+            ip[kern.I_HAVE_F], ip[kern.I_FRESH] = 1, 0
+        else:
+            W[kern.W_Y] = self.y
+            fp[kern.F_T], fp[kern.F_H_PREV], fp[kern.F_ERR_OLD] = (self.t, self._h or 0.0,
+                                                                   self._err_old)
+            ip[kern.I_HAVE_F], ip[kern.I_FRESH] = 0, self._fresh
+        fp[kern.F_T_END] = t_end
+        ip[kern.I_CAN_REST] = voltage.kind == "constant"
+        store = self.keep_dense
+        seg = len(self.segments) - 1
+        P, L, atol, Q, bth, by0, bQ = (kb["P"], kb["L"], kb["atol"], kb["Q"], kb["bth"],
+                                       kb["by0"], kb["bQ"])
+        while True:
+            status = kern.run_phase(ip, fp, P, L, ts, us, atol, W, K, Q, bth, by0, bQ)
+            out = ip.tolist()
+            self.n_steps += out[kern.I_STEPS]
+            self.n_rejected += out[kern.I_REJECTED]
+            self.n_rhs += out[kern.I_RHS]
+            if self.n_steps > self.step_limit:
+                raise SimulationError(f"step budget exhausted at t = {float(fp[kern.F_T])!r} "
+                                      f"s in mode {self.mode}")
+            n_stored = out[kern.I_STORED]
+            if n_stored:
+                self.steps.add_block(bth[0, :n_stored], bth[1, :n_stored], by0[:n_stored],
+                                     bQ[:n_stored], seg)
+            if status != kern.FULL:
+                break
+            fp[kern.F_T], fp[kern.F_H_PREV] = fp[kern.F_T_OUT], fp[kern.F_H]
+            fp[kern.F_ERR_OLD] = fp[kern.F_ERR_OLD_OUT]
+            ip[kern.I_HAVE_F], ip[kern.I_FRESH], ip[kern.I_CAN_REST] = 1, 0, 0
+        if status == kern.REST:
+            # at rest in this mode with a constant input: nothing changes until t_end
+            # (the holding torques are constant too, so no event can occur)
+            if store:
+                t = float(fp[kern.F_T])
+                self.steps.add_block(np.array([t]), np.array([t_end - t]), W[kern.W_Y][None],
+                                     np.zeros((1,) + Q.shape), seg)
+            self.t = t_end
+            self._close_segment()
+            return None
+        self._fresh = False
+        fo = fp.tolist()
+        t_k, h = fo[kern.F_T_OUT], fo[kern.F_H]
+        if status == kern.UNDERFLOW:
+            raise SimulationError(f"step size underflow at t = {t_k!r} s in mode {self.mode}")
+        event = None
+        ev_c, t_ev = out[kern.I_EV_C], fo[kern.F_T_EV]
+        if ev_c >= 0 and t_ev != math.inf:
+            c = self.contacts[ev_c]
+            ev = SpeedZero(c, c.sign) if out[kern.I_EV_KIND] == kern.SPEED else StickLimit(
+                c, voltage)
+            event = (t_ev, ev, out[kern.I_EV_DETAIL])
+        err_old = fo[kern.F_ERR_OLD_OUT]
+        if status == kern.AHEAD:
+            h_next = fo[kern.F_H_NEXT]
+            self._ahead = _Ahead(t_k, h, W[kern.W_Y].copy(), None, W[kern.W_NEW].copy(),
+                                 K[kb["ns"]].copy(), None, voltage, self.mode, event, h_next,
+                                 err_old, self.method, Q.copy())
+            self._h, self._err_old = h_next, err_old
+            self.t, self.y = t_end, W[kern.W_OUT].copy()
+            self._close_segment()
+            return None
+        self._h, self._err_old = h, err_old
+        if status == kern.EVENT:
+            self.t, self.y = t_ev, W[kern.W_OUT].copy()
+            self._close_segment()
+            return event
+        self.t, self.y = t_k, W[kern.W_Y].copy()
+        self._close_segment()
+        return None
+
     def _closed_form_stick(self, t_end: float, voltage: Voltage):
         """Lower-stick phase of the torsional model solved exactly (stick_phase.py)."""
         m = self.model
         ph = TorsionalStickPhase(m, self.t, self.y, voltage.constant, self.s_u)
         span = t_end - self.t
+        kern = self._kernel_for(voltage)
+        if kern is not None:      # the same search, compiled
+            # streaming: search past t_end and keep the solution for the next ticks
+            search = span if self.keep_dense else max(span, STICK_LOOKAHEAD)
+            status, tau, which, detail = kern.stick_phase_event(
+                m.equation_parameters, float(voltage.constant), self.s_u, float(self.y[1]),
+                float(self.y[2]), float(search), float(m.lower.lo), float(m.lower.hi),
+                self.event_tol)
+            upper, lower = self.contacts
+            found = [] if status != 1 else [
+                (tau, 0, SpeedZero(upper, self.s_u) if which == 0 else StickLimit(lower, voltage),
+                 detail)]
+            if not self.keep_dense and (not found or tau > span):
+                event = (self.t + tau, found[0][2], detail) if found else None
+                self._ahead = _Ahead.closed_form(ph, search, voltage, self.mode, event)
+                self._fresh = False
+                self.n_steps += 1
+                self.t, self.y = t_end, np.array(ph.state(span))
+                self._close_segment()
+                return None
+            return self._end_stick(ph, t_end, found)
         k, lo, hi = m.params.k_theta, m.lower.lo, m.lower.hi
         (l1, l2), (a1, a2) = ph.lam, ph.amp
         s_u, tol = self.s_u, self.event_tol
@@ -681,7 +935,13 @@ class Simulator:
             tau = ph.first_crossing(g, span, split_alpha, tol)
             if tau is not None:
                 found.append((tau, (1 + sign) // 2, StickLimit(lower, voltage), sign))
+        return self._end_stick(ph, t_end, found)
+
+    def _end_stick(self, ph, t_end: float, found):
+        """End a closed-form stick phase at its first event (found: (tau, rank, event,
+        detail) candidates) or at t_end."""
         self.n_steps += 1
+        span = t_end - self.t
         t0, y0 = self.t, self.y.tolist()
         if found:
             tau, _, ev, detail = min(found, key=lambda f: f[:2])
@@ -746,6 +1006,87 @@ class Simulator:
             if same_instant > 50:
                 raise SimulationError(f"endless switching at t = {self.t!r} s "
                                       f"(mode {self.mode}, state {self.y.tolist()})")
+
+    def advance_ticks(self, times: np.ndarray, voltage: Voltage) -> tuple[np.ndarray, list]:
+        """``advance(t, voltage)`` for each t of the increasing ``times`` (a streaming
+        caller's ticks): the state after each, (len(times), n), and the modes as runs
+        [(index of the first tick, Mode), ...].
+
+        Same results as the loop of advance calls; the ticks that fall inside a step
+        already taken past them (``keep_dense=False``) are interpolated together, which
+        is most ticks of a 1 kHz plant."""
+        times = np.asarray(times, dtype=float)
+        Y = np.empty((times.size, self.n))
+        runs: list = []
+        i = 0
+        while i < times.size:
+            j = self._ahead_ticks(times, i, voltage, Y) if not (
+                self.stop_events or self.user_events) else i
+            if j == i:
+                self.advance(float(times[i]), voltage)
+                Y[i] = self.y
+                j = i + 1
+            mode = self.mode
+            if not runs or runs[-1][1] != mode:
+                runs.append((i, mode))
+            i = j
+        return Y, runs
+
+    def _ahead_ticks(self, times, i: int, voltage: Voltage, Y) -> int:
+        """Serve ticks i, i+1, ... from the step taken ahead while advance() would do just
+        that (same mode, no event before the tick, _resolve changing nothing in between);
+        returns the index of the first tick not served."""
+        ahead = self._ahead
+        if ahead is None or self._fresh or ahead.voltage is not voltage:
+            return i
+        if not times[i] >= self.t:
+            raise InputError(f"cannot advance to t = {float(times[i])!r} s from "
+                             f"t = {self.t!r} s")
+        self._resolve(voltage.value(self.t))
+        last = self.segments[-1] if self.segments else None
+        if (ahead.mode != self.mode or last is None or last.t1 != self.t
+                or last.mode != ahead.mode or last.voltage is not voltage):
+            return i
+        limit = ahead.t1 if ahead.event is None else min(ahead.t1, np.nextafter(
+            ahead.event[0], -math.inf))
+        j = i + int(np.searchsorted(times[i:], limit, side="right"))
+        if j == i:
+            return i
+        if ahead.analytic is not None:
+            block = ahead.analytic.states(times[i:j])
+        else:
+            if ahead._Q is None:
+                ahead.state(ahead.t1)
+            x = (times[i:j] - ahead.t0) / ahead.h
+            Q = ahead._Q
+            block = (np.asarray(ahead.y0, float)
+                     + (x[:, None] ** np.arange(1, Q.shape[1] + 1)) @ Q.T)
+        # the state of each tick but the last is what the next tick's _resolve sees: stop
+        # where it would change a mode (a speed at 0 or of the other sign, a holding torque
+        # outside its stick interval)
+        ok = np.ones(j - i, bool)
+        u = voltage.value(self.t) if voltage.kind == "constant" else voltage.values(times[i:j])
+        for c in self.contacts:
+            if c.holdable and self.held:
+                continue
+            w = block[:, c.speed]
+            if c.sign != 0:
+                ok &= np.sign(w) == c.sign
+            else:
+                if c is self.contacts[0]:
+                    T = self.model.upper_holding_torque(block[:, self.model.ALPHA], u)
+                else:
+                    T = self.model.lower_holding_torque(list(block.T), u, self.contacts[0].sign,
+                                                        self.fixed, xp=np)
+                ok &= (w == 0.0) & (c.law.lo <= T) & (T <= c.law.hi)
+        bad = np.flatnonzero(~ok[:-1])
+        if bad.size:
+            j = i + int(bad[0]) + 1
+        Y[i:j] = block[:j - i]
+        self.stopped = None
+        self.t, self.y = float(times[j - 1]), block[j - i - 1].copy()
+        self._close_segment()
+        return j
 
     def apply(self, perturbation: Perturbation, voltage: Voltage) -> None:
         """Apply a perturbation at the current time: it changes the state
@@ -854,12 +1195,21 @@ class Trajectory:
         stick_u = np.zeros(N, bool)
         stick_l = np.zeros(N, bool)
         fixed = np.zeros(N, bool)
-        for k in np.unique(seg_idx):
-            sel = seg_idx == k
+        # one pass per (mode, voltage) rather than per segment: a long run has hundreds of
+        # segments but a handful of modes
+        present = np.unique(seg_idx)
+        groups: dict = {}
+        group_of = np.zeros(int(present.max()) + 1 if present.size else 1, int)
+        for k in present.tolist():
             seg = segments[k]
-            mode = seg.mode
-            uk = seg.voltage.values(t[sel])
-            cols = [Y[sel, j] for j in range(Y.shape[1])]
+            group_of[k] = groups.setdefault((seg.mode, id(seg.voltage)),
+                                            (len(groups), seg.mode, seg.voltage))[0]
+        g = group_of[seg_idx]
+        for gi, mode, voltage in groups.values():
+            sel = np.flatnonzero(g == gi)
+            uk = voltage.values(t[sel])
+            Ys = Y[sel]
+            cols = [Ys[:, j] for j in range(Y.shape[1])]
             acc = model.accelerations(cols, uk, mode.s_u, mode.s_l, mode.fixed, xp=np)
             u[sel] = uk
             T_fu[sel] = acc.T_fu
