@@ -286,7 +286,7 @@ def run_periodic_job(params, parameter, p_range, u, settings, job: PeriodicJob,
     if not out.skipped:
         try:
             if job.kind == "hopf":
-                out.result = _from_hopf(params, parameter, p_range, u, settings, job)
+                out.result = _from_hopf(params, parameter, p_range, u, settings, job, kept)
                 guess = None
             else:
                 try:
@@ -299,7 +299,8 @@ def run_periodic_job(params, parameter, p_range, u, settings, job: PeriodicJob,
                     out.skipped = _job_precheck(job, guess, kept, span)
             if guess is not None and not out.skipped:
                 out.result = continue_periodic(params, guess, parameter=parameter,
-                                               p_range=p_range, u=u, settings=settings)
+                                               p_range=p_range, u=u, settings=settings,
+                                               known=kept)
         except ShootingError as exc:
             out.error = str(exc)
     out.seconds = time.perf_counter() - t0
@@ -308,7 +309,7 @@ def run_periodic_job(params, parameter, p_range, u, settings, job: PeriodicJob,
     return out
 
 
-def _from_hopf(params, parameter, p_range, u, settings, job: PeriodicJob):
+def _from_hopf(params, parameter, p_range, u, settings, job: PeriodicJob, known=()):
     """The periodic branch born at a Hopf point, started at the default amplitude of
     :func:`~drill_sim.periodic.branches.orbit_from_hopf` and, if shooting does not
     converge there (the full model's F: 2 % of omega_l is too far from the small
@@ -322,7 +323,7 @@ def _from_hopf(params, parameter, p_range, u, settings, job: PeriodicJob):
                                 amplitude=amplitude)
         try:
             return continue_periodic(params, guess, parameter=parameter, p_range=p_range,
-                                     u=u, settings=settings)
+                                     u=u, settings=settings, known=known)
         except ShootingError:
             if k == 2:
                 raise

@@ -19,7 +19,12 @@ Generic: the equilibria and the periodic orbits (shooting) of the rig both use i
   size, so that a branch shrinking onto a Hopf point is not stepped over);
   ``stop_reason(points) -> str | None``: a reason to end the branch after the point just
   accepted (e.g. a periodic orbit approaching a homoclinic orbit); the stop is then
-  "end: <reason>".
+  "end: <reason>";
+  ``retrace(points, new) -> (reason, keep) | None``: asked before a converged point
+  ``new`` joins ``points`` (empty for the first point): a reason to end the branch there
+  because ``new`` repeats solutions already found (e.g. a periodic branch running onto a
+  known one); ``new`` is kept as the last point if ``keep``, the stop is "end: <reason>",
+  and no test function is evaluated between the last point and ``new``.
 
 Method (Keller's pseudo-arclength; Allgower & Georg, *Numerical Continuation Methods*,
 ch. 2; Dankowicz & Schilder, *Recipes for Continuation*, ch. 10): at a converged point
@@ -235,6 +240,10 @@ def continue_branch(problem, X0: np.ndarray, *, scale=None, direction: float = 1
             else None
         if reason:
             return ContinuationResult([first], [], f"boundary: {reason}", None, reason, X)
+    if hasattr(problem, "retrace"):
+        again = problem.retrace([], first)
+        if again:
+            return ContinuationResult([first] if again[1] else [], [], f"end: {again[0]}")
     points = [first]
     zeros: list[LocatedZero] = []
     ds = settings.ds
@@ -289,6 +298,11 @@ def continue_branch(problem, X0: np.ndarray, *, scale=None, direction: float = 1
             points.append(new)
             _detect(problem, points, zeros, scale, settings)
             return ContinuationResult(points, zeros, "range")
+        again = problem.retrace(points, new) if hasattr(problem, "retrace") else None
+        if again:
+            if again[1]:
+                points.append(new)
+            return ContinuationResult(points, zeros, f"end: {again[0]}")
         points.append(new)
         _detect(problem, points, zeros, scale, settings)
         hit = [z.name for z in zeros if z.name in settings.stop_at]

@@ -53,6 +53,7 @@ from drill_sim.continuation.engine import (
 from drill_sim.continuation.results import Bifurcation, Branch, BranchPoint
 from drill_sim.model.models import make_model
 from drill_sim.model.parameters import RigParameters
+from drill_sim.periodic.retrace import Known, RetraceCheck, branch_signatures, signature
 from drill_sim.periodic.shooting import (
     SHOOTING_RTOL,
     Flow,
@@ -115,6 +116,8 @@ class PeriodicSettings:
     #: the period grows without bound, p winds ever closer to one value); None: never
     homoclinic_growth: float | None = 0.2
     homoclinic_window: float = 2e-4
+    #: end a segment before it repeats orbits already found (:mod:`drill_sim.periodic.retrace`)
+    stop_on_repeat: bool = True
 
 
 @dataclass
@@ -126,6 +129,10 @@ class PeriodicResult:
     bifurcations: list[Bifurcation] = field(default_factory=list)
     messages: list[str] = field(default_factory=list)
     switched: dict = field(default_factory=dict)   #: branch index -> PD switches done
+    #: the branches found before (:class:`~drill_sim.periodic.retrace.Known`)
+    known: list = field(default_factory=list, repr=False)
+    #: branches of an earlier direction from the same start orbit
+    shared_start: set = field(default_factory=set, repr=False)
 
 
 # ---------------------------------------------------------------------- the system
@@ -308,6 +315,9 @@ def homoclinic_approach(p, period, growth: float = 0.2, window: float = 2e-4,
             f"{p[k:].max():.7g}] (the orbit nears a homoclinic orbit)")
 
 
+#: how the reason of a branch start that lies on a known branch begins
+KNOWN_START = "known start"
+
 #: reason of a doubled-branch point that is the old orbit run twice; relative gap below
 #: which the state at T / 2 counts as back at the start (Newton's tolerance is ~1e-8;
 #: the doubled orbit next to its PD point is ~sqrt(du) away)
@@ -319,7 +329,7 @@ class _Wrapped:
     """A shooting problem with the branch's point data and test functions."""
 
     def __init__(self, problem, settings: PeriodicSettings | None = None,
-                 doubled: bool = False):
+                 doubled: bool = False, check: RetraceCheck | None = None):
         self.p = problem
         self.stick = problem.stick
         self.hopf_amplitude = None
@@ -327,6 +337,33 @@ class _Wrapped:
         #: a period-doubled branch: a point that closes after half its period is the
         #: undoubled orbit run twice (the corrector fell back onto the old branch)
         self.doubled = doubled
+        #: the repeat checks of :mod:`drill_sim.periodic.retrace` (None: none)
+        self.check = check
+
+    def retrace(self, points, new):
+        """End the branch before a point that repeats orbits already found
+        (:class:`~drill_sim.periodic.retrace.RetraceCheck`): at a period-doubling
+        junction, back onto itself, onto a known branch; a first point on a known branch
+        is not continued. The point's profile is kept for its branch point."""
+        if self.check is None:
+            return None
+        prof = new.data.get("profile")
+        if prof is None:
+            prof = new.data["profile"] = _profile_of(self.p, new.X, new.info)
+        T = self.p.period_of(new.X, new.info)
+        sig = signature(new.p, T, prof.omega_l_max, prof.omega_l_min, prof.r_max,
+                        prof.r_min, new.data.get("multipliers", ()), self.check.p_span)
+        if not points:
+            reason = self.check.start(sig)
+            if reason:
+                return f"{KNOWN_START}: {reason}", False
+        else:
+            found = self.check.check(sig, prof.half_shift, prof.half_gap,
+                                     depth=1 if self.doubled else 0)
+            if found:
+                return found
+        self.check.accept(sig, prof.half_shift)
+        return None
 
     def stop_reason(self, points) -> str | None:
         """End the branch where its orbits approach a homoclinic orbit
@@ -432,7 +469,8 @@ def _scale(problem, model, settings: PeriodicSettings, p0: float):
 # ---------------------------------------------------------------------- continuation
 def continue_periodic(params: RigParameters, start: OrbitGuess, *, parameter: str = "u",
                       p_range=(0.0, 5.0), u: float | None = None, directions=(+1, -1),
-                      settings: PeriodicSettings | None = None) -> PeriodicResult:
+                      settings: PeriodicSettings | None = None,
+                      known=()) -> PeriodicResult:
     """Continue the periodic branch through ``start`` in ``parameter`` over ``p_range``.
 
     From a Hopf or period-doubling start the branch leaves along ``start.tangent`` (one
@@ -440,7 +478,14 @@ def continue_periodic(params: RigParameters, start: OrbitGuess, *, parameter: st
     At a grazing the branch is restarted with the other section (up to
     ``settings.max_segments`` segments), a new :class:`Branch` per segment. Raises
     ShootingError if the first orbit cannot be computed; later failures end the branch
-    with the reason in ``Branch.end`` and ``messages``."""
+    with the reason in ``Branch.end`` and ``messages``.
+
+    Each segment ends before orbits already found are computed again
+    (:mod:`drill_sim.periodic.retrace`, ``settings.stop_on_repeat``): at a
+    period-doubling junction with a branch of half its period, where it comes back onto
+    itself, or where it runs onto one of ``known`` (branches found before, e.g. by other
+    starts of a diagram) or onto a branch of this continuation; a segment (a grazing
+    restart, a doubled branch) whose first orbit lies on one of them is not continued."""
     settings = settings or PeriodicSettings()
     lo, hi = (_check_p(v, "p_range") for v in p_range)
     if not lo < hi:
@@ -450,9 +495,27 @@ def continue_periodic(params: RigParameters, start: OrbitGuess, *, parameter: st
     _check_p(start.p)
     if start.origin in ("hopf", "period_doubling"):
         directions = (+1,)
+    out.known = [Known(b.label or f"a branch found before ({i})",
+                       branch_signatures(b, hi - lo))
+                 for i, b in enumerate(known) if b.kind == "periodic" and b.points]
     for d in directions:
+        # the other direction's branches leave the same start orbit
+        out.shared_start = set(range(len(out.branches)))
         _follow(sys, start, d, (lo, hi), settings, out, depth=0)
     return out
+
+
+def _retrace_check(out: PeriodicResult, p_span: float, predecessor: int | None,
+                   settings: PeriodicSettings) -> RetraceCheck | None:
+    """The repeat checks of one segment: against the branches known before the
+    continuation and its own earlier branches (``predecessor``: the branch it restarts
+    from, and the other direction's branches, which a start may lie on)."""
+    if not settings.stop_on_repeat:
+        return None
+    own = [Known(f"branch {i} of this continuation", branch_signatures(b, p_span),
+                 predecessor=(i == predecessor or i in out.shared_start))
+           for i, b in enumerate(out.branches) if b.points]
+    return RetraceCheck(list(out.known) + own, p_span)
 
 
 def _where(sys, p):
@@ -483,7 +546,10 @@ def _follow(sys, guess: OrbitGuess, direction, p_range, settings, out: PeriodicR
         prob = make_problem(model, sys, state, seg_start.period, section, sys.parameter,
                             returns=seg_start.returns if section == "stick_onset" else 1)
         prob.p_name = sys.parameter
-        wrapped = _Wrapped(prob, settings, doubled=depth > 0)
+        wrapped = _Wrapped(prob, settings, doubled=depth > 0,
+                           check=_retrace_check(out, p_range[1] - p_range[0],
+                                                None if pending is None else pending[2],
+                                                settings))
         scale = _scale(prob, model, settings, seg_start.p)
         X0 = prob.unknowns(state, seg_start.period, seg_start.p)
         cs = ContinuationSettings(ds=settings.ds, ds_max=settings.ds_max,
@@ -514,6 +580,10 @@ def _follow(sys, guess: OrbitGuess, direction, p_range, settings, out: PeriodicR
             if not out.branches:
                 raise ShootingError(msg) from exc
             out.messages.append(msg)
+            return
+        if not res.points:
+            out.messages.append(f"segment from {where} ({section} section) not continued: "
+                                f"{res.stop}")
             return
         branch = Branch("periodic", sys.parameter, origin=seg_start.origin, end=res.stop)
         pts = res.points

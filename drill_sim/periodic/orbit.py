@@ -28,6 +28,10 @@ class OrbitProfile:
     #: scaled distance (reduced coordinates) between the state at T / 2 and y0, relative
     #: to the orbit's size; NaN without ``idx``. ~0: a period-T/2 orbit run twice
     half_gap: float = math.nan
+    #: that distance as a vector (scaled state at T / 2 minus y0, over the orbit's size):
+    #: its sign flips where a branch goes through a period-doubling junction
+    #: (:mod:`drill_sim.periodic.retrace`); None without ``idx``
+    half_shift: np.ndarray | None = field(default=None, repr=False)
 
 
 def orbit_profile(flow: Flow, y0, T: float, samples: int = 2001,
@@ -57,12 +61,15 @@ def orbit_profile(flow: Flow, y0, T: float, samples: int = 2001,
         stick_t += run.events[0][0]
     sub = 1
     half_gap = math.nan
+    half_shift = None
     if idx is not None:
         sc = m.state_scale()[idx]
-        d = np.linalg.norm((Y[:, idx] - np.asarray(y0)[idx]) / sc, axis=1)
+        D = (Y[:, idx] - np.asarray(y0)[idx]) / sc
+        d = np.linalg.norm(D, axis=1)
         size = float(np.max(d)) or 1.0
         if samples % 2:
             half_gap = float(d[samples // 2]) / size       # t[samples // 2] = T / 2
+            half_shift = D[samples // 2] / size
         for k in range(6, 1, -1):
             i = int(round(samples / k))
             if i < samples - 1 and d[i - 3:i + 4].min() < 1e-4 * size:
@@ -70,7 +77,7 @@ def orbit_profile(flow: Flow, y0, T: float, samples: int = 2001,
                 break
     stuck = bool(np.any(w == 0.0)) or stick_t > 0 or "stick_lower" in run.signature
     return OrbitProfile(float(w.max()), float(w.min()), float(r.max()), float(r.min()),
-                        stuck, stick_t, float(w.max() - w.min()), sub, half_gap)
+                        stuck, stick_t, float(w.max() - w.min()), sub, half_gap, half_shift)
 
 
 @dataclass

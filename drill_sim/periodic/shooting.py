@@ -16,8 +16,12 @@ Two formulations:
   orthogonality condition (2.21) taken about a reference point (the previous orbit), which
   gives the bordered Newton system (2.22).
 
-Jacobians are forward finite differences of the event-aware flow (the thesis's sensitivity
-method, 2.2.2); the perturbed runs are checked to pass through the same event sequence.
+Jacobians come by default from the variational equations with saltation matrices along
+the evaluated run (:mod:`drill_sim.periodic.variational`; the voltage as an extra state),
+so a Newton step costs the one run it evaluates; ``jacobian="fd"`` selects forward
+finite differences of the event-aware flow instead (the thesis's sensitivity method,
+2.2.2: n + 1 more runs, each checked to pass through the same event sequence). For a
+parameter other than the voltage the parameter column is a finite difference in both.
 Single shooting suffices here: the largest multipliers on the rig's branches are of order
 10-100 (bench/bench_shooting.py prints them), so phi_T - I loses at most two of the ~10
 digits the runs carry; multiple shooting is not needed at these growth rates.
@@ -51,13 +55,21 @@ from drill_sim.periodic.flow import (
     free_indices,
 )
 from drill_sim.periodic.orbit import OrbitProfile, PeriodicOrbit, check_converged, orbit_profile
+from drill_sim.periodic.variational import sensitivity
 
 # the flow and orbit types are defined in .flow and .orbit (so that multiple shooting and
 # the monodromy need not import this module) and are part of this module's interface
-__all__ = ["FD_STEP", "SHOOTING_RTOL", "Flow", "OrbitProfile", "PeriodProblem",
+__all__ = ["DEFAULT_JACOBIAN", "FD_STEP", "JACOBIANS", "SHOOTING_RTOL", "Flow", "OrbitProfile",
+           "PeriodProblem",
            "PeriodicOrbit", "Run", "ShootingError", "StickOnsetProblem", "analysis_voltage",
            "check_converged", "describe", "find_periodic_orbit", "free_indices",
            "make_problem", "orbit_profile"]
+
+
+#: how the shooting problems get their Jacobians: "variational" (one run with dense
+#: output, :mod:`drill_sim.periodic.variational`) or "fd" (finite differences)
+JACOBIANS = ("variational", "fd")
+DEFAULT_JACOBIAN = "variational"
 
 
 def _fd_steps(model: RigModel, values: np.ndarray, idx: np.ndarray) -> np.ndarray:
@@ -92,11 +104,27 @@ class _Base:
     stick = False
 
     def __init__(self, flow_at: Callable[[float], Flow], template: np.ndarray,
-                 parameter: str = "u"):
+                 parameter: str = "u", jacobian: str = DEFAULT_JACOBIAN):
+        if jacobian not in JACOBIANS:
+            raise ValueError(f"jacobian {jacobian!r}: choose one of {', '.join(JACOBIANS)}")
         self.flow_at = flow_at
         self.parameter = parameter
         self.template = np.array(template, float)
         self.signature: tuple | None = None
+        self.jacobian_method = jacobian
+        self.consistent = True
+
+    @property
+    def variational(self) -> bool:
+        return self.jacobian_method == "variational"
+
+    def _sensitivity(self, flow: Flow, run: Run, again, section: bool) -> np.ndarray:
+        """d x_end / d (x0, u) of ``run`` by the variational equations (n x (n+1); the
+        u column only for the voltage), rerun with dense output if it has none."""
+        if not run.simulator.keep_dense:
+            run = again()
+        self.consistent = True
+        return sensitivity(flow, run, with_u=self.parameter == "u", section=section)
 
     def model(self, p) -> RigModel:
         return self.flow_at(p).model
@@ -122,8 +150,9 @@ class StickOnsetProblem(_Base):
 
     stick = True
 
-    def __init__(self, flow_at, template, period: float, returns: int = 1, parameter="u"):
-        super().__init__(flow_at, template, parameter)
+    def __init__(self, flow_at, template, period: float, returns: int = 1, parameter="u",
+                 jacobian: str = DEFAULT_JACOBIAN):
+        super().__init__(flow_at, template, parameter, jacobian)
         self.returns = int(returns)
         self.period = float(period)
         self.idx = None
@@ -142,7 +171,8 @@ class StickOnsetProblem(_Base):
 
     def evaluate(self, X):
         z, p = X[:-1], float(X[-1])
-        run = self.flow_at(p).to_section(self.lift(z, p), self.returns, self.t_max())
+        run = self.flow_at(p).to_section(self.lift(z, p), self.returns, self.t_max(),
+                                         dense=self.variational)
         return run.y[self.idx] - z, run
 
     def jacobian(self, X, F, info):
@@ -150,6 +180,18 @@ class StickOnsetProblem(_Base):
         flow = self.flow_at(p)
         N = z.size
         J = np.empty((N, N + 1))
+        if self.variational:
+            S = self._sensitivity(flow, info, lambda: flow.to_section(
+                self.lift(z, p), self.returns, self.t_max(), dense=True), section=True)
+            J[:, :N] = S[np.ix_(self.idx, self.idx)] - np.eye(N)
+            if self.parameter == "u":
+                J[:, N] = S[self.idx, -1]
+            else:
+                hp = self.fd_step_p(p)
+                run = self.flow_at(p + hp).to_section(self.lift(z, p + hp), self.returns,
+                                                      self.t_max())
+                J[:, N] = (run.y[self.idx] - z - F) / hp
+            return J
         h = _fd_steps(flow.model, z, self.idx)
         J[:, :N], self.consistent = _state_columns(
             lambda zj: flow.to_section(self.lift(zj, p), self.returns, self.t_max()),
@@ -185,8 +227,8 @@ class PeriodProblem(_Base):
     """Fixed-period shooting with the phase condition (2.21): X = (x, T, p),
     F = [phi_T(x; p) - x, f_ref . (x - x_ref)]."""
 
-    def __init__(self, flow_at, template, parameter="u"):
-        super().__init__(flow_at, template, parameter)
+    def __init__(self, flow_at, template, parameter="u", jacobian: str = DEFAULT_JACOBIAN):
+        super().__init__(flow_at, template, parameter, jacobian)
         self.idx = None
         self.x_ref = None
         self.f_ref = None
@@ -213,7 +255,7 @@ class PeriodProblem(_Base):
             raise EvaluationError(f"period {T!r} s is not positive")
         if self.x_ref is None:
             self.set_reference(x, p)
-        run = self.flow_at(p).run(self.lift(x, p), T)
+        run = self.flow_at(p).run(self.lift(x, p), T, dense=self.variational)
         F = np.concatenate([run.y[self.idx] - x, [self.f_ref @ (x - self.x_ref)]])
         return F, run
 
@@ -222,6 +264,19 @@ class PeriodProblem(_Base):
         flow = self.flow_at(p)
         n = x.size
         J = np.zeros((n + 1, n + 2))
+        if self.variational:
+            S = self._sensitivity(flow, info, lambda: flow.run(self.lift(x, p), T,
+                                                               dense=True), section=False)
+            J[:n, :n] = S[np.ix_(self.idx, self.idx)] - np.eye(n)
+            J[:n, n] = flow.field(info.y)[self.idx]
+            if self.parameter == "u":
+                J[:n, n + 1] = S[self.idx, -1]
+            else:
+                hp = self.fd_step_p(p)
+                run = self.flow_at(p + hp).run(self.lift(x, p + hp), T)
+                J[:n, n + 1] = (run.y[self.idx] - x - F[:n]) / hp
+            J[n, :n] = self.f_ref
+            return J
         h = _fd_steps(flow.model, x, self.idx)
         J[:n, :n], self.consistent = _state_columns(
             lambda xj: flow.run(self.lift(xj, p), T), x, h, F[:n], self.idx, info.signature)
@@ -267,11 +322,14 @@ class PeriodProblem(_Base):
 
 
 def make_problem(model: RigModel, flow_at, state, period: float, section: str,
-                 parameter: str = "u", returns: int = 1):
+                 parameter: str = "u", returns: int = 1, jacobian: str = DEFAULT_JACOBIAN):
+    """The shooting problem of ``section`` ("stick_onset" | "period"); ``jacobian``:
+    "variational" (default) or "fd" (module doc)."""
     if section == "stick_onset":
-        return StickOnsetProblem(flow_at, state, period, returns, parameter).setup(model)
+        return StickOnsetProblem(flow_at, state, period, returns, parameter,
+                                 jacobian).setup(model)
     if section == "period":
-        return PeriodProblem(flow_at, state, parameter).setup(model)
+        return PeriodProblem(flow_at, state, parameter, jacobian).setup(model)
     raise ValueError(f"unknown section {section!r} (choose 'stick_onset' or 'period')")
 
 
@@ -295,7 +353,8 @@ def describe(problem, X, J, info, iterations: int = 0,
 def find_periodic_orbit(model: RigModel, u: float, state, period: float | None = None, *,
                         section: str = "auto", returns: int = 1, rtol: float = SHOOTING_RTOL,
                         max_iter: int = 12, tol: float = 1e-9,
-                        check_minimal: bool = True, segments: int | str = 1) -> PeriodicOrbit:
+                        check_minimal: bool = True, segments: int | str = 1,
+                        jacobian: str = DEFAULT_JACOBIAN) -> PeriodicOrbit:
     """Refine a guess (``state``, ``period``) of a periodic orbit at voltage ``u`` (V).
 
     ``section``: "stick_onset" (the guess must be a stick onset of the lower disc, or any
@@ -306,7 +365,9 @@ def find_periodic_orbit(model: RigModel, u: float, state, period: float | None =
     single shooting, and multiple shooting where it is ill-conditioned: where it does not
     converge (with 4 segments, the nodes taken from a run of the guess), or where the
     orbit's largest multiplier G exceeds MULTIPLIER_THRESHOLD (re-solved with
-    segments_for(G) segments, for an accurate monodromy). Raises
+    segments_for(G) segments, for an accurate monodromy). ``jacobian``: "variational"
+    (default) or "fd" for single shooting (multiple shooting uses finite differences).
+    Raises
     ShootingError with the voltage, the iteration, the residual and what failed."""
     if segments != 1:
         kw = dict(section=section, rtol=rtol, max_iter=max_iter, tol=tol,
@@ -317,7 +378,8 @@ def find_periodic_orbit(model: RigModel, u: float, state, period: float | None =
         try:
             orbit = find_periodic_orbit(model, u, state, period, section=section,
                                         returns=returns, rtol=rtol, max_iter=max_iter,
-                                        tol=tol, check_minimal=check_minimal)
+                                        tol=tol, check_minimal=check_minimal,
+                                        jacobian=jacobian)
         except ShootingError as single:
             try:
                 return ms.find_periodic_orbit_multiple(model, u, state, period, segments=4,
@@ -353,7 +415,8 @@ def find_periodic_orbit(model: RigModel, u: float, state, period: float | None =
                                     "and no period guess was given") from None
     if section == "period" and period is None:
         raise ShootingError(f"shooting at {where}: fixed-period shooting needs a period guess")
-    prob = make_problem(model, flow_at, state, period or 0.0, section)
+    prob = make_problem(model, flow_at, state, period or 0.0, section, returns=returns,
+                        jacobian=jacobian)
     if section == "stick_onset" and period is None:
         prob.period = 50.0
     X0 = prob.unknowns(state, period or 0.0, u)

@@ -1,0 +1,186 @@
+"""When a periodic branch repeats orbits already found: phase-independent signatures.
+
+A continued periodic branch can run onto orbits it or another branch has already
+computed, and every further point then repeats one (the full model's diagram lost a
+third of its periodic points that way, issue 12):
+
+1. **period-doubling junction**: a branch of period 2T meets, at that orbit's period
+   doubling, the branch of period T run twice. In the 2T problem the junction is a
+   pitchfork whose two arms are the same orbit shifted by T (x(t) and x(t + T)): a
+   branch that goes through it turns onto the half-period-shifted copy of itself and
+   walks back down. Detected by the half-period gap phi_{T/2}(x) - x (scaled, relative
+   to the orbit's size, :attr:`~drill_sim.periodic.orbit.OrbitProfile.half_shift`): it
+   shrinks like sqrt|p - p_j| towards the junction and flips sign across it.
+2. **back onto itself**: a point repeats one of the same branch further back than the
+   last few steps (a closed loop, or the shifted copy after a junction).
+3. **onto another branch**: a point repeats one of a branch already found, after the
+   branch had left it (a branch may start on one: a grazing restart starts at the end of
+   the segment before it).
+
+Orbits are compared by a signature that does not depend on where on the orbit the
+shooting point lies (:func:`signature`): the parameter, the log of the period, the
+extremes of omega_l and of the lateral radius, and the two largest moduli of the
+nontrivial Floquet multipliers, each scaled so that 1 is a large difference; a point
+*repeats* a branch when its distance to that branch's polyline of signatures is below
+``REPEAT_TOL``. The multipliers keep the two arms of a fold apart (one multiplier lies
+on either side of +1 there), which the other entries alone may not.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+#: distance (signature units) below which an orbit repeats a branch's orbit
+REPEAT_TOL = 2e-3
+#: a point repeats its own branch only against points at least this far back along the
+#: branch (signature arclength; a fold's two arms are as far apart as they are long)
+SELF_GAP = 10 * REPEAT_TOL
+#: relative half-period gap below which the orbit is near a period-doubling junction
+JUNCTION_GAP = 0.05
+#: scales of the omega_l extremes (rad/s) and of the lateral radius (m)
+OMEGA_SCALE = 1.0
+RADIUS_SCALE = 1e-3
+
+
+def _moduli(multipliers) -> list[float]:
+    """The two largest moduli of the nontrivial multipliers (the one closest to +1, the
+    flow direction, left out), compressed to m / (1 + m) in [0, 1)."""
+    mu = np.asarray(multipliers, complex).ravel()
+    mu = mu[np.isfinite(mu)]
+    if mu.size:
+        mu = np.delete(mu, int(np.argmin(np.abs(mu - 1.0))))
+    m = sorted(np.abs(mu), reverse=True)[:2]
+    m += [0.0] * (2 - len(m))
+    return [v / (1.0 + v) for v in m]
+
+
+def signature(p: float, period: float, omega_l_max: float, omega_l_min: float,
+              r_max: float, r_min: float, multipliers, p_span: float) -> np.ndarray:
+    """The phase-independent signature of one orbit (module doc); ``p_span``: the
+    length of the continuation's parameter range (its unit in the signature)."""
+    T = float(period) if period is not None and period > 0 else math.nan
+    return np.array([float(p) / max(p_span, 1e-12), math.log(T),
+                     omega_l_max / OMEGA_SCALE, omega_l_min / OMEGA_SCALE,
+                     (r_max or 0.0) / RADIUS_SCALE, (r_min or 0.0) / RADIUS_SCALE,
+                     *_moduli(multipliers)])
+
+
+def branch_signatures(branch, p_span: float) -> np.ndarray:
+    """Signatures (points x entries) of a :class:`~drill_sim.continuation.results.Branch`."""
+    return np.array([signature(pt.p, pt.period, pt.omega_l_max, pt.omega_l_min, pt.r_max,
+                               pt.r_min, pt.multipliers, p_span) for pt in branch.points]
+                    ).reshape(len(branch.points), -1)
+
+
+def polyline_distance(s: np.ndarray, Q: np.ndarray) -> tuple[float, int]:
+    """Distance of signature ``s`` to the polyline through the rows of ``Q``, and the
+    index of the nearest segment's first point (a single point counts as a polyline)."""
+    if not len(Q):
+        return math.inf, -1
+    ok = np.all(np.isfinite(Q), axis=1)
+    if not np.all(np.isfinite(s)) or not ok.any():
+        return math.inf, -1
+    if len(Q) == 1:
+        return float(np.linalg.norm(s - Q[0])) if ok[0] else math.inf, 0
+    A, B = Q[:-1], Q[1:]
+    d = B - A
+    L = np.maximum(np.einsum("ij,ij->i", d, d), 1e-300)
+    t = np.clip(np.einsum("ij,ij->i", s - A, d) / L, 0.0, 1.0)
+    dist = np.linalg.norm(A + t[:, None] * d - s, axis=1)
+    dist[~(ok[:-1] & ok[1:])] = math.inf
+    k = int(np.argmin(dist))
+    return float(dist[k]), k
+
+
+@dataclass
+class Known:
+    """A branch to compare against: its signatures and a name for the messages."""
+
+    name: str
+    signatures: np.ndarray
+    #: the branch this one was restarted from (a grazing): a start on it is expected
+    predecessor: bool = False
+
+
+@dataclass
+class RetraceCheck:
+    """The three checks of the module doc for one segment of a branch being continued.
+
+    ``known``: the branches to compare against (found before, or earlier segments of the
+    same continuation); ``p_span``: the range length. Feed each new point with
+    :meth:`check` (``None``: go on; else ``(reason, keep)``: end the segment, keeping the
+    point if ``keep``) and, if it goes on, :meth:`accept`."""
+
+    known: list[Known]
+    p_span: float
+    signatures: list = field(default_factory=list)    #: accepted points of this segment
+    half: list = field(default_factory=list)          #: their half-period gap vectors
+    arclength: list = field(default_factory=list)     #: cumulative, signature units
+    on: set = field(default_factory=set)              #: known branches we are on now
+
+    def start(self, sig: np.ndarray) -> str | None:
+        """Why a segment starting at ``sig`` should not be continued (it lies on a
+        branch found before that is not its predecessor), else None."""
+        for k in self.known:
+            d, i = polyline_distance(sig, k.signatures)
+            if d < REPEAT_TOL:
+                if k.predecessor:
+                    self.on.add(k.name)
+                else:
+                    return (f"the start lies on {k.name} (signature distance {d:.2g}, "
+                            f"near its point {i}): not continued")
+        return None
+
+    def check(self, sig: np.ndarray, half_shift, half_gap: float,
+              depth: int = 0) -> tuple[str, bool] | None:
+        """Why the branch should end at this new point (see the class doc)."""
+        if self.half and half_shift is not None and self.half[-1] is not None:
+            prev = self.half[-1]
+            small = (np.linalg.norm(prev) < JUNCTION_GAP and
+                     np.linalg.norm(half_shift) < JUNCTION_GAP)
+            if small and float(np.dot(prev, half_shift)) < 0:
+                return (f"period-doubling junction: the orbit closes after half its period "
+                        f"near here (half-period gap {np.linalg.norm(prev):.2g} before, "
+                        f"{np.linalg.norm(half_shift):.2g} after, of opposite sign): the "
+                        "branch meets the branch of half its period at that branch's "
+                        "period doubling and would turn onto its own half-period-shifted "
+                        "copy", False)
+        if depth == 0 and half_gap is not None and half_gap < 1e-6:
+            return ("period-doubling junction: the orbit closes after half its period "
+                    f"(gap {half_gap:.2g}): the branch has run onto the branch of half its "
+                    "period", False)
+        if self.signatures:
+            step = float(np.linalg.norm(sig - self.signatures[-1]))
+            total = self.arclength[-1] + step
+            far = [i for i, s in enumerate(self.arclength) if total - s >= SELF_GAP]
+            if len(far) >= 1:
+                upto = far[-1] + 1
+                d, i = polyline_distance(sig, np.array(self.signatures[:upto]))
+                if d < REPEAT_TOL:
+                    return (f"the branch comes back onto itself (signature distance "
+                            f"{d:.2g} to its point {i}): every further point would repeat "
+                            "one already found", False)
+        for k in self.known:
+            d, i = polyline_distance(sig, k.signatures)
+            if d < REPEAT_TOL:
+                if k.name not in self.on:
+                    return (f"the branch runs onto {k.name} (signature distance {d:.2g}, "
+                            f"near its point {i}): the rest of it is known", True)
+            else:
+                self.on.discard(k.name)
+        return None
+
+    def accept(self, sig: np.ndarray, half_shift) -> None:
+        if self.signatures:
+            self.arclength.append(self.arclength[-1]
+                                  + float(np.linalg.norm(sig - self.signatures[-1])))
+        else:
+            self.arclength.append(0.0)
+        self.signatures.append(sig)
+        self.half.append(None if half_shift is None else np.asarray(half_shift, float))
+        for k in self.known:
+            if polyline_distance(sig, k.signatures)[0] < REPEAT_TOL:
+                self.on.add(k.name)
