@@ -114,3 +114,66 @@ class RepellingCycle(_Known):
         r2 = x * x + w * w
         g = self.mu * (r2 - 1.0) / (1.0 + r2 * r2)
         return (0.0, g * x - self.omega * w, 0.0, self.omega * x + g * w)
+
+
+class Isola(_Known):
+    """z' = i omega z - ((|z| - c)^2 + u^2 - R^2) z with z = alpha + i (omega_l - offset):
+    for |u| < R two circular orbits, radius c +- sqrt(R^2 - u^2) (the outer one stable),
+    period 2 pi / omega, joined at the folds u = +-R: the orbits form a closed loop in
+    (u, radius), which a continuation goes around and comes back onto."""
+
+    def __init__(self, R: float = 1.0, c: float = 2.0, omega: float = 2.0,
+                 offset: float = 10.0):
+        self.R, self.c, self.omega, self.offset = R, c, omega, offset
+        self.lower = _Interval(-1.0, 1.0)
+
+    def radii(self, u: float) -> tuple[float, float]:
+        d = math.sqrt(self.R ** 2 - u * u)
+        return self.c - d, self.c + d
+
+    def lower_holding_torque(self, y, u, s_u, fixed=True):
+        return 0.0
+
+    def rhs(self, y, u, s_u, s_l, fixed=True):
+        x, w = y[1], y[3] - self.offset
+        rho = (x * x + w * w) ** 0.5
+        g = (rho - self.c) ** 2 + u * u - self.R ** 2
+        return (0.0 * x, -self.omega * w - g * x, 0.0 * x, self.omega * x - g * w)
+
+
+class DoublingTorus(_Known):
+    """A circle of period T = 2 pi / omega (radius 1 in the (alpha, omega_l - offset)
+    plane, Z = omega_u - offset_u = 0) around which the normal plane (r = rho - 1, Z)
+    turns by half a turn per revolution (a Moebius band). In the frame turning with it,
+    a' = (u - a^2 - b^2) a, b' = -b: the circle's multipliers are -exp(u T) and -exp(-T),
+    a period doubling at u = 0; for u > 0 the doubled orbit a = +-sqrt(u), b = 0 has
+    period 2 T, and its two signs are one orbit shifted by T. Continued in u down to 0,
+    the doubled branch meets the circle run twice and turns onto its shifted copy. All
+    speeds stay positive: no events."""
+
+    frozen = ()
+
+    def __init__(self, omega: float = 2 * math.pi, offset: float = 10.0,
+                 offset_u: float = 10.0):
+        self.omega, self.offset, self.offset_u = omega, offset, offset_u
+        self.lower = _Interval(-1.0, 1.0)
+
+    def doubled_state(self, u: float) -> np.ndarray:
+        """A point of the doubled orbit at u > 0 (theta = 0: r = a, Z = 0)."""
+        return np.array([0.0, 1.0 + math.sqrt(u), self.offset_u, self.offset])
+
+    def lower_holding_torque(self, y, u, s_u, fixed=True):
+        return 0.0
+
+    def rhs(self, y, u, s_u, s_l, fixed=True):
+        X, Z, Y = y[1], y[2] - self.offset_u, y[3] - self.offset
+        rho = (X * X + Y * Y) ** 0.5
+        c, s = X / rho, Y / rho
+        r = rho - 1.0
+        d11, d22 = u - r * r - Z * Z, -1.0
+        mean, half = 0.5 * (d11 + d22), 0.5 * (d11 - d22)
+        # R(theta/2) diag(d11, d22) R(-theta/2), plus the half-turn of the frame
+        rdot = (mean + half * c) * r + half * s * Z - 0.5 * self.omega * Z
+        zdot = half * s * r + (mean - half * c) * Z + 0.5 * self.omega * r
+        return (0.0 * X, rdot * c - rho * self.omega * s, zdot,
+                rdot * s + rho * self.omega * c)

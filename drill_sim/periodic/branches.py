@@ -584,6 +584,16 @@ def _follow(sys, guess: OrbitGuess, direction, p_range, settings, out: PeriodicR
         if not res.points:
             out.messages.append(f"segment from {where} ({section} section) not continued: "
                                 f"{res.stop}")
+            if pending is not None:
+                # restarted at a grazing onto a known branch: it turns back in p there if
+                # the known branch lies on the side the segment came from
+                p_g, approach, bj = pending
+                if (seg_start.p - p_g) * approach < 0:
+                    out.bifurcations.append(Bifurcation(
+                        "discontinuous_fold", p_g, branch=bj, parameter=sys.parameter,
+                        state=out.bifurcations[-1].state,
+                        data={"period": out.bifurcations[-1].data.get("period"),
+                              "branches": [bj]}))
             return
         branch = Branch("periodic", sys.parameter, origin=seg_start.origin, end=res.stop)
         pts = res.points
@@ -777,7 +787,11 @@ def _switch(sys, prob, last, res, section, approach, settings, out, bi, p_range)
         i = int(np.argmax(Y[:, model.OMEGA_L]))
         start = Y[i].copy()
         start[model.THETA_U] = 0.0
-        through = make_problem(model, sys, start, T_g, "period", sys.parameter)
+        # finite differences here: the run goes through the grazing, where the flow is
+        # not differentiable; the differences straddle it like a secant, the
+        # variational equations see one side only and Newton stalls
+        through = make_problem(model, sys, start, T_g, "period", sys.parameter,
+                               jacobian="fd")
         through.p_name = sys.parameter
         wrapped = _Wrapped(through)
         scale = _scale(through, model, settings, p_g)

@@ -65,21 +65,31 @@ def slip_start(flow: Flow, state, period: float, samples: int = 2001) -> np.ndar
 
 def monodromy(model: RigModel, u: float, state, period: float, *,
               rtol: float = SHOOTING_RTOL, step: float = 1e-6,
-              from_slip: bool = True) -> Monodromy:
+              from_slip: bool = True, method: str = "fd") -> Monodromy:
     """Monodromy matrix of the orbit through ``state`` with period ``period`` (s) at
-    voltage ``u`` (V) by forward differences of the event-aware flow.
+    voltage ``u`` (V) by forward differences of the event-aware flow (``method`` "fd"),
+    or from the variational equations with saltation matrices along one run
+    ("variational", :mod:`drill_sim.periodic.variational`; exact up to the integration
+    tolerance, always ``consistent``).
 
     ``from_slip``: first move the start to the middle of a slip phase (see
     :func:`slip_start`). Raises nothing for inconsistent event sequences; see
     ``Monodromy.consistent``."""
+    if method not in ("fd", "variational"):
+        raise ValueError(f"method {method!r}: choose 'fd' or 'variational'")
     flow = Flow(model, u, rtol=rtol)
     y0 = slip_start(flow, state, period) if from_slip else np.asarray(state, float)
     y0[model.THETA_U] = 0.0
     idx = free_indices(model, stick=False)
-    base = flow.run(y0, period)
+    base = flow.run(y0, period, dense=method == "variational")
     sc = model.state_scale()[idx]
     message = ""
     consistent = True
+    if method == "variational":
+        from drill_sim.periodic.variational import sensitivity  # it uses saltation_matrix
+
+        M = sensitivity(flow, base)[np.ix_(idx, idx)]
+        return _result(flow, M, y0, idx, period, True, "")
     for attempt in range(3):
         h = step * 10.0 ** (-attempt) * np.maximum(sc, np.abs(y0[idx]))
         M = np.empty((idx.size, idx.size))
@@ -99,6 +109,10 @@ def monodromy(model: RigModel, u: float, state, period: float, *,
         message = (f"perturbing {name} changes the event sequence from "
                    f"{list(base.signature)} to {list(sig)} (orbit near a grazing): the "
                    "finite-difference monodromy is not reliable there")
+    return _result(flow, M, y0, idx, period, consistent, message)
+
+
+def _result(flow, M, y0, idx, period, consistent, message) -> Monodromy:
     f = flow.field(y0)[idx]
     mu = np.linalg.eigvals(M)
     mu = mu[np.argsort(-np.abs(mu))]

@@ -10,7 +10,8 @@ third of its periodic points that way, issue 12):
    branch that goes through it turns onto the half-period-shifted copy of itself and
    walks back down. Detected by the half-period gap phi_{T/2}(x) - x (scaled, relative
    to the orbit's size, :attr:`~drill_sim.periodic.orbit.OrbitProfile.half_shift`): it
-   shrinks like sqrt|p - p_j| towards the junction and flips sign across it.
+   shrinks like sqrt|p - p_j| towards the junction and flips sign across it (between
+   two points of a branch it otherwise turns only a little).
 2. **back onto itself**: a point repeats one of the same branch further back than the
    last few steps (a closed loop, or the shifted copy after a junction).
 3. **onto another branch**: a point repeats one of a branch already found, after the
@@ -21,9 +22,10 @@ Orbits are compared by a signature that does not depend on where on the orbit th
 shooting point lies (:func:`signature`): the parameter, the log of the period, the
 extremes of omega_l and of the lateral radius, and the two largest moduli of the
 nontrivial Floquet multipliers, each scaled so that 1 is a large difference; a point
-*repeats* a branch when its distance to that branch's polyline of signatures is below
-``REPEAT_TOL``. The multipliers keep the two arms of a fold apart (one multiplier lies
-on either side of +1 there), which the other entries alone may not.
+*repeats* a branch when its distance to the curve through that branch's signatures (the
+parabolas through each three neighbouring points) is below ``REPEAT_TOL``. The
+multipliers keep the two arms of a fold apart (one multiplier lies on either side of +1
+there), which the other entries alone may not.
 """
 
 from __future__ import annotations
@@ -38,8 +40,12 @@ REPEAT_TOL = 2e-3
 #: a point repeats its own branch only against points at least this far back along the
 #: branch (signature arclength; a fold's two arms are as far apart as they are long)
 SELF_GAP = 10 * REPEAT_TOL
-#: relative half-period gap below which the orbit is near a period-doubling junction
-JUNCTION_GAP = 0.05
+#: a sign flip of the half-period gap counts as a junction when the smaller of the two
+#: gaps (relative to the orbit's size) is below this and the two point at least
+#: opposite ways (cosine below ``JUNCTION_COS``); along a branch the gap vector turns
+#: continuously, so it flips only through a near-zero gap
+JUNCTION_GAP = 0.25
+JUNCTION_COS = -0.5
 #: scales of the omega_l extremes (rad/s) and of the lateral radius (m)
 OMEGA_SCALE = 1.0
 RADIUS_SCALE = 1e-3
@@ -91,8 +97,34 @@ def polyline_distance(s: np.ndarray, Q: np.ndarray) -> tuple[float, int]:
     t = np.clip(np.einsum("ij,ij->i", s - A, d) / L, 0.0, 1.0)
     dist = np.linalg.norm(A + t[:, None] * d - s, axis=1)
     dist[~(ok[:-1] & ok[1:])] = math.inf
+    # a branch's points lie on a curve, the polyline cuts its bends: near segments are
+    # measured again against the parabolas through them and a neighbouring point
+    for i in np.flatnonzero(dist < CURVE_WINDOW * REPEAT_TOL):
+        for j in (i - 1, i):
+            if 0 <= j and j + 2 < len(Q) and np.all(ok[j:j + 3]):
+                dist[i] = min(dist[i], float(np.min(np.linalg.norm(
+                    _parabola(Q[j:j + 3]) - s, axis=1))))
     k = int(np.argmin(dist))
     return float(dist[k]), k
+
+
+#: polyline distances (in REPEAT_TOL) within which the curve through the points decides
+CURVE_WINDOW = 50
+_S = np.linspace(0.0, 1.0, 129)
+
+
+def _parabola(P: np.ndarray) -> np.ndarray:
+    """Points of the parabola through the rows P0, P1, P2 (parametrised by chord length,
+    so unevenly spaced points are followed too), from P0 to P2."""
+    t1 = float(np.linalg.norm(P[1] - P[0]))
+    t2 = t1 + float(np.linalg.norm(P[2] - P[1]))
+    if not (t1 > 0 and t2 > t1):
+        return P
+    t = _S * t2
+    L0 = (t - t1) * (t - t2) / (t1 * t2)
+    L1 = t * (t - t2) / (t1 * (t1 - t2))
+    L2 = t * (t - t1) / (t2 * (t2 - t1))
+    return L0[:, None] * P[0] + L1[:, None] * P[1] + L2[:, None] * P[2]
 
 
 @dataclass
@@ -139,9 +171,9 @@ class RetraceCheck:
         """Why the branch should end at this new point (see the class doc)."""
         if self.half and half_shift is not None and self.half[-1] is not None:
             prev = self.half[-1]
-            small = (np.linalg.norm(prev) < JUNCTION_GAP and
-                     np.linalg.norm(half_shift) < JUNCTION_GAP)
-            if small and float(np.dot(prev, half_shift)) < 0:
+            a, b = float(np.linalg.norm(prev)), float(np.linalg.norm(half_shift))
+            cos = float(np.dot(prev, half_shift)) / max(a * b, 1e-300)
+            if min(a, b) < JUNCTION_GAP and cos < JUNCTION_COS:
                 return (f"period-doubling junction: the orbit closes after half its period "
                         f"near here (half-period gap {np.linalg.norm(prev):.2g} before, "
                         f"{np.linalg.norm(half_shift):.2g} after, of opposite sign): the "
