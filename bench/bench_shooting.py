@@ -12,7 +12,13 @@ Prints, for the torsional configuration (table 4.1):
 * with ``--full``: the same 3 V solve for the full model (5.1) and the periodic branch
   born at the coupling-induced Hopf point above 8.6 V with its period doublings.
 
-Run: ``.venv/bin/python bench/bench_shooting.py [--full]``.
+With ``--jacobians`` (instead of the above): the shooting Jacobians from the
+variational equations (one run per Newton step, the default) against finite differences
+(n + 1 more runs), in the same run: the 3 V solve of both models (median of 3) and the
+branch p2 from 3 V down to D, with flow runs, seconds, the ratio and how far the
+results differ; the load average is printed beside the figures.
+
+Run: ``.venv/bin/python bench/bench_shooting.py [--full] [--jacobians]``.
 """
 
 from __future__ import annotations
@@ -146,10 +152,54 @@ def full():
         print(f"    {m}")
 
 
+def jacobians():
+    """Variational against finite-difference shooting Jacobians (module doc)."""
+    import os
+
+    print(f"shooting Jacobians: variational vs finite differences "
+          f"(load average {os.getloadavg()[0]:.1f})")
+    for name, T in (("torsional", 4.75), ("full", 4.78)):
+        params = load_parameters(name)
+        model = make_model(params)
+        y = simulate(model, 60.0, 3.0, rtol=1e-8).simulator.y
+        got = {}
+        for method in ("variational", "fd"):
+            times = []
+            for _ in range(3):
+                n0 = Flow.total_runs()
+                orbit, t = timed(find_periodic_orbit, model, 3.0, y, T, jacobian=method)
+                times.append(t)
+            got[method] = (orbit, float(np.median(times)), Flow.total_runs() - n0)
+        (ov, tv, nv), (of, tf, nf) = got["variational"], got["fd"]
+        dmu = np.max(np.abs(np.sort(np.abs(ov.nontrivial)) - np.sort(np.abs(of.nontrivial))))
+        print(f"  {name}: 3 V solve, {ov.iterations} Newton iterations: variational "
+              f"{tv * 1e3:.1f} ms ({nv} runs), fd {tf * 1e3:.1f} ms ({nf} runs): "
+              f"{tf / tv:.2f} x; period differs by {abs(ov.period - of.period):.1e} s, "
+              f"multipliers by {dmu:.1e}")
+    params = load_parameters("torsional")
+    start = orbit_from_simulation(params, 3.0)
+    got = {}
+    for method in ("variational", "fd"):
+        n0 = Flow.total_runs()
+        res, t = timed(continue_periodic, params, start, p_range=(0.0, 5.0), directions=(-1,),
+                       settings=PeriodicSettings(max_segments=1, jacobian=method))
+        got[method] = (res.branches[0], t, Flow.total_runs() - n0)
+    (bv, tv, nv), (bf, tf, nf) = got["variational"], got["fd"]
+    print(f"  torsional p2 from 3 V down to D: variational {len(bv.points)} points, {nv} runs, "
+          f"{tv:.2f} s; fd {len(bf.points)} points, {nf} runs, {tf:.2f} s: {tf / tv:.2f} x; "
+          f"ends at {bv.points[-1].p:.7f} V / {bf.points[-1].p:.7f} V")
+    print(f"  (load average {os.getloadavg()[0]:.1f} at the end)")
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--full", action="store_true", help="also the full model (slow)")
+    ap.add_argument("--jacobians", action="store_true",
+                    help="only compare variational and finite-difference Jacobians")
     args = ap.parse_args()
+    if args.jacobians:
+        jacobians()
+        return
     torsional()
     if args.full:
         full()

@@ -9,7 +9,8 @@
 2. the periodic branches (:mod:`drill_sim.periodic.branches`, shooting + pseudo-arclength)
    started from every Hopf point and from orbits the simulator settles on where no
    stable equilibrium exists, with their folds, period doublings, Neimark-Sacker points,
-   grazings and discontinuous folds; branches that retrace one already found are dropped;
+   grazings and discontinuous folds; a branch ends before it repeats orbits already found
+   (:mod:`drill_sim.periodic.retrace`), and a segment found to retrace a kept one is dropped;
 3. the analytic markers (:mod:`drill_sim.equilibria.markers`).
 
 Labels follow figures 4.9 and 5.6: Hopf points B, C, F, G, ...; the other points of the
@@ -40,6 +41,7 @@ from drill_sim.equilibria.branches import (
 from drill_sim.equilibria.markers import markers
 from drill_sim.equilibria.points import equilibrium_set
 from drill_sim.model.parameters import ParameterError, RigParameters, parse_override
+from drill_sim.periodic.retrace import runs_onto
 
 HOPF_LETTERS = "BCFGJKNOQRTU"
 OTHER_LETTERS = "DEHILMPSVWXYZ"
@@ -236,6 +238,7 @@ class JobResult:
     seconds: float = 0.0
     cpu: float = 0.0
     runs: int = 0
+    given: int = 0           #: how many branches of earlier jobs the job knew
 
 
 def _job_precheck(job: PeriodicJob, guess, kept: list[Branch], span: float) -> str:
@@ -280,7 +283,7 @@ def run_periodic_job(params, parameter, p_range, u, settings, job: PeriodicJob,
     from drill_sim.periodic.shooting import Flow
 
     t0, c0, n0 = time.perf_counter(), time.process_time(), Flow.total_runs()
-    out = JobResult()
+    out = JobResult(given=len(kept))
     span = p_range[1] - p_range[0]
     out.skipped = _job_precheck(job, None, kept, span)
     if not out.skipped:
@@ -336,8 +339,10 @@ def _run_jobs(run, jobs: list[PeriodicJob], merge, workers: int, progress=None) 
 
     ``workers`` > 1: a process pool; each job is given the branches merged so far (the
     jobs before it that are done), and its result is checked again at its merge against
-    all jobs before it (``merge`` does that), so the diagram is the serial one whatever
-    the order the jobs start in. They start with the Hopf points of the highest
+    all jobs before it (``merge`` does that: a job that ran onto, or started on, a branch
+    of an earlier job it was not given is computed again knowing it, since its branches
+    end there, :mod:`drill_sim.periodic.retrace`), so the diagram is the serial one
+    whatever the order the jobs start in. They start with the Hopf points of the highest
     parameter value (the coupling-induced branches of the full model with their folds
     and cascades are the longest jobs; starting them first balances the pool), then the
     simulated orbits. With one worker the jobs run here, one after the other, each
@@ -441,6 +446,12 @@ def _periodic_part(params, parameter, p_range, u, hopf_starts, eq_branches, sett
             f"the orbit simulated at {job.text}"
         n_before = len(kept)
         skipped = r.skipped or _job_precheck(job, r.guess, kept, span)
+        if (not skipped and r.result is not None and r.given < len(kept)
+                and runs_onto(r.result.branches, kept[r.given:], span)):
+            # run beside jobs before it, it ran onto (or started on) one of their branches
+            # it did not know: computed again knowing them, as the serial run does
+            r = run(job, list(kept))
+            skipped = r.skipped
         if job.kind == "simulation" and r.no_start:
             messages.append(f"no periodic start from a simulation at {job.text}: "
                             f"{r.no_start}")

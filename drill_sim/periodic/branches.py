@@ -55,6 +55,7 @@ from drill_sim.model.models import make_model
 from drill_sim.model.parameters import RigParameters
 from drill_sim.periodic.retrace import Known, RetraceCheck, branch_signatures, signature
 from drill_sim.periodic.shooting import (
+    DEFAULT_JACOBIAN,
     SHOOTING_RTOL,
     Flow,
     PeriodicOrbit,
@@ -118,6 +119,9 @@ class PeriodicSettings:
     homoclinic_window: float = 2e-4
     #: end a segment before it repeats orbits already found (:mod:`drill_sim.periodic.retrace`)
     stop_on_repeat: bool = True
+    #: shooting Jacobians: "variational" (one run per Newton step) or "fd"
+    #: (:mod:`drill_sim.periodic.shooting`)
+    jacobian: str = DEFAULT_JACOBIAN
 
 
 @dataclass
@@ -358,11 +362,11 @@ class _Wrapped:
             if reason:
                 return f"{KNOWN_START}: {reason}", False
         else:
-            found = self.check.check(sig, prof.half_shift, prof.half_gap,
+            found = self.check.check(sig, prof.half_shift, prof.half_distance,
                                      depth=1 if self.doubled else 0)
             if found:
                 return found
-        self.check.accept(sig, prof.half_shift)
+        self.check.accept(sig, prof.half_shift, prof.half_distance)
         return None
 
     def stop_reason(self, points) -> str | None:
@@ -544,7 +548,8 @@ def _follow(sys, guess: OrbitGuess, direction, p_range, settings, out: PeriodicR
     for _segment in range(settings.max_segments):
         model = sys.model(seg_start.p)
         prob = make_problem(model, sys, state, seg_start.period, section, sys.parameter,
-                            returns=seg_start.returns if section == "stick_onset" else 1)
+                            returns=seg_start.returns if section == "stick_onset" else 1,
+                            jacobian=settings.jacobian)
         prob.p_name = sys.parameter
         wrapped = _Wrapped(prob, settings, doubled=depth > 0,
                            check=_retrace_check(out, p_range[1] - p_range[0],
@@ -715,7 +720,8 @@ def _double(sys, prob, pt, T, out, settings, p_range, depth):
     v = np.real(V[:, k])
     x_pd = np.array(pt.X[:-2], float)
     base = prob.state_of(pt.X)
-    doubled = make_problem(model, sys, base, 2 * T, "period", sys.parameter)
+    doubled = make_problem(model, sys, base, 2 * T, "period", sys.parameter,
+                           jacobian=settings.jacobian)
     doubled.p_name = sys.parameter
     doubled.set_reference(x_pd, pt.p)
     scale = _scale(doubled, model, settings, pt.p)
@@ -834,7 +840,7 @@ def _switch(sys, prob, last, res, section, approach, settings, out, bi, p_range)
         if not p_range[0] <= p1 <= p_range[1]:
             continue
         newprob = make_problem(sys.model(p1), sys, guess_state, T_g, new_section,
-                               sys.parameter)
+                               sys.parameter, jacobian=settings.jacobian)
         X0 = newprob.unknowns(guess_state, T_g, p1)
         row = np.eye(X0.size)[-1]
         try:

@@ -32,6 +32,9 @@ class OrbitProfile:
     #: its sign flips where a branch goes through a period-doubling junction
     #: (:mod:`drill_sim.periodic.retrace`); None without ``idx``
     half_shift: np.ndarray | None = field(default=None, repr=False)
+    #: largest scaled distance between the states at t and t + T / 2 over the orbit,
+    #: relative to its size: ~0 only for an orbit close to one of period T / 2 run twice
+    half_distance: float = math.nan
 
 
 def orbit_profile(flow: Flow, y0, T: float, samples: int = 2001,
@@ -60,7 +63,7 @@ def orbit_profile(flow: Flow, y0, T: float, samples: int = 2001,
     if run.events and run.events[0][1] == "slip_lower" and y0[m.OMEGA_L] == 0.0:
         stick_t += run.events[0][0]
     sub = 1
-    half_gap = math.nan
+    half_gap = half_distance = math.nan
     half_shift = None
     if idx is not None:
         sc = m.state_scale()[idx]
@@ -68,8 +71,11 @@ def orbit_profile(flow: Flow, y0, T: float, samples: int = 2001,
         d = np.linalg.norm(D, axis=1)
         size = float(np.max(d)) or 1.0
         if samples % 2:
-            half_gap = float(d[samples // 2]) / size       # t[samples // 2] = T / 2
-            half_shift = D[samples // 2] / size
+            half = samples // 2
+            half_gap = float(d[half]) / size       # t[samples // 2] = T / 2
+            half_shift = D[half] / size
+            shift = (Y[half:, idx] - Y[:half + 1, idx]) / sc
+            half_distance = float(np.max(np.linalg.norm(shift, axis=1))) / size
         for k in range(6, 1, -1):
             i = int(round(samples / k))
             if i < samples - 1 and d[i - 3:i + 4].min() < 1e-4 * size:
@@ -77,7 +83,8 @@ def orbit_profile(flow: Flow, y0, T: float, samples: int = 2001,
                 break
     stuck = bool(np.any(w == 0.0)) or stick_t > 0 or "stick_lower" in run.signature
     return OrbitProfile(float(w.max()), float(w.min()), float(r.max()), float(r.min()),
-                        stuck, stick_t, float(w.max() - w.min()), sub, half_gap, half_shift)
+                        stuck, stick_t, float(w.max() - w.min()), sub, half_gap, half_shift,
+                        half_distance)
 
 
 @dataclass

@@ -11,7 +11,10 @@ third of its periodic points that way, issue 12):
    walks back down. Detected by the half-period gap phi_{T/2}(x) - x (scaled, relative
    to the orbit's size, :attr:`~drill_sim.periodic.orbit.OrbitProfile.half_shift`): it
    shrinks like sqrt|p - p_j| towards the junction and flips sign across it (between
-   two points of a branch it otherwise turns only a little).
+   two points of a branch it otherwise turns only a little), while the whole orbit is
+   close to itself shifted by half its period
+   (:attr:`~drill_sim.periodic.orbit.OrbitProfile.half_distance`; the gap at the start
+   alone can be small elsewhere, e.g. at the start of a stick phase of half the period).
 2. **back onto itself**: a point repeats one of the same branch further back than the
    last few steps (a closed loop, or the shifted copy after a junction).
 3. **onto another branch**: a point repeats one of a branch already found, after the
@@ -41,8 +44,8 @@ REPEAT_TOL = 2e-3
 #: branch (signature arclength; a fold's two arms are as far apart as they are long)
 SELF_GAP = 10 * REPEAT_TOL
 #: a sign flip of the half-period gap counts as a junction when the smaller of the two
-#: gaps (relative to the orbit's size) is below this and the two point at least
-#: opposite ways (cosine below ``JUNCTION_COS``); along a branch the gap vector turns
+#: half-period distances (relative to the orbit's size) is below this and the two gaps
+#: point opposite ways (cosine below ``JUNCTION_COS``); along a branch the gap vector turns
 #: continuously, so it flips only through a near-zero gap
 JUNCTION_GAP = 0.25
 JUNCTION_COS = -0.5
@@ -150,6 +153,7 @@ class RetraceCheck:
     p_span: float
     signatures: list = field(default_factory=list)    #: accepted points of this segment
     half: list = field(default_factory=list)          #: their half-period gap vectors
+    half_distance: list = field(default_factory=list)  #: and half-period distances
     arclength: list = field(default_factory=list)     #: cumulative, signature units
     on: set = field(default_factory=set)              #: known branches we are on now
 
@@ -166,24 +170,30 @@ class RetraceCheck:
                             f"near its point {i}): not continued")
         return None
 
-    def check(self, sig: np.ndarray, half_shift, half_gap: float,
+    def check(self, sig: np.ndarray, half_shift=None, half_distance: float = math.nan,
               depth: int = 0) -> tuple[str, bool] | None:
-        """Why the branch should end at this new point (see the class doc)."""
+        """Why the branch should end at this new point (see the class doc):
+        ``half_shift``, ``half_distance``: the orbit's half-period gap at its start and its
+        distance to itself shifted by half its period
+        (:class:`~drill_sim.periodic.orbit.OrbitProfile`); ``depth`` > 0: a doubled
+        branch (its own junction, where it was born, is no stop)."""
         if self.half and half_shift is not None and self.half[-1] is not None:
-            prev = self.half[-1]
+            prev, prev_distance = self.half[-1], self.half_distance[-1]
             a, b = float(np.linalg.norm(prev)), float(np.linalg.norm(half_shift))
             cos = float(np.dot(prev, half_shift)) / max(a * b, 1e-300)
-            if min(a, b) < JUNCTION_GAP and cos < JUNCTION_COS:
+            # close to a half-period orbit all along (not only at t = 0), and flipped
+            near = min(prev_distance, half_distance) < JUNCTION_GAP
+            if near and cos < JUNCTION_COS:
                 return (f"period-doubling junction: the orbit closes after half its period "
-                        f"near here (half-period gap {np.linalg.norm(prev):.2g} before, "
-                        f"{np.linalg.norm(half_shift):.2g} after, of opposite sign): the "
+                        f"near here (half-period distance {prev_distance:.2g} before, "
+                        f"{half_distance:.2g} after, the gap at the start flipped): the "
                         "branch meets the branch of half its period at that branch's "
                         "period doubling and would turn onto its own half-period-shifted "
                         "copy", False)
-        if depth == 0 and half_gap is not None and half_gap < 1e-6:
+        if depth == 0 and half_distance < 1e-6:
             return ("period-doubling junction: the orbit closes after half its period "
-                    f"(gap {half_gap:.2g}): the branch has run onto the branch of half its "
-                    "period", False)
+                    f"(half-period distance {half_distance:.2g}): the branch has run onto "
+                    "the branch of half its period", False)
         if self.signatures:
             step = float(np.linalg.norm(sig - self.signatures[-1]))
             total = self.arclength[-1] + step
@@ -205,7 +215,7 @@ class RetraceCheck:
                 self.on.discard(k.name)
         return None
 
-    def accept(self, sig: np.ndarray, half_shift) -> None:
+    def accept(self, sig: np.ndarray, half_shift, half_distance: float = math.nan) -> None:
         if self.signatures:
             self.arclength.append(self.arclength[-1]
                                   + float(np.linalg.norm(sig - self.signatures[-1])))
@@ -213,6 +223,37 @@ class RetraceCheck:
             self.arclength.append(0.0)
         self.signatures.append(sig)
         self.half.append(None if half_shift is None else np.asarray(half_shift, float))
+        self.half_distance.append(float(half_distance))
         for k in self.known:
             if polyline_distance(sig, k.signatures)[0] < REPEAT_TOL:
                 self.on.add(k.name)
+
+
+def runs_onto(branches, others, p_span: float) -> bool:
+    """Whether any of ``branches`` (in the order a continuation produced them) would
+    have been ended or not started by the checks against ``others`` (branches it was not
+    given): a start on one of them, or a point where it runs onto one after being off it.
+    A continuation given ``others`` too would have computed something else then; one
+    that is not affected by them computes the same points."""
+    known = [Known(f"other {i}", branch_signatures(b, p_span))
+             for i, b in enumerate(others) if b.kind == "periodic" and b.points]
+    if not known:
+        return False
+    for b in branches:
+        sigs = branch_signatures(b, p_span)
+        if not len(sigs):
+            continue
+        check = RetraceCheck(known, p_span)
+        if check.start(sigs[0]):
+            return True
+        check.accept(sigs[0], None)
+        for sig in sigs[1:]:
+            for k in known:
+                d, _ = polyline_distance(sig, k.signatures)
+                if d < REPEAT_TOL and k.name not in check.on:
+                    return True
+                if d >= REPEAT_TOL:
+                    check.on.discard(k.name)
+                else:
+                    check.on.add(k.name)
+    return False

@@ -85,7 +85,8 @@ def test_strongly_unstable_cycle_single_shooting_fails_multiple_shooting_converg
     # single shooting's own matrix even at the exact orbit: condition ~ G, a residual
     # of the run's error times G, and finite differences taken over an O(1) excursion
     flow = Flow(model, 0.0)
-    prob = PeriodProblem(lambda p: flow, ring(1.0, 1, model.offset)[0]).setup(model)
+    prob = PeriodProblem(lambda p: flow, ring(1.0, 1, model.offset)[0],
+                         jacobian="fd").setup(model)
     X = prob.unknowns(ring(1.0, 1, model.offset)[0], T, 0.0)
     F, info = prob.evaluate(X)
     J = prob.jacobian(X, F, info)
@@ -93,6 +94,11 @@ def test_strongly_unstable_cycle_single_shooting_fails_multiple_shooting_converg
     assert np.linalg.norm(F) > 100 * orbit.residual
     mu_single = np.max(np.abs(prob.multipliers(J)[0]))
     assert abs(mu_single / G - 1) > 0.1
+    # the variational equations take no excursion: the multiplier comes out right there
+    exact = PeriodProblem(lambda p: flow, ring(1.0, 1, model.offset)[0]).setup(model)
+    F, info = exact.evaluate(X)
+    mu_var = np.max(np.abs(exact.multipliers(exact.jacobian(X, F, info))[0]))
+    assert mu_var == pytest.approx(G, rel=1e-4)
 
 
 def test_stick_slip_orbit_p2_at_3_V_agrees_with_single_shooting(torsional, p2_single):

@@ -143,7 +143,7 @@ def test_the_check_keeps_the_two_arms_of_a_fold_apart():
     for a in np.linspace(-0.2, 0.2, 41):
         p = 0.5 - a * a
         sig = signature(p, 1.0, 1.0 + a, 0.5, 0.0, 0.0, [1.0, 1.0 + a], 1.0)
-        assert check.check(sig, None, math.nan) is None
+        assert check.check(sig) is None
         check.accept(sig, None)
 
 
@@ -156,10 +156,22 @@ def test_a_start_on_the_branch_it_restarts_from_is_expected():
     assert check.start(sig) is None
     check.accept(sig, None)
     # still on it: no stop; leaving it and coming back: stop
-    assert check.check(Q[-2], None, math.nan) is None
+    assert check.check(Q[-2]) is None
     check.accept(Q[-2], None)
     away = signature(0.05, 1.5, 1.0, 0.0, 0.0, 0.0, [0.5], 1.0)
-    assert check.check(away, None, math.nan) is None
+    assert check.check(away) is None
     check.accept(away, None)
-    found = check.check(Q[1], None, math.nan)
+    found = check.check(Q[1])
     assert found is not None and "runs onto p1" in found[0] and found[1]
+
+
+def test_a_flip_of_the_gap_at_the_start_alone_is_no_junction():
+    """A stick-slip orbit whose stick phase lasts about half its period is near its start
+    at T / 2 without being near a half-period orbit: only an orbit close to itself
+    shifted by T / 2 all along is at a junction."""
+    sig = [signature(0.5 + 1e-3 * k, 1.0, 1.0, 0.0, 0.0, 0.0, [0.1], 1.0) for k in range(2)]
+    check = RetraceCheck([], 1.0)
+    check.accept(sig[0], np.array([0.02, 0.0]), 0.9)
+    assert check.check(sig[1], np.array([-0.1, 0.0]), 0.9) is None
+    found = check.check(sig[1], np.array([-0.1, 0.0]), 0.08)
+    assert found is not None and "junction" in found[0] and not found[1]
