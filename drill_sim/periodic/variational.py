@@ -31,7 +31,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-import scipy.linalg
 
 from drill_sim.periodic.floquet import saltation_matrix
 from drill_sim.simulate import dop853_coefficients as _d8
@@ -252,6 +251,9 @@ def _phase_transition(model, sim, seg, recs, u, with_u, c_st, a_st, b_st) -> np.
         R = _rk_steps(A, h, a_st, b_st)
         for j, i in enumerate(idx):
             mats[i] = R[j]
+    if constant:
+        import scipy.linalg  # only for closed-form phases: keep scipy off start-up
+
     for pos, y0, tau in constant:
         A = field_jacobian(model, y0[None], u, seg.mode, with_u)[0]
         pieces = max(1, math.ceil(tau * np.abs(A).sum(axis=1).max() / _EXPM_MAX))
