@@ -175,3 +175,25 @@ def test_a_flip_of_the_gap_at_the_start_alone_is_no_junction():
     assert check.check(sig[1], np.array([-0.1, 0.0]), 0.9) is None
     found = check.check(sig[1], np.array([-0.1, 0.0]), 0.08)
     assert found is not None and "junction" in found[0] and not found[1]
+
+
+def _branch(ps, periods, label=""):
+    from drill_sim.continuation.results import Branch, BranchPoint
+    return Branch("periodic", "u", [BranchPoint(p=p, state=np.zeros(4), stable=True,
+                                                omega_l_max=1.0 + p, omega_l_min=0.0,
+                                                period=T, multipliers=np.array([1.0, 0.2]))
+                                    for p, T in zip(ps, periods)], label=label)
+
+
+def test_a_result_that_met_a_branch_it_did_not_know_is_found_out():
+    """The diagram's pool gives each start the branches merged so far: a result that ran
+    onto (or started on) one it was not given has to be computed again knowing it."""
+    from drill_sim.periodic.retrace import runs_onto
+    other = _branch(np.linspace(0.0, 0.2, 11), np.full(11, 2.0))
+    onto = _branch(np.linspace(0.4, 0.1, 16), np.full(16, 2.0))      # runs onto it at 0.2
+    apart = _branch(np.linspace(0.4, 0.1, 16), np.full(16, 3.0))     # another period
+    starts_on = _branch(np.linspace(0.1, 0.3, 11), np.full(11, 2.0))
+    assert runs_onto([onto], [other], 4.0)
+    assert runs_onto([starts_on], [other], 4.0)
+    assert not runs_onto([apart], [other], 4.0)
+    assert not runs_onto([onto], [], 4.0)
