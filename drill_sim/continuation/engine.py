@@ -297,7 +297,9 @@ def continue_branch(problem, X0: np.ndarray, *, scale=None, direction: float = 1
                 pass
             points.append(new)
             _detect(problem, points, zeros, scale, settings)
-            return ContinuationResult(points, zeros, "range")
+            hit = [z.name for z in zeros if z.name in settings.stop_at]
+            # a zero that ends the branch, found on the last step to the bound, ends it
+            return ContinuationResult(points, zeros, f"zero: {hit[0]}" if hit else "range")
         again = problem.retrace(points, new) if hasattr(problem, "retrace") else None
         if again:
             if again[1]:

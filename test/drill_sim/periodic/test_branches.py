@@ -256,7 +256,9 @@ def test_a_sign_change_of_det_M_plus_I_without_a_multiplier_near_minus_1_is_no_p
     """A stick-slip branch continued in the eccentricity e (soft, less damped lateral
     support, 0.75 V) ends where its corrector fails at e = 0.02151; the test function
     det(M + I) changes sign over that last step though the multipliers there are a
-    complex pair of modulus 0.65: the point is not reported as a period doubling."""
+    complex pair of modulus 0.65: the point is not reported as a period doubling. (With
+    finite-difference Jacobians: the variational equations do not produce that sign
+    change at all.)"""
     import dataclasses
 
     params = dataclasses.replace(full_params, b_lat=1.3, k_lat=781.5)
@@ -265,7 +267,8 @@ def test_a_sign_change_of_det_M_plus_I_without_a_multiplier_near_minus_1_is_no_p
                                   duration=400.0)
     res = continue_periodic(params, guess, parameter="e", u=0.75, p_range=(0.01, 0.03),
                             directions=(+1,),
-                            settings=PeriodicSettings(max_points=40, rtol=1e-8))
+                            settings=PeriodicSettings(max_points=40, rtol=1e-8,
+                                                      jacobian="fd"))
     assert not [b for b in res.bifurcations if b.type == "period_doubling"]
     assert any("without a multiplier near -1" in m for m in res.messages)
     assert all(pt.stick for pt in res.branches[0].points)
