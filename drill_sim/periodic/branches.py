@@ -53,7 +53,9 @@ from drill_sim.continuation.engine import (
 from drill_sim.continuation.results import Bifurcation, Branch, BranchPoint
 from drill_sim.model.models import make_model
 from drill_sim.model.parameters import RigParameters
+from drill_sim.periodic.retrace import Known, RetraceCheck, branch_signatures, signature
 from drill_sim.periodic.shooting import (
+    DEFAULT_JACOBIAN,
     SHOOTING_RTOL,
     Flow,
     PeriodicOrbit,
@@ -115,6 +117,11 @@ class PeriodicSettings:
     #: the period grows without bound, p winds ever closer to one value); None: never
     homoclinic_growth: float | None = 0.2
     homoclinic_window: float = 2e-4
+    #: end a segment before it repeats orbits already found (:mod:`drill_sim.periodic.retrace`)
+    stop_on_repeat: bool = True
+    #: shooting Jacobians: "variational" (one run per Newton step) or "fd"
+    #: (:mod:`drill_sim.periodic.shooting`)
+    jacobian: str = DEFAULT_JACOBIAN
 
 
 @dataclass
@@ -126,6 +133,10 @@ class PeriodicResult:
     bifurcations: list[Bifurcation] = field(default_factory=list)
     messages: list[str] = field(default_factory=list)
     switched: dict = field(default_factory=dict)   #: branch index -> PD switches done
+    #: the branches found before (:class:`~drill_sim.periodic.retrace.Known`)
+    known: list = field(default_factory=list, repr=False)
+    #: branches of an earlier direction from the same start orbit
+    shared_start: set = field(default_factory=set, repr=False)
 
 
 # ---------------------------------------------------------------------- the system
@@ -308,6 +319,9 @@ def homoclinic_approach(p, period, growth: float = 0.2, window: float = 2e-4,
             f"{p[k:].max():.7g}] (the orbit nears a homoclinic orbit)")
 
 
+#: how the reason of a branch start that lies on a known branch begins
+KNOWN_START = "known start"
+
 #: reason of a doubled-branch point that is the old orbit run twice; relative gap below
 #: which the state at T / 2 counts as back at the start (Newton's tolerance is ~1e-8;
 #: the doubled orbit next to its PD point is ~sqrt(du) away)
@@ -319,7 +333,7 @@ class _Wrapped:
     """A shooting problem with the branch's point data and test functions."""
 
     def __init__(self, problem, settings: PeriodicSettings | None = None,
-                 doubled: bool = False):
+                 doubled: bool = False, check: RetraceCheck | None = None):
         self.p = problem
         self.stick = problem.stick
         self.hopf_amplitude = None
@@ -327,6 +341,33 @@ class _Wrapped:
         #: a period-doubled branch: a point that closes after half its period is the
         #: undoubled orbit run twice (the corrector fell back onto the old branch)
         self.doubled = doubled
+        #: the repeat checks of :mod:`drill_sim.periodic.retrace` (None: none)
+        self.check = check
+
+    def retrace(self, points, new):
+        """End the branch before a point that repeats orbits already found
+        (:class:`~drill_sim.periodic.retrace.RetraceCheck`): at a period-doubling
+        junction, back onto itself, onto a known branch; a first point on a known branch
+        is not continued. The point's profile is kept for its branch point."""
+        if self.check is None:
+            return None
+        prof = new.data.get("profile")
+        if prof is None:
+            prof = new.data["profile"] = _profile_of(self.p, new.X, new.info)
+        T = self.p.period_of(new.X, new.info)
+        sig = signature(new.p, T, prof.omega_l_max, prof.omega_l_min, prof.r_max,
+                        prof.r_min, new.data.get("multipliers", ()), self.check.p_span)
+        if not points:
+            reason = self.check.start(sig)
+            if reason:
+                return f"{KNOWN_START}: {reason}", False
+        else:
+            found = self.check.check(sig, prof.half_shift, prof.half_distance,
+                                     depth=1 if self.doubled else 0)
+            if found:
+                return found
+        self.check.accept(sig, prof.half_shift, prof.half_distance)
+        return None
 
     def stop_reason(self, points) -> str | None:
         """End the branch where its orbits approach a homoclinic orbit
@@ -432,7 +473,8 @@ def _scale(problem, model, settings: PeriodicSettings, p0: float):
 # ---------------------------------------------------------------------- continuation
 def continue_periodic(params: RigParameters, start: OrbitGuess, *, parameter: str = "u",
                       p_range=(0.0, 5.0), u: float | None = None, directions=(+1, -1),
-                      settings: PeriodicSettings | None = None) -> PeriodicResult:
+                      settings: PeriodicSettings | None = None,
+                      known=()) -> PeriodicResult:
     """Continue the periodic branch through ``start`` in ``parameter`` over ``p_range``.
 
     From a Hopf or period-doubling start the branch leaves along ``start.tangent`` (one
@@ -440,7 +482,14 @@ def continue_periodic(params: RigParameters, start: OrbitGuess, *, parameter: st
     At a grazing the branch is restarted with the other section (up to
     ``settings.max_segments`` segments), a new :class:`Branch` per segment. Raises
     ShootingError if the first orbit cannot be computed; later failures end the branch
-    with the reason in ``Branch.end`` and ``messages``."""
+    with the reason in ``Branch.end`` and ``messages``.
+
+    Each segment ends before orbits already found are computed again
+    (:mod:`drill_sim.periodic.retrace`, ``settings.stop_on_repeat``): at a
+    period-doubling junction with a branch of half its period, where it comes back onto
+    itself, or where it runs onto one of ``known`` (branches found before, e.g. by other
+    starts of a diagram) or onto a branch of this continuation; a segment (a grazing
+    restart, a doubled branch) whose first orbit lies on one of them is not continued."""
     settings = settings or PeriodicSettings()
     lo, hi = (_check_p(v, "p_range") for v in p_range)
     if not lo < hi:
@@ -450,9 +499,27 @@ def continue_periodic(params: RigParameters, start: OrbitGuess, *, parameter: st
     _check_p(start.p)
     if start.origin in ("hopf", "period_doubling"):
         directions = (+1,)
+    out.known = [Known(b.label or f"a branch found before ({i})",
+                       branch_signatures(b, hi - lo))
+                 for i, b in enumerate(known) if b.kind == "periodic" and b.points]
     for d in directions:
+        # the other direction's branches leave the same start orbit
+        out.shared_start = set(range(len(out.branches)))
         _follow(sys, start, d, (lo, hi), settings, out, depth=0)
     return out
+
+
+def _retrace_check(out: PeriodicResult, p_span: float, predecessor: int | None,
+                   settings: PeriodicSettings) -> RetraceCheck | None:
+    """The repeat checks of one segment: against the branches known before the
+    continuation and its own earlier branches (``predecessor``: the branch it restarts
+    from, and the other direction's branches, which a start may lie on)."""
+    if not settings.stop_on_repeat:
+        return None
+    own = [Known(f"branch {i} of this continuation", branch_signatures(b, p_span),
+                 predecessor=(i == predecessor or i in out.shared_start))
+           for i, b in enumerate(out.branches) if b.points]
+    return RetraceCheck(list(out.known) + own, p_span)
 
 
 def _where(sys, p):
@@ -481,9 +548,13 @@ def _follow(sys, guess: OrbitGuess, direction, p_range, settings, out: PeriodicR
     for _segment in range(settings.max_segments):
         model = sys.model(seg_start.p)
         prob = make_problem(model, sys, state, seg_start.period, section, sys.parameter,
-                            returns=seg_start.returns if section == "stick_onset" else 1)
+                            returns=seg_start.returns if section == "stick_onset" else 1,
+                            jacobian=settings.jacobian)
         prob.p_name = sys.parameter
-        wrapped = _Wrapped(prob, settings, doubled=depth > 0)
+        wrapped = _Wrapped(prob, settings, doubled=depth > 0,
+                           check=_retrace_check(out, p_range[1] - p_range[0],
+                                                None if pending is None else pending[2],
+                                                settings))
         scale = _scale(prob, model, settings, seg_start.p)
         X0 = prob.unknowns(state, seg_start.period, seg_start.p)
         cs = ContinuationSettings(ds=settings.ds, ds_max=settings.ds_max,
@@ -514,6 +585,20 @@ def _follow(sys, guess: OrbitGuess, direction, p_range, settings, out: PeriodicR
             if not out.branches:
                 raise ShootingError(msg) from exc
             out.messages.append(msg)
+            return
+        if not res.points:
+            out.messages.append(f"segment from {where} ({section} section) not continued: "
+                                f"{res.stop}")
+            if pending is not None:
+                # restarted at a grazing onto a known branch: it turns back in p there if
+                # the known branch lies on the side the segment came from
+                p_g, approach, bj = pending
+                if (seg_start.p - p_g) * approach < 0:
+                    out.bifurcations.append(Bifurcation(
+                        "discontinuous_fold", p_g, branch=bj, parameter=sys.parameter,
+                        state=out.bifurcations[-1].state,
+                        data={"period": out.bifurcations[-1].data.get("period"),
+                              "branches": [bj]}))
             return
         branch = Branch("periodic", sys.parameter, origin=seg_start.origin, end=res.stop)
         pts = res.points
@@ -635,7 +720,8 @@ def _double(sys, prob, pt, T, out, settings, p_range, depth):
     v = np.real(V[:, k])
     x_pd = np.array(pt.X[:-2], float)
     base = prob.state_of(pt.X)
-    doubled = make_problem(model, sys, base, 2 * T, "period", sys.parameter)
+    doubled = make_problem(model, sys, base, 2 * T, "period", sys.parameter,
+                           jacobian=settings.jacobian)
     doubled.p_name = sys.parameter
     doubled.set_reference(x_pd, pt.p)
     scale = _scale(doubled, model, settings, pt.p)
@@ -707,7 +793,11 @@ def _switch(sys, prob, last, res, section, approach, settings, out, bi, p_range)
         i = int(np.argmax(Y[:, model.OMEGA_L]))
         start = Y[i].copy()
         start[model.THETA_U] = 0.0
-        through = make_problem(model, sys, start, T_g, "period", sys.parameter)
+        # finite differences here: the run goes through the grazing, where the flow is
+        # not differentiable; the differences straddle it like a secant, the
+        # variational equations see one side only and Newton stalls
+        through = make_problem(model, sys, start, T_g, "period", sys.parameter,
+                               jacobian="fd")
         through.p_name = sys.parameter
         wrapped = _Wrapped(through)
         scale = _scale(through, model, settings, p_g)
@@ -750,7 +840,7 @@ def _switch(sys, prob, last, res, section, approach, settings, out, bi, p_range)
         if not p_range[0] <= p1 <= p_range[1]:
             continue
         newprob = make_problem(sys.model(p1), sys, guess_state, T_g, new_section,
-                               sys.parameter)
+                               sys.parameter, jacobian=settings.jacobian)
         X0 = newprob.unknowns(guess_state, T_g, p1)
         row = np.eye(X0.size)[-1]
         try:
