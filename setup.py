@@ -23,11 +23,15 @@ setup(
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
         (f"share/{PACKAGE}/config", glob("config/*.yaml") + glob("config/*.xml")),
+        (f"share/{PACKAGE}/config/studies", glob("config/studies/*")),
         (f"share/{PACKAGE}/launch", glob("launch/*.launch.py")),
     ],
     python_requires=">=3.10",
-    # no ROS wheel: drill_sim runs without ROS; mcap: drill_sim.io.bags reads bags with it
-    install_requires=["numpy", "scipy", "pyyaml", "matplotlib", "rosbags", "mcap"],
+    # no ROS wheel: drill_sim runs without ROS; mcap: drill_sim.io.bags reads bags with it;
+    # dask[distributed] runs the points of `drill-sim study` (drill_sim.study.runner) on a
+    # local or remote cluster, pyarrow writes their Parquet tables (drill_sim.study.store)
+    install_requires=["numpy", "scipy", "pyyaml", "matplotlib", "rosbags", "mcap",
+                      "dask[distributed]", "pyarrow"],
     # import-linter: the layering contract of .importlinter (scripts/test runs lint-imports);
     # grimp, its import graph, is used directly by test/test_layering.py
     extras_require={"dev": ["pytest", "ruff", "import-linter", "grimp"]},

@@ -15,12 +15,15 @@
                        [--fix NAMES] [--carry FITTED.yaml] [--validate RECORD]
                        [--rate HZ] [--r2-min R2] [--max-iter N] [--namespace NS]
                        --output FITTED.yaml [--json REPORT.json] [--plot FIT.png]
+    drill-sim study SPEC.yaml --output DIR [--resume] [--workers N | --scheduler URL]
+                    [--plot] [--quiet]
+    drill-sim study-plot DIR [--output FILE.png]
 
 Bad input (a NaN voltage, a broken schedule, an unknown parameter, a
 malformed YAML) ends with one line ``drill-sim: error: ...`` and exit code 2.
 
 One module per command (``simulate``, ``equilibrium``, ``demo``, ``bifurcation``,
-``excitation``, ``estimate``), each with ``add_parser(sub)``, which sets ``run`` as the
+``excitation``, ``estimate``, ``study`` with ``study-plot``), each with ``add_parser(sub)``, which sets ``run`` as the
 command's function; :mod:`drill_sim.cli.common` holds what they share. The library
 modules raise their own errors (ParameterError, InputError, EstimationError, ...); here
 they become the one line.
@@ -31,12 +34,12 @@ from __future__ import annotations
 import argparse
 import sys
 
-from drill_sim.cli import bifurcation, demo, equilibrium, estimate, excitation, simulate
+from drill_sim.cli import bifurcation, demo, equilibrium, estimate, excitation, simulate, study
 from drill_sim.cli.common import CliError, Parser
 from drill_sim.simulate.simulator import SimulationError
 
 #: the commands in the order ``drill-sim --help`` lists them
-COMMANDS = (simulate, equilibrium, demo, bifurcation, excitation, estimate)
+COMMANDS = (simulate, equilibrium, demo, bifurcation, excitation, estimate, study)
 
 
 def build_parser() -> argparse.ArgumentParser:
