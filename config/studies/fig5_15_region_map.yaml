@@ -3,7 +3,7 @@
 # (60 s settle, 30 s classified as the experiment classifies a step) and the rotating
 # equilibrium's local stability is computed: the thesis's figure shows where the
 # equilibria are unstable (between the Hopf points), this map also what the rig does
-# there (stuck, stick-slip, steady rotation or whirl). Coarse: 11 x 20 points.
+# there (stuck, stick-slip, steady rotation or whirl). Coarse: 11 x 10 points.
 #   drill-sim study config/studies/fig5_15_region_map.yaml --output studies/fig5_15 --plot
 name: fig5_15_region_map
 description: steady-state class and equilibrium stability over voltage and added mass
@@ -12,7 +12,7 @@ grid:
   - parameter: added_mass
     range: [0.0, 5.0, 11]
   - parameter: u
-    range: [0.25, 5.0, 20]
+    range: [0.5, 5.0, 10]
 task:
   kind: steady_state
   settle: 60.0

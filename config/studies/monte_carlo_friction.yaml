@@ -8,10 +8,10 @@ name: monte_carlo_friction
 description: spread of fold E and the Hopf points from the friction estimate's covariance
 config: torsional
 samples:
-  n: 24
+  n: 16
   seed: 13
   normal:
     estimate: virtual_rig_friction_estimate.json
 task:
   kind: bifurcation
-  voltage_range: [0.0, 4.5]
+  voltage_range: [0.0, 4.2]

@@ -17,8 +17,11 @@ ones. At the end the parts are folded into the sorted table ``results.parquet``.
 from __future__ import annotations
 
 import os
+import signal
+import threading
 import time
 from collections.abc import Callable
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -57,6 +60,24 @@ class StudyRun:
     failed: int
     table: Path
     seconds: float
+
+
+@contextmanager
+def _sigint_deferred():
+    """Hold a SIGINT (Ctrl-C) until the block is done, then raise KeyboardInterrupt:
+    a part being written is written whole (in the main thread; elsewhere Python
+    delivers no signal anyway)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    caught: list[int] = []
+    old = signal.signal(signal.SIGINT, lambda sig, frame: caught.append(sig))
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, old)
+        if caught:
+            raise KeyboardInterrupt
 
 
 def table_columns(spec: StudySpec, points: list[Point]) -> dict[str, str]:
@@ -124,12 +145,13 @@ def run_study(spec: StudySpec, output: str | Path, *, resume: bool = False,
         fresh = [r for r in records if r["point"] not in done]
         if not fresh:
             return
-        store.write_part(out, fresh, cols)
-        done.update(r["point"] for r in fresh)
-        state.done += len(fresh)
-        state.computed += len(fresh)
-        state.failed += sum(1 for r in fresh if r["error"])
-        state.elapsed = time.perf_counter() - t0
+        with _sigint_deferred():
+            store.write_part(out, fresh, cols)
+            done.update(r["point"] for r in fresh)
+            state.done += len(fresh)
+            state.computed += len(fresh)
+            state.failed += sum(1 for r in fresh if r["error"])
+            state.elapsed = time.perf_counter() - t0
         report(state)
 
     report(state)
@@ -140,7 +162,8 @@ def run_study(spec: StudySpec, output: str | Path, *, resume: bool = False,
         else:
             _run_dask(spec, base, todo, absorb, workers, scheduler, client,
                       spec.digest()[:10])
-    table = store.compact(out)
+    with _sigint_deferred():
+        table = store.compact(out)
     n_failed = sum(1 for e in table.column("error").to_pylist() if e)
     return StudyRun(len(points), state.computed, n_failed, out / store.RESULTS,
                     time.perf_counter() - t0)

@@ -63,6 +63,7 @@ MINIMAL = {
     "bifurcation": ["bifurcation", "--config", "torsional", "--range", "0", "1"],
     "excitation": ["excitation", "--kind", "validation", "--duration", "1", "--output", "x.csv"],
     "estimate": ["estimate", "--csv", "r.csv", "--config", "torsional", "--output", "f.yaml"],
+    "study": ["study", "spec.yaml", "--output", "out"],
 }
 
 
