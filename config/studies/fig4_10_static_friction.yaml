@@ -9,7 +9,7 @@ config: torsional
 grid:
   - name: dT_sl
     offset: [T_sl, T_cl]
-    values: [-0.03, -0.015, 0.0, 0.015, 0.03]
+    values: [-0.03, 0.0, 0.03]
 task:
   kind: bifurcation
   voltage_range: [0.0, 6.0]

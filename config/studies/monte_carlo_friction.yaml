@@ -8,7 +8,7 @@ name: monte_carlo_friction
 description: spread of fold E and the Hopf points from the friction estimate's covariance
 config: torsional
 samples:
-  n: 16
+  n: 12
   seed: 13
   normal:
     estimate: virtual_rig_friction_estimate.json

@@ -19,7 +19,7 @@ import numpy as np
 
 from drill_sim.io.plotting import _pyplot
 from drill_sim.study import store
-from drill_sim.study.spec import VOLTAGE
+from drill_sim.study.checks import VOLTAGE
 
 CLASS_COLOURS = {"stuck": "0.35", "stick_slip": "tab:red", "torsional_vibration": "tab:orange",
                  "whirl": "tab:purple", "steady_rotation": "tab:green",

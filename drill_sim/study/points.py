@@ -15,7 +15,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from drill_sim.study.spec import VOLTAGE, StudySpec
+from drill_sim.study.checks import VOLTAGE
+from drill_sim.study.spec import StudySpec
+from drill_sim.study.tasks import expand
 
 
 @dataclass(frozen=True)
@@ -72,8 +74,6 @@ def _samples(spec: StudySpec) -> list[tuple[dict, dict, float | None]]:
 def study_points(spec: StudySpec) -> list[Point]:
     """All points of the study, with the task's own expansion (e.g. several voltages
     or initial conditions per parameter set, :func:`drill_sim.study.tasks.expand`)."""
-    from drill_sim.study.tasks import expand
-
     base = _grid(spec) if spec.grid else _samples(spec)
     points = []
     for values, changes, voltage in base:

@@ -103,12 +103,17 @@ def _local_cluster(workers: int):
 def _check_versions(client) -> None:
     """Workers with another drill_sim give another table: refuse them."""
     mine = store.package_version()
-    theirs = client.run(store.package_version)
+    try:
+        theirs = client.run(store.package_version)
+    except (ImportError, AttributeError) as exc:
+        raise store.StoreError(f"the workers cannot run drill_sim ({type(exc).__name__}: "
+                               f"{exc}): install the package on them (docs/studies.md)") \
+            from None
     bad = {w: v for w, v in theirs.items() if v != mine}
     if bad:
         w, v = next(iter(bad.items()))
-        raise store.StoreError(f"worker {w} has drill_rig {v}, this client {mine}: install "
-                               "the same version on the workers (docs/studies.md)")
+        raise store.StoreError(f"worker {w} runs drill_sim {v}, this client {mine}: "
+                               "install the same commit on the workers (docs/studies.md)")
 
 
 def run_study(spec: StudySpec, output: str | Path, *, resume: bool = False,

@@ -45,9 +45,17 @@ from drill_sim.model.parameters import (
     load_parameters,
     parameters_from_mapping,
 )
+from drill_sim.study.checks import (
+    VOLTAGE,
+    SpecError,
+    _mapping,
+    float_parameter,
+    integer,
+    number,
+    number_list,
+)
+from drill_sim.study.tasks import check_task
 
-#: the non-parameter axis: the motor voltage, V
-VOLTAGE = "u"
 TOP_KEYS = ("name", "description", "config", "set", "grid", "samples", "task")
 AXIS_KEYS = ("parameter", "name", "offset", "values", "range")
 SAMPLE_KEYS = ("n", "seed", "uniform", "normal")
@@ -55,10 +63,6 @@ NORMAL_KEYS = ("estimate", "parameters", "scale")
 #: the largest number of points a spec may ask for (a typo like range: [0, 5, 1e6] is
 #: caught here, not after hours)
 MAX_POINTS = 1_000_000
-
-
-class SpecError(ValueError):
-    """A study spec is unusable; the one-line message names the key and the value."""
 
 
 @dataclass(frozen=True)
@@ -117,58 +121,6 @@ class StudySpec:
                 [list(self.samples.normal.names), list(self.samples.normal.mean),
                  [list(r) for r in self.samples.normal.cov]]}}
         return hashlib.sha256(json.dumps(doc, sort_keys=True).encode()).hexdigest()
-
-
-# ------------------------------------------------------------------ small checks
-def _mapping(value: Any, key: str, keys: tuple[str, ...] | None = None) -> dict:
-    if not isinstance(value, dict):
-        raise SpecError(f"{key}: expected a mapping, got {value!r}")
-    if keys is not None:
-        unknown = [k for k in value if k not in keys]
-        if unknown:
-            raise SpecError(f"{key}.{unknown[0]}: unknown key (known: {', '.join(keys)})")
-    return value
-
-
-def number(value: Any, key: str, *, positive: bool = False, nonneg: bool = False) -> float:
-    """``value`` as a finite float; SpecError naming ``key`` otherwise."""
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise SpecError(f"{key} = {value!r}: expected a number")
-    v = float(value)
-    if not math.isfinite(v):
-        raise SpecError(f"{key} = {value!r}: must be finite")
-    if positive and v <= 0:
-        raise SpecError(f"{key} = {value!r}: must be > 0")
-    if nonneg and v < 0:
-        raise SpecError(f"{key} = {value!r}: must be >= 0")
-    return v
-
-
-def integer(value: Any, key: str, minimum: int = 0) -> int:
-    if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
-        raise SpecError(f"{key} = {value!r}: expected a whole number >= {minimum}")
-    return value
-
-
-def number_list(value: Any, key: str, **kw) -> tuple[float, ...]:
-    if not isinstance(value, (list, tuple)):
-        raise SpecError(f"{key} = {value!r}: expected a list of numbers")
-    if not value:
-        raise SpecError(f"{key}: empty list")
-    return tuple(number(v, f"{key}[{i}]", **kw) for i, v in enumerate(value))
-
-
-def float_parameter(name: Any, key: str, allow_voltage: bool = False) -> str:
-    """A rig parameter that takes a number (or ``u``); SpecError naming ``key``."""
-    if allow_voltage and name == VOLTAGE:
-        return name
-    if not isinstance(name, str) or name not in PARAMETERS or \
-            PARAMETERS[name].kind != "float":
-        known = [n for n, i in PARAMETERS.items() if i.kind == "float"]
-        extra = "u (the voltage), " if allow_voltage else ""
-        raise SpecError(f"{key}: unknown parameter {name!r} (valid: {extra}"
-                        f"{', '.join(known)})")
-    return name
 
 
 # ------------------------------------------------------------------ parts of the spec
@@ -311,8 +263,6 @@ def _base(doc: dict, folder: Path, source: str) -> RigParameters:
 
 def parse_spec(text: str, source: str = "<spec>", folder: Path | None = None) -> StudySpec:
     """Validate a spec's YAML text (``folder``: where relative file names start)."""
-    from drill_sim.study.tasks import check_task
-
     folder = folder or Path(".")
     try:
         doc = yaml.safe_load(text)

@@ -36,12 +36,25 @@ class StoreError(ValueError):
 
 
 def package_version() -> str:
+    """The installed drill_rig version and a hash of the drill_sim sources, e.g.
+    ``0.1.0+src.3f2a9c01d4e5``: two processes with the same string compute the same
+    table (the version alone does not change with every commit)."""
+    import hashlib
+
+    import drill_sim
+
     try:
         from importlib.metadata import version
 
-        return version("drill_rig")
+        v = version("drill_rig")
     except Exception:    # not installed: running from a checkout
-        return "unknown"
+        v = "unknown"
+    h = hashlib.sha256()
+    root = Path(drill_sim.__file__).parent
+    for f in sorted(root.rglob("*.py")):
+        h.update(str(f.relative_to(root)).encode())
+        h.update(f.read_bytes())
+    return f"{v}+src.{h.hexdigest()[:12]}"
 
 
 def schema(columns: dict[str, str]) -> pa.Schema:

@@ -43,10 +43,9 @@ import time
 import traceback
 from typing import Any
 
-from drill_sim.study.spec import (
+from drill_sim.study.checks import (
     VOLTAGE,
     SpecError,
-    float_parameter,
     integer,
     number,
     number_list,
@@ -344,4 +343,4 @@ def run_point(task: dict, base: dict, point) -> dict:
 
 __all__ = ["KINDS", "STEADY_CLASSES", "EQUILIBRIUM_CLASSES", "check_task", "expand",
            "columns", "run_point", "diagram_points", "steady_state", "quantities",
-           "equilibrium_class", "float_parameter"]
+           "equilibrium_class"]
