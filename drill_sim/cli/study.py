@@ -6,6 +6,7 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+from pathlib import Path
 
 from drill_sim.cli.common import CliError
 
@@ -31,6 +32,8 @@ def add_parser(sub) -> None:
                                            "the varied parameter, region map, histograms")
     sp.add_argument("folder", help="the --output folder of drill-sim study")
     sp.add_argument("--output", default=None, help="PNG to write (default: DIR/study.png)")
+    sp.add_argument("--table", action="store_true",
+                    help="also print the table (all columns but the JSON ones)")
     sp.set_defaults(run=run_plot)
 
 
@@ -98,8 +101,6 @@ def run(args: argparse.Namespace) -> int:
     except KeyboardInterrupt:
         if bar:
             bar.close()
-        from pathlib import Path
-
         from drill_sim.study import store
 
         n = len(store.done_ids(Path(args.output)))
@@ -118,9 +119,31 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cell(v) -> str:
+    if v is None:
+        return "-"
+    return f"{v:.6g}" if isinstance(v, float) else str(v)
+
+
+def _print_table(table) -> None:
+    names = [n for n in table.column_names if n != "bifurcations"]
+    rows = [[_cell(v) for v in r.values()] for r in table.select(names).to_pylist()]
+    width = [max(len(n), *(len(r[i]) for r in rows)) for i, n in enumerate(names)]
+    print(" ".join(n.rjust(w) for n, w in zip(names, width, strict=True)))
+    for r in rows:
+        print(" ".join(c.rjust(w) for c, w in zip(r, width, strict=True)))
+
+
 def run_plot(args: argparse.Namespace) -> int:
-    from drill_sim.study.plot import plot_study
+    from drill_sim.study import store
+    from drill_sim.study.plot import intervals, plot_study
 
     for path in plot_study(args.folder, args.output):
         print(f"wrote {path}")
+    if args.table:
+        _print_table(store.load(Path(args.folder)))
+    if store.about(args.folder).get("mode") == "samples":
+        print(f"{'column':>14} {'n':>4} {'mean':>12} {'std':>10} {'2.5 %':>12} {'97.5 %':>12}")
+        for name, n, mean, std, lo, hi in intervals(args.folder):
+            print(f"{name:>14} {n:4d} {mean:12.6g} {std:10.3g} {lo:12.6g} {hi:12.6g}")
     return 0
