@@ -24,9 +24,9 @@ malformed YAML) ends with one line ``drill-sim: error: ...`` and exit code 2.
 
 One module per command (``simulate``, ``equilibrium``, ``demo``, ``bifurcation``,
 ``excitation``, ``estimate``, ``study`` with ``study-plot``), each with
-``add_parser(sub)``, which sets ``run`` as the command's function; :mod:`drill_sim.cli.common` holds what they share. The library
-modules raise their own errors (ParameterError, InputError, EstimationError, ...); here
-they become the one line.
+``add_parser(sub)``, which sets ``run`` as the command's function;
+:mod:`drill_sim.cli.common` holds what they share. The library modules raise their own
+errors (ParameterError, InputError, EstimationError, ...); here they become the one line.
 """
 
 from __future__ import annotations
