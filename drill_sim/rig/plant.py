@@ -318,7 +318,7 @@ class RigPlant:
         k0, done, cause = self._k, n, None
         # the ticks up to the next due action go to the simulator as one block
         # (Simulator.advance_ticks); a tick with an action due runs the action first.
-        # A failure trips the plant at the last tick before the failing block.
+        # A failure trips the plant at the last good tick.
         try:
             i = 0
             while i < n:
@@ -334,19 +334,19 @@ class RigPlant:
                     m = 1
                 else:
                     m = int(np.searchsorted(ts, self._next_due, side="left"))
-                    sim.step_limit = sim.n_steps + MAX_STEPS_PER_TICK * m
-                    block, runs = sim.advance_ticks(ts[:m], self.volt)
+                    try:
+                        block, runs = sim.advance_ticks(ts[:m], self.volt,
+                                                        steps_per_tick=MAX_STEPS_PER_TICK)
+                    except TICK_FAILURES as exc:      # keep the ticks before the failure
+                        block, runs = exc.partial
+                        m = exc.ticks_done
+                        self._store_block(i, ts, m, block, runs, times, Y, seg_idx,
+                                          segments, keys)
+                        self._k += m
+                        done = i + m
+                        raise
                     self._k += m
-                times[i:i + m] = ts[:m]
-                Y[i:i + m] = block
-                for r, (first, mode) in enumerate(runs):
-                    end = runs[r + 1][0] if r + 1 < len(runs) else m
-                    key = (mode, id(self.volt))
-                    if key not in keys:
-                        keys[key] = len(segments)
-                        t_first = float(ts[first])
-                        segments.append(Segment(t_first, t_first, mode, self.volt))
-                    seg_idx[i + first:i + end] = keys[key]
+                self._store_block(i, ts, m, block, runs, times, Y, seg_idx, segments, keys)
                 i += m
             done = n
         except TICK_FAILURES as exc:
@@ -365,6 +365,20 @@ class RigPlant:
         self.n_ticks += done
         return self._samples(Trajectory.build(model, times, Y, seg_idx, segments),
                              true_state, tuple(notices), events)
+
+    def _store_block(self, i, ts, m, block, runs, times, Y, seg_idx, segments, keys) -> None:
+        """Ticks i .. i+m-1 of an advance: their times ``ts[:m]``, states ``block`` and
+        mode ``runs`` (Simulator.advance_ticks) into the arrays of the samples."""
+        times[i:i + m] = ts[:m]
+        Y[i:i + m] = block[:m]
+        for r, (first, mode) in enumerate(runs):
+            end = runs[r + 1][0] if r + 1 < len(runs) else m
+            key = (mode, id(self.volt))
+            if key not in keys:
+                keys[key] = len(segments)
+                t_first = float(ts[first])
+                segments.append(Segment(t_first, t_first, mode, self.volt))
+            seg_idx[i + first:i + end] = keys[key]
 
     def trip(self, cause: str) -> Notice:
         """Put the rig into its safe state now (at rest, 0 V, commands refused until

@@ -1007,29 +1007,38 @@ class Simulator:
                 raise SimulationError(f"endless switching at t = {self.t!r} s "
                                       f"(mode {self.mode}, state {self.y.tolist()})")
 
-    def advance_ticks(self, times: np.ndarray, voltage: Voltage) -> tuple[np.ndarray, list]:
+    def advance_ticks(self, times: np.ndarray, voltage: Voltage,
+                      steps_per_tick: float = math.inf) -> tuple[np.ndarray, list]:
         """``advance(t, voltage)`` for each t of the increasing ``times`` (a streaming
         caller's ticks): the state after each, (len(times), n), and the modes as runs
         [(index of the first tick, Mode), ...].
 
         Same results as the loop of advance calls; the ticks that fall inside a step
         already taken past them (``keep_dense=False``) are interpolated together, which
-        is most ticks of a 1 kHz plant."""
+        is most ticks of a 1 kHz plant. ``steps_per_tick``: the step budget of each tick
+        (:attr:`step_limit` from the steps taken so far). An exception raised on the way
+        carries what was done before it: ``ticks_done`` (the ticks completed) and
+        ``partial`` (their states and runs)."""
         times = np.asarray(times, dtype=float)
         Y = np.empty((times.size, self.n))
         runs: list = []
         i = 0
-        while i < times.size:
-            j = self._ahead_ticks(times, i, voltage, Y) if not (
-                self.stop_events or self.user_events) else i
-            if j == i:
-                self.advance(float(times[i]), voltage)
-                Y[i] = self.y
-                j = i + 1
-            mode = self.mode
-            if not runs or runs[-1][1] != mode:
-                runs.append((i, mode))
-            i = j
+        try:
+            while i < times.size:
+                j = self._ahead_ticks(times, i, voltage, Y) if not (
+                    self.stop_events or self.user_events) else i
+                if j == i:
+                    self.step_limit = self.n_steps + steps_per_tick
+                    self.advance(float(times[i]), voltage)
+                    Y[i] = self.y
+                    j = i + 1
+                mode = self.mode
+                if not runs or runs[-1][1] != mode:
+                    runs.append((i, mode))
+                i = j
+        except Exception as exc:
+            exc.ticks_done, exc.partial = i, (Y[:i], runs)
+            raise
         return Y, runs
 
     def _ahead_ticks(self, times, i: int, voltage: Voltage, Y) -> int:

@@ -97,6 +97,30 @@ def test_no_runtime_parameter_breaks_the_plant(params, name, value):
         assert any(n.kind == "fault" for n in samples.notices)
 
 
+def tick_by_tick(plant, monkeypatch) -> None:
+    """Make the plant's simulator take every tick with an advance() call (no tick served
+    from a step taken ahead), so a failure injected into advance() hits a known tick."""
+    monkeypatch.setattr(plant.sim, "_ahead_ticks", lambda times, i, voltage, Y: i)
+
+
+def test_a_failure_inside_a_block_of_ticks_keeps_the_ticks_before_it(params, monkeypatch):
+    plant = RigPlant(params, rate=1000.0)
+    plant.command(plant.t, 3.0)
+    plant.advance(300)
+    sim, ahead = plant.sim, plant.sim._ahead_ticks
+
+    def failing(times, i, voltage, Y):       # serves at most 25 ticks, then fails
+        if i >= 25:
+            raise OverflowError("math range error")
+        return max(min(ahead(times, i, voltage, Y), 25), i)
+
+    monkeypatch.setattr(sim, "_ahead_ticks", failing)
+    samples = plant.advance(100)
+    assert len(samples) == 25 and plant.fault is not None
+    assert "OverflowError" in plant.fault.text
+    assert plant.t == pytest.approx(samples.t[-1])
+
+
 @pytest.mark.parametrize("failure", [OverflowError("math range error"),
                                      FloatingPointError("overflow"),
                                      ZeroDivisionError("float division by zero")])
@@ -114,6 +138,7 @@ def test_an_arithmetic_failure_in_a_tick_trips_the_plant_to_rest_and_reset_bring
         return advance(t, volt)
 
     monkeypatch.setattr(plant.sim, "advance", failing)
+    tick_by_tick(plant, monkeypatch)
     samples = plant.advance(100, true_state=True)
     assert len(samples) == 39                        # the good ticks before the failure
     fault = [n for n in samples.notices if n.kind == "fault"]
@@ -150,6 +175,7 @@ def test_a_state_that_is_not_finite_or_beyond_its_limit_trips_the_plant(params, 
                 sim.y[i] = bad
 
         monkeypatch.setattr(sim, "advance", diverging)
+        tick_by_tick(plant, monkeypatch)
         samples = plant.advance(10)
         assert len(samples) == 4 and plant.fault is not None
         assert "omega_l" in plant.fault.text and "state not physical" in plant.fault.text
