@@ -20,7 +20,7 @@ Prints, with the load average at the start and the end:
    (cProfile slows call-heavy Python, so compare rows, not totals).
 
 ``--compile`` also measures the first-run compile time: ``python -m
-drill_sim.simulate.backend --warm`` into an empty ``NUMBA_CACHE_DIR`` (about a minute of
+drill_sim.simulate.warm`` into an empty ``NUMBA_CACHE_DIR`` (about a minute of
 CPU; the machine's load shows in it).
 
 Exits 0 whatever the figures; the machine is shared, so compare ratios of the same run.
@@ -189,7 +189,7 @@ def section_profile(voltage: float) -> None:
 def section_compile() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
-        out = subprocess.run([PY, "-m", "drill_sim.simulate.backend", "--warm"],
+        out = subprocess.run([PY, "-m", "drill_sim.simulate.warm"],
                              env=env("on", NUMBA_CACHE_DIR=tmp), capture_output=True, text=True,
                              check=True)
         wall = time.perf_counter() - t0
@@ -206,7 +206,7 @@ def main() -> int:
                                       "compile"),
                    help="run one section (each stays well under a minute)")
     a = p.parse_args()
-    subprocess.run([PY, "-m", "drill_sim.simulate.backend", "--warm"], env=env("on"),
+    subprocess.run([PY, "-m", "drill_sim.simulate.warm"], env=env("on"),
                    check=True, capture_output=True)
     print(f"Python {sys.version.split()[0]}, nproc {os.cpu_count()}, "
           f"{time.strftime('%Y-%m-%d %H:%M:%S')}, load {load()}\n")

@@ -21,6 +21,7 @@ import numpy as np
 
 from drill_sim.model.models import RigModel
 from drill_sim.periodic.flow import SHOOTING_RTOL, Flow, free_indices
+from drill_sim.periodic.variational import sensitivity
 
 
 @dataclass
@@ -40,17 +41,6 @@ class Monodromy:
     def trivial(self) -> complex:
         """The multiplier closest to 1 (the flow direction)."""
         return complex(self.multipliers[np.argmin(np.abs(self.multipliers - 1.0))])
-
-
-def saltation_matrix(f_minus, f_plus, grad_h) -> np.ndarray:
-    """S = I + (f+ - f-) grad_h^T / (grad_h^T f-) at an event on h(x) = 0 with no state
-    reset (Leine & Nijmeijer 2004; docs/periodic-orbits.md)."""
-    fm, fp, g = (np.asarray(v, float) for v in (f_minus, f_plus, grad_h))
-    den = float(g @ fm)
-    if den == 0.0:
-        raise ValueError("the orbit is tangent to the switching surface (grazing): "
-                         "grad_h . f- = 0, no saltation matrix")
-    return np.eye(fm.size) + np.outer(fp - fm, g) / den
 
 
 def slip_start(flow: Flow, state, period: float, samples: int = 2001) -> np.ndarray:
@@ -86,8 +76,6 @@ def monodromy(model: RigModel, u: float, state, period: float, *,
     message = ""
     consistent = True
     if method == "variational":
-        from drill_sim.periodic.variational import sensitivity  # it uses saltation_matrix
-
         M = sensitivity(flow, base)[np.ix_(idx, idx)]
         return _result(flow, M, y0, idx, period, True, "")
     for attempt in range(3):

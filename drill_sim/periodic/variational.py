@@ -32,7 +32,7 @@ import math
 
 import numpy as np
 
-from drill_sim.periodic.floquet import saltation_matrix
+from drill_sim.periodic.saltation import saltation_matrix
 from drill_sim.simulate import dop853_coefficients as _d8
 from drill_sim.simulate import rk
 
@@ -179,11 +179,10 @@ def sensitivity(flow, run, with_u: bool = False, section: bool = False) -> np.nd
     u = flow.u
     k = n + 1 if with_u else n
     c_st, a_st, b_st = _TABLEAUS[flow.method]
-    records = sim.steps.records
-    if not records and sim.segments:
+    if not sim.steps.records and sim.segments:
         raise ValueError("the run kept no dense output: run the flow with dense=True")
     by_segment: dict = {}
-    for r in records:
+    for r in _step_records(sim.steps):
         by_segment.setdefault(r[4], []).append(r)
     Phi = np.eye(k)
     segs = sim.segments
@@ -206,6 +205,22 @@ def sensitivity(flow, run, with_u: bool = False, section: bool = False) -> np.nd
     return Phi[:n]
 
 
+#: a step's stages are not kept (the compiled kernel keeps the dense output only): its
+#: stage states are taken from the dense output at the stage times
+DENSE = "dense"
+
+
+def _step_records(steps) -> list[tuple]:
+    """(t0, h, y0, K, segment) of every step kept: K is None for a closed-form or
+    resting step (no Runge-Kutta stages), DENSE for a Runge-Kutta step."""
+    t0, h, y0, Q, seg = steps.arrays()
+    analytic = steps._analytic
+    resting = ~Q.reshape(Q.shape[0], -1).any(axis=1)
+    return [(float(t0[j]), float(h[j]), y0[j],
+             None if (j in analytic or resting[j]) else DENSE, int(seg[j]))
+            for j in range(t0.size)]
+
+
 def _phase_transition(model, sim, seg, recs, u, with_u, c_st, a_st, b_st) -> np.ndarray:
     """Phi over one phase of constant mode from its steps."""
     k = model.n + 1 if with_u else model.n
@@ -218,13 +233,13 @@ def _phase_transition(model, sim, seg, recs, u, with_u, c_st, a_st, b_st) -> np.
         tau = seg.t1 - t0 if cut else h
         if tau <= 0.0:
             continue
-        if K is None or not any(v != 0.0 for v in K[0]):
+        if K is None:
             constant.append((len(rk_t0), np.asarray(y0, float), tau))
             rk_t0.append(None)
             full.append(None)
         else:
             rk_t0.append(t0)
-            full.append(None if cut else (y0, K))
+            full.append(None if (cut or K is DENSE) else (y0, K))
         rk_h.append(tau)
     idx = [i for i, t in enumerate(rk_t0) if t is not None]
     mats: list = [None] * len(rk_t0)
@@ -242,7 +257,8 @@ def _phase_transition(model, sim, seg, recs, u, with_u, c_st, a_st, b_st) -> np.
                 "ij,wjn->win", a_st, Kw)
         cut = [j for j, i in enumerate(idx) if full[i] is None]
         if cut:
-            # a step cut short by the event: its stage times on the dense output
+            # a step cut short by the event, or whose stages were not kept: its stage
+            # times on the dense output
             times = np.minimum((t0[cut, None] + c_st[None, :] * h[cut, None]).ravel(),
                                seg.t1)
             Y[cut] = sim.sample(times)[0].reshape(len(cut), s, model.n)

@@ -17,7 +17,7 @@ the kernel's sources and the numba version, so that a changed equation never mee
 stale cache (numba itself only checks the timestamp of the file a function is defined
 in). This works the same for a pip, editable or colcon install and a fresh clone, none
 of which needs a writable package folder. ``scripts/setup`` warms it (``python -m
-drill_sim.simulate.backend --warm``).
+drill_sim.simulate.warm``).
 """
 
 from __future__ import annotations
@@ -126,7 +126,7 @@ def _start_background_warm() -> None:
             return
         flag.write_text(str(os.getpid()))
         env = dict(os.environ, **{MODE_VARIABLE: "on"})
-        subprocess.Popen([sys.executable, "-m", "drill_sim.simulate.backend", "--warm"],
+        subprocess.Popen([sys.executable, "-m", "drill_sim.simulate.warm"],
                          stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
                          stderr=subprocess.DEVNULL, start_new_session=True, env=env)
     except OSError:
@@ -158,37 +158,3 @@ def kernel():
 def reason() -> str | None:
     """Why the kernel is not used in this process (None if it is, or not asked yet)."""
     return _state.get("reason")
-
-
-def warm() -> float:
-    """Compile (or load) every signature the simulator uses and mark the cache warm;
-    returns the seconds it took."""
-    t0 = time.perf_counter()
-    os.environ[MODE_VARIABLE] = "on"
-    _state.clear()
-    from drill_sim.model.models import make_model
-    from drill_sim.model.parameters import load_parameters
-    from drill_sim.simulate.simulator import simulate
-
-    for config in ("torsional", "full"):
-        model = make_model(load_parameters(config))
-        for method in ("RK45", "DOP853"):
-            result = simulate(model, 6.0, 3.0, method=method)
-            if result.simulator.backend != "kernel":
-                raise RuntimeError(f"kernel not used: {result.simulator.backend}")
-    path = cache_dir()
-    (path / _WARM_MARKER).write_text(f"{time.time()}\n")
-    try:
-        (path / _WARMING).unlink()
-    except OSError:
-        pass
-    return time.perf_counter() - t0
-
-
-if __name__ == "__main__":
-    if sys.argv[1:] == ["--warm"]:
-        seconds = warm()
-        print(f"drill-sim kernel compiled and cached in {cache_dir()} ({seconds:.1f} s)")
-    else:
-        print(f"usage: python -m drill_sim.simulate.backend --warm\n"
-              f"kernel: {kernel() is not None} ({reason() or 'in use'}), cache {cache_dir()}")

@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 from known_models import BeltOscillator, HopfNormalForm
 
-from drill_sim.periodic.floquet import monodromy, saltation_matrix
+from drill_sim.periodic.floquet import monodromy
+from drill_sim.periodic.saltation import saltation_matrix
 from drill_sim.periodic.shooting import find_periodic_orbit
 from drill_sim.simulate.simulator import simulate
 
