@@ -2,7 +2,7 @@
 
     drill-rig up --config torsional|full|FILE [--bag DIR] [--sim-time]
                  [--real-time-factor X] [--namespace NS] [--rate HZ]
-                 [--controller NAME [--lockstep] [--control-period S]]
+                 [--controller NAME] [--lockstep] [--control-period S]
                  [--params-file FILE ...] [--plant-param NAME:=VALUE ...]
                  [--filter-param ...] [--controller-param ...] [--recorder-param ...]
                  [--ros-args ...plant options...]
@@ -17,8 +17,9 @@ its own or exited with an error (its last output is printed), 2 for bad argument
 Closed loop: ``--controller NAME`` runs the ``controller`` node with the law NAME (gains
 from ``config/controllers.yaml``, where the shipped file exists, then the options
 below); ``--control-period S`` is its period; ``--lockstep`` runs the plant in
-simulated time, lock-step with the controller (it waits for the answer to every
-N-th sample; ``lockstep_period`` = the control period).
+simulated time, lock-step with the controllers (it waits for the answer to every
+N-th sample, N = control period * rate; ``lockstep_period`` = the control period):
+ours, or without ``--controller`` yours (docs/examples/speed_controller.py).
 
 Parameters of each node, as ``ros2 launch`` gives them: ``--params-file FILE``
 (repeatable) goes to every node started; a ROS 2 parameter file has one section per
@@ -87,7 +88,8 @@ def parser() -> argparse.ArgumentParser:
     c.add_argument("--control-period", type=float, metavar="S", help="the controller's "
                    "period, s (default 0.001: every sample)")
     c.add_argument("--lockstep", action="store_true", help="simulated time, lock-step: the "
-                   "plant waits for the controller's answer to every N-th sample")
+                   "plant waits for the controllers' answer to every N-th sample (ours with "
+                   "--controller, or your own)")
     n = p.add_argument_group("parameters of each node (ROS 2 style)")
     n.add_argument("--params-file", action="append", metavar="FILE", help="ROS 2 parameter "
                    "file for every node started (sections by node name: plant:, filter:, "
@@ -146,10 +148,10 @@ def main(argv=None) -> int:
     if args.controller is not None and args.controller not in _controller_names():
         return _error(f"--controller {args.controller!r}: unknown control law (known: "
                       f"{', '.join(_controller_names())})")
-    if args.controller is None and (args.lockstep or args.control_period is not None
-                                    or args.controller_param):
-        return _error("--lockstep, --control-period and --controller-param need "
-                      "--controller NAME")
+    if args.controller is None and args.controller_param:
+        return _error("--controller-param needs --controller NAME")
+    if args.control_period is not None and not (args.controller or args.lockstep):
+        return _error("--control-period needs --controller NAME or --lockstep")
     if args.control_period is not None and not (0 < args.control_period < float("inf")):
         return _error(f"--control-period {args.control_period!r}: must be a positive "
                       "number of seconds")

@@ -125,7 +125,7 @@ def run_loop_demo(config: str, law: str, setpoint: float, duration: float, rate:
     from std_msgs.msg import Float64
 
     from drill_rig.experiment_cli import controller_node_args
-    from drill_rig.processes import ProcessGroup
+    from drill_rig.processes import ProcessGroup, rig_remaps
     from drill_sim.equilibria.branches import voltage_of_speed
     from drill_sim.model.parameters import load_parameters
 
@@ -144,16 +144,18 @@ def run_loop_demo(config: str, law: str, setpoint: float, duration: float, rate:
                                                itf.command_qos())
             c_args, c_ros = controller_node_args(law, 1.0 / rate, rate, controller_params)
             c_args += ["--setpoint", repr(setpoint)]
+            # each rig its own /clock and /diagnostics
             group.start("controller", c_args, namespace="/closed",
-                        ros_args=["-p", "use_sim_time:=true", *c_ros]).wait_ready(READY_S)
+                        ros_args=["-p", "use_sim_time:=true", *rig_remaps("closed"), *c_ros]
+                        ).wait_ready(READY_S)
             common = ["--config", config, "--sim-time", "--rate", repr(rate)]
             truth = ["-p", "publish_true_state:=true", "-p", "command_timeout:=0.0",
                      "-p", "pace_topic:=''"]
-            group.start("plant", common, namespace="/closed", ros_args=truth + [
-                "-p", "lockstep:=true", "-p",
-                f"wait_for_subscribers:={itf.JOINT_STATES}:1,{itf.TRUE_STATE}:1"])
+            gate = f"wait_for_subscribers:={itf.JOINT_STATES}:1,{itf.TRUE_STATE}:1"
+            group.start("plant", common, namespace="/closed", ros_args=[
+                *rig_remaps("closed"), *truth, "-p", "lockstep:=true", "-p", gate])
             # the open loop's clock starts once we take its state, after its voltage is sent
-            group.start("plant", common, namespace="/open", ros_args=truth + [
+            group.start("plant", common, namespace="/open", ros_args=rig_remaps("open") + truth + [
                 "-p", f"wait_for_subscribers:={itf.TRUE_STATE}:1"])
             if not probe.spin_until(lambda: volt.get_subscription_count() > 0, READY_S):
                 raise RuntimeError("the open-loop plant did not subscribe to motor_voltage")

@@ -41,7 +41,7 @@ def _constant(tree: ast.Module, name: str):
 def test_the_launch_file_passes_parameters_namespaces_and_remaps_to_every_node():
     tree = _tree()
     nodes = _node_calls(tree)
-    assert set(nodes) == {"recorder", "filter", "plant"}
+    assert set(nodes) == {"recorder", "filter", "controller", "plant"}
     remaps = _constant(tree, "RIG_REMAPS")
     assert ("/clock", "clock") in remaps and ("/diagnostics", "diagnostics") in remaps
     for executable, kw in nodes.items():
@@ -54,8 +54,11 @@ def test_the_launch_file_passes_parameters_namespaces_and_remaps_to_every_node()
     assert isinstance(plant, ast.List) and ast.unparse(plant.elts[0]) == "ConfigFile(config)"
     overrides = {ast.literal_eval(k) for k in plant.elts[1].keys}
     assert {"sim_time", "rate", "real_time_factor", "wait_for_subscribers"} <= overrides
-    for executable in ("recorder", "filter"):
+    for executable in ("recorder", "filter", "controller"):
         assert "use_sim_time" in ast.unparse(nodes[executable]["parameters"])
+    controller = ast.unparse(nodes["controller"]["parameters"])
+    assert "controllers.yaml" in controller and "'controller': controller" in controller
+    assert "IfCondition(controlled)" == ast.unparse(nodes["controller"]["condition"])
     text = LAUNCH_FILE.read_text()
     assert "--namespace" not in text and "OpaqueFunction" not in text
     assert "--config" not in text and "--sim-time" not in text
@@ -79,9 +82,11 @@ def test_the_launch_description_expands_to_namespaced_required_nodes(tmp_path):
     config.write_text("/**:\n  ros__parameters:\n    T_sl: 0.3\n")
     context.launch_configurations.update({
         "config": str(config), "sim_time": "true", "namespace": "rig2",
-        "bag": str(tmp_path / "bag"), "rate": "500", "real_time_factor": "0.0"})
-    nodes = {n.node_executable: n for n in description.entities if isinstance(n, Node)}
-    assert set(nodes) == {"recorder", "filter", "plant"}
+        "bag": str(tmp_path / "bag"), "rate": "500", "real_time_factor": "0.0",
+        "controller": "", "lockstep": "false"})
+    nodes = {n.node_executable: n for n in description.entities if isinstance(n, Node)
+             if n.condition is None or n.condition.evaluate(context)}
+    assert set(nodes) == {"recorder", "filter", "plant"}    # no controller:=NAME given
     for executable, node in nodes.items():
         node._perform_substitutions(context)
         assert node.node_name == f"/rig2/{executable}"

@@ -169,8 +169,10 @@ def test_bad_node_parameters_and_controllers_are_one_line_errors(capsys):
     assert "--plant-param 'T_sl=0.3': expected NAME:=VALUE" in capsys.readouterr().err
     assert main(["--config", "torsional", "--controller", "bang_bang"]) == 2
     assert "--controller 'bang_bang': unknown control law" in capsys.readouterr().err
-    assert main(["--config", "torsional", "--lockstep"]) == 2
-    assert "need --controller NAME" in capsys.readouterr().err
+    assert main(["--config", "torsional", "--controller-param", "pi_speed.kp:=1"]) == 2
+    assert "--controller-param needs --controller NAME" in capsys.readouterr().err
+    assert main(["--config", "torsional", "--control-period", "0.01"]) == 2
+    assert "needs --controller NAME or --lockstep" in capsys.readouterr().err
     assert main(["--config", "torsional", "--params-file", "/no/such.yaml"]) == 2
     assert "--params-file '/no/such.yaml': no such file" in capsys.readouterr().err
 def _bag_times(bag_dir):
