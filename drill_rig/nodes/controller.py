@@ -67,6 +67,7 @@ from drill_rig.runner import error_exit, run_node
 from drill_rig.transport import cdr
 from drill_rig.transport.acks import wait_for_acks
 from drill_rig.transport.status import StatusPublisher
+from drill_sim.control.config import load_controller_config
 from drill_sim.control.laws import controller_class, controller_names, make_controller
 from drill_sim.model.inputs import InputError
 from drill_sim.model.parameters import PARAMETER_NAMES, PARAMETERS, ParameterError
@@ -75,7 +76,18 @@ INPUT_QUEUE_DEPTH = 10_000   # samples: a controller descheduled for a while los
 OUTPUT_QUEUE_DEPTH = 1_000   # answers kept for a plant that takes them in bursts
 MATCH_CHECK_S = 0.1          # wall s between checks of the matched peers
 CLOSE_ACK_TIMEOUT_S = 1.0    # on shutdown: longest wait until the plant has our answers
-DEFAULT_LAW = "pi_speed"
+
+
+def _shipped_default() -> str:
+    """The law config/controllers.yaml names (``controller:``), else the first one."""
+    try:
+        return load_controller_config().default
+    except ParameterError:
+        return controller_names()[0]
+
+
+#: the law run unless another is asked for: the shipped file's choice
+DEFAULT_LAW = _shipped_default()
 
 CONTROLLER_PARAMETERS = (
     NodeParam("controller", DEFAULT_LAW, "control law (drill_sim.control.laws), one of "

@@ -55,7 +55,7 @@ def node():
 
     def make(**overrides):
         rclpy.init(args=["test_controller"])
-        c = Controller(overrides)
+        c = Controller({"controller": "pi_speed", **overrides})
         out: list[bytes] = []
         c._publish = out.append        # the node publishes serialized messages
         made.append(c)
@@ -163,7 +163,7 @@ def test_the_node_in_its_own_process_answers_over_dds_with_parameters_and_setpoi
 
     try:
         with ProcessGroup(domain_id=dom) as group:
-            ctl = group.start("controller", ["--setpoint", "5.0"])
+            ctl = group.start("controller", ["--controller", "pi_speed", "--setpoint", "5.0"])
             ctl.wait_ready(WAIT)
             probe.spin_until(lambda: pub.get_subscription_count() > 0, WAIT)
             run(0, 100)
