@@ -98,6 +98,25 @@ def test_schedule_file_errors_name_the_row(tmp_path, monkeypatch, capsys):
     assert "row 3" in err and "9" in err and "amplifier" in err
 
 
+def test_a_closed_loop_sweep_on_the_plant_says_the_controller_suppresses_stick_slip(
+        tmp_path, run_bounded):
+    """--controller: a controller node beside the plant (lock-step), the set-point swept:
+    at 5 rad/s, where the open loop at the same voltage sticks and slips, the step is
+    an equilibrium at the set-point: suppressed."""
+    out = tmp_path / "closed.csv"
+    cmd = [sys.executable, "-m", "drill_rig.cli", "experiment", "--config", "torsional",
+           "--controller", "soft_torque", "--setpoints", "5", "--directions", "up",
+           "--sim-time", "--rate", "100", "--control-period", "0.01",
+           "--first-settle", "14", "--record", "4", "--output", str(out)]
+    rc, text = run_bounded(cmd, ENV, 400)
+    assert rc == 0, text[-3000:]
+    assert out.read_text().startswith("setpoint,direction,class")
+    [row] = read_results_csv(out)
+    assert (row.voltage, row.cls) == (5.0, "equilibrium")
+    assert row.omega_l_mean == pytest.approx(5.0, rel=0.02)
+    assert "setpoint =  5.00 rad/s  equilibrium" in text and "suppressed" in text
+
+
 def test_a_closed_loop_sweep_steps_the_controllers_setpoint():
     _, params = parse_args(["--config", "torsional", "--controller", "soft_torque",
                             "--setpoints", "8,5", "--directions", "down", "--output", "x.csv"])
