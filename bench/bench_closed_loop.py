@@ -105,7 +105,7 @@ class Probe:
     def close(self) -> None:
         import rclpy
 
-        self.executor.shutdown()
+        self.executor.shutdown(timeout_sec=2.0)
         self.node.destroy_node()
         rclpy.shutdown(context=self.context)
 
