@@ -50,16 +50,22 @@ class ControllerProbe:
         self._in = cdr.template(interface.JOINT_STATES)
         self._out = cdr.template(interface.JOINT_COMMANDS)
         self._volt = cdr.template(interface.MOTOR_VOLTAGE)
-        qos = interface.sensor_qos()
-        qos.depth = 50_000
-        self.node.create_subscription(JointState, interface.JOINT_STATES, self._on_sample, qos,
-                                      raw=True)
         self.enabled = topic is not None
         if topic is not None:
             self.pub = self.node.create_publisher(
                 JointState if topic == interface.JOINT_COMMANDS else Float64, topic,
                 interface.command_qos())
             self._publish = self.pub.handle.publish_raw
+            # subscribe once our answers reach the plant: DDS matches the two ends of a
+            # topic one after the other, and an answer sent before our writer has
+            # matched the plant's reader is lost (a lock-step plant starts when it sees
+            # a command publisher and a joint_states subscriber)
+            self.spin_until(lambda: self.pub.get_subscription_count() > 0, 60.0,
+                            f"the plant to subscribe to {topic}")
+        qos = interface.sensor_qos()
+        qos.depth = 50_000
+        self.node.create_subscription(JointState, interface.JOINT_STATES, self._on_sample, qos,
+                                      raw=True)
 
     def _on_sample(self, data: bytes) -> None:
         fixed = self._in.decode_fixed(data)

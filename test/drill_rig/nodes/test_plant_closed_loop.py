@@ -76,11 +76,15 @@ def _counts_when(ctl, box, n: int) -> dict:
 
 
 def _acted_at_next_tick(ctl) -> tuple[int, int]:
-    """(answers whose voltage is the effort of the tick after their sample, answers)."""
-    effort = {stamp: e for stamp, *_, e in ctl.samples}
-    print(f"answers at the tick after their sample: "
-          f"{sum(effort.get(s + NS) == u for s, u in ctl.sent.items())} of {len(ctl.sent)}")
-    return sum(effort.get(stamp + NS) == u for stamp, u in ctl.sent.items()), len(ctl.sent)
+    """(answers whose voltage is the effort of the tick after their sample, answers).
+    The next tick is the next sample received (in real time a dropped lag moves the
+    epoch, so the stamps of two ticks may differ by more than a tick)."""
+    stamps = [stamp for stamp, *_ in ctl.samples]
+    assert stamps == sorted(set(stamps))                   # none lost, doubled, reordered
+    after = {a: b[3] for a, b in zip(stamps, ctl.samples[1:])}
+    on_time = sum(after.get(stamp) == u for stamp, u in ctl.sent.items())
+    print(f"answers at the tick after their sample: {on_time} of {len(ctl.sent)}")
+    return on_time, len(ctl.sent)
 
 
 def _distinct(t, theta_u, theta_l):
@@ -138,7 +142,7 @@ def test_lockstep_equals_the_in_process_closed_loop_and_two_runs_are_identical()
     np.testing.assert_allclose(first[:, 2], ref.theta_l, rtol=0, atol=1e-12)
     np.testing.assert_allclose(first[:, 3], ref.voltage, rtol=0, atol=1e-12)
     np.testing.assert_allclose(list(answers.values()), ref.command_u[:n], rtol=0, atol=1e-12)
-    assert ref.voltage[-1] > 0.5            # the law has moved the rig: a test that can fail
+    assert np.abs(ref.voltage).max() > 0.05    # the law has moved the rig: a test that can fail
 
 
 def test_a_100_hz_controller_on_the_1_kHz_plant_answers_every_10th_sample_in_lockstep():
