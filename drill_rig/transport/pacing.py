@@ -125,9 +125,11 @@ class TickSchedule:
         if self.sim_time and self.factor == 0:
             return 0.001        # a blocked callback returns at once; no busy loop
         if self.sim_time:
-            # about one tick per callback (so a controller's answer can come between
-            # two ticks), at least 1 ms, at most 10 ms of wall time per batch of ticks
-            return max(0.001, min(0.01, 1.0 / (rate * self.factor)))
+            # up to a tick per wall ms: a callback per tick, so that a controller's
+            # answer can come between two ticks (at most 10 ms); faster: batches of
+            # 10 ms of wall time (a callback per tick would cost the pace)
+            per_tick = 1.0 / (rate * self.factor)
+            return min(0.01, per_tick) if per_tick >= 0.001 else 0.01
         return min(1.0 / rate, 0.001)
 
     def blocked(self, t: float) -> bool:

@@ -91,10 +91,13 @@ def test_a_follower_without_progress_for_two_seconds_is_left_behind_with_a_warni
 def test_paced_sim_time_runs_at_its_factor():
     plant = _Plant()
     schedule = TickSchedule(True, 5.0, None, lambda: None, None)
-    # about a tick per callback (a controller can answer between ticks), 1 to 10 ms
-    assert schedule.timer_period(1000.0) == 0.001
+    # a tick per callback up to a tick per wall ms (a controller can answer between
+    # ticks), at most 10 ms; faster than that, 10 ms batches
+    assert schedule.timer_period(1000.0) == 0.01          # 5 ticks per wall ms
     assert schedule.timer_period(100.0) == 0.002
     assert schedule.timer_period(10.0) == 0.01
+    schedule.set_factor(1.0, 0.0)
+    assert schedule.timer_period(1000.0) == 0.001
     schedule.set_factor(5.0, 0.0)
     time.sleep(0.02)
     sizes = plant.run(schedule)
