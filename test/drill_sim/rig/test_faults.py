@@ -139,13 +139,14 @@ def test_a_state_that_is_not_finite_or_beyond_its_limit_trips_the_plant(params, 
         plant.advance(500)
         sim, calls = plant.sim, []
         advance = sim.advance
+        k = plant.model.state_names.index("omega_l")
 
-        def diverging(t, volt, sim=sim, advance=advance, calls=calls, bad=bad):
+        def diverging(t, volt, sim=sim, advance=advance, calls=calls, bad=bad, k=k):
             advance(t, volt)
             calls.append(t)
             if len(calls) >= 5:        # the integrator "returns" a state gone wrong
                 sim.y = sim.y.copy()
-                sim.y[plant.model.state_names.index("omega_l")] = bad
+                sim.y[k] = bad
 
         monkeypatch.setattr(sim, "advance", diverging)
         samples = plant.advance(10)
