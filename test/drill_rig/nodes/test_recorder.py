@@ -182,7 +182,9 @@ def test_an_existing_or_unwritable_output_folder_is_a_one_line_error(tmp_path, d
     blocker = tmp_path / "file"
     blocker.write_text("x")
     proc = _run_recorder(["--output", str(blocker / "bag")], domain_id)
-    assert proc.returncode == 2 and "does not exist" in proc.stderr
+    assert proc.returncode == 2 and f"{str(blocker)!r} is not a folder" in proc.stderr
+    proc = _run_recorder(["--output", "/proc/drill_bag"], domain_id)   # root may "write"
+    assert proc.returncode == 2 and "kernel pseudo file system" in proc.stderr
     proc = _run_recorder(["--output", str(tmp_path / "new"), "--split-duration", "nan"],
                          domain_id)
     assert proc.returncode == 2 and "--split-duration nan" in proc.stderr
