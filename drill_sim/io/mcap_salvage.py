@@ -14,7 +14,9 @@ too large to convert to C ssize_t"); :func:`salvage` instead walks the records i
   that does parse are skipped: the scan resumes at the next chunk header that checks
   out (plausible lengths and times, a known compression). Inside a chunk whose CRC
   fails, every message record that checks out (a known channel, a log time within the
-  chunk's time range, a length inside the chunk) is kept;
+  chunk's time range, a length inside the chunk) is kept; in bytes skipped at the top
+  level (a chunk whose header was hit), a message record must also carry a publish
+  time equal to its log time, as this suite's writer and rosbags write them;
 * what was skipped comes back as :class:`Skipped` (byte range, why).
 
 Pure Python on the bytes (plus ``zstandard`` for compressed chunks); no ROS.
@@ -109,9 +111,10 @@ def _inner(data: bytes, out: Salvage, t_range: tuple[int, int] | None, strict: b
                 body = memoryview(data)[o + 9:end]
                 try:
                     if op == OP_MESSAGE:
-                        cid, _, log, _ = _MESSAGE_HEAD.unpack_from(body, 0)
-                        if not strict and (cid not in out.channels or (
-                                t_range is not None and not t_range[0] <= log <= t_range[1])):
+                        cid, _, log, pub = _MESSAGE_HEAD.unpack_from(body, 0)
+                        if not strict and (cid not in out.channels or not (
+                                t_range[0] <= log <= t_range[1] if t_range is not None
+                                else log == pub)):
                             raise ValueError("implausible message")
                         out.messages.append((log, cid, bytes(body[22:])))
                     elif op == OP_SCHEMA:
@@ -239,7 +242,7 @@ def salvage(path) -> Salvage:
                     ok = False
         if ok:
             if bad_from is not None:
-                out.skipped.append(Skipped(bad_from, o, "damaged bytes (no record parses)"))
+                _skip(data, bad_from, o, out)
                 bad_from = None
             o = end
             if out.complete:
@@ -253,8 +256,20 @@ def salvage(path) -> Salvage:
             nxt = data.find(bytes([OP_CHUNK]), nxt + 1)
         o = n if nxt == -1 else nxt
     if bad_from is not None:
-        out.skipped.append(Skipped(bad_from, n, "damaged or truncated to the end"))
+        _skip(data, bad_from, n, out, "damaged or truncated to the end")
     return out
+
+
+def _skip(data: bytes, start: int, end: int, out: Salvage,
+          why: str = "damaged bytes (no record parses)") -> None:
+    """Note [start, end) as skipped, keeping the message records in it that check out
+    (the records of an uncompressed chunk whose header was hit)."""
+    n_before = len(out.messages)
+    if out.channels:
+        _inner(bytes(data[start:end]), out, None, strict=False)
+    kept = len(out.messages) - n_before
+    out.skipped.append(Skipped(start, end, why + (f"; {kept} messages kept from its records"
+                                                  if kept else "")))
 
 
 def check(path) -> list[Skipped]:
