@@ -29,6 +29,7 @@ WAIT = 90.0          # s: start-up on a loaded 2-core machine
 RUN_S = 4.0          # s of recording before the kill
 SLACK_S = 1.0        # s: what the recorder had not yet taken from DDS when killed
 RATE = 200.0
+START_SLACK_S = 0.25  # s: the first sample in the bag (see _check_bag)
 
 
 def _alive(pid: int) -> bool:
@@ -103,6 +104,11 @@ def _check_bag(bag: Path, t_kill: float) -> None:
     # falls behind real time on a loaded machine may skip ahead: allow short gaps)
     gaps = [b - a for a, b in zip(stamps, stamps[1:])]
     assert max(gaps) < CHUNK_MAX_S, max(gaps)
+    # the plant's time started once the recorder was matched, in real time too: the bag
+    # holds the run from (about) its first sample. The gate sees the writer's side of the
+    # match; on a loaded machine the reader's side may follow some tens of ms later (one
+    # run lost the first 65 ms), against 1.06 s before the gate held in real time
+    assert stamps[0] <= START_SLACK_S, stamps[0]
 
 
 def _up(tmp_path, offset):
@@ -163,3 +169,5 @@ def test_sigkill_of_the_experiment_leaves_no_orphan(tmp_path):
     os.kill(exp.pid, signal.SIGKILL)
     exp.wait(10)
     assert _wait_gone(pids) == [], log.read_text()[-2000:]
+    # written as it goes: the CSV (its header, then a row per finished step) is there
+    assert (tmp_path / "exp.csv").read_text().startswith("voltage,direction")
