@@ -164,15 +164,14 @@ def test_a_state_that_is_not_finite_or_beyond_its_limit_trips_the_plant(params, 
         plant.advance(500)
         sim, calls = plant.sim, []
         advance = sim.advance
+        k = plant.model.state_names.index("omega_l")
 
-        i_omega_l = plant.model.state_names.index("omega_l")
-
-        def diverging(t, volt, sim=sim, advance=advance, calls=calls, bad=bad, i=i_omega_l):
+        def diverging(t, volt, sim=sim, advance=advance, calls=calls, bad=bad, k=k):
             advance(t, volt)
             calls.append(t)
             if len(calls) >= 5:        # the integrator "returns" a state gone wrong
                 sim.y = sim.y.copy()
-                sim.y[i] = bad
+                sim.y[k] = bad
 
         monkeypatch.setattr(sim, "advance", diverging)
         tick_by_tick(plant, monkeypatch)
