@@ -22,9 +22,6 @@ on do not have: test/test_launch_file.py checks it with the launch API where tha
 is installed and by reading it otherwise; ``drill-rig up`` is the tested bring-up.
 """
 
-import os
-
-from ament_index_python.packages import get_package_share_directory
 from launch import LaunchDescription, Substitution
 from launch.actions import DeclareLaunchArgument, Shutdown
 from launch.conditions import IfCondition
@@ -33,9 +30,8 @@ from launch.utilities import perform_substitutions
 from launch_ros.actions import Node
 
 from drill_rig.processes import subscriber_gate
+from drill_sim.model.parameters import resolve_config
 
-#: the shipped configs, by name (share/drill_rig/config/<name>.yaml)
-SHIPPED_CONFIGS = ("torsional", "full")
 #: what a rig's nodes see as /clock and /diagnostics: the rig's own, in its namespace
 RIG_REMAPS = [("/clock", "clock"), ("/diagnostics", "diagnostics")]
 #: the plant starts its simulated time once these have matched (drill-rig up's gate),
@@ -49,7 +45,8 @@ class RequiredNodeFailed(RuntimeError):
 
 class ConfigFile(Substitution):
     """The parameter file of the ``config`` argument: a shipped config by name, else the
-    path as given."""
+    path as given. A file that does not exist is an error that ends the launch (launch_ros
+    would only warn and start the plant with its defaults)."""
 
     def __init__(self, config):
         super().__init__()
@@ -60,10 +57,7 @@ class ConfigFile(Substitution):
 
     def perform(self, context) -> str:
         config = perform_substitutions(context, [self.config])
-        if config in SHIPPED_CONFIGS:
-            share = get_package_share_directory("drill_rig")
-            return os.path.join(share, "config", f"{config}.yaml")
-        return config
+        return str(resolve_config(config))      # ParameterError naming it if missing
 
 
 def required(event, context):

@@ -61,6 +61,11 @@ def test_the_launch_file_passes_parameters_namespaces_and_remaps_to_every_node()
     assert "--config" not in text and "--sim-time" not in text
 
 
+def _with(context, **configurations):
+    context.launch_configurations.update(configurations)
+    return context
+
+
 @pytest.mark.skipif(importlib.util.find_spec("launch_ros") is None,
                     reason="launch_ros is not installed (not on PyPI)")
 def test_the_launch_description_expands_to_namespaced_required_nodes(tmp_path):
@@ -68,6 +73,7 @@ def test_the_launch_description_expands_to_namespaced_required_nodes(tmp_path):
     as launch_ros expands them, and a failing node raises (ros2 launch exits 1)."""
     from launch import LaunchContext
     from launch.events.process import ProcessExited
+    from launch.substitutions import LaunchConfiguration
     from launch_ros.actions import Node
 
     spec = importlib.util.spec_from_file_location("drill_rig_launch", LAUNCH_FILE)
@@ -101,6 +107,13 @@ def test_the_launch_description_expands_to_namespaced_required_nodes(tmp_path):
             values.update(section["ros__parameters"])
     assert values["sim_time"] is True and values["rate"] == 500 and values["T_sl"] == 0.3
     assert values["wait_for_subscribers"].startswith("joint_states:2")
+    # a shipped config by name; a missing file ends the launch (not a plant on defaults)
+    from drill_sim.model.parameters import ParameterError
+    assert module.ConfigFile(LaunchConfiguration("c")).perform(
+        _with(context, c="torsional")).endswith("config/torsional.yaml")
+    with pytest.raises(ParameterError, match="'/nonexistent.yaml' does not exist"):
+        module.ConfigFile(LaunchConfiguration("c")).perform(
+            _with(context, c="/nonexistent.yaml"))
     exited = ProcessExited(returncode=2, action=nodes["plant"], name="plant-1", cmd=[],
                            cwd=None, env=None, pid=1)
     with pytest.raises(module.RequiredNodeFailed, match="plant-1 exited with code 2"):
