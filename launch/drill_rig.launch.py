@@ -23,7 +23,7 @@ is installed and by reading it otherwise; ``drill-rig up`` is the tested bring-u
 """
 
 from launch import LaunchDescription, Substitution
-from launch.actions import DeclareLaunchArgument, Shutdown
+from launch.actions import DeclareLaunchArgument, OpaqueFunction, Shutdown
 from launch.conditions import IfCondition
 from launch.substitutions import LaunchConfiguration, PythonExpression
 from launch.utilities import perform_substitutions
@@ -60,6 +60,13 @@ class ConfigFile(Substitution):
         return str(resolve_config(config))      # ParameterError naming it if missing
 
 
+def check_config(context):
+    """First action: the config exists, before any node starts (an error raised while a
+    node's parameters are expanded would leave the nodes started before it running)."""
+    ConfigFile(LaunchConfiguration("config")).perform(context)
+    return []
+
+
 def required(event, context):
     """on_exit of every node: the rig does not run without it. An exit with an error
     raises (launch then shuts everything down and returns 1), a clean exit shuts down."""
@@ -91,6 +98,7 @@ def generate_launch_description():
         DeclareLaunchArgument("real_time_factor", default_value="0.0",
                               description="simulated time: plant seconds per wall second "
                                           "(0 = as fast as the subscribers keep up)"),
+        OpaqueFunction(function=check_config),
         Node(package="drill_rig", executable="recorder", name="recorder",
              namespace=namespace, arguments=["--output", bag],
              parameters=[{"use_sim_time": sim_time}], remappings=RIG_REMAPS,

@@ -56,8 +56,14 @@ def test_the_launch_file_passes_parameters_namespaces_and_remaps_to_every_node()
     assert {"sim_time", "rate", "real_time_factor", "wait_for_subscribers"} <= overrides
     for executable in ("recorder", "filter"):
         assert "use_sim_time" in ast.unparse(nodes[executable]["parameters"])
+    # the nodes are built in generate_launch_description itself (`ros2 launch --print`
+    # shows them), not in an OpaqueFunction
+    (generate,) = [f for f in tree.body if isinstance(f, ast.FunctionDef)
+                   and f.name == "generate_launch_description"]
+    assert {ast.literal_eval(k["executable"]) for k in _node_calls(generate).values()} == set(
+        nodes)
     text = LAUNCH_FILE.read_text()
-    assert "--namespace" not in text and "OpaqueFunction" not in text
+    assert "--namespace" not in text
     assert "--config" not in text and "--sim-time" not in text
 
 
@@ -86,6 +92,13 @@ def test_the_launch_description_expands_to_namespaced_required_nodes(tmp_path):
     context.launch_configurations.update({
         "config": str(config), "sim_time": "true", "namespace": "rig2",
         "bag": str(tmp_path / "bag"), "rate": "500", "real_time_factor": "0.0"})
+    from launch.actions import DeclareLaunchArgument, OpaqueFunction
+
+    from drill_sim.model.parameters import ParameterError
+
+    actions = [e for e in description.entities if not isinstance(e, DeclareLaunchArgument)]
+    assert isinstance(actions[0], OpaqueFunction)      # the config check, before the nodes
+    assert actions[0].execute(context) == []
     nodes = {n.node_executable: n for n in description.entities if isinstance(n, Node)}
     assert set(nodes) == {"recorder", "filter", "plant"}
     for executable, node in nodes.items():
@@ -107,8 +120,10 @@ def test_the_launch_description_expands_to_namespaced_required_nodes(tmp_path):
             values.update(section["ros__parameters"])
     assert values["sim_time"] is True and values["rate"] == 500 and values["T_sl"] == 0.3
     assert values["wait_for_subscribers"].startswith("joint_states:2")
-    # a shipped config by name; a missing file ends the launch (not a plant on defaults)
-    from drill_sim.model.parameters import ParameterError
+    # a shipped config by name; a missing file ends the launch before any node starts
+    # (not a plant on its defaults)
+    with pytest.raises(ParameterError, match="does not exist"):
+        actions[0].execute(_with(LaunchContext(), config="/nonexistent.yaml"))
     assert module.ConfigFile(LaunchConfiguration("c")).perform(
         _with(context, c="torsional")).endswith("config/torsional.yaml")
     with pytest.raises(ParameterError, match="'/nonexistent.yaml' does not exist"):
