@@ -98,6 +98,14 @@ def generate_launch_description():
         DeclareLaunchArgument("real_time_factor", default_value="0.0",
                               description="simulated time: plant seconds per wall second "
                                           "(0 = as fast as the subscribers keep up)"),
+        # launch's own timeouts (ExecuteProcess reads these names), longer than its 5 s:
+        # after Ctrl-C the plant waits for its subscribers and the recorder writes what is
+        # queued and closes the bag, which on a loaded machine takes longer
+        DeclareLaunchArgument("sigterm_timeout", default_value="20",
+                              description="s after Ctrl-C before a node still running "
+                                          "gets SIGTERM"),
+        DeclareLaunchArgument("sigkill_timeout", default_value="10",
+                              description="s after SIGTERM before SIGKILL"),
         OpaqueFunction(function=check_config),
         Node(package="drill_rig", executable="recorder", name="recorder",
              namespace=namespace, arguments=["--output", bag],

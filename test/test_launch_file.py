@@ -63,7 +63,7 @@ def test_the_launch_file_passes_parameters_namespaces_and_remaps_to_every_node()
     assert {ast.literal_eval(k["executable"]) for k in _node_calls(generate).values()} == set(
         nodes)
     text = LAUNCH_FILE.read_text()
-    assert "--namespace" not in text
+    assert "--namespace" not in text and "\"sigterm_timeout\"" in text
     assert "--config" not in text and "--sim-time" not in text
 
 
