@@ -53,8 +53,9 @@ CHECKED = (itf.JOINT_STATES, itf.LATERAL_DISPLACEMENT, itf.BRAKE_FORCE, itf.TRUE
 
 def drive(ns: str, voltage: float, stop: threading.Event, context, clock: list) -> None:
     """Publish ``voltage`` on <ns>/motor_voltage every 50 ms (wall) until ``stop``, and
-    note (wall time, simulated time) of each /clock message (100 per simulated second)
-    in ``clock``: the plant's progress against the wall clock."""
+    note (wall time, simulated time) of each /clock message (at most clock_hz, 100, per
+    simulated and per wall second) in ``clock``: the plant's progress against the wall
+    clock."""
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.node import Node
     from rosgraph_msgs.msg import Clock

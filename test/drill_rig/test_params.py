@@ -293,3 +293,22 @@ def test_an_integer_is_accepted_for_a_double_parameter(ros_args):
         assert not bad.successful and "Wrong parameter type" in bad.reason
     finally:
         plant.destroy_node()
+
+
+def test_the_clock_rate_is_a_plant_parameter(ros_args):
+    """clock_hz (the most /clock messages per plant and per wall second) from the
+    command line (an integer literal) and at run time; 0 is refused."""
+    from rclpy.parameter import Parameter
+
+    from drill_rig.nodes.plant import PlantNode
+
+    ros_args("-p", "clock_hz:=20")
+    plant = PlantNode(load_parameters("torsional"), {"sim_time": True})
+    try:
+        assert plant.streams.clock_hz == 20.0
+        assert plant.set_parameters([Parameter("clock_hz", value=50.0)])[0].successful
+        assert plant.streams.clock_hz == 50.0
+        bad = plant.set_parameters([Parameter("clock_hz", value=0.0)])[0]
+        assert not bad.successful and plant.streams.clock_hz == 50.0
+    finally:
+        plant.destroy_node()
