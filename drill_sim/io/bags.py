@@ -182,6 +182,22 @@ def _add_channel_with_type_hash(storage) -> None:
     storage.add_connection = add_connection
 
 
+def _load_yaml(text: str):
+    """A metadata.yaml's content, with libyaml where PyYAML has it: a split rollover
+    reads one and writes one, and ruamel's pure-Python safe loader took ten times as
+    long (0.75 s against 0.04 s for a 5 kB file on a loaded 2-core machine)."""
+    import yaml
+
+    return yaml.load(text, Loader=getattr(yaml, "CSafeLoader", yaml.SafeLoader))
+
+
+def _dump_yaml(data, stream) -> None:
+    import yaml
+
+    yaml.dump(data, stream, Dumper=getattr(yaml, "CSafeDumper", yaml.SafeDumper),
+              default_flow_style=False, sort_keys=False, width=1000)
+
+
 def check_output_folder(path) -> Path:
     """A new bag folder ``path``: it must not exist and its parent must be writable.
 
@@ -311,8 +327,6 @@ class BagWriter:
         self._offsets: list[int] = []
 
     def _close_split(self) -> None:
-        from ruamel.yaml import YAML
-
         writer, self._writer = self._writer, None
         if writer is None:
             return
@@ -321,8 +335,7 @@ class BagWriter:
         writer.close()
         split_dir = writer.path
         mcap = split_dir / f"{split_dir.name}.mcap"
-        yaml = YAML(typ="safe")
-        info = yaml.load((split_dir / METADATA).read_text())["rosbag2_bagfile_information"]
+        info = _load_yaml((split_dir / METADATA).read_text())["rosbag2_bagfile_information"]
         mcap.replace(self.path / mcap.name)
         shutil.rmtree(split_dir)
         self.closed_splits.append(info)
@@ -332,8 +345,6 @@ class BagWriter:
 
     def _write_metadata(self) -> None:
         """metadata.yaml of the folder: the closed splits as one rosbag2 bag (version 9)."""
-        from ruamel.yaml import YAML
-
         splits = self.closed_splits
         topics: dict[str, dict] = {}
         for info in splits:
@@ -366,11 +377,9 @@ class BagWriter:
             "custom_data": None,
             "ros_distro": ROS_DISTRO,
         }}
-        yaml = YAML(typ="safe")
-        yaml.default_flow_style = False
         tmp = self.path / (METADATA + ".tmp")
         with tmp.open("w") as fh:
-            yaml.dump(meta, fh)
+            _dump_yaml(meta, fh)
         tmp.replace(self.path / METADATA)
 
     def write(self, topic: str, t_ns: int, data) -> None:
@@ -568,10 +577,8 @@ def _listed_files(path: Path) -> dict[Path, int] | None:
     meta = path / METADATA
     if not meta.is_file():
         return None
-    from ruamel.yaml import YAML
-
     try:
-        info = YAML(typ="safe").load(meta.read_text())["rosbag2_bagfile_information"]
+        info = _load_yaml(meta.read_text())["rosbag2_bagfile_information"]
         counts = {Path(f["path"]).name: int(f.get("message_count", -1))
                   for f in info.get("files") or []}
         return {path / Path(p).name: counts.get(Path(p).name, -1)
