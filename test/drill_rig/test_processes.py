@@ -176,3 +176,11 @@ def test_waiting_for_a_state_a_node_never_reports_names_the_node_and_what_it_sai
             proc.wait_status("ready", 1.0)
     finally:
         proc.stop()
+
+
+def test_a_namespaced_rig_gets_its_own_clock_and_diagnostics():
+    from drill_rig.processes import rig_remaps
+
+    assert rig_remaps("") == rig_remaps(None) == rig_remaps("/") == []
+    assert rig_remaps("/rig2") == rig_remaps("rig2") == [
+        "-r", "/clock:=/rig2/clock", "-r", "/diagnostics:=/rig2/diagnostics"]
