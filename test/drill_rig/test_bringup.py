@@ -190,10 +190,10 @@ def test_two_sim_time_rigs_in_two_namespaces_keep_their_own_time_and_bags(tmp_pa
                       interface.BRAKE_FORCE):
             logs, stamps, _ = times[f"/{ns}/{topic}"]
             assert logs == stamps, f"{ns} {topic}: log times differ from the stamps"
-        # the filter's output: logged at the plant time it was published, after its stamp
+        # the filter's output: logged at the plant time it was published, not before its
+        # stamp (how long after depends on how the filter was scheduled)
         logs, stamps, _ = times[f"/{ns}/{interface.JOINT_STATES_FILTERED}"]
-        lag = [a - b for a, b in zip(logs, stamps)]
-        assert min(lag) >= 0 and max(lag) < 1e9
+        assert min(a - b for a, b in zip(logs, stamps)) >= 0
         logs, stamps, names = times[f"/{ns}/diagnostics"]
         assert names == {f"/{ns}/plant"}
         assert max(abs(a - b) for a, b in zip(logs, stamps)) < 0.5e9
