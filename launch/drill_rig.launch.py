@@ -29,16 +29,15 @@ import os
 
 from ament_index_python.packages import get_package_share_directory
 from launch import LaunchDescription, Substitution
-from launch.actions import DeclareLaunchArgument, Shutdown
+from launch.actions import DeclareLaunchArgument, OpaqueFunction, Shutdown
 from launch.conditions import IfCondition
 from launch.substitutions import LaunchConfiguration, PythonExpression
 from launch.utilities import perform_substitutions
 from launch_ros.actions import Node
 
 from drill_rig.processes import subscriber_gate
+from drill_sim.model.parameters import resolve_config
 
-#: the shipped configs, by name (share/drill_rig/config/<name>.yaml)
-SHIPPED_CONFIGS = ("torsional", "full")
 #: what a rig's nodes see as /clock and /diagnostics: the rig's own, in its namespace
 RIG_REMAPS = [("/clock", "clock"), ("/diagnostics", "diagnostics")]
 #: the plant starts its simulated time once these have matched (drill-rig up's gate),
@@ -53,7 +52,8 @@ class RequiredNodeFailed(RuntimeError):
 
 class ConfigFile(Substitution):
     """The parameter file of the ``config`` argument: a shipped config by name, else the
-    path as given."""
+    path as given. A file that does not exist is an error that ends the launch (launch_ros
+    would only warn and start the plant with its defaults)."""
 
     def __init__(self, config):
         super().__init__()
@@ -64,10 +64,14 @@ class ConfigFile(Substitution):
 
     def perform(self, context) -> str:
         config = perform_substitutions(context, [self.config])
-        if config in SHIPPED_CONFIGS:
-            share = get_package_share_directory("drill_rig")
-            return os.path.join(share, "config", f"{config}.yaml")
-        return config
+        return str(resolve_config(config))      # ParameterError naming it if missing
+
+
+def check_config(context):
+    """First action: the config exists, before any node starts (an error raised while a
+    node's parameters are expanded would leave the nodes started before it running)."""
+    ConfigFile(LaunchConfiguration("config")).perform(context)
+    return []
 
 
 def required(event, context):
@@ -114,6 +118,15 @@ def generate_launch_description():
                                           "(pi_speed, soft_torque)"),
         DeclareLaunchArgument("lockstep", default_value="false",
                               description="simulated time, lock-step with the controller"),
+        # launch's own timeouts (ExecuteProcess reads these names), longer than its 5 s:
+        # after Ctrl-C the plant waits for its subscribers and the recorder writes what is
+        # queued and closes the bag, which on a loaded machine takes longer
+        DeclareLaunchArgument("sigterm_timeout", default_value="20",
+                              description="s after Ctrl-C before a node still running "
+                                          "gets SIGTERM"),
+        DeclareLaunchArgument("sigkill_timeout", default_value="10",
+                              description="s after SIGTERM before SIGKILL"),
+        OpaqueFunction(function=check_config),
         Node(package="drill_rig", executable="recorder", name="recorder",
              namespace=namespace, arguments=["--output", bag],
              parameters=[{"use_sim_time": simulated}], remappings=RIG_REMAPS,

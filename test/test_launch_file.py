@@ -60,9 +60,20 @@ def test_the_launch_file_passes_parameters_namespaces_and_remaps_to_every_node()
     controller = ast.unparse(nodes["controller"]["parameters"])
     assert "controllers.yaml" in controller and "'controller': controller" in controller
     assert "IfCondition(controlled)" == ast.unparse(nodes["controller"]["condition"])
+    # the nodes are built in generate_launch_description itself (`ros2 launch --print`
+    # shows them), not in an OpaqueFunction
+    (generate,) = [f for f in tree.body if isinstance(f, ast.FunctionDef)
+                   and f.name == "generate_launch_description"]
+    assert {ast.literal_eval(k["executable"]) for k in _node_calls(generate).values()} == set(
+        nodes)
     text = LAUNCH_FILE.read_text()
-    assert "--namespace" not in text and "OpaqueFunction" not in text
+    assert "--namespace" not in text and "\"sigterm_timeout\"" in text
     assert "--config" not in text and "--sim-time" not in text
+
+
+def _with(context, **configurations):
+    context.launch_configurations.update(configurations)
+    return context
 
 
 @pytest.mark.skipif(importlib.util.find_spec("launch_ros") is None,
@@ -72,6 +83,7 @@ def test_the_launch_description_expands_to_namespaced_required_nodes(tmp_path):
     as launch_ros expands them, and a failing node raises (ros2 launch exits 1)."""
     from launch import LaunchContext
     from launch.events.process import ProcessExited
+    from launch.substitutions import LaunchConfiguration
     from launch_ros.actions import Node
 
     spec = importlib.util.spec_from_file_location("drill_rig_launch", LAUNCH_FILE)
@@ -85,6 +97,13 @@ def test_the_launch_description_expands_to_namespaced_required_nodes(tmp_path):
         "config": str(config), "sim_time": "true", "namespace": "rig2",
         "bag": str(tmp_path / "bag"), "rate": "500", "real_time_factor": "0.0",
         "controller": "", "lockstep": "false"})
+    from launch.actions import DeclareLaunchArgument, OpaqueFunction
+
+    from drill_sim.model.parameters import ParameterError
+
+    actions = [e for e in description.entities if not isinstance(e, DeclareLaunchArgument)]
+    assert isinstance(actions[0], OpaqueFunction)      # the config check, before the nodes
+    assert actions[0].execute(context) == []
     nodes = {n.node_executable: n for n in description.entities if isinstance(n, Node)
              if n.condition is None or n.condition.evaluate(context)}
     assert set(nodes) == {"recorder", "filter", "plant"}    # no controller:=NAME given
@@ -107,6 +126,15 @@ def test_the_launch_description_expands_to_namespaced_required_nodes(tmp_path):
             values.update(section["ros__parameters"])
     assert values["sim_time"] is True and values["rate"] == 500 and values["T_sl"] == 0.3
     assert values["wait_for_subscribers"].startswith("joint_states:2")
+    # a shipped config by name; a missing file ends the launch before any node starts
+    # (not a plant on its defaults)
+    with pytest.raises(ParameterError, match="does not exist"):
+        actions[0].execute(_with(LaunchContext(), config="/nonexistent.yaml"))
+    assert module.ConfigFile(LaunchConfiguration("c")).perform(
+        _with(context, c="torsional")).endswith("config/torsional.yaml")
+    with pytest.raises(ParameterError, match="'/nonexistent.yaml' does not exist"):
+        module.ConfigFile(LaunchConfiguration("c")).perform(
+            _with(context, c="/nonexistent.yaml"))
     exited = ProcessExited(returncode=2, action=nodes["plant"], name="plant-1", cmd=[],
                            cwd=None, env=None, pid=1)
     with pytest.raises(module.RequiredNodeFailed, match="plant-1 exited with code 2"):
