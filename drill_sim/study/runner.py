@@ -21,7 +21,7 @@ import signal
 import threading
 import time
 from collections.abc import Callable
-from contextlib import contextmanager
+from contextlib import contextmanager, suppress
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -182,14 +182,32 @@ def _lost(point: Point, exc: BaseException) -> dict:
             "_seconds": float("nan")}
 
 
-def _run_dask(spec, base, todo, absorb, workers, scheduler, client, tag) -> None:
+#: Dask's TCP timeouts for a study: the default 30 s breaks the client's connection on a
+#: machine so loaded that the scheduler's thread waits that long for the CPU (seen here
+#: at a load average of 24 on 2 cores); a study's messages are few and small
+DASK_CONFIG = {"distributed.comm.timeouts.tcp": "300s",
+               "distributed.comm.timeouts.connect": "60s"}
+
+
+def _run_dask(*args) -> None:
+    import dask
+
+    with dask.config.set(DASK_CONFIG):
+        _run_dask_configured(*args)
+
+
+def _run_dask_configured(spec, base, todo, absorb, workers, scheduler, client, tag) -> None:
     from distributed import Client, as_completed
 
     cluster = own = None
     try:
         if client is None:
             if scheduler:
-                own = Client(scheduler, timeout="20s")
+                try:
+                    own = Client(scheduler, timeout="20s")
+                except OSError as exc:
+                    raise store.StoreError(f"--scheduler {scheduler}: cannot connect "
+                                           f"({' '.join(str(exc).split())})") from None
             else:
                 cluster = _local_cluster(workers or os.cpu_count() or 1)
                 own = Client(cluster)
@@ -201,15 +219,30 @@ def _run_dask(spec, base, todo, absorb, workers, scheduler, client, tag) -> None
         try:
             for batch in as_completed(futures, with_results=True,
                                       raise_errors=False).batches():
-                absorb([rec if isinstance(rec, dict) else _lost(futures[f], rec)
-                        for f, rec in batch])
+                rows = []
+                for f, rec in batch:
+                    if isinstance(rec, dict):
+                        rows.append(rec)
+                    elif f.status == "error":       # KilledWorker: the point's own fault
+                        rows.append(_lost(futures[f], rec))
+                    else:                            # cancelled: the connection is gone
+                        absorb(rows)
+                        raise OSError(f"{f.key} {f.status}: {rec}")
+                absorb(rows)
+        except OSError as exc:      # the scheduler connection broke (CommClosedError, ...)
+            raise store.StoreError(f"lost the Dask scheduler ({type(exc).__name__}: "
+                                   f"{' '.join(str(exc).split())}); the finished points "
+                                   "are saved: --resume computes the rest") from None
         finally:
-            client.cancel(list(futures))
+            with suppress(Exception):   # cancelling may fail on a broken connection
+                client.cancel(list(futures))
     finally:
-        if own is not None:
-            own.close()
-        if cluster is not None:
-            cluster.close()
+        # every finished point is written by now: a cluster that fails to shut down
+        # cleanly (a timeout on a loaded machine) must not fail the study
+        for closing in (own, cluster):
+            if closing is not None:
+                with suppress(Exception):
+                    closing.close()
 
 
 __all__ = ["Progress", "StudyRun", "run_study", "table_columns"]
