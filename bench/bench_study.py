@@ -94,31 +94,34 @@ def timed_run(text: str, workers: int) -> tuple[float, float, float, Path]:
     return start, wall, own, out
 
 
-def map_estimate(sample: int, grid: tuple[int, int], efficiency: float) -> None:
+def map_estimate(sample: int, grid: tuple[int, int], efficiency: float,
+                 overhead: float) -> None:
+    """Time ``sample`` points of the 5.15 spec here (wall and CPU seconds) and scale
+    them to the thesis grid; ``overhead``: the scheduler's worker seconds per point."""
     spec = load_spec(ROOT / "config" / "studies" / "fig5_15_region_map.yaml")
     points = study_points(spec)
     step = max(1, len(points) // sample)
     chosen = points[::step][:sample]
     base = spec.base.as_dict()
-    times = []
+    walls, cpus = [], []
     run_point(spec.task, base, chosen[0])        # imports, not timed
     for p in chosen:
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         rec = run_point(spec.task, base, p)
-        times.append(time.perf_counter() - t)
+        walls.append(time.perf_counter() - t)
+        cpus.append(time.process_time() - c)
         print(f"    point {p.id:4d} (added_mass {p.values['added_mass']:.1f} kg, "
-              f"u {p.values['u']:.2f} V): {times[-1]:.2f} s, {rec.get('class')}")
-    mean = statistics.mean(times)
+              f"u {p.values['u']:.2f} V): {walls[-1]:.2f} s wall, {cpus[-1]:.2f} s CPU, "
+              f"{rec.get('class')}")
     n = grid[0] * grid[1]
-    print(f"  mean {mean:.2f} s per point (median {statistics.median(times):.2f}, "
-          f"max {max(times):.2f})")
-    for cores in (2, 64):
-        eff = efficiency if cores == 2 else min(efficiency, 0.95)
-        hours = n * mean / (cores * eff) / 3600
-        print(f"  thesis grid {grid[0]} x {grid[1]} = {n} points on {cores} cores at "
-              f"{100 * eff:.0f} % efficiency: {hours:.2f} h ({60 * hours:.0f} min)")
-    print("  (64 cores: the 2-worker efficiency capped at 95 %; a cluster's scheduler "
-          "overhead per point, measured below, is small against the point times)")
+    print(f"  mean per point: {statistics.mean(walls):.2f} s wall on this loaded machine, "
+          f"{statistics.mean(cpus):.2f} s CPU (what an unloaded core takes)")
+    for what, t in (("CPU", statistics.mean(cpus)), ("wall", statistics.mean(walls))):
+        for cores in (2, 64):
+            hours = n * (t + overhead) / (cores * efficiency) / 3600
+            print(f"  thesis grid {grid[0]} x {grid[1]} = {n} points, {cores:2d} cores, "
+                  f"from the {what:4s} time + {1e3 * overhead:.0f} ms overhead per point at "
+                  f"{100 * efficiency:.0f} % efficiency: {hours:.2f} h ({60 * hours:.0f} min)")
 
 
 def main() -> int:
@@ -144,11 +147,13 @@ def main() -> int:
           f"tables identical: {same}")
     print(f"2. scheduler overhead: {args.trivial} trivial points on 2 workers")
     start, wall, own, _ = timed_run(trivial_spec(args.trivial), 2)
+    overhead = max(0.0, (2 * wall - own) / args.trivial)
     print(f"  {wall:.2f} s wall, {args.trivial / wall:.1f} points/s, points' own time "
-          f"{own:.3f} s: overhead {1e3 * (2 * wall - own) / args.trivial:.1f} ms per point")
+          f"{own:.3f} s: overhead {1e3 * overhead:.1f} ms per point (worker time lost to "
+          "the scheduler, the transfers and the client's Parquet writes)")
     print(f"3. figure 5.15 at the thesis's resolution, from {args.map_sample} measured "
           "points of config/studies/fig5_15_region_map.yaml")
-    map_estimate(args.map_sample, grid, eff)
+    map_estimate(args.map_sample, grid, eff, overhead)
     print(f"after: {uptime()}")
     return 0
 
