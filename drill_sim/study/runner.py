@@ -191,6 +191,8 @@ DASK_CONFIG = {"distributed.comm.timeouts.tcp": "300s",
 
 def _run_dask(*args) -> None:
     import dask
+    import distributed  # noqa: F401  (first: it adds its defaults to dask.config, which
+    #                    the set() below must restore, not drop, when it ends)
 
     with dask.config.set(DASK_CONFIG):
         _run_dask_configured(*args)

@@ -83,15 +83,16 @@ class Cluster:
                                       str(sched_file)], folder / "scheduler.log")
         self.address = _wait(lambda: sched_file.exists() and
                              json.loads(sched_file.read_text() or "{}").get("address"),
-                             60, "the scheduler file")
+                             300, "the scheduler file")
         self.workers = [self._start([str(DASK), "worker", self.address, "--nthreads", "1",
                                      "--no-nanny", "--host", "127.0.0.1", "--no-dashboard",
                                      "--name", f"w{i}"], folder / f"worker{i}.log")
                         for i in range(2)]
         from distributed import Client
 
-        with Client(self.address, timeout="30s") as c:
-            c.wait_for_workers(2, timeout=90)
+        # generous: on the shared 2-core machine a worker process took minutes to start
+        with Client(self.address, timeout="120s") as c:
+            c.wait_for_workers(2, timeout=600)
 
     def _start(self, cmd, log: Path) -> subprocess.Popen:
         p = subprocess.Popen(cmd, env=env(), stdout=subprocess.DEVNULL,
@@ -142,7 +143,7 @@ def test_a_worker_killed_mid_study_loses_no_point_and_repeats_none(serial, spec_
                                  "--output", str(out), "--scheduler", c.address, "--quiet"],
                                 env=env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                                 text=True)
-        _wait(lambda: any((out / "parts").glob("part-*.parquet")), 120,
+        _wait(lambda: any((out / "parts").glob("part-*.parquet")), 600,
               "the first finished points")
         os.kill(c.workers[0].pid, signal.SIGKILL)
         stdout, stderr = proc.communicate(timeout=300)
@@ -163,7 +164,7 @@ def test_ctrl_c_then_resume_gives_the_serial_table(serial, cluster, spec_file, t
     proc = subprocess.Popen([sys.executable, "-m", "drill_sim", "study", str(spec_file),
                              "--output", str(out), "--quiet", *how], env=env(),
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    _wait(lambda: any((out / "parts").glob("part-*.parquet")), 120,
+    _wait(lambda: any((out / "parts").glob("part-*.parquet")), 600,
           "the first finished points")
     proc.send_signal(signal.SIGINT)
     _, stderr = proc.communicate(timeout=120)
