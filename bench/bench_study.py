@@ -137,14 +137,19 @@ def main() -> int:
     res = {}
     for w in (1, 2):
         start, wall, own, out = timed_run(steady_spec(args.points), w)
-        res[w] = (wall, out)
+        res[w] = (wall, out, own / (w * wall))
         print(f"  {w} worker(s): {wall:.2f} s wall, {args.points / wall:.2f} points/s, "
-              f"points' own time {own:.2f} s (cluster start-up {start:.1f} s, not counted)")
+              f"points' own time {own:.2f} s, workers busy {100 * own / (w * wall):.0f} % "
+              f"of the wall time (cluster start-up {start:.1f} s, not counted)")
     t1, t2 = res[1][0], res[2][0]
     eff = t1 / (2 * t2)
+    busy = res[2][2] / res[1][2]
     same = store.load(res[1][1]).equals(store.load(res[2][1]))
     print(f"  speed-up {t1 / t2:.2f}, efficiency {100 * eff:.0f} % (target >= 80 %); "
           f"tables identical: {same}")
+    print(f"  busy fraction 2 workers / 1 worker: {100 * busy:.0f} % (what Dask loses; "
+          "the wall-time efficiency also carries the other users' load, which changes "
+          "between the two runs)")
     print(f"2. scheduler overhead: {args.trivial} trivial points on 2 workers")
     start, wall, own, _ = timed_run(trivial_spec(args.trivial), 2)
     overhead = max(0.0, (2 * wall - own) / args.trivial)

@@ -113,10 +113,10 @@ def _histograms(fig, table, info) -> None:
         x = x[np.isfinite(x)]
         ax.hist(x, bins=max(5, min(30, x.size // 3)), color="0.6", edgecolor="k", lw=0.5)
         lo, hi = np.percentile(x, [2.5, 97.5])
-        ax.axvline(x.mean(), color="k", lw=1.2, label=f"mean {x.mean():.4g}")
+        ax.axvline(x.mean(), color="k", lw=1.2, label=f"mean {x.mean():.7g}")
         for v in (lo, hi):
             ax.axvline(v, color="tab:red", ls="--", lw=1)
-        ax.set_title(f"{c}: 95 % in [{lo:.4g}, {hi:.4g}] (n = {x.size})", fontsize=9)
+        ax.set_title(f"{c}: 95 % in [{lo:.7g}, {hi:.7g}] (n = {x.size})", fontsize=9)
         ax.legend(fontsize=7)
 
 
