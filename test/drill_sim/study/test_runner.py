@@ -77,6 +77,13 @@ class Cluster:
 
     def __init__(self, folder: Path):
         self.procs: list[subprocess.Popen] = []
+        try:
+            self._start_all(folder)
+        except BaseException:   # a half-started cluster is killed too
+            self.close()
+            raise
+
+    def _start_all(self, folder: Path) -> None:
         sched_file = folder / "scheduler.json"
         self.scheduler = self._start([str(DASK), "scheduler", "--host", "127.0.0.1",
                                       "--port", "0", "--no-dashboard", "--scheduler-file",
