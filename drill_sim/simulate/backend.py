@@ -144,7 +144,7 @@ def kernel():
     elif _numba_version() is None:
         why = "numba is not installed"
     elif m == "auto" and not is_warm():
-        why = "the kernel's cache is not warm yet (compiling it in the background)"
+        why = "the kernel's cache is not warm yet; compiling it in the background"
         _start_background_warm()
     else:
         try:
