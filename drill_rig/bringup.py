@@ -127,10 +127,18 @@ def _error(text: str) -> int:
     return error_exit(f"up: {text}")
 
 
+def plant_parameter_names() -> tuple[str, ...]:
+    """The plant node's own parameters (rate, sim_time, ...), which a dump of it holds."""
+    from drill_rig.nodes.plant import PLANT_PARAMETERS
+
+    return tuple(row.name for row in PLANT_PARAMETERS)
+
+
 def main(argv=None) -> int:
     args, plant_ros_args = parse_node_args(parser(), argv)
     try:
-        load_parameters(args.config)
+        # a `ros2 param dump` of a plant is a config too: its node parameters are skipped
+        load_parameters(args.config, ignore=plant_parameter_names())
     except ParameterError as exc:
         return _error(str(exc))
     if args.rate is not None and not (args.rate > 0 and args.rate < float("inf")):

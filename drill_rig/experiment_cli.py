@@ -253,10 +253,11 @@ def resumed_rows(path, plans) -> list[StepResult]:
 
 
 def _load_config(args):
+    from drill_rig.bringup import plant_parameter_names
     from drill_sim.model.parameters import ParameterError, load_parameters
 
     try:
-        return args.config, load_parameters(args.config)
+        return args.config, load_parameters(args.config, ignore=plant_parameter_names())
     except (ParameterError, OSError) as exc:
         raise SweepError(f"--config {args.config!r}: {exc}") from None
 

@@ -10,6 +10,7 @@ import subprocess
 import sys
 import threading
 import time
+from pathlib import Path
 
 import pytest
 
@@ -248,3 +249,19 @@ def test_two_sim_time_rigs_in_two_namespaces_keep_their_own_time_and_bags(tmp_pa
         logs, stamps, names = times[f"/{ns}/diagnostics"]
         assert names == {f"/{ns}/plant"}
         assert max(abs(a - b) for a, b in zip(logs, stamps)) < 0.5e9
+
+
+def test_a_dump_of_the_plant_is_a_config_for_up_and_experiment(tmp_path):
+    """`ros2 param dump /plant` holds the plant's own parameters beside the rig's: the
+    bring-up's config check skips them, as the plant does."""
+    from drill_rig.bringup import plant_parameter_names
+    from drill_sim.model.parameters import ParameterError, load_parameters
+
+    dump = tmp_path / "tuned.yaml"
+    config = Path(__file__).resolve().parents[2] / "config" / "torsional.yaml"
+    dump.write_text(config.read_text()
+                    + "    rate: 500.0\n    lockstep: false\n    use_sim_time: false\n")
+    assert {"rate", "sim_time", "lockstep", "command_timeout"} <= set(plant_parameter_names())
+    assert load_parameters(dump, ignore=plant_parameter_names()).T_sl == 0.2781
+    with pytest.raises(ParameterError, match="unknown parameter 'rate'"):
+        load_parameters(dump)
