@@ -420,12 +420,13 @@ class ResultsCsv:
     progress. ``rows``: rows already in the file (a resumed run keeps them); a new file
     gets the header at once. OSError (from opening) if the path cannot be written."""
 
-    def __init__(self, path: str | Path, rows=()) -> None:
+    def __init__(self, path: str | Path, rows=(), quantity: str = "voltage") -> None:
         self.path = Path(path)
         self.rows = {r.step: r for r in rows}
+        self.quantity = quantity
         self.path.parent.mkdir(parents=True, exist_ok=True)
         if not self.rows:
-            write_results_csv(self.path, [])
+            write_results_csv(self.path, [], quantity)
 
     def add(self, rows) -> int:
         """Append the rows not written yet; how many were new."""
@@ -444,7 +445,7 @@ class ResultsCsv:
     def finish(self) -> list[StepResult]:
         """Rewrite the file with every row in step order; the rows."""
         rows = sorted(self.rows.values(), key=lambda r: r.step)
-        write_results_csv(self.path, rows)
+        write_results_csv(self.path, rows, self.quantity)
         return rows
 
 
