@@ -183,6 +183,10 @@ class RigPlant:
         self.params = params
         self.model = make_model(params)
         self.sim = Simulator(self.model, keep_dense=False)
+        # load the compiled kernel and its cached machine code now (about a second the
+        # first time in a process), not at the first tick, which a real-time plant would
+        # then have to drop as lag: one tick of a throwaway simulator at rest
+        Simulator(self.model, keep_dense=False).advance(1e-3, Voltage.make(0.0, 1.0))
         self.sensors = Sensors(SensorConfig.from_parameters(params))
         self.amplifier = Amplifier(params.voltage_limit, command_timeout)
         self.volt = Voltage.make(0.0, params.voltage_limit)   # what the simulator applies

@@ -92,6 +92,12 @@ def _check_bag(bag: Path, t_kill: float) -> None:
             times.append(t)
             h = reader.deserialize(data, conn.msgtype).header.stamp
             stamps.append(h.sec + 1e-9 * h.nanosec)
+        # real-time stamps are the node's ROS clock, epoch + plant time: the epoch from
+        # the plant's /diagnostics
+        diag = [c for c in reader.connections if c.topic.endswith("diagnostics")]
+        epochs = [int(kv.value) for conn, _, data in reader.messages(connections=diag)
+                  for status in reader.deserialize(data, conn.msgtype).status
+                  for kv in status.values if kv.key == "stamp_epoch_ns"]
     assert times, f"no joint_states in {bag}"
     n_mcap = 0
     for f in sorted(bag.glob("*.mcap")):
@@ -108,7 +114,8 @@ def _check_bag(bag: Path, t_kill: float) -> None:
     # holds the run from (about) its first sample. The gate sees the writer's side of the
     # match; on a loaded machine the reader's side may follow some tens of ms later (one
     # run lost the first 65 ms), against 1.06 s before the gate held in real time
-    assert stamps[0] <= START_SLACK_S, stamps[0]
+    assert epochs, f"no stamp_epoch_ns on /diagnostics in {bag}"
+    assert stamps[0] - epochs[0] * 1e-9 <= START_SLACK_S, (stamps[0], epochs[0])
 
 
 def _up(tmp_path, offset):
