@@ -193,6 +193,7 @@ def _bag_times(bag_dir):
     return out
 
 
+@pytest.mark.slow      # bench/slow_checks.sh: over 40 s
 def test_two_sim_time_rigs_in_two_namespaces_keep_their_own_time_and_bags(tmp_path):
     """`up --namespace rigN --sim-time --bag` twice, the second started when the first
     is seconds ahead: each rig runs on its own /rigN/clock, each bag holds only its rig's

@@ -62,6 +62,7 @@ def test_short_demo_classes_match_the_model(tmp_path, run_bounded):
                 assert rec.u[k] == ev["voltage"], (ns, ev, rec.t[k], rec.u[k])
 
 
+@pytest.mark.slow      # bench/slow_checks.sh: over 40 s
 def test_the_closed_loop_of_the_demo_suppresses_the_stick_slip_of_the_open_loop(tmp_path):
     """The open loop at the set-point's steady-rotation voltage sticks and slips; the
     controller node, lock-step with its plant, holds 5 rad/s +- 2 %; the plot is drawn."""

@@ -114,8 +114,12 @@ def _check_bag(bag: Path, t_kill: float) -> None:
     # holds the run from (about) its first sample. The gate sees the writer's side of the
     # match; on a loaded machine the reader's side may follow some tens of ms later (one
     # run lost the first 65 ms), against 1.06 s before the gate held in real time
+    # (the epoch moves when the plant re-anchors its clock, e.g. as the start gate opens:
+    # the first sample's plant time is its stamp less the epoch in force then, the latest
+    # one not after it)
     assert epochs, f"no stamp_epoch_ns on /diagnostics in {bag}"
-    assert stamps[0] - epochs[0] * 1e-9 <= START_SLACK_S, (stamps[0], epochs[0])
+    first = min(stamps[0] - e * 1e-9 for e in epochs if e * 1e-9 <= stamps[0])
+    assert first <= START_SLACK_S, (stamps[0], sorted(set(epochs)))
 
 
 def _up(tmp_path, offset):

@@ -229,7 +229,9 @@ def _lockstep_run(dom: int, law: str, n_ticks: int, controller_args=(), ros_args
     return rows
 
 
-@pytest.mark.parametrize("law", controller_names())
+@pytest.mark.parametrize("law", [pytest.param(name, marks=pytest.mark.slow)
+                                 if name == "pi_speed" else name
+                                 for name in controller_names()])   # pi_speed: 53 s
 def test_each_law_over_ros_in_lockstep_is_the_in_process_loop_and_suppresses_stick_slip(law):
     """From rest to 5 rad/s on the torsional rig: the lock-step samples equal the
     in-process closed loop bit for bit (angles and the voltage of every tick), and in
