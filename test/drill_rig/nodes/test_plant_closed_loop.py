@@ -219,7 +219,8 @@ def test_nan_or_out_of_range_joint_commands_are_rejected_naming_the_value_keepin
     with _plant(domain, "--lockstep") as plant, _controller(domain, answer) as ctl:
         box = _diagnostics(ctl)
         ctl.spin_until(lambda: len(ctl.sent) >= 20, WAIT, "20 answers")
-        counts = _counts_when(ctl, box, 20)
+        ctl.enabled = False          # past k = 300 the answers would leave the +-5 V range
+        counts = _counts_when(ctl, box, len(ctl.sent))
         plant.wait_for_output(r"joint_commands effort = nan V rejected", WAIT)
         plant.wait_for_output(r"joint_commands effort = 9\.0 V rejected: beyond the "
                               r"amplifier's range \+-5 V", WAIT)
