@@ -2,7 +2,7 @@
 samples on joint_commands (or motor_voltage), in the test process or as a subprocess.
 
 Not a test module. :class:`ControllerProbe` lives in its own rclpy Context on the given
-domain (like ros_harness.Probe); it keeps every sample it receives (stamp in ns, the two
+domain (a ros_harness.Probe); it keeps every sample it receives (stamp in ns, the two
 encoder angles, the applied voltage the plant reports in effort[0]) and every answer it
 sends. ``python controller_probe.py DOMAIN [--voltage V | --law NAME] [--sleep S]``
 runs one until it is killed (the killed-controller test).
@@ -16,11 +16,13 @@ import sys
 import time
 from collections.abc import Callable
 
+from ros_harness import Probe
+
 from drill_rig import interface
 from drill_rig.transport import cdr
 
 
-class ControllerProbe:
+class ControllerProbe(Probe):
     """Answers the samples k with k % ``every`` == 0 (k = round(t * rate)) with
     ``answer(t, theta_u, theta_l)`` (V) on ``topic`` (JOINT_COMMANDS stamped with the
     sample, or MOTOR_VOLTAGE; None: listen only); ``sleep`` wall s after each answer (a
@@ -31,18 +33,10 @@ class ControllerProbe:
                  rate: float = 1000.0, every: int = 1, sleep: float = 0.0,
                  topic: str | None = interface.JOINT_COMMANDS, name: str = "test_controller",
                  epoch_ns: int = 0):
-        import rclpy
-        from rclpy.context import Context
-        from rclpy.experimental import EventsExecutor
         from sensor_msgs.msg import JointState
         from std_msgs.msg import Float64
 
-        os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-        self.context = Context()
-        rclpy.init(context=self.context, domain_id=domain)
-        self.node = rclpy.create_node(name, context=self.context)
-        self.executor = EventsExecutor(context=self.context)
-        self.executor.add_node(self.node)
+        super().__init__(domain, name)
         self.answer, self.rate, self.every, self.sleep = answer, rate, every, sleep
         self.topic, self.epoch_ns = topic, epoch_ns
         self.samples: list[tuple[int, float, float, float]] = []   # stamp ns, angles, effort
@@ -89,26 +83,8 @@ class ControllerProbe:
         if self.sleep:
             time.sleep(self.sleep)
 
-    def spin_until(self, predicate: Callable[[], bool], timeout: float, what: str = "") -> None:
-        end = time.monotonic() + timeout
-        while not predicate():
-            if time.monotonic() > end:
-                raise AssertionError(f"timed out after {timeout:g} s waiting for "
-                                     f"{what or predicate} ({len(self.samples)} samples, "
-                                     f"{len(self.sent)} answers)")
-            self.executor.spin_once(timeout_sec=0.01)
-
-    def spin_for(self, seconds: float) -> None:
-        end = time.monotonic() + seconds
-        while time.monotonic() < end:
-            self.executor.spin_once(timeout_sec=0.01)
-
-    def close(self) -> None:
-        import rclpy
-
-        self.executor.shutdown()
-        self.node.destroy_node()
-        rclpy.shutdown(context=self.context)
+    def _progress(self) -> str:
+        return f" ({len(self.samples)} samples, {len(self.sent)} answers)"
 
 
 def main(argv=None) -> int:

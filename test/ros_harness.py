@@ -139,8 +139,12 @@ class Probe:
         while not predicate():
             if time.monotonic() > end:
                 raise AssertionError(f"timed out after {timeout:g} s waiting for "
-                                     f"{what or predicate}")
+                                     f"{what or predicate}{self._progress()}")
             self._spin_once()
+
+    def _progress(self) -> str:
+        """What a timed-out wait adds to its message (a subclass's counts)."""
+        return ""
 
     def call(self, srv_type, name: str, request, timeout: float = 20.0):
         client = self.node.create_client(srv_type, name)

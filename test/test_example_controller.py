@@ -79,12 +79,7 @@ def test_the_example_controller_answers_every_sample_with_its_stamp():
         assert max(want) == 5.0      # saturated at the limit
     finally:
         probe.close()
-        proc.send_signal(2)
-        try:
-            proc.wait(10)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait(5)
+        _interrupt(proc)
     assert proc.returncode == 0, proc.stdout.read()
 
 
@@ -121,12 +116,7 @@ def test_the_example_drives_the_plant_in_lockstep_every_answer_at_the_next_tick(
                 for a in probe.msgs(interface.JOINT_COMMANDS)}
     finally:
         probe.close()
-        proc.send_signal(2)
-        try:
-            proc.wait(10)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait(5)
+        _interrupt(proc)
     stamps = list(zip(rows["sec"].tolist(), rows["nanosec"].tolist()))
     assert all(s in sent for s in stamps[:n])                  # every sample answered
     applied = rows["effort"][1:, 0]                            # the voltage of tick k+1
@@ -134,3 +124,13 @@ def test_the_example_drives_the_plant_in_lockstep_every_answer_at_the_next_tick(
     want = np.clip([sent[s] for s in stamps[:n]], -limit, limit)
     assert np.array_equal(applied, want)
     assert applied.max() == 5.0                                # it starts saturated
+
+
+def _interrupt(proc: subprocess.Popen) -> None:
+    """Ctrl-C to the example, as a user stops it; killed if it is still there after 10 s."""
+    proc.send_signal(2)
+    try:
+        proc.wait(10)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.wait(5)

@@ -62,30 +62,24 @@ class RawReader:
     def take(self, limit: int = 10_000) -> list[tuple[int, int, bytes]]:
         """Up to ``limit`` queued messages as (source_ns, received_ns, cdr_bytes), oldest
         first."""
-        out: list[tuple[int, int, bytes]] = []
-        append = out.append
-        take, cls = self.handle.take_message, self.msg_class
-        for _ in range(limit):
-            got = take(cls, True)
-            if got is None:
-                break
-            info = got[1]
-            append((info["source_timestamp"], info["received_timestamp"], got[0]))
-        return out
+        return self._take(limit, lambda info: info["source_timestamp"])
 
     def take_from(self, limit: int = 10_000) -> list[tuple[bytes, int, bytes]]:
         """Up to ``limit`` queued messages as (publisher, received_ns, cdr_bytes), oldest
         first: ``publisher`` is the writer's GID (bytes), which tells one publisher of the
         topic from another (the plant's lock-step registers controllers by it)."""
-        out: list[tuple[bytes, int, bytes]] = []
+        return self._take(limit, _publisher)
+
+    def _take(self, limit: int, first) -> list[tuple]:
+        """Up to ``limit`` queued messages as (first(info), received_ns, cdr_bytes)."""
+        out = []
         take, cls = self.handle.take_message, self.msg_class
         for _ in range(limit):
             got = take(cls, True)
             if got is None:
                 break
             info = got[1]
-            gid = info.get("publisher_gid") or {}
-            out.append((bytes(gid.get("data", b"")), info["received_timestamp"], got[0]))
+            out.append((first(info), info["received_timestamp"], got[0]))
         return out
 
     def take_latest(self) -> bytes | None:
@@ -98,3 +92,8 @@ class RawReader:
         if self.handle is not None:
             self.handle.destroy_when_not_in_use()
             self.handle = None
+
+
+def _publisher(info: dict) -> bytes:
+    """The writer's GID of a taken message's info."""
+    return bytes((info.get("publisher_gid") or {}).get("data", b""))

@@ -16,6 +16,7 @@ from drill_sim.cli.common import (
     load_config,
     make_law,
     parse_float,
+    parse_whole,
 )
 from drill_sim.control.laws import controller_names
 from drill_sim.model.parameters import parameters_from_mapping
@@ -69,16 +70,6 @@ def add_parser(sub) -> None:
     bif.set_defaults(run=run)
 
 
-def _count(text: str, what: str) -> int:
-    try:
-        n = int(text)
-    except (TypeError, ValueError):
-        raise CliError(f"{what} {text!r}: need a whole number >= 2") from None
-    if n < 2:
-        raise CliError(f"{what} {text!r}: need a whole number >= 2")
-    return n
-
-
 def run_controller(args: argparse.Namespace) -> int:
     """``bifurcation --controller``: the closed loop's equilibria along a tunable, their
     stability and Hopf points, the runs from rest, optionally the two-parameter map."""
@@ -101,7 +92,7 @@ def run_controller(args: argparse.Namespace) -> int:
     if args.range is None or len(args.range) != 2:
         raise CliError("--range needs two numbers A B")
     a, b = (parse_float(v, "--range") for v in args.range)
-    n = _count(args.points, "--points")
+    n = parse_whole(args.points, "--points", 2)
     duration = parse_float(args.simulate, "--simulate")
     if duration != 0 and duration <= ASSESS_WINDOW:
         raise CliError(f"--simulate {args.simulate!r} s: must be 0 or longer than the "
@@ -127,7 +118,7 @@ def run_controller(args: argparse.Namespace) -> int:
         for v in (m_lo, m_hi):
             law.set(**{name: v})
         law.set(**keep)
-        y = np.linspace(m_lo, m_hi, _count(args.map_points, "--map-points"))
+        y = np.linspace(m_lo, m_hi, parse_whole(args.map_points, "--map-points", 2))
         result = loop_map(params, law, parameter, values, name, y, duration or None,
                           progress=progress)
         counts = {c: int((result.classes == c).sum()) for c in set(result.classes.ravel())}

@@ -45,6 +45,17 @@ def parse_positive(text: str, what: str, unit: str = "") -> float:
     return value
 
 
+def parse_whole(text: str, what: str, minimum: int = 0) -> int:
+    """``text`` as an integer >= ``minimum``; CliError naming the option ``what``."""
+    try:
+        n = int(text)
+    except (TypeError, ValueError):
+        raise CliError(f"{what} {text!r}: need a whole number >= {minimum}") from None
+    if n < minimum:
+        raise CliError(f"{what} {text!r}: need a whole number >= {minimum}")
+    return n
+
+
 def parse_pair(text: str, what: str) -> tuple[float, float]:
     """``T:VALUE`` as two floats (the perturbation options of ``simulate``)."""
     parts = text.split(":")

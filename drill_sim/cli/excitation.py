@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from drill_sim.cli.common import CliError, check_folder, parse_positive
+from drill_sim.cli.common import check_folder, parse_positive, parse_whole
 from drill_sim.identification.excitation import (
     KINDS,
     PE_ORDER,
@@ -26,19 +26,9 @@ def add_parser(sub) -> None:
     exc.set_defaults(run=run)
 
 
-def _seed(text: str) -> int:
-    try:
-        seed = int(text)
-    except ValueError:
-        raise CliError(f"--seed {text!r} is not an integer") from None
-    if seed < 0:
-        raise CliError(f"--seed {text!r} must be >= 0")
-    return seed
-
-
 def run(args: argparse.Namespace) -> int:
     duration = parse_positive(args.duration, "--duration", "s")
-    seed = _seed(args.seed)
+    seed = parse_whole(args.seed, "--seed")
     amplitude = parse_positive(args.amplitude or "5", "--amplitude", "V")
     check_folder(args.output, "--output")
     out = Path(args.output)

@@ -8,7 +8,7 @@ import sys
 import time
 from pathlib import Path
 
-from drill_sim.cli.common import CliError
+from drill_sim.cli.common import CliError, parse_whole
 
 
 def add_parser(sub) -> None:
@@ -72,23 +72,11 @@ class ProgressBar:
             print(file=self.stream)
 
 
-def _workers(text: str | None) -> int | None:
-    if text is None:
-        return None
-    try:
-        n = int(text)
-    except ValueError:
-        raise CliError(f"--workers {text!r}: need a whole number >= 0") from None
-    if n < 0:
-        raise CliError(f"--workers {text!r}: need a whole number >= 0")
-    return n
-
-
 def run(args: argparse.Namespace) -> int:
     from drill_sim.study.runner import run_study
     from drill_sim.study.spec import load_spec
 
-    workers = _workers(args.workers)
+    workers = None if args.workers is None else parse_whole(args.workers, "--workers")
     if args.scheduler and workers is not None:
         raise CliError("--workers and --scheduler: the scheduler's cluster has its workers")
     if args.scheduler and not args.scheduler.startswith(("tcp://", "tls://", "inproc://")):

@@ -22,16 +22,13 @@ import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import yaml
-
 from drill_sim.control.laws import ControlLaw, controller_class, controller_names
 from drill_sim.model.inputs import InputError
 from drill_sim.model.parameters import (
     ParameterError,
-    _Loader,
     _ros_parameters,
-    _yaml_problem,
     config_dir,
+    load_yaml_file,
 )
 
 #: default control period, s (every sample of the 1 kHz plant)
@@ -123,14 +120,7 @@ def load_controller_config(path: str | Path | None = None) -> ControllerConfig:
     docstring. ParameterError (one line) for any problem."""
     p = resolve_controllers(path)
     source = str(p)
-    try:
-        text = p.read_text()
-    except OSError as exc:
-        raise ParameterError(f"{source}: cannot read ({exc.strerror})") from None
-    try:
-        doc = yaml.load(text, Loader=_Loader)
-    except yaml.YAMLError as exc:
-        raise ParameterError(f"{source}: malformed YAML{_yaml_problem(exc)}") from None
+    doc = load_yaml_file(p)
     return controller_config_from_mapping(dict(_ros_parameters(doc, source)), source)
 
 

@@ -94,6 +94,27 @@ def _channel(buf, out: Salvage) -> None:
     out.channels[cid] = (topic, sid, enc)
 
 
+def _record_at(data: bytes, o: int):
+    """(opcode, body, end) of the record at offset ``o`` when its header is plausible (a
+    known opcode, a length inside ``data``), else (None, None, o)."""
+    if o + 9 > len(data):
+        return None, None, o
+    op, length = _U8Q.unpack_from(data, o)
+    end = o + 9 + length
+    if op not in _KNOWN_OPS or end > len(data):
+        return None, None, o
+    return op, memoryview(data)[o + 9:end], end
+
+
+def _definition(op: int, body, out: Salvage) -> None:
+    """A schema or channel record into ``out``; other records (indexes, statistics,
+    attachments ...) carry nothing to salvage."""
+    if op == OP_SCHEMA:
+        _schema(body, out)
+    elif op == OP_CHANNEL:
+        _channel(body, out)
+
+
 def _inner(data: bytes, out: Salvage, t_range: tuple[int, int] | None, strict: bool
            ) -> list[Skipped]:
     """The records of a chunk's uncompressed data into ``out``. ``strict``: stop at the
@@ -104,26 +125,21 @@ def _inner(data: bytes, out: Salvage, t_range: tuple[int, int] | None, strict: b
     bad_from = None
     while o < n:
         ok = False
-        if o + 9 <= n:
-            op, length = _U8Q.unpack_from(data, o)
-            end = o + 9 + length
-            if op in _KNOWN_OPS and end <= n:
-                body = memoryview(data)[o + 9:end]
-                try:
-                    if op == OP_MESSAGE:
-                        cid, _, log, pub = _MESSAGE_HEAD.unpack_from(body, 0)
-                        if not strict and (cid not in out.channels or not (
-                                t_range[0] <= log <= t_range[1] if t_range is not None
-                                else log == pub)):
-                            raise ValueError("implausible message")
-                        out.messages.append((log, cid, bytes(body[22:])))
-                    elif op == OP_SCHEMA:
-                        _schema(body, out)
-                    elif op == OP_CHANNEL:
-                        _channel(body, out)
-                    ok = True
-                except (struct.error, ValueError, UnicodeDecodeError):
-                    ok = False
+        op, body, end = _record_at(data, o)
+        if op is not None:
+            try:
+                if op == OP_MESSAGE:
+                    cid, _, log, pub = _MESSAGE_HEAD.unpack_from(body, 0)
+                    if not strict and (cid not in out.channels or not (
+                            t_range[0] <= log <= t_range[1] if t_range is not None
+                            else log == pub)):
+                        raise ValueError("implausible message")
+                    out.messages.append((log, cid, bytes(body[22:])))
+                else:
+                    _definition(op, body, out)
+                ok = True
+            except (struct.error, ValueError, UnicodeDecodeError):
+                ok = False
         if ok:
             if bad_from is not None:
                 skipped.append(Skipped(bad_from, o, "damaged records inside a chunk"))
@@ -210,36 +226,29 @@ def salvage(path) -> Salvage:
     bad_from = None
     while o < n:
         ok = False
-        end = o
-        if o + 9 <= n:
-            op, length = _U8Q.unpack_from(data, o)
-            end = o + 9 + length
-            if op in _KNOWN_OPS and end <= n:
-                body = memoryview(data)[o + 9:end]
-                try:
-                    if op == OP_CHUNK:
-                        try:
-                            _, _, inner = _chunk(body, out)
-                        except (struct.error, ValueError, UnicodeDecodeError) as exc:
-                            # a damaged chunk header: its records, if stored uncompressed,
-                            # are still there; keep the messages that check out
-                            n_before = len(out.messages)
-                            _inner(bytes(body), out, None, strict=False)
-                            inner = [Skipped(0, len(body), f"damaged chunk ({exc}); "
-                                             f"{len(out.messages) - n_before} messages "
-                                             "kept from its records")]
-                        for s in inner:
-                            out.skipped.append(Skipped(o, end, f"in the chunk at {o}: "
-                                                               f"{s.why}"))
-                    elif op == OP_SCHEMA:
-                        _schema(body, out)
-                    elif op == OP_CHANNEL:
-                        _channel(body, out)
-                    elif op == OP_FOOTER:
-                        out.complete = True
-                    ok = True
-                except (struct.error, ValueError, UnicodeDecodeError):
-                    ok = False
+        op, body, end = _record_at(data, o)
+        if op is not None:
+            try:
+                if op == OP_CHUNK:
+                    try:
+                        _, _, inner = _chunk(body, out)
+                    except (struct.error, ValueError, UnicodeDecodeError) as exc:
+                        # a damaged chunk header: its records, if stored uncompressed,
+                        # are still there; keep the messages that check out
+                        n_before = len(out.messages)
+                        _inner(bytes(body), out, None, strict=False)
+                        inner = [Skipped(0, len(body), f"damaged chunk ({exc}); "
+                                         f"{len(out.messages) - n_before} messages "
+                                         "kept from its records")]
+                    for s in inner:
+                        out.skipped.append(Skipped(o, end, f"in the chunk at {o}: {s.why}"))
+                elif op == OP_FOOTER:
+                    out.complete = True
+                else:
+                    _definition(op, body, out)
+                ok = True
+            except (struct.error, ValueError, UnicodeDecodeError):
+                ok = False
         if ok:
             if bad_from is not None:
                 _skip(data, bad_from, o, out)

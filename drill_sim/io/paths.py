@@ -51,16 +51,22 @@ def _parent(path: Path, what: str) -> Path:
     return parent
 
 
+def _storage(path, what: str) -> Path:
+    """``path`` as a Path; OutputPathError if it lies in /proc or /sys (not storage)."""
+    path = Path(path)
+    if _pseudo(path):
+        raise OutputPathError(f"{what} {str(path)!r}: {str(path.resolve())!r} is in a "
+                              "kernel pseudo file system (/proc, /sys), not storage")
+    return path
+
+
 def check_output_file(path, what: str = "--output") -> Path:
     """``path`` as a Path if a file can be written there (created and removed again if
     new; a device is written one newline, e.g. /dev/full fails here); OutputPathError
     naming ``what``, the path and the reason otherwise."""
     if path is None or str(path) == "":
         raise OutputPathError(f"{what} {str(path or '')!r}: an empty file name")
-    path = Path(path)
-    if _pseudo(path):
-        raise OutputPathError(f"{what} {str(path)!r}: {str(path.resolve())!r} is in a "
-                              "kernel pseudo file system (/proc, /sys), not storage")
+    path = _storage(path, what)
     if path.is_dir():
         raise OutputPathError(f"{what} {str(path)!r}: is a folder, expected a file name")
     _parent(path, what)
@@ -93,10 +99,7 @@ def check_output_dir(path, what: str = "--bag", new: bool = True) -> Path:
     else an existing folder must be writable); OutputPathError naming ``what``."""
     if path is None or str(path) == "":
         raise OutputPathError(f"{what} {str(path or '')!r}: an empty folder name")
-    path = Path(path)
-    if _pseudo(path):
-        raise OutputPathError(f"{what} {str(path)!r}: {str(path.resolve())!r} is in a "
-                              "kernel pseudo file system (/proc, /sys), not storage")
+    path = _storage(path, what)
     if new and (path.exists() or path.is_symlink()):
         raise OutputPathError(f"{what} {str(path)!r} exists already; refusing to "
                               "overwrite it (choose a new name)")

@@ -519,19 +519,7 @@ def load_parameters(path: str | Path, overrides: Mapping[str, Any] | None = None
     """
     path = resolve_config(path)
     source = str(path)
-    try:
-        raw = path.read_bytes()
-    except OSError as exc:
-        raise ParameterError(f"{source}: cannot read ({exc.strerror})") from None
-    try:
-        text = raw.decode("utf-8")
-    except UnicodeDecodeError as exc:
-        raise ParameterError(f"{source}: not UTF-8 text (byte 0x{raw[exc.start]:02x} at "
-                             f"{exc.start}); expected a YAML file") from None
-    try:
-        doc = yaml.load(text, Loader=_Loader)
-    except yaml.YAMLError as exc:
-        raise ParameterError(f"{source}: malformed YAML{_yaml_problem(exc)}") from None
+    doc = load_yaml_file(path)
     skip = set(ROS_NODE_KEYS) | set(ignore)
     values = {k: v for k, v in _ros_parameters(doc, source).items() if k not in skip}
     params = parameters_from_mapping(values, source=source, require=True)
@@ -540,6 +528,32 @@ def load_parameters(path: str | Path, overrides: Mapping[str, Any] | None = None
         merged.update(overrides)
         params = parameters_from_mapping(merged, source=f"{source} with --set")
     return params
+
+
+def read_text_file(path: str | Path) -> str:
+    """The UTF-8 text of a configuration file; ParameterError naming the file and why
+    (unreadable, a folder, not UTF-8: a binary file given by mistake)."""
+    source = str(path)
+    try:
+        raw = Path(path).read_bytes()
+    except OSError as exc:
+        raise ParameterError(f"{source}: cannot read ({exc.strerror})") from None
+    try:
+        return raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ParameterError(f"{source}: not UTF-8 text (byte 0x{raw[exc.start]:02x} at "
+                             f"{exc.start}); expected a YAML file") from None
+
+
+def load_yaml_file(path: str | Path):
+    """The YAML document of a configuration file, read as every config of the suite is
+    (duplicate keys refused, ROS 2's number forms); ParameterError, one line naming
+    the file, for a file that cannot be read or parsed."""
+    text = read_text_file(path)
+    try:
+        return yaml.load(text, Loader=_Loader)
+    except yaml.YAMLError as exc:
+        raise ParameterError(f"{path}: malformed YAML{_yaml_problem(exc)}") from None
 
 
 def to_yaml(params: RigParameters, node: str = "/**") -> str:
@@ -554,5 +568,6 @@ def to_yaml(params: RigParameters, node: str = "/**") -> str:
 
 
 __all__ = ["RigParameters", "ParameterError", "load_parameters", "parameters_from_mapping",
-           "parse_override", "to_yaml", "resolve_config", "config_dir", "PARAMETER_NAMES",
+           "parse_override", "to_yaml", "resolve_config", "config_dir", "read_text_file",
+           "load_yaml_file", "PARAMETER_NAMES",
            "PARAMETERS", "ParameterInfo", "REQUIRED", "MODELS", "PLAUSIBLE_WHY", "ROS_NODE_KEYS"]

@@ -214,7 +214,7 @@ def _step_records(steps) -> list[tuple]:
     """(t0, h, y0, K, segment) of every step kept: K is None for a closed-form or
     resting step (no Runge-Kutta stages), DENSE for a Runge-Kutta step."""
     t0, h, y0, Q, seg = steps.arrays()
-    analytic = steps._analytic
+    analytic = steps.closed_form()
     resting = ~Q.reshape(Q.shape[0], -1).any(axis=1)
     return [(float(t0[j]), float(h[j]), y0[j],
              None if (j in analytic or resting[j]) else DENSE, int(seg[j]))

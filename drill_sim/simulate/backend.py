@@ -33,7 +33,7 @@ from pathlib import Path
 MODE_VARIABLE = "DRILL_SIM_KERNEL"
 MODES = ("auto", "on", "off")
 _SOURCES = ("model/equations.py", "simulate/kernel.py", "simulate/rk.py",
-            "simulate/dop853_coefficients.py")
+            "simulate/dop853_coefficients.py", "simulate/roots.py")
 _WARM_MARKER = "warm"
 _WARMING = "warming"
 

@@ -36,7 +36,7 @@ import numpy as np
 
 from drill_sim.model import equations as _eq
 from drill_sim.simulate import dop853_coefficients as _d8
-from drill_sim.simulate import rk
+from drill_sim.simulate import rk, roots
 
 njit = numba.njit(cache=True, nogil=True)
 
@@ -81,7 +81,8 @@ END, EVENT, AHEAD, FULL, REST, UNDERFLOW = range(6)
 # event checks per contact
 NO_CHECK, SPEED, STICK = 0, 1, 2
 _G_SPEED, _G_SLOPE, _G_STICK = 0, 1, 2
-_EPS = 2.220446049250313e-16
+_brent_step = njit(roots.brent_step)
+_clip_step = njit(rk.clip_step)
 
 
 # ------------------------------------------------------------------ model
@@ -328,7 +329,9 @@ def _g(code, t, ctx):
 
 @njit
 def brent(code, ctx, a, b, xtol, fa, fb, maxiter=200):
-    """Brent's root of _g(code) in [a, b] (roots.brent_root); f(a), f(b) of opposite sign."""
+    """Brent's root of _g(code) in [a, b] (roots.brent_root); f(a), f(b) of opposite sign.
+    (Not generic over the event function: a compiled function passed as an argument
+    makes numba refuse to cache its callers, see _brent_stick.)"""
     if fa == 0.0:
         return a
     if fb == 0.0:
@@ -336,36 +339,9 @@ def brent(code, ctx, a, b, xtol, fa, fb, maxiter=200):
     c, fc = a, fa
     d = e = b - a
     for _ in range(maxiter):
-        if (fb > 0) == (fc > 0):
-            c, fc = a, fa
-            d = e = b - a
-        if abs(fc) < abs(fb):
-            a, b, c = b, c, b
-            fa, fb, fc = fb, fc, fb
-        tol = 2.0 * _EPS * abs(b) + 0.5 * xtol
-        m = 0.5 * (c - b)
-        if abs(m) <= tol or fb == 0.0:
+        done, a, b, c, fa, fb, fc, d, e = _brent_step(a, b, c, fa, fb, fc, d, e, xtol)
+        if done:
             return b
-        if abs(e) >= tol and abs(fa) > abs(fb):
-            s = fb / fa
-            if a == c:
-                p, q = 2.0 * m * s, 1.0 - s
-            else:
-                q, r = fa / fc, fb / fc
-                p = s * (2.0 * m * q * (q - r) - (b - a) * (r - 1.0))
-                q = (q - 1.0) * (r - 1.0) * (s - 1.0)
-            if p > 0:
-                q = -q
-            else:
-                p = -p
-            if 2.0 * p < min(3.0 * m * q - abs(tol * q), abs(e * q)):
-                e, d = d, p / q
-            else:
-                d = e = m
-        else:
-            d = e = m
-        a, fa = b, fb
-        b += d if abs(d) > tol else math.copysign(tol, m)
         fb = _g(code, b, ctx)
     return b
 
@@ -526,11 +502,7 @@ def phase(meth, mid, P, lid, L, s_u, s_l, fixed, chk, sgn, spd, lo, hi, ts, us,
         remaining = t_end - t
         if remaining <= 0:
             break
-        if h > max_step:
-            h = max_step
-        last = h >= remaining * (1 - 1e-12)
-        if last and not lookahead:
-            h = remaining
+        h, last = _clip_step(h, remaining, max_step, lookahead)
         for i in range(n):
             K[0, i] = f[i]
         err = _step(meth, mid, P, lid, L, s_u, s_l, fixed, ts, us, t, y, h, rtol, atol, K,
@@ -651,7 +623,7 @@ def _g_stick(code, tau, ctx):
 
 @njit
 def _brent_stick(code, ctx, a, b, xtol, fa, fb, maxiter=200):
-    """brent() on _g_stick."""
+    """brent() on _g_stick(code)."""
     if fa == 0.0:
         return a
     if fb == 0.0:
@@ -659,36 +631,9 @@ def _brent_stick(code, ctx, a, b, xtol, fa, fb, maxiter=200):
     c, fc = a, fa
     d = e = b - a
     for _ in range(maxiter):
-        if (fb > 0) == (fc > 0):
-            c, fc = a, fa
-            d = e = b - a
-        if abs(fc) < abs(fb):
-            a, b, c = b, c, b
-            fa, fb, fc = fb, fc, fb
-        tol = 2.0 * _EPS * abs(b) + 0.5 * xtol
-        m = 0.5 * (c - b)
-        if abs(m) <= tol or fb == 0.0:
+        done, a, b, c, fa, fb, fc, d, e = _brent_step(a, b, c, fa, fb, fc, d, e, xtol)
+        if done:
             return b
-        if abs(e) >= tol and abs(fa) > abs(fb):
-            s = fb / fa
-            if a == c:
-                p, q = 2.0 * m * s, 1.0 - s
-            else:
-                q, r = fa / fc, fb / fc
-                p = s * (2.0 * m * q * (q - r) - (b - a) * (r - 1.0))
-                q = (q - 1.0) * (r - 1.0) * (s - 1.0)
-            if p > 0:
-                q = -q
-            else:
-                p = -p
-            if 2.0 * p < min(3.0 * m * q - abs(tol * q), abs(e * q)):
-                e, d = d, p / q
-            else:
-                d = e = m
-        else:
-            d = e = m
-        a, fa = b, fb
-        b += d if abs(d) > tol else math.copysign(tol, m)
         fb = _g_stick(code, b, ctx)
     return b
 

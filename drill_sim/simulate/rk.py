@@ -186,6 +186,20 @@ def hermite(y0, f0, y1, f1, h, s: float) -> list[float]:
             for a, b, c, d in zip(y0, f0, y1, f1)]
 
 
+def clip_step(h: float, remaining: float, max_step: float, lookahead: bool):
+    """(h, lands) for the next step with ``remaining`` seconds left in the phase: h at most
+    max_step; ``lands`` when the step reaches the end (within 1e-12 relative), and then
+    h is cut to end there exactly unless a streaming caller looks ahead (it keeps the
+    whole step and stops on the interpolant). Plain arithmetic: the compiled kernel
+    compiles this same function."""
+    if h > max_step:
+        h = max_step
+    lands = h >= remaining * (1 - 1e-12)
+    if lands and not lookahead:
+        h = remaining
+    return h, lands
+
+
 def initial_step(fun, t, y, f, rtol, atol, max_step, error_order: int):
     """Starting step size (Hairer, Norsett & Wanner, sec. II.4), as scipy does."""
     scale = [a + abs(b) * rtol for a, b in zip(atol, y)]

@@ -196,6 +196,11 @@ class _Steps:
     def starts(self) -> np.ndarray:
         return self.arrays()[0]
 
+    def closed_form(self) -> set[int]:
+        """Indices of the steps that are closed-form phases (no Runge-Kutta stages)."""
+        self._flush()
+        return set(self._analytic)
+
     def evaluate(self, k: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """States at times t inside steps k (arrays), and their segment indices."""
         t0, h, y0, Q, seg = self.arrays()
@@ -679,11 +684,7 @@ class Simulator:
             remaining = t_end - t
             if remaining <= 0:
                 break
-            if h > max_step:
-                h = max_step
-            last = h >= remaining * (1 - 1e-12)
-            if last and not lookahead:
-                h = remaining
+            h, last = rk.clip_step(h, remaining, max_step, lookahead)
             y_new, f_new, err, K = step(fun, t, y, f, h, rtol, atol)
             if not err <= 1.0:
                 self.n_rejected += 1

@@ -44,6 +44,7 @@ from drill_sim.model.parameters import (
     RigParameters,
     load_parameters,
     parameters_from_mapping,
+    read_text_file,
 )
 from drill_sim.study.checks import (
     VOLTAGE,
@@ -323,9 +324,9 @@ def load_spec(path: str | Path) -> StudySpec:
     """Read and validate a spec file (relative names inside start at its folder)."""
     p = Path(path)
     try:
-        text = p.read_text()
-    except OSError as exc:
-        raise SpecError(f"{path}: cannot read ({exc.strerror})") from None
+        text = read_text_file(p)
+    except ParameterError as exc:
+        raise SpecError(str(exc)) from None
     try:
         return parse_spec(text, str(p), p.parent)
     except SpecError as exc:

@@ -21,7 +21,7 @@ def test_cli_writes_the_csv_and_refuses_bad_arguments(tmp_path, capsys):
     assert err.startswith("drill-sim: error: --duration '0'") and err.count("\n") == 1
     assert main(["excitation", "--kind", "quasi-random", "--duration", "5", "--seed", "x",
                  "--output", str(out)]) == 2
-    assert "--seed 'x' is not an integer" in capsys.readouterr().err
+    assert "--seed 'x': need a whole number >= 0" in capsys.readouterr().err
     assert main(["excitation", "--kind", "quasi-random", "--duration", "5",
                  "--output", str(tmp_path / "nope" / "q.csv")]) == 2
     assert "does not exist" in capsys.readouterr().err
