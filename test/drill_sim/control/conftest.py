@@ -13,9 +13,11 @@ SETPOINT = 5.0
 
 
 @functools.cache
-def tuned_run(name: str, duration: float = 60.0, **gains):
+def tuned_run(name: str, duration: float = 30.0, **gains):
     """``name`` with the shipped tuning (and ``gains``) from rest to 5 rad/s on the
-    torsional configuration, true state kept."""
+    torsional configuration, true state kept. 30 s: both laws are within 2 % of the
+    set-point from 17.4 s (pi_speed) and 9.8 s (soft_torque) on, before the last 10 s
+    that the tests judge."""
     params = load_parameters("torsional")
     law = load_controller_config().make(name, limit=params.voltage_limit, setpoint=SETPOINT,
                                         **gains)

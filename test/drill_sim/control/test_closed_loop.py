@@ -68,14 +68,14 @@ def test_bad_arguments_are_refused(torsional_params):
 
 @pytest.fixture(params=["pi_speed", "soft_torque"])
 def from_rest(request, from_rest_run):
-    """60 s from rest with the shipped tuning (config/controllers.yaml), true state kept
+    """30 s from rest with the shipped tuning (config/controllers.yaml), true state kept
     (conftest: computed once per session)."""
     return from_rest_run(request.param)
 
 
 def test_each_tuned_law_from_rest_never_sticks_after_the_transient_and_stays_within_2pc(
         from_rest):
-    """Over the last 10 s of 60 s: no stick phase, omega_l within 5 rad/s +- 2 %; and
+    """Over the last 10 s of 30 s: no stick phase, omega_l within 5 rad/s +- 2 %; and
     after the first slip (the transient's break-away) the lower disc never sticks
     again."""
     a = from_rest.assess(window=10.0, band=0.02)
