@@ -2,13 +2,14 @@
 1 to 2 workers, the scheduler's overhead per point, and the time of a figure-5.15 map at
 the thesis's resolution extrapolated from measured per-point times.
 
-    nice -n 19 .venv/bin/python bench/bench_study.py [--points 16] [--trivial 200]
+    nice -n 19 .venv/bin/python bench/bench_study.py [--points 16] [--simulated 200] [--trivial 200]
         [--map-sample 8] [--thesis-grid 51x101]
 
 1. **Efficiency.** A grid of ``--points`` steady-state points of the torsional model
-   (20 s simulated from rest at voltages 0.5-4.5 V, classified): run on an embedded
-   LocalCluster of 1 worker, then of 2 (the cluster is started before the clock runs:
-   its start-up is reported apart). Efficiency = T(1) / (2 T(2)); target >= 80 %.
+   (``--simulated`` s, default 200, simulated from rest at voltages 0.5-4.5 V,
+   classified): run on an embedded LocalCluster of 1 worker, then of 2 (the cluster is
+   started and its workers prepared before the clock runs: that start-up is reported
+   apart). Efficiency = T(1) / (2 T(2)); target >= 80 %.
 2. **Scheduler overhead.** ``--trivial`` points whose task takes milliseconds (the
    marker u_Ep at a voltage): (wall x workers - sum of the points' own seconds) / points
    is what Dask and the Parquet writes cost per point.
@@ -40,21 +41,21 @@ from drill_sim.study import store  # noqa: E402
 from drill_sim.study.points import study_points  # noqa: E402
 from drill_sim.study.runner import _local_cluster, run_study  # noqa: E402
 from drill_sim.study.spec import load_spec, parse_spec  # noqa: E402
-from drill_sim.study.tasks import run_point  # noqa: E402
+from drill_sim.study.tasks import prepare_worker, run_point  # noqa: E402
 
 
 def uptime() -> str:
     return subprocess.run(["uptime"], capture_output=True, text=True).stdout.strip()
 
 
-def steady_spec(n: int) -> str:
+def steady_spec(n: int, simulated: float) -> str:
     return f"""
 name: bench_steady
 config: torsional
 grid:
   - parameter: u
     range: [0.5, 4.5, {n}]
-task: {{kind: steady_state, settle: 10.0, record: 10.0}}
+task: {{kind: steady_state, settle: {simulated / 2}, record: {simulated / 2}}}
 """
 
 
@@ -78,10 +79,9 @@ def timed_run(text: str, workers: int) -> tuple[float, float, float, Path]:
     cluster = _local_cluster(workers)
     client = Client(cluster)
     client.wait_for_workers(workers)
-    # import the model in each worker before the clock: the first point of a fresh
-    # process would otherwise carry the import of numpy/scipy/drill_sim
-    client.run(lambda: __import__("drill_sim.study.tasks").study.tasks.run_point and
-               __import__("drill_sim.bifurcation.diagram"))
+    # the task's imports and the compiled kernel in each worker before the clock (what
+    # run_study does first on its workers): start-up, not the points' time
+    client.run(prepare_worker, parse_spec(text).task)
     start = time.perf_counter() - t0
     try:
         t1 = time.perf_counter()
@@ -111,32 +111,36 @@ def map_estimate(sample: int, grid: tuple[int, int], efficiency: float,
         walls.append(time.perf_counter() - t)
         cpus.append(time.process_time() - c)
         print(f"    point {p.id:4d} (added_mass {p.values['added_mass']:.1f} kg, "
-              f"u {p.values['u']:.2f} V): {walls[-1]:.2f} s wall, {cpus[-1]:.2f} s CPU, "
+              f"u {p.values['u']:.2f} V): {walls[-1]:.3f} s wall, {cpus[-1]:.3f} s CPU, "
               f"{rec.get('class')}")
     n = grid[0] * grid[1]
-    print(f"  mean per point: {statistics.mean(walls):.2f} s wall on this loaded machine, "
-          f"{statistics.mean(cpus):.2f} s CPU (what an unloaded core takes)")
+    print(f"  mean per point: {statistics.mean(walls):.3f} s wall, "
+          f"{statistics.mean(cpus):.3f} s CPU (what an unloaded core takes)")
     for what, t in (("CPU", statistics.mean(cpus)), ("wall", statistics.mean(walls))):
         for cores in (2, 64):
-            hours = n * (t + overhead) / (cores * efficiency) / 3600
+            seconds = n * (t + overhead) / (cores * efficiency)
             print(f"  thesis grid {grid[0]} x {grid[1]} = {n} points, {cores:2d} cores, "
                   f"from the {what:4s} time + {1e3 * overhead:.0f} ms overhead per point at "
-                  f"{100 * efficiency:.0f} % efficiency: {hours:.2f} h ({60 * hours:.0f} min)")
+                  f"{100 * efficiency:.0f} % efficiency: {seconds:.0f} s "
+                  f"({seconds / 60:.1f} min)")
 
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--points", type=int, default=16)
+    ap.add_argument("--simulated", type=float, default=200.0,
+                    help="s simulated per steady-state point (half settle, half recorded)")
     ap.add_argument("--trivial", type=int, default=200)
     ap.add_argument("--map-sample", type=int, default=8)
     ap.add_argument("--thesis-grid", default="51x101")
     args = ap.parse_args()
     grid = tuple(int(v) for v in args.thesis_grid.split("x"))
     print(f"before: {uptime()}")
-    print(f"1. efficiency: {args.points} steady-state points (torsional, 20 s simulated each)")
+    print(f"1. efficiency: {args.points} steady-state points (torsional, {args.simulated:g} s "
+          "simulated each)")
     res = {}
     for w in (1, 2):
-        start, wall, own, out = timed_run(steady_spec(args.points), w)
+        start, wall, own, out = timed_run(steady_spec(args.points, args.simulated), w)
         res[w] = (wall, out, own / (w * wall))
         print(f"  {w} worker(s): {wall:.2f} s wall, {args.points / wall:.2f} points/s, "
               f"points' own time {own:.2f} s, workers busy {100 * own / (w * wall):.0f} % "

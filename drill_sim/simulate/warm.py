@@ -19,18 +19,36 @@ from drill_sim.simulate import backend
 from drill_sim.simulate.simulator import simulate
 
 
+def _run_each_signature() -> list[str]:
+    """A short run of each model on each integrator; the backends they used."""
+    used = []
+    for config in ("torsional", "full"):
+        model = make_model(load_parameters(config))
+        for method in ("RK45", "DOP853"):
+            used.append(simulate(model, 6.0, 3.0, method=method).simulator.backend)
+    return used
+
+
+def preload() -> float:
+    """Load the compiled signatures into this process if the backend uses the kernel
+    (nothing is forced: ``DRILL_SIM_KERNEL`` and a cold cache decide as always); returns
+    the seconds it took. A study worker runs it before its first point, so that no
+    point's time carries the load (about a second)."""
+    t0 = time.perf_counter()
+    if backend.kernel() is not None:
+        _run_each_signature()
+    return time.perf_counter() - t0
+
+
 def warm() -> float:
     """Compile (or load) every signature the simulator uses and mark the cache warm;
     returns the seconds it took."""
     t0 = time.perf_counter()
     os.environ[backend.MODE_VARIABLE] = "on"
     backend._state.clear()
-    for config in ("torsional", "full"):
-        model = make_model(load_parameters(config))
-        for method in ("RK45", "DOP853"):
-            result = simulate(model, 6.0, 3.0, method=method)
-            if result.simulator.backend != "kernel":
-                raise RuntimeError(f"kernel not used: {result.simulator.backend}")
+    for used in _run_each_signature():
+        if used != "kernel":
+            raise RuntimeError(f"kernel not used: {used}")
     path = backend.cache_dir()
     (path / backend._WARM_MARKER).write_text(f"{time.time()}\n")
     try:

@@ -28,7 +28,7 @@ from pathlib import Path
 from drill_sim.study import store
 from drill_sim.study.points import Point, study_points
 from drill_sim.study.spec import StudySpec
-from drill_sim.study.tasks import BOOK_COLUMNS, columns, run_point
+from drill_sim.study.tasks import BOOK_COLUMNS, columns, prepare_worker, run_point
 
 
 @dataclass
@@ -215,6 +215,9 @@ def _run_dask_configured(spec, base, todo, absorb, workers, scheduler, client, t
                 own = Client(cluster)
             client = own
         _check_versions(client)
+        # each worker imports the task's modules and loads the kernel before its first
+        # point (not inside it: the points' times are the computation's)
+        client.run(prepare_worker, spec.task)
         # the key names the spec and the point: the same point is the same task
         futures = {client.submit(run_point, spec.task, base, p, key=f"point-{tag}-{p.id}",
                                  pure=False, retries=2): p for p in todo}

@@ -314,6 +314,32 @@ def _compute(task: dict, params, point) -> dict:
     return quantities(params, task, point.voltage)
 
 
+#: the modules each task kind computes with (imported lazily: the client that checks a
+#: spec needs none of them)
+TASK_MODULES = {
+    "bifurcation": ("drill_sim.bifurcation.diagram",),
+    "equilibria": ("drill_sim.bifurcation.diagram",),
+    "steady_state": ("drill_sim.experiment.sweep", "drill_sim.simulate.simulator",
+                     "drill_sim.equilibria.stability"),
+    "quantity": ("drill_sim.equilibria.markers", "drill_sim.equilibria.stability"),
+}
+
+
+def prepare_worker(task: dict) -> float:
+    """Import what ``task`` computes with and load the compiled kernel in this process
+    (a worker, before its first point: scipy.signal alone takes about a second, the
+    kernel another, and a point should not carry them); the seconds it took."""
+    import importlib
+
+    from drill_sim.simulate.warm import preload
+
+    t0 = time.perf_counter()
+    for name in TASK_MODULES.get(task["kind"], ()):
+        importlib.import_module(name)
+    preload()
+    return time.perf_counter() - t0
+
+
 def _one_line(exc: BaseException) -> str:
     text = " ".join(str(exc).split()) or type(exc).__name__
     return f"{type(exc).__name__}: {text}"
