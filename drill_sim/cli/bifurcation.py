@@ -13,6 +13,7 @@ from drill_sim.cli.common import (
     CliError,
     add_config,
     add_controller_options,
+    check_duration,
     load_config,
     make_law,
     parse_float,
@@ -70,6 +71,14 @@ def add_parser(sub) -> None:
     bif.set_defaults(run=run)
 
 
+def _grid_points(text: str, what: str) -> int:
+    n = parse_whole(text, what, 2)
+    if n > MAX_GRID_POINTS:
+        raise CliError(f"{what} {text!r}: at most {MAX_GRID_POINTS} (each value is an "
+                       "eigenvalue problem and, with --simulate, a run from rest)")
+    return n
+
+
 def run_controller(args: argparse.Namespace) -> int:
     """``bifurcation --controller``: the closed loop's equilibria along a tunable, their
     stability and Hopf points, the runs from rest, optionally the two-parameter map."""
@@ -92,11 +101,14 @@ def run_controller(args: argparse.Namespace) -> int:
     if args.range is None or len(args.range) != 2:
         raise CliError("--range needs two numbers A B")
     a, b = (parse_float(v, "--range") for v in args.range)
-    n = parse_whole(args.points, "--points", 2)
+    n = _grid_points(args.points, "--points")
     duration = parse_float(args.simulate, "--simulate")
     if duration != 0 and duration <= ASSESS_WINDOW:
         raise CliError(f"--simulate {args.simulate!r} s: must be 0 or longer than the "
                        f"{ASSESS_WINDOW:g} s window it is classed over")
+    runs = n * (_grid_points(args.map_points, "--map-points") if args.map else 1)
+    check_duration(runs * duration, f"--simulate {duration:g} s at each of the {runs} grid "
+                                    "values, in all")
     for path, what in ((args.json, "--json"), (args.plot, "--plot")):
         if path and not Path(path).resolve().parent.is_dir():
             raise CliError(f"{what} {path!r}: folder does not exist")
@@ -118,7 +130,7 @@ def run_controller(args: argparse.Namespace) -> int:
         for v in (m_lo, m_hi):
             law.set(**{name: v})
         law.set(**keep)
-        y = np.linspace(m_lo, m_hi, parse_whole(args.map_points, "--map-points", 2))
+        y = np.linspace(m_lo, m_hi, _grid_points(args.map_points, "--map-points"))
         result = loop_map(params, law, parameter, values, name, y, duration or None,
                           progress=progress)
         counts = {c: int((result.classes == c).sum()) for c in set(result.classes.ravel())}
@@ -169,6 +181,13 @@ def _print_progress(job, r) -> None:
           f"{r.seconds:.1f} s wall, {r.cpu:.1f} s CPU", flush=True)
 
 
+#: largest |u| a diagram may reach, V: far beyond the thesis's 12 V, short of where the
+#: equilibrium speed (about proportional to u) and the friction's exponentials overflow
+MAX_ANALYSIS_VOLTAGE = 1000.0
+#: most grid values along one axis of a closed-loop scan or map
+MAX_GRID_POINTS = 10_000
+
+
 def _check_options(args: argparse.Namespace, names: tuple[str, ...], parse_variant):
     """The range (A, B), the fixed voltage or None, the variants' overrides and the --map
     (name, lo, hi) or None, from the options; ``names``: the continuable parameters,
@@ -177,6 +196,12 @@ def _check_options(args: argparse.Namespace, names: tuple[str, ...], parse_varia
         raise CliError("--range needs two numbers A B")
     a, b = (parse_float(v, "--range") for v in args.range)
     u = parse_float(args.voltage, "--voltage") if args.voltage is not None else None
+    volts = [("--range", v) for v in (a, b)] if (args.parameter or "u") == "u" else []
+    for what, v in volts + ([("--voltage", u)] if u is not None else []):
+        if abs(v) > MAX_ANALYSIS_VOLTAGE:
+            raise CliError(f"{what} {v:g} V: beyond +-{MAX_ANALYSIS_VOLTAGE:g} V, where the "
+                           "model's equilibrium speeds overflow (the rig's amplifier gives "
+                           "+-5 V; the thesis's diagrams end at 12 V)")
     for path, what in ((args.json, "--json"), (args.plot, "--plot")):
         if path and not Path(path).resolve().parent.is_dir():
             raise CliError(f"{what} {path!r}: folder does not exist")

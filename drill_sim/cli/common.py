@@ -85,9 +85,9 @@ def check_samples(rate: float, duration: float, columns: int, rate_opt: str = "-
     ("... is 5e+09 samples, about 370 GB; refused") beyond MAX_SAMPLES."""
     n = rate * duration
     if not n <= MAX_SAMPLES:
-        size = n * columns * CSV_BYTES_PER_VALUE
+        csv, memory = human_bytes(n * columns * CSV_BYTES_PER_VALUE), human_bytes(n * columns * 8)
         raise CliError(f"{rate_opt} {rate:g} over {duration_opt} {duration:g} s is {n:.3g} "
-                       f"samples, about {_bytes(size)} of CSV and {_bytes(n * columns * 8)} "
+                       f"samples, about {csv} of CSV and {memory} "
                        f"of memory; refused (at most {MAX_SAMPLES:.0e} samples: lower "
                        f"{rate_opt} or {duration_opt})")
     return int(n)
@@ -117,7 +117,8 @@ def _seconds(s: float) -> str:
     return f"{s:.3g} s"
 
 
-def _bytes(n: float) -> str:
+def human_bytes(n: float) -> str:
+    """``n`` bytes as '3.8 PB' (decimal units)."""
     for unit in ("B", "kB", "MB", "GB", "TB", "PB"):
         if n < 1000 or unit == "PB":
             return f"{n:.3g} {unit}"

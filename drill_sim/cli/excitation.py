@@ -5,10 +5,19 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from drill_sim.cli.common import check_folder, parse_positive, parse_whole
+from drill_sim.cli.common import (
+    CSV_BYTES_PER_VALUE,
+    MAX_SAMPLES,
+    CliError,
+    check_folder,
+    human_bytes,
+    parse_positive,
+    parse_whole,
+)
 from drill_sim.identification.excitation import (
     KINDS,
     PE_ORDER,
+    QUASI_RANDOM_GRID_S,
     excitation_order,
     make_excitation,
     write_excitation,
@@ -28,6 +37,13 @@ def add_parser(sub) -> None:
 
 def run(args: argparse.Namespace) -> int:
     duration = parse_positive(args.duration, "--duration", "s")
+    # at most a row per step of the finer signal's grid, two columns
+    n = duration / QUASI_RANDOM_GRID_S
+    if not n <= MAX_SAMPLES:
+        raise CliError(f"--duration {duration:g} s is {n:.3g} steps of the "
+                       f"{QUASI_RANDOM_GRID_S * 1e3:g} ms grid, about "
+                       f"{human_bytes(n * 2 * CSV_BYTES_PER_VALUE)} of CSV; refused (at most "
+                       f"{MAX_SAMPLES * QUASI_RANDOM_GRID_S:g} s)")
     seed = parse_whole(args.seed, "--seed")
     amplitude = parse_positive(args.amplitude or "5", "--amplitude", "V")
     check_folder(args.output, "--output")

@@ -90,3 +90,22 @@ def test_the_cost_of_a_huge_run_is_named_and_it_is_refused(capsys, tmp_path):
     code, err = _run(capsys, ["simulate", "--config", "torsional", "--voltage", "3",
                               "--duration", "1e12", "--output", str(tmp_path / "x.csv")])
     assert code == 2 and "years of computation" in err and "refused" in err
+
+
+def test_the_other_commands_refuse_what_would_not_end_naming_the_cost(capsys, tmp_path):
+    """excitation, bifurcation and the closed-loop scan: a size or a range that would
+    exhaust memory or run for days is refused at once, with what it would cost."""
+    code, err = _run(capsys, ["excitation", "--kind", "quasi-random", "--duration", "1e12",
+                              "--output", str(tmp_path / "u.csv")])
+    assert code == 2 and "1e+14 steps of the 10 ms grid, about 3.8 PB of CSV; refused" in err
+    code, err = _run(capsys, ["bifurcation", "--config", "torsional", "--range", "0",
+                              "1e300"])
+    assert code == 2 and "--range 1e+300 V: beyond +-1000 V" in err
+    loop = ["bifurcation", "--config", "torsional", "--controller", "pi_speed",
+            "--parameter", "setpoint", "--range", "1", "10"]
+    code, err = _run(capsys, loop + ["--points", "100000000"])
+    assert code == 2 and "--points '100000000': at most 10000" in err
+    code, err = _run(capsys, loop + ["--points", "3", "--simulate", "1e9"])
+    assert code == 2 and "in all 3e+09 s would take about 34.7 days" in err
+    assert "refused" in err
+    assert not list(tmp_path.iterdir())          # nothing written on the way
