@@ -125,6 +125,12 @@ class StudySpec:
 
 
 # ------------------------------------------------------------------ parts of the spec
+def _check_count(n: int, key: str) -> None:
+    """A count of points beyond MAX_POINTS is refused before any point is made."""
+    if n > MAX_POINTS:
+        raise SpecError(f"{key} = {n}: more than the {MAX_POINTS} points a study may have")
+
+
 def _axis(doc: Any, key: str) -> Axis:
     doc = _mapping(doc, key, AXIS_KEYS)
     offset: tuple[str, ...] = ()
@@ -161,6 +167,7 @@ def _axis(doc: Any, key: str) -> Axis:
             raise SpecError(f"{key}.range = {r!r}: expected [FROM, TO, N]")
         lo, hi = number(r[0], f"{key}.range[0]"), number(r[1], f"{key}.range[1]")
         n = integer(r[2], f"{key}.range[2]", minimum=1)
+        _check_count(n, f"{key}.range[2]")
         if n == 0 or (n > 1 and lo == hi):
             raise SpecError(f"{key}.range = {r!r}: empty range")
         if n == 1 and lo != hi:
@@ -223,6 +230,7 @@ def _samples(doc: Any, key: str, folder: Path) -> Samples:
     if "n" not in doc:
         raise SpecError(f"{key}.n: missing (the number of samples)")
     n = integer(doc["n"], f"{key}.n", minimum=1)
+    _check_count(n, f"{key}.n")
     if "seed" not in doc:
         raise SpecError(f"{key}.seed: missing (the same seed gives the same samples)")
     seed = integer(doc["seed"], f"{key}.seed")

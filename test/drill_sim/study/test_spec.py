@@ -89,6 +89,11 @@ BAD = [
     ("samples: {n: 3, seed: 1, normal: {estimate: nocov.json}}", "no covariance"),
     ("samples: {n: 3, normal: {estimate: nocov.json}}", "samples.seed: missing"),
     ("samples: {n: 3, seed: 1, uniform: {T_sl: [0.3, 0.2]}}", "samples.uniform.T_sl"),
+    # refused before a point is made (a list of 1e9 values would not end)
+    ("grid: [{parameter: b_l, range: [0.01, 0.02, 1000000000]}]",
+     "grid[0].range[2] = 1000000000: more than the 1000000 points"),
+    ("samples: {n: 1000000000, seed: 1, uniform: {T_sl: [0.2, 0.3]}}",
+     "samples.n = 1000000000: more than the 1000000 points"),
 ]
 
 
