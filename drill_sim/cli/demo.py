@@ -12,7 +12,13 @@ from pathlib import Path
 
 import numpy as np
 
-from drill_sim.cli.common import add_set, overrides, parse_positive
+from drill_sim.cli.common import (
+    add_set,
+    check_duration,
+    check_samples,
+    overrides,
+    parse_positive,
+)
 from drill_sim.io.plotting import plot_time_series
 from drill_sim.io.tables import truth_table, write_csv
 from drill_sim.model.models import make_model
@@ -36,10 +42,18 @@ def run(args: argparse.Namespace) -> int:
     sets = overrides(args)
     configs = [load_parameters(c, sets) for c in (args.config or ["torsional", "full"])]
     duration = parse_positive(args.duration, "--duration", "s")
+    runs = len(configs) * len(DEMO_VOLTAGES)
+    check_duration(duration * runs, f"--duration {duration:g} s for each of the {runs} runs,"
+                                    " in all")
+    check_samples(DEMO_RATE, duration, 12, rate_opt="the demo's sample rate")
     return run_demo(args.output_dir, duration, configs=configs)
 
 
-def run_demo(output_dir: str | None, duration: float = 100.0, rate: float = 100.0,
+#: samples per second in the demo's CSVs and plots, Hz
+DEMO_RATE = 100.0
+
+
+def run_demo(output_dir: str | None, duration: float = 100.0, rate: float = DEMO_RATE,
              configs: list[RigParameters] | None = None) -> int:
     """Simulate each configuration at DEMO_VOLTAGES from rest; write CSV + PNG per run
     and summary.csv (the steady state of the second half of each run)."""

@@ -93,7 +93,7 @@ def test_the_cost_of_a_huge_run_is_named_and_it_is_refused(capsys, tmp_path):
 
 
 def test_the_other_commands_refuse_what_would_not_end_naming_the_cost(capsys, tmp_path):
-    """excitation, bifurcation and the closed-loop scan: a size or a range that would
+    """excitation, bifurcation, the closed-loop scan and the demo: a size or a range that would
     exhaust memory or run for days is refused at once, with what it would cost."""
     code, err = _run(capsys, ["excitation", "--kind", "quasi-random", "--duration", "1e12",
                               "--output", str(tmp_path / "u.csv")])
@@ -108,4 +108,8 @@ def test_the_other_commands_refuse_what_would_not_end_naming_the_cost(capsys, tm
     code, err = _run(capsys, loop + ["--points", "3", "--simulate", "1e9"])
     assert code == 2 and "in all 3e+09 s would take about 34.7 days" in err
     assert "refused" in err
+    code, err = _run(capsys, ["demo", "--duration", "1e12", "--output-dir",
+                              str(tmp_path / "demo")])
+    assert code == 2 and "for each of the 8 runs, in all 8e+12 s would take about 254 " \
+        "years" in err
     assert not list(tmp_path.iterdir())          # nothing written on the way
