@@ -34,6 +34,7 @@ def run(cmd, cwd, timeout=300) -> str:
     return proc.stdout
 
 
+@pytest.mark.slow      # bench/slow_checks.sh: 107 s, most of it pip installing numpy ... numba
 def test_pip_install_without_ros_runs_simulate_bifurcation_and_estimate(tmp_path):
     src = tmp_path / "src"
     shutil.copytree(ROOT, src, ignore=shutil.ignore_patterns(*NOT_SOURCE))
