@@ -87,6 +87,7 @@ def test_the_set_point_scan_finds_the_hopf_point_where_the_pair_crosses(torsiona
     assert np.min(np.abs(crit.real)) < 1e-7
 
 
+@pytest.mark.slow      # bench/slow_checks.sh: 30-70 s (two 30 s runs from rest)
 def test_the_hopf_gain_separates_the_simulated_runs(torsional_params, from_rest_run):
     """pi_speed at 5 rad/s: the eigenvalues put a Hopf point at kp = -0.585 V s/rad (the
     motor's back-EMF damping over-compensated below it); the shipped kp = -0.454 above it
