@@ -97,6 +97,8 @@ def test_a_node_starts_in_its_own_process_group_and_stops_cleanly_on_sigint():
         proc.wait_ready(WAIT)
         assert os.getpgid(proc.pid) == proc.pid != os.getpgid(0)
         assert proc.alive()
+        # The status can be read before the reader thread has the start-up line.
+        proc.wait_for_output(r"plant: model torsional", WAIT)
         mark = proc.mark()            # only lines after the mark count
         with pytest.raises(ProcessError, match="no line matching"):
             proc.wait_for_output(r"plant: model torsional", 0.5, since=mark)
