@@ -18,6 +18,7 @@ Units: rad, m, N, N m, s.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -53,7 +54,10 @@ def quantize_angle(theta, counts_per_rev: float) -> np.ndarray:
     counts = float(counts_per_rev)
     if not np.isfinite(counts) or counts <= 0:
         raise ValueError(f"counts_per_rev = {counts_per_rev!r}: must be finite and > 0")
-    theta = np.asarray(theta, dtype=float)
+    return _quantize(np.asarray(theta, dtype=float), counts)
+
+
+def _quantize(theta: np.ndarray, counts: float) -> np.ndarray:
     return np.floor(theta * counts / TWO_PI) * (TWO_PI / counts)
 
 
@@ -73,7 +77,12 @@ def fixed_frame(x, y, theta_u) -> tuple[np.ndarray, np.ndarray]:
     same either way.
     """
     x, y, theta_u = np.broadcast_arrays(*(np.asarray(v, dtype=float) for v in (x, y, theta_u)))
-    c, s = np.cos(theta_u), np.sin(theta_u)
+    return _rotate(x, y, theta_u)
+
+
+def _rotate(x: np.ndarray, y: np.ndarray, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(x, y) turned by theta (arrays of one shape)."""
+    c, s = np.cos(theta), np.sin(theta)
     return x * c - y * s, x * s + y * c
 
 
@@ -193,31 +202,55 @@ class Sensors:
         """
         cfg = self.config
         t = np.asarray(t, dtype=float)
-        arrays = {"theta_u": theta_u, "theta_l": theta_l, "brake_torque": brake_torque}
+        if t.shape == (1,) and x is not None:
+            try:
+                return self._read_one(t, theta_u, theta_l, brake_torque, x, y)
+            except (TypeError, ValueError):
+                pass                          # not one number each: the checks below say
         if (x is None) != (y is None):
             raise ValueError(f"x and y must both be given or both be None, got x={x!r}, "
                              f"y={y!r}")
-        if x is not None:
-            arrays.update(x=x, y=y)
-        arrays = {k: np.asarray(v, dtype=float) for k, v in arrays.items()}
-        for name, value in arrays.items():
+        names = _READ_NAMES if x is None else _READ_NAMES + ("x", "y")
+        given = (theta_u, theta_l, brake_torque) if x is None else (
+            theta_u, theta_l, brake_torque, x, y)
+        arrays = [np.asarray(v, dtype=float) for v in given]
+        for name, value in zip(names, arrays):
             if value.shape != t.shape:
                 raise ValueError(f"{name} has shape {value.shape}, t has shape {t.shape}")
         noise = self._rng.standard_normal((t.size, 3))
-        noise = [noise[:, i].reshape(t.shape) for i in range(3)]
-
         if x is not None:
-            x0, y0 = fixed_frame(arrays["x"], arrays["y"], arrays["theta_u"])
-            x0 = x0 + cfg.lvdt_noise_std * noise[0]
-            y0 = y0 + cfg.lvdt_noise_std * noise[1]
+            x0, y0 = _rotate(arrays[3], arrays[4], arrays[0])
+            x0 = x0 + cfg.lvdt_noise_std * noise[:, 0].reshape(t.shape)
+            y0 = y0 + cfg.lvdt_noise_std * noise[:, 1].reshape(t.shape)
         else:
             x0 = y0 = None
-        force = (brake_force(arrays["brake_torque"], cfg.r_brake)
-                 + cfg.brake_force_noise_std * noise[2])
-        return SensorReadings(t=t.copy(),
-                              theta_u=quantize_angle(arrays["theta_u"], cfg.counts_upper),
-                              theta_l=quantize_angle(arrays["theta_l"], cfg.counts_lower),
+        force = (brake_force(arrays[2], cfg.r_brake)
+                 + cfg.brake_force_noise_std * noise[:, 2].reshape(t.shape))
+        return SensorReadings(t=t.copy(), theta_u=_quantize(arrays[0], cfg.counts_upper),
+                              theta_l=_quantize(arrays[1], cfg.counts_lower),
                               x0=x0, y0=y0, brake_force=force)
+
+
+    def _read_one(self, t, theta_u, theta_l, brake_torque, x, y) -> SensorReadings:
+        """read() of one sample (a plant's tick), in float arithmetic: the same numbers
+        (floor and the products are exact in both; the rotation is numpy's), the same
+        noise draws, a fraction of the array passes' overhead."""
+        cfg = self.config
+        (tu,), (tl,), (tb,), (xs,), (ys,) = (np.asarray(v, dtype=float).tolist() for v in (
+            theta_u, theta_l, brake_torque, x, y))
+        n0, n1, n2 = self._rng.standard_normal(3).tolist()
+        c, s = float(np.cos(tu)), float(np.sin(tu))
+        x0 = (xs * c - ys * s) + cfg.lvdt_noise_std * n0
+        y0 = (xs * s + ys * c) + cfg.lvdt_noise_std * n1
+        force = tb / cfg.r_brake + cfg.brake_force_noise_std * n2
+        step_u, step_l = TWO_PI / cfg.counts_upper, TWO_PI / cfg.counts_lower
+        return SensorReadings(
+            t=t.copy(), theta_u=np.array([math.floor(tu * cfg.counts_upper / TWO_PI) * step_u]),
+            theta_l=np.array([math.floor(tl * cfg.counts_lower / TWO_PI) * step_l]),
+            x0=np.array([x0]), y0=np.array([y0]), brake_force=np.array([force]))
+
+
+_READ_NAMES = ("theta_u", "theta_l", "brake_torque")
 
 
 __all__ = ["quantize_angle", "fixed_frame", "co_rotating", "brake_force", "SensorConfig",

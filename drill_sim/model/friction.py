@@ -456,11 +456,13 @@ def brake_torque(T_fl, w, lower: LowerFriction, bearing: BearingFriction):
     In slip both parts are functions of w. In stick both are set-valued and
     only their sum (the holding torque) is determined; we split it in
     proportion to the static levels, T_flb = T_fl (T_sl - T_sla) / T_sl, which
-    keeps each part inside its own stick interval.
+    keeps each part inside its own stick interval. Floats in, a float out.
     """
+    share = (lower.T_s - bearing.T_s) / lower.T_s if lower.T_s > 0 else 1.0
+    if isinstance(T_fl, float) and isinstance(w, float):
+        return T_fl - bearing.slip_torque(w, math) if w != 0 else T_fl * share
     T_fl = np.asarray(T_fl, dtype=float)
     w = np.asarray(w, dtype=float)
-    share = (lower.T_s - bearing.T_s) / lower.T_s if lower.T_s > 0 else 1.0
     slipping = w != 0
     slip_part = T_fl - bearing.slip_torque(np.where(slipping, w, 1.0))
     return np.where(slipping, slip_part, T_fl * share)

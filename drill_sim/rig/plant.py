@@ -47,6 +47,7 @@ are refused, the ticks go on at rest) until :meth:`reset`.
 from __future__ import annotations
 
 import bisect
+import functools
 import math
 from dataclasses import dataclass
 
@@ -552,7 +553,9 @@ def _unphysical(names: tuple[str, ...], Y: np.ndarray) -> tuple[int, str] | None
     finite or beyond STATE_LIMITS; None when all are physical (one vector pass)."""
     if not Y.size:
         return None
-    limits = np.array([STATE_LIMITS.get(n, math.inf) for n in names])
+    limits = _limits(names)
+    if (np.abs(Y) <= limits).all():          # NaN compares false: not all
+        return None
     with np.errstate(invalid="ignore"):
         bad = ~np.isfinite(Y) | (np.abs(Y) > limits)
     if not bad.any():
@@ -562,6 +565,12 @@ def _unphysical(names: tuple[str, ...], Y: np.ndarray) -> tuple[int, str] | None
     value = float(Y[row, col])
     why = "not finite" if not math.isfinite(value) else f"beyond +-{limits[col]:g}"
     return row, f"{names[col]} = {value!r} ({why})"
+
+
+@functools.lru_cache(maxsize=8)
+def _limits(names: tuple[str, ...]) -> np.ndarray:
+    """STATE_LIMITS in the order ``names`` (inf where none)."""
+    return np.array([STATE_LIMITS.get(n, math.inf) for n in names])
 
 
 def _is_number(value) -> bool:

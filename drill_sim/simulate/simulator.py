@@ -1199,6 +1199,8 @@ class Trajectory:
     @staticmethod
     def build(model: RigModel, t, Y, seg_idx, segments) -> Trajectory:
         N = t.size
+        if N == 1:
+            return Trajectory._build_one(model, t, Y, segments[int(seg_idx[0])])
         u = np.empty(N)
         T_fu = np.empty(N)
         T_fl = np.empty(N)
@@ -1231,6 +1233,20 @@ class Trajectory:
         T_flb = brake_torque(T_fl, np.where(stick_l, 0.0, w_l), model.lower, model.bearing)
         return Trajectory(t, Y, model.state_names, u, T_fu, T_fl, T_flb, stick_u, stick_l,
                           fixed)
+
+    @staticmethod
+    def _build_one(model: RigModel, t, Y, seg: Segment) -> Trajectory:
+        """build() for one sample, in scalar arithmetic (a streaming plant's tick: the
+        array passes cost some ten times more for one row)."""
+        mode, row = seg.mode, Y[0].tolist()
+        u = seg.voltage.value(float(t[0]))
+        acc = model.accelerations(row, u, mode.s_u, mode.s_l, mode.fixed)
+        w_l = 0.0 if mode.s_l == 0 else row[model.OMEGA_L]
+        T_flb = brake_torque(float(acc.T_fl), w_l, model.lower, model.bearing)
+        return Trajectory(t, Y, model.state_names, np.array([u]), np.array([float(acc.T_fu)]),
+                          np.array([float(acc.T_fl)]), np.array([T_flb]),
+                          np.array([mode.s_u == 0]), np.array([mode.s_l == 0]),
+                          np.array([bool(mode.fixed)]))
 
 
 def _voltage_step(sim: Simulator, voltage: Voltage) -> None:

@@ -88,6 +88,19 @@ def test_chunked_reads_equal_one_read_with_same_seed():
         np.testing.assert_array_equal(joined, getattr(whole, field))
 
 
+def test_sample_by_sample_reads_equal_one_read_bit_for_bit():
+    """A plant reads one sample per tick (a path of its own): the same readings."""
+    cfg = SensorConfig(lvdt_noise_std=1e-4, brake_force_noise_std=0.1, seed=7)
+    t, tu, tl, T, x, y = _motion(300)
+    whole = Sensors(cfg).read(t, tu, tl, T, x=x, y=y)
+    s = Sensors(cfg)
+    one = [s.read(t[i:i + 1], tu[i:i + 1], tl[i:i + 1], T[i:i + 1], x=x[i:i + 1],
+                  y=y[i:i + 1]) for i in range(t.size)]
+    for field in ("t", "theta_u", "theta_l", "x0", "y0", "brake_force"):
+        joined = np.concatenate([getattr(r, field) for r in one])
+        np.testing.assert_array_equal(joined, getattr(whole, field), err_msg=field)
+
+
 def test_reconfigure_changes_the_noise_level_and_continues_the_noise_stream():
     """After reconfigure the LVDT noise is the old stream's next normals times the new
     std: twice the std, exactly twice the deviation of an unchanged sensor's reading."""

@@ -20,6 +20,7 @@ from drill_sim.measure.cycles import stick_slip_metrics
 from drill_sim.measure.sensors import fixed_frame
 from drill_sim.model.inputs import InputError
 from drill_sim.simulate.reference import ReferenceSimulator
+from drill_sim.simulate.simulator import Trajectory
 
 
 @pytest.fixture(scope="module")
@@ -117,6 +118,24 @@ def test_stick_slip_period_and_peak_agree_with_the_tight_reference(config):
                                       simulator_class=ReferenceSimulator))
     assert fast.period == pytest.approx(ref.period, rel=1e-4)
     assert fast.omega_l_max == pytest.approx(ref.omega_l_max, rel=1e-4)
+
+
+@pytest.mark.parametrize("config", ["torsional", "full"])
+def test_a_trajectory_of_one_sample_is_that_row_of_the_batch_bit_for_bit(config, request):
+    """Trajectory.build of one row (a plant's tick, scalar arithmetic) gives the numbers
+    of the array pass, in stick and in slip."""
+    model = request.getfixturevalue(config)
+    res = simulate(model, 4.0, voltage=3.0)
+    t = np.linspace(0.01, 4.0, 400)
+    Y, seg = res.simulator.sample(t)
+    whole = Trajectory.build(model, t, Y, seg, res.simulator.segments)
+    assert whole.stick_lower.any() and not whole.stick_lower.all()
+    for i in range(t.size):
+        one = Trajectory.build(model, t[i:i + 1], Y[i:i + 1], seg[i:i + 1],
+                               res.simulator.segments)
+        for field in ("u", "T_fu", "T_fl", "T_flb", "stick_upper", "stick_lower",
+                      "lateral_fixed"):
+            assert getattr(one, field)[0] == getattr(whole, field)[i], (field, i)
 
 
 def test_runs_are_deterministic(torsional):
