@@ -96,6 +96,11 @@ class Template:
             fmt += f"{offset - pos}x{n}{np.dtype(nfmt).char}"
             pos = offset + size * n
         self._struct = struct.Struct(fmt + f"{self.size - pos}x")
+        # encode_one: a packer per slot (offset, struct, number of values)
+        self._packers = {name: (offset, struct.Struct(
+                             f"<{int(np.prod(shape)) if shape else 1}{np.dtype(nfmt).char}"),
+                             int(np.prod(shape)) if shape else 1)
+                         for name, nfmt, offset, shape in writer.slots}
         edges = np.flatnonzero(np.diff(np.concatenate(([True], var, [True])).astype(int)))
         self._fixed = [(int(a), int(b), self.bytes[a:b]) for a, b in zip(edges[::2], edges[1::2])]
         self.dtype = np.dtype({
@@ -150,11 +155,7 @@ class Template:
         """One serialized message per row: ``sec``/``nanosec`` (N,), arrays (N, n) or (N,).
 
         Every field of the template must be given (a scalar is broadcast)."""
-        missing = set(self.fields) - set(values)
-        extra = set(values) - set(self.fields)
-        if missing or extra:
-            raise CdrError(f"template fields {list(self.fields)}: missing "
-                           f"{sorted(missing)}, unknown {sorted(extra)}")
+        self._check_fields(values)
         n = max((np.shape(v)[0] for v in values.values() if np.ndim(v)), default=1)
         buf = bytearray(self.bytes * n)     # a view on it: a copy drops the fixed bytes
         rows = np.frombuffer(buf, dtype=self.dtype)
@@ -163,6 +164,27 @@ class Template:
         buf = bytes(buf)
         size = self.size
         return [buf[i:i + size] for i in range(0, n * size, size)]
+
+
+    def encode_one(self, **values) -> bytes:
+        """One serialized message: :meth:`encode` of one row, in plain Python (a
+        plant tick publishes one sample per topic, and the array path costs several
+        times more for one row). Values: a number per scalar slot, a sequence of
+        numbers (or one number, repeated) per array slot."""
+        self._check_fields(values)
+        buf = bytearray(self.bytes)
+        for name, (offset, packer, n) in self._packers.items():
+            v = values[name]
+            scalar = isinstance(v, (int, float, np.number))
+            packer.pack_into(buf, offset, *((v,) * n if scalar else v))
+        return bytes(buf)
+
+    def _check_fields(self, values: dict) -> None:
+        if values.keys() != self._packers.keys():
+            missing = set(self.fields) - set(values)
+            extra = set(values) - set(self.fields)
+            raise CdrError(f"template fields {list(self.fields)}: missing "
+                           f"{sorted(missing)}, unknown {sorted(extra)}")
 
 
 def joint_state_template(names, n_position: int, n_velocity: int = 0, n_effort: int = 0,

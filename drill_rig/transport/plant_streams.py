@@ -100,27 +100,17 @@ class PlantStreams:
         """One batch of samples ``s``, tick by tick."""
         if not len(s):
             return
-        zero = np.zeros(len(s))
-        sec, nanosec = cdr.stamps(s.t, self.epoch_ns)
-        encoders = {
-            interface.JOINT_STATES: lambda: self._joint.encode(
-                sec=sec, nanosec=nanosec, position=np.column_stack((s.theta_u, s.theta_l)),
-                effort=np.column_stack((s.voltage, zero))),
-            interface.LATERAL_DISPLACEMENT: lambda: self._lateral.encode(
-                sec=sec, nanosec=nanosec, vector=np.column_stack((s.x0, s.y0, zero))),
-            interface.BRAKE_FORCE: lambda: self._brake.encode(
-                sec=sec, nanosec=nanosec, wrench=np.column_stack(
-                    (s.brake_force, zero, zero, zero, zero, s.brake_torque))),
-        }
-        if s.true_state is not None:
-            encoders[interface.TRUE_STATE] = lambda: self._true.encode(
-                sec=sec, nanosec=nanosec, position=s.true_state[:, :4],
-                velocity=s.true_state[:, 4:])
+        if len(s) == 1:
+            sec, nanosec, encoders = self._encoders_one(s)
+        else:
+            sec, nanosec, encoders = self._encoders(s)
         streams = [(self.pubs[topic].handle.publish_raw, encode())
                    for topic, encode in encoders.items()
                    if self.pubs[topic].get_subscription_count()]
         ticks = self.applied.ticks(s.t, s.voltage)
         applied = (dict(zip(ticks, self._applied.encode(data=s.voltage[ticks])))
+                   if len(ticks) > 1 else
+                   {ticks[0]: self._applied.encode_one(data=float(s.voltage[ticks[0]]))}
                    if ticks else {})
         publish_applied = self.pubs[interface.APPLIED_VOLTAGE].handle.publish_raw
         # the batch's ticks spread over the wall time since the last batch (a batch is
@@ -141,6 +131,47 @@ class PlantStreams:
                         cdr.ENCAPSULATION_LE, int(sec[k]), int(nanosec[k])))
                     self._clock_next = t + 1.0 / self.clock_hz
                     self._clock_next_wall = wall + 1.0 / self.clock_hz
+
+    def _encoders(self, s) -> tuple:
+        """(sec, nanosec, {topic: () -> its messages}) of a batch, by arrays."""
+        zero = np.zeros(len(s))
+        sec, nanosec = cdr.stamps(s.t, self.epoch_ns)
+        encoders = {
+            interface.JOINT_STATES: lambda: self._joint.encode(
+                sec=sec, nanosec=nanosec, position=np.column_stack((s.theta_u, s.theta_l)),
+                effort=np.column_stack((s.voltage, zero))),
+            interface.LATERAL_DISPLACEMENT: lambda: self._lateral.encode(
+                sec=sec, nanosec=nanosec, vector=np.column_stack((s.x0, s.y0, zero))),
+            interface.BRAKE_FORCE: lambda: self._brake.encode(
+                sec=sec, nanosec=nanosec, wrench=np.column_stack(
+                    (s.brake_force, zero, zero, zero, zero, s.brake_torque))),
+        }
+        if s.true_state is not None:
+            encoders[interface.TRUE_STATE] = lambda: self._true.encode(
+                sec=sec, nanosec=nanosec, position=s.true_state[:, :4],
+                velocity=s.true_state[:, 4:])
+        return sec, nanosec, encoders
+
+    def _encoders_one(self, s) -> tuple:
+        """_encoders of a batch of one tick, in plain Python (the same bytes: the stamp
+        rounds as cdr.stamps does)."""
+        sec, nanosec = divmod(round(float(s.t[0]) * 1e9) + int(self.epoch_ns), 1_000_000_000)
+        stamp = {"sec": sec, "nanosec": nanosec}
+        encoders = {
+            interface.JOINT_STATES: lambda: [self._joint.encode_one(
+                **stamp, position=(float(s.theta_u[0]), float(s.theta_l[0])),
+                effort=(float(s.voltage[0]), 0.0))],
+            interface.LATERAL_DISPLACEMENT: lambda: [self._lateral.encode_one(
+                **stamp, vector=(float(s.x0[0]), float(s.y0[0]), 0.0))],
+            interface.BRAKE_FORCE: lambda: [self._brake.encode_one(
+                **stamp, wrench=(float(s.brake_force[0]), 0.0, 0.0, 0.0, 0.0,
+                                 float(s.brake_torque[0])))],
+        }
+        if s.true_state is not None:
+            encoders[interface.TRUE_STATE] = lambda: [self._true.encode_one(
+                **stamp, position=s.true_state[0, :4].tolist(),
+                velocity=s.true_state[0, 4:].tolist())]
+        return [sec], [nanosec], encoders
 
 
 __all__ = ["APPLIED_KEEPALIVE_S", "CLOCK_HZ", "ChangeKeepAlive", "PlantStreams"]

@@ -198,3 +198,19 @@ def test_the_stamped_topics_carry_their_frames():
         assert interface.topic_class(topic) is cls
         assert (msg.header.frame_id, msg.header.stamp.sec, msg.header.stamp.nanosec) == (
             frame, 3, 5), topic
+
+
+@pytest.mark.parametrize("row", [r for r in interface.TOPICS_TABLE if r.layout is not None],
+                         ids=lambda r: r.name)
+def test_one_message_encoded_in_plain_python_is_the_batch_encodings_row(row):
+    """encode_one (a plant tick) gives the bytes of encode (a batch) for the same values."""
+    tpl = cdr.template(row.name)
+    rng = np.random.default_rng(3)
+    values = {name: (int(rng.integers(0, 2**31)) if name in ("sec", "nanosec") else
+                     rng.normal(size=tpl.dtype[name].shape).tolist()
+                     if tpl.dtype[name].shape else float(rng.normal()))
+              for name in tpl.fields}
+    batch = tpl.encode(**{k: np.array([v]) for k, v in values.items()})
+    assert tpl.encode_one(**values) == batch[0]
+    with pytest.raises(cdr.CdrError, match="missing"):
+        tpl.encode_one(**{k: v for k, v in values.items() if k != tpl.fields[0]})
