@@ -35,7 +35,9 @@ many seconds, figure 4.18c), ``kick_lower`` (add that many rad/s to omega_l), se
 constraints, figure 5.22).
 
 Time (:mod:`drill_rig.transport.pacing`): in real-time mode (the default) the ticks
-follow the node's ROS clock (the system clock, or ``/clock`` under ``use_sim_time``, which
+(one per batch, the commands taken before each; behind the clock, the plant waits up to
+ANSWER_GRACE of a tick for an answer it expects, :class:`AnswerPattern`) follow the
+node's ROS clock (the system clock, or ``/clock`` under ``use_sim_time``, which
 the plant then waits for, saying so) and the stamps are that clock (epoch + plant time,
 ``stamp_epoch_ns`` on ``~/status`` and ``/diagnostics``). In simulated-time mode
 (``sim_time:=true``) the node is the ``/clock`` source (its timers are steady, whatever
@@ -88,6 +90,7 @@ from drill_rig.params import (
 from drill_rig.runner import error_exit, run_node
 from drill_rig.transport.acks import wait_for_acks
 from drill_rig.transport.commands import (
+    AnswerPattern,
     Arrivals,
     CommandRefused,
     JointCommandDecoder,
@@ -168,6 +171,13 @@ COMMAND_QUEUE_DEPTH = 1000
 ACK_TIMEOUT_S = 2.0        # unpaced sim time: longest wait for each writer's subscribers
 CLOSE_ACK_TIMEOUT_S = 3.0  # on shutdown: longest wait until the subscribers have it all
 DIAGNOSTICS_PERIOD_S = 1.0  # wall clock
+#: real time, paced simulated time: the longest wait for an expected answer before the
+#: next tick, as a fraction of a tick's wall time (so a plant behind the clock, waiting
+#: this long per tick, still catches up)
+ANSWER_GRACE = 0.5
+#: wall s between takes of hold_lower and kick_lower (a person's commands, dated when
+#: taken; a take per tick costs a lock-step plant a tenth of its rate)
+PERTURBATION_POLL_S = 0.005
 #: lock-step: wall s after the start gate opened before the first tick, so that both
 #: ends of each match (ours and the controller's) are in place for the first sample
 LOCKSTEP_SETTLE_S = 0.25
@@ -262,9 +272,11 @@ class PlantNode(Node):
                                                   depth=COMMAND_QUEUE_DEPTH)
         self._joint_decoder = JointCommandDecoder()
         self.arrivals = Arrivals()
+        self.answers = AnswerPattern()
         self._voltage_decoder = VoltageDecoder()
         self._perturbations = [(RawReader.for_topic(self, topic), queue) for topic, queue in (
             (interface.HOLD_LOWER, self.rig.hold), (interface.KICK_LOWER, self.rig.kick))]
+        self._perturbations_taken = -math.inf   # wall s
         self._command_wait = CommandWait(self, (self._joint_commands, self._motor_voltage))
         self.last_joint_command: bytes | None = None   # the last valid one taken
         self._refused: dict[str, float] = {}            # reason -> wall s of its warning
@@ -385,6 +397,8 @@ class PlantNode(Node):
             self._take_commands()
             for n in self.schedule.batches(self.rig):
                 self._take_commands()
+                if self.schedule.factor > 0:
+                    self._await_answer()
                 self._publish(self.rig.advance(n, true_state=self.publish_true))
             left = BATCH_WALL_S - (time.monotonic() - start)
             if not self._paced_on_commands or left <= 0 or \
@@ -393,6 +407,21 @@ class PlantNode(Node):
             self._command_wait.wait(min(left, 0.005))
         if self.schedule.epoch_ns != epoch:     # the lag was dropped
             self._epoch_changed()
+
+    def _await_answer(self) -> None:
+        """Real time and paced simulated time: wait at most ANSWER_GRACE of a tick's
+        wall time for the answer expected to the last sample (AnswerPattern): a plant
+        that fell behind the clock computes ticks back to back, and an answer on its way
+        would otherwise act a tick late and be superseded."""
+        k = self._tick_index(self.rig.t)
+        if not self.answers.expects(k):
+            return
+        deadline = time.monotonic() + ANSWER_GRACE / (self.rig.rate * self.schedule.factor)
+        while self.answers.expects(k):
+            left = deadline - time.monotonic()
+            if left <= 0 or not self._command_wait.wait(left):
+                return
+            self._take_commands()
 
     def _publish(self, samples) -> None:
         for notice in samples.notices:
@@ -416,13 +445,18 @@ class PlantNode(Node):
         BATCH_WALL_S per callback (the executor serves services and parameters between)."""
         start = time.monotonic()
         registry, rig = self.registry, self.rig
+        taken = False              # the commands were taken since the last tick
         while True:
-            self._take_commands()
+            if not taken:
+                self._take_commands()
+            taken = False
             if not registry.ready(self._command_publishers()):
                 left = BATCH_WALL_S - (time.monotonic() - start)
                 if left <= 0:
                     return
-                self._command_wait.wait(min(left, registry.time_left()))
+                if self._command_wait.wait(min(left, registry.time_left())):
+                    self._take_commands()
+                taken = True
                 continue
             if time.monotonic() - start >= BATCH_WALL_S or self.schedule.blocked(rig.t):
                 return
@@ -431,6 +465,9 @@ class PlantNode(Node):
             self._publish(rig.advance(n, true_state=self.publish_true))
             self.schedule.published(n)
             registry.start(self._tick_index(rig.t))
+            # the registered controllers' answers come a round trip later: wait for them
+            # (the wait set returns at once if one is there) instead of taking now
+            taken = registry.count > 0
 
     def _report_drop(self, text: str) -> None:
         self.get_logger().warning(text)
@@ -453,6 +490,7 @@ class PlantNode(Node):
                 continue
             t = rig.tick_at_or_before((stamp_ns - self.streams.epoch_ns) * 1e-9)
             rig.command(t, u)
+            self.answers.answered(self._tick_index(t))
             self.last_joint_command = data
             if self.lockstep:
                 self.registry.answer(publisher, self._tick_index(t))
@@ -464,6 +502,10 @@ class PlantNode(Node):
                 self.get_logger().warning(exc.notice.text, throttle_duration_sec=1.0)
             if awaiting is not None:
                 self.registry.answer(publisher, awaiting)
+        now = time.monotonic()
+        if now - self._perturbations_taken < PERTURBATION_POLL_S:
+            return
+        self._perturbations_taken = now
         for reader, queue in self._perturbations:
             for *_, data in reader.take():
                 try:
@@ -510,6 +552,7 @@ class PlantNode(Node):
     def _on_reset(self, request, response):
         response.success, response.message = True, self.rig.reset()
         self.arrivals.clear()
+        self.answers.clear()
         self.get_logger().info(response.message)
         return response
 
@@ -559,6 +602,7 @@ class PlantNode(Node):
         if "rate" in own and own["rate"] != self.rig.rate:
             self.rig.set_rate(own["rate"])
             self.arrivals.clear()
+            self.answers.clear()
             self._reanchor()
             self._remake_timer()
         if "command_timeout" in own:

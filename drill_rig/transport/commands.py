@@ -123,4 +123,31 @@ class Arrivals:
         self._t.clear()
 
 
-__all__ = ["Arrivals", "CommandRefused", "JointCommandDecoder", "VoltageDecoder"]
+class AnswerPattern:
+    """Which samples stamped controllers answer, from the ticks their answers came for:
+    the next answer is expected for the sample N ticks after the last one answered, N
+    the step between the last two (a free-running plant waits a little for it before
+    its next tick: the plant node's ANSWER_GRACE). Once the plant is past that sample
+    without it, none is expected until answers come again."""
+
+    def __init__(self) -> None:
+        self.last: int | None = None       # tick index of the last answered sample
+        self._step: int | None = None
+
+    def answered(self, k: int) -> None:
+        """An answer to sample ``k`` (its tick index) was taken."""
+        if self.last is None or k < self.last:   # the first, or the ticks restarted
+            self.last, self._step = k, None
+        elif k > self.last:
+            self.last, self._step = k, k - self.last
+
+    def expects(self, k: int) -> bool:
+        """An answer to sample ``k`` is due and has not come."""
+        return self._step is not None and k - self.last == self._step
+
+    def clear(self) -> None:
+        self.last = self._step = None
+
+
+__all__ = ["AnswerPattern", "Arrivals", "CommandRefused", "JointCommandDecoder",
+           "VoltageDecoder"]

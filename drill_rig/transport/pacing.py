@@ -28,6 +28,7 @@ from drill_rig.transport import cdr
 
 BATCH_WALL_S = 0.02   # a timer callback works at most this long before yielding
 CHUNK_WALL_S = 0.01   # paced: the ticks of this much wall time per batch
+PER_TICK_HZ = 1000.0  # paced at up to this many ticks per wall second: a tick per batch
 ACK_BATCH = 200       # unpaced: ticks per batch (the pace is checked between batches)
 #: unpaced: ticks published between waits for the acknowledgements (far below the
 #: writers' queue depth, and rare enough that the waits do not dominate the batches)
@@ -175,7 +176,10 @@ class TickSchedule:
                            f"{due} ticks behind, dropping the lag")
             self.reanchor(plant.t)
             due = 1
-        chunk = max(1, int(plant.rate * CHUNK_WALL_S * factor))
+        # up to a tick per wall ms (real time at 1 kHz): one tick per batch, the commands
+        # taken before each, so that an answer that came in time acts at its tick
+        chunk = 1 if plant.rate * factor <= PER_TICK_HZ else max(
+            1, int(plant.rate * CHUNK_WALL_S * factor))
         while due > 0 and time.monotonic() - start < BATCH_WALL_S:
             if self.sim_time and self._blocked(plant.t):
                 break
@@ -185,4 +189,5 @@ class TickSchedule:
 
 
 __all__ = ["ACK_BATCH", "ACK_EVERY", "BATCH_WALL_S", "CHUNK_WALL_S", "Followers",
+           "PER_TICK_HZ",
            "MAX_LAG_S", "PACE_STALL_S", "TickSchedule"]

@@ -12,6 +12,7 @@ from rclpy.serialization import serialize_message  # noqa: E402
 from drill_rig import interface  # noqa: E402
 from drill_rig.transport import cdr  # noqa: E402
 from drill_rig.transport.commands import (  # noqa: E402
+    AnswerPattern,
     Arrivals,
     CommandRefused,
     JointCommandDecoder,
@@ -77,3 +78,23 @@ def test_an_unstamped_command_is_dated_at_the_last_tick_published_before_it_came
     assert a.tick_before(50) == 0.001                  # before the first kept: the oldest
     a.clear()
     assert a.tick_before(250) is None
+
+
+def test_an_answer_is_expected_n_ticks_after_the_last_at_the_controllers_step():
+    """A controller answering every 10th sample: after answers to 0 and 10, one to 20 is
+    expected (not to 19 or 21); once the plant is past 20 without it, none is, until the
+    answers come again; a reset (ticks back) starts afresh."""
+    p = AnswerPattern()
+    assert not p.expects(0)
+    p.answered(0)
+    assert not p.expects(10)                     # one answer: no step yet
+    p.answered(10)
+    assert p.expects(20) and not p.expects(19) and not p.expects(21)
+    p.answered(20)
+    assert not p.expects(20) and p.expects(30)
+    p.answered(20)                               # a second controller, same sample
+    assert p.expects(30)
+    p.answered(3)                                # the ticks went back: a reset
+    assert p.last == 3 and not p.expects(13)
+    p.clear()
+    assert p.last is None and not p.expects(0)

@@ -27,7 +27,9 @@ class _Plant:
         return sizes
 
 
-def test_real_time_runs_the_ticks_due_by_the_wall_clock_in_10_ms_chunks():
+def test_real_time_runs_the_ticks_due_by_the_wall_clock_one_tick_per_batch():
+    """At up to a tick per wall ms each batch is one tick, so the node takes the
+    commands before every tick; faster, 10 ms of wall time per batch."""
     plant, warnings = _Plant(), []
     schedule = TickSchedule(False, 0.0, None, lambda: None, warnings.append)
     assert schedule.factor == 1.0 and schedule.timer_period(1000.0) == 0.001
@@ -35,8 +37,13 @@ def test_real_time_runs_the_ticks_due_by_the_wall_clock_in_10_ms_chunks():
     time.sleep(0.05)
     sizes = plant.run(schedule)
     # 50 ms slept (more on a loaded machine), below the lag that is dropped
-    assert max(sizes) <= 10 and 50 <= sum(sizes) < 500
+    assert set(sizes) == {1} and 50 <= sum(sizes) < 500
     assert warnings == []
+    fast = _Plant(rate=5000.0)
+    schedule.reanchor(0.0)
+    time.sleep(0.02)
+    sizes = fast.run(schedule)
+    assert max(sizes) == 50 and 100 <= sum(sizes) < 2500
 
 
 def test_a_lag_beyond_half_a_second_is_dropped_with_a_warning_in_real_time():
