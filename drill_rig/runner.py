@@ -20,6 +20,7 @@ rclpy minimal examples), or an object holding one as ``.node``. Optional hooks o
 
 from __future__ import annotations
 
+import gc
 import signal
 import sys
 from collections.abc import Callable
@@ -116,6 +117,11 @@ def run_node(make: Callable[[], object], name: str, ros_args: list[str],
         else:
             ex = SingleThreadedExecutor()
         ex.add_node(node)
+        # what start-up built (modules, numba, rclpy: some 10^5 objects) lives as long as
+        # the process: out of the collector's sight, or each full collection stalls the
+        # node some 60 ms (ticks computed late, answers superseded)
+        gc.collect()
+        gc.freeze()
         work = getattr(wrapper, "work", None)
         idle = getattr(wrapper, "idle_wait", SPIN_TIMEOUT_S)
         try:
