@@ -80,6 +80,7 @@ class Probe:
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self.diag: list[tuple[float, float]] = []
+        self.counts: dict[str, int] = {}      # the plant's command counts, last reported
         self.node.create_subscription(DiagnosticArray, itf.DIAGNOSTICS, self._on_diag, 10)
         self.states: list[bytes] = []
         self.commands: list[bytes] = []
@@ -96,6 +97,8 @@ class Probe:
             values = {kv.key: kv.value for kv in status.values}
             if "sim_time_s" in values:
                 self.diag.append((time.monotonic(), float(values["sim_time_s"])))
+                self.counts = {k[len("commands_"):]: int(v) for k, v in values.items()
+                               if k.startswith("commands_")}
 
     def spin(self, seconds: float) -> None:
         end = time.monotonic() + seconds
@@ -137,6 +140,7 @@ def _run(domain: int, config: str, law: str, setpoint: float, period: float,
             if len(window) >= 2:
                 (w0, s0), (w1, s1) = window[0], window[-1]
                 out["rtf"] = (s1 - s0) / (w1 - w0)
+            out["counts"] = dict(probe.counts)
             out["codes"] = group.stop_all()
     finally:
         probe.close()
@@ -201,7 +205,8 @@ def main(argv=None) -> int:
         print(f"{'real time, 1 kHz control':27s} {got.get('rtf', float('nan')):6.2f}x real "
               f"time   latency sample -> applied tick: p50 {got['p50']:.1f} ms, p99 "
               f"{got['p99']:.1f} ms, max {got['max']:.1f} ms; {got['applied']} of "
-              f"{got['answers']} answers applied   exit codes {got['codes']}")
+              f"{got['answers']} answers applied; the plant's counts {got['counts']}   "
+              f"exit codes {got['codes']}")
     else:
         print(f"real time: no answer was applied ({got})")
     print("uptime:", subprocess.run(["uptime"], capture_output=True, text=True).stdout.strip())
