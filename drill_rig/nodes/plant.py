@@ -172,9 +172,10 @@ ACK_TIMEOUT_S = 2.0        # unpaced sim time: longest wait for each writer's su
 CLOSE_ACK_TIMEOUT_S = 3.0  # on shutdown: longest wait until the subscribers have it all
 DIAGNOSTICS_PERIOD_S = 1.0  # wall clock
 #: real time, paced simulated time: the longest wait for an expected answer before the
-#: next tick, as a fraction of a tick's wall time (so a plant behind the clock, waiting
-#: this long per tick, still catches up)
-ANSWER_GRACE = 0.5
+#: next tick, as a fraction of a tick's wall time, and how many ticks overdue the next
+#: tick may be for the plant to wait at all (so the waits never add up to a lag)
+ANSWER_GRACE = 0.8
+ANSWER_BEHIND = 5.0
 #: wall s between takes of hold_lower and kick_lower (a person's commands, dated when
 #: taken; a take per tick costs a lock-step plant a tenth of its rate)
 PERTURBATION_POLL_S = 0.005
@@ -412,11 +413,17 @@ class PlantNode(Node):
         """Real time and paced simulated time: wait at most ANSWER_GRACE of a tick's
         wall time for the answer expected to the last sample (AnswerPattern): a plant
         that fell behind the clock computes ticks back to back, and an answer on its way
-        would otherwise act a tick late and be superseded."""
-        k = self._tick_index(self.rig.t)
+        would otherwise act a tick late and be superseded. Not when the next tick is
+        already ANSWER_BEHIND ticks overdue: then the plant catches up first, so that the
+        waits for a slow controller never add up to a lag."""
+        rig = self.rig
+        k = self._tick_index(rig.t)
         if not self.answers.expects(k):
             return
-        deadline = time.monotonic() + ANSWER_GRACE / (self.rig.rate * self.schedule.factor)
+        tick_wall = 1.0 / (rig.rate * self.schedule.factor)
+        if self.schedule.due_in(rig.t + 1.0 / rig.rate) < -ANSWER_BEHIND * tick_wall:
+            return
+        deadline = time.monotonic() + ANSWER_GRACE * tick_wall
         while self.answers.expects(k):
             left = deadline - time.monotonic()
             if left <= 0 or not self._command_wait.wait(left):

@@ -46,6 +46,16 @@ def test_real_time_runs_the_ticks_due_by_the_wall_clock_one_tick_per_batch():
     assert max(sizes) == 50 and 100 <= sum(sizes) < 2500
 
 
+def test_a_plant_time_is_due_at_its_wall_time_after_the_anchor():
+    now = [5_000_000_000]
+    schedule = TickSchedule(True, 2.0, None, lambda: None, None, clock_ns=lambda: now[0])
+    schedule.reanchor(1.0)                     # plant time 1 s is due now
+    assert schedule.due_in(1.0) == 0.0
+    assert abs(schedule.due_in(1.5) - 0.25) < 1e-12    # at 2x, 0.5 s of plant in 0.25 s
+    now[0] += 500_000_000
+    assert abs(schedule.due_in(1.5) + 0.25) < 1e-12    # overdue
+
+
 def test_a_lag_beyond_half_a_second_is_dropped_with_a_warning_in_real_time():
     plant, warnings = _Plant(), []
     schedule = TickSchedule(False, 0.0, None, lambda: None, warnings.append)
