@@ -328,16 +328,17 @@ class RigPlant:
             i = 0
             while i < n:
                 done = i
-                k = self._k + 1 + np.arange(n - i)
-                ts = self._t_base + k / rate
-                if self._next_due <= ts[0]:
+                t_next = self._t_base + (self._k + 1) / rate
+                if self._next_due <= t_next:
+                    ts = (t_next,)
                     self._k += 1
-                    self._run_due(float(ts[0]), notices)
+                    self._run_due(t_next, notices)
                     sim.step_limit = sim.n_steps + MAX_STEPS_PER_TICK
-                    sim.advance(float(ts[0]), self.volt)
+                    sim.advance(t_next, self.volt)
                     block, runs = sim.y[None, :], [(0, sim.mode)]
                     m = 1
                 else:
+                    ts = self._t_base + (self._k + 1 + np.arange(n - i)) / rate
                     m = int(np.searchsorted(ts, self._next_due, side="left"))
                     try:
                         block, runs = sim.advance_ticks(ts[:m], self.volt,
