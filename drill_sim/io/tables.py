@@ -72,6 +72,7 @@ def sensor_table(tr: Trajectory, has_lateral: bool, config: SensorConfig) -> dic
 
 
 _INT_COLUMNS = {"stick_upper", "stick_lower", "lateral_fixed"}
+_CSV_BLOCK_ROWS = 10_000
 
 
 def write_csv(path: str | Path, cols: dict[str, np.ndarray]) -> None:
@@ -79,10 +80,14 @@ def write_csv(path: str | Path, cols: dict[str, np.ndarray]) -> None:
     path = Path(path)
     names = list(cols)
     data = np.column_stack([np.asarray(cols[n], dtype=float) for n in names])
-    fmt = ["%d" if n in _INT_COLUMNS else "%.12g" for n in names]
+    line = ",".join("%d" if n in _INT_COLUMNS else "%.12g" for n in names) + "\n"
     with path.open("w", newline="") as fh:
         fh.write(",".join(names) + "\n")
-        np.savetxt(fh, data, delimiter=",", fmt=fmt)
+        # what np.savetxt writes, formatted a block of rows per % (savetxt formats row by
+        # row: 1.0 s against 0.6 s for 10^5 rows of 12 columns)
+        for start in range(0, data.shape[0], _CSV_BLOCK_ROWS):
+            block = data[start:start + _CSV_BLOCK_ROWS]
+            fh.write((line * block.shape[0]) % tuple(block.ravel().tolist()))
 
 
 def read_csv(path: str | Path) -> dict[str, np.ndarray]:

@@ -68,3 +68,26 @@ def test_zero_or_one_row_table_round_trips(tmp_path, n):
     assert list(back) == ["t", "u"]
     assert back["t"].shape == (n,) and back["u"].shape == (n,)
     np.testing.assert_array_equal(back["u"], cols["u"])
+
+
+def test_a_table_is_written_as_numpy_savetxt_writes_it_and_reads_back(tmp_path):
+    """write_csv formats blocks of rows at once: the bytes of np.savetxt (12 significant
+    digits, integer flags), over more than one block, and read_csv gives the columns."""
+    import io
+
+    from drill_sim.io import tables
+
+    rng = np.random.default_rng(5)
+    n = tables._CSV_BLOCK_ROWS * 2 + 17
+    cols = {"t": np.arange(n) / 1000.0, "omega_l": rng.normal(0, 5, n) * 10.0 ** rng.integers(
+        -9, 9, n), "stick_lower": rng.random(n) < 0.5}
+    cols["omega_l"][3] = np.nan
+    path = tmp_path / "run.csv"
+    tables.write_csv(path, cols)
+    expected = io.StringIO()
+    np.savetxt(expected, np.column_stack([np.asarray(v, float) for v in cols.values()]),
+               delimiter=",", fmt=["%.12g", "%.12g", "%d"])
+    assert path.read_text() == "t,omega_l,stick_lower\n" + expected.getvalue()
+    back = tables.read_csv(path)
+    np.testing.assert_allclose(back["omega_l"], cols["omega_l"], rtol=1e-11)
+    np.testing.assert_array_equal(back["stick_lower"], cols["stick_lower"])
