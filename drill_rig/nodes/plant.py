@@ -457,7 +457,7 @@ class PlantNode(Node):
             if not taken:
                 self._take_commands()
             taken = False
-            if not registry.ready(self._command_publishers()):
+            if not registry.ready(self._command_publishers):
                 left = BATCH_WALL_S - (time.monotonic() - start)
                 if left <= 0:
                     return

@@ -69,16 +69,20 @@ class Registry:
             return 0.0
         return max(0.0, self._since + self.timeout - self._clock())
 
-    def ready(self, matched: int) -> bool:
-        """True when the plant may step on past the awaited sample (``matched``: the
-        command publishers matched now); drops and reports who did not answer in time."""
+    def ready(self, matched: Callable[[], int]) -> bool:
+        """True when the plant may step on past the awaited sample (``matched()``: the
+        command publishers matched now, asked only when the registered have answered);
+        drops and reports who did not answer in time."""
         k = self.awaiting
         if k is None:
             return True
-        # matched but not registered, beyond those already waited for: a newcomer
-        self._silent = min(self._silent, max(0, matched - self.count))
         missing = [p for p, last in self.answered.items() if last < k]
-        newcomer = matched - self.count > self._silent
+        if missing and self._clock() - self._since < self.timeout:
+            return False
+        n = matched()
+        # matched but not registered, beyond those already waited for: a newcomer
+        self._silent = min(self._silent, max(0, n - self.count))
+        newcomer = n - self.count > self._silent
         if not missing and not newcomer:
             self.awaiting = None
             return True
@@ -93,7 +97,7 @@ class Registry:
                               f"(the command timeout brings the voltage to 0 V); "
                               f"{self.count} registered")
             self._report(self.last_drop)
-        self._silent = max(0, matched - self.count)
+        self._silent = max(0, n - self.count)
         self.awaiting = None
         return True
 

@@ -4,12 +4,13 @@ Why it exists: at 1 kHz the plant publishes three to five messages per tick, and
 fixed cost per DDS message (rclpy's message objects, serialisation, the publish
 wrapper: several microseconds each) is most of a tick, far more than the physics.
 So a batch of ticks is serialized with numpy into byte templates
-(:mod:`drill_rig.transport.cdr`) and handed to the rcl publishers as they are
-(``publish_raw``), tick by tick in stamp order (``joint_states`` carries the voltage
-applied at its tick as the effort of ``upper_disc``); a writer without readers is skipped
-(a volatile writer delivers to nobody, and a reader matched later does not get old
-samples). ``applied_voltage`` goes out only when it changes, at least every
-APPLIED_KEEPALIVE_S of plant time and at once to a new subscriber
+(:mod:`drill_rig.transport.cdr`; one tick in plain Python) and handed to the rcl
+publishers as they are (``publish_raw``), tick by tick in stamp order (``joint_states``
+carries the voltage applied at its tick as the effort of ``upper_disc``); a writer
+without readers (counted every SUBSCRIBERS_POLL_S of wall time) is skipped (a volatile
+writer delivers to nobody, and a reader matched later does not get old samples).
+``applied_voltage`` goes out only when it changes, at least every APPLIED_KEEPALIVE_S
+of plant time and at once to a new subscriber
 (:class:`ChangeKeepAlive`; a zero-order hold of it is the applied voltage of every
 tick), and in simulated-time mode ``/clock`` at most ``clock_hz`` times per second of
 plant time and per second of wall-clock time (default CLOCK_HZ: 100 Hz; at 20 times real
@@ -31,6 +32,9 @@ from drill_rig.transport import cdr
 #: applied_voltage is published when it changes and at least this often (plant s): it is
 #: constant for seconds, and the zero-order hold of the readers keeps every tick's value
 APPLIED_KEEPALIVE_S = 0.1
+#: wall s between the polls of the writers' subscriber counts: a subscriber matched
+#: after a poll gets the samples from the next one on
+SUBSCRIBERS_POLL_S = 0.01
 #: /clock messages per second (of plant time and of wall-clock time, at most) in
 #: simulated-time mode, by default (the plant's clock_hz parameter)
 CLOCK_HZ = 100.0
@@ -93,8 +97,19 @@ class PlantStreams:
         self._brake = cdr.template(interface.BRAKE_FORCE)
         self._true = cdr.template(interface.TRUE_STATE)
         self._applied = cdr.template(interface.APPLIED_VOLTAGE)
-        self.applied = ChangeKeepAlive(publishers[interface.APPLIED_VOLTAGE]
-                                       .get_subscription_count)
+        self._counts: dict[str, int] = {}
+        self._counted_at = -float("inf")        # wall time of _counts
+        self.applied = ChangeKeepAlive(lambda: self._counts[interface.APPLIED_VOLTAGE])
+
+    def _subscribers(self) -> dict[str, int]:
+        """The writers' matched subscriber counts, asked at most every SUBSCRIBERS_POLL_S
+        of wall time (five rcl calls per tick were a tenth of a lock-step tick)."""
+        now = self._wall()
+        if now - self._counted_at >= SUBSCRIBERS_POLL_S:
+            self._counts = {topic: pub.get_subscription_count()
+                            for topic, pub in self.pubs.items() if topic != interface.CLOCK}
+            self._counted_at = now
+        return self._counts
 
     def publish(self, s) -> None:
         """One batch of samples ``s``, tick by tick."""
@@ -104,9 +119,9 @@ class PlantStreams:
             sec, nanosec, encoders = self._encoders_one(s)
         else:
             sec, nanosec, encoders = self._encoders(s)
+        counts = self._subscribers()
         streams = [(self.pubs[topic].handle.publish_raw, encode())
-                   for topic, encode in encoders.items()
-                   if self.pubs[topic].get_subscription_count()]
+                   for topic, encode in encoders.items() if counts[topic]]
         ticks = self.applied.ticks(s.t, s.voltage)
         applied = (dict(zip(ticks, self._applied.encode(data=s.voltage[ticks])))
                    if len(ticks) > 1 else
@@ -174,4 +189,5 @@ class PlantStreams:
         return [sec], [nanosec], encoders
 
 
-__all__ = ["APPLIED_KEEPALIVE_S", "CLOCK_HZ", "ChangeKeepAlive", "PlantStreams"]
+__all__ = ["APPLIED_KEEPALIVE_S", "CLOCK_HZ", "ChangeKeepAlive", "PlantStreams",
+           "SUBSCRIBERS_POLL_S"]
