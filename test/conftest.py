@@ -15,6 +15,21 @@ os.environ.setdefault("ROS_DOMAIN_ID", "42")
 from drill_sim import load_parameters, make_model
 
 
+@pytest.fixture(scope="session", autouse=True)
+def _no_dead_fast_dds_shared_memory():
+    """The kill tests SIGKILL nodes; what such a process leaves of Fast DDS's shared
+    memory can block a later node's start (drill_rig.transport.fastdds.clean_dead_shm):
+    cleared before the suite and after it."""
+    try:
+        from drill_rig.transport.fastdds import clean_dead_shm
+    except ImportError:                  # drill_sim alone, without the ROS side
+        yield
+        return
+    clean_dead_shm()
+    yield
+    clean_dead_shm()
+
+
 @pytest.fixture(scope="session")
 def torsional_params():
     return load_parameters("torsional")

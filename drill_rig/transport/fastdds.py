@@ -10,12 +10,17 @@ shipped ``config/fastdds_localhost.xml`` (installed in ``share/drill_rig/config`
 gives big ports and a 5 ms heartbeat. Fast DDS reads ``FASTDDS_DEFAULT_PROFILES_FILE``
 when rclpy initialises, so :func:`use_profile` must run before ``rclpy.init``; a
 profile the user has chosen (either variable set) always stays.
+
+:func:`clean_dead_shm` removes what processes killed with SIGKILL left of Fast DDS's
+shared-memory transport (see there): the suite kills nodes on purpose.
 """
 
 from __future__ import annotations
 
 import os
+import re
 from collections.abc import MutableMapping
+from pathlib import Path
 
 #: the shipped profile, in the config folder beside torsional.yaml and full.yaml
 PROFILE_FILE = "fastdds_localhost.xml"
@@ -43,4 +48,57 @@ def use_profile(env: MutableMapping[str, str] = os.environ) -> str | None:
     return profile
 
 
-__all__ = ["PROFILE_FILE", "PROFILE_VARS", "fastdds_profile", "use_profile"]
+#: Fast DDS's shared-memory files (Linux): a segment ``fastdds_<16 hex>`` with its lock
+#: ``..._el``, a port ``fastdds_port<N>`` with its lock ``..._el`` or ``..._sl`` and its
+#: semaphore ``sem.fastdds_port<N>_mutex`` (older releases: ``fastrtps_``)
+_SHM_LOCK = re.compile(r"^(fastdds|fastrtps)_(port\d{1,5}|[0-9a-z]{16})_(el|sl)$")
+
+
+def clean_dead_shm(shm_dir: str | Path = "/dev/shm") -> list[str]:
+    """Remove the Fast DDS shared-memory segments and ports whose owner has died; the
+    names removed.
+
+    Why: an owner holds an exclusive ``flock`` on each lock file while it lives. A
+    process killed with SIGKILL (the suite's kill tests, a user's ``kill -9``) leaves
+    its files behind, and a port's semaphore taken at the moment of the kill stays
+    taken: a new participant that opens that port (the same domain and participant
+    index) then blocks in its creation, for ever (a node hanging in ``Node()``). A lock
+    file that can be locked has no owner: its segment or port goes, as Fast DDS's own
+    ``fastdds shm clean`` does. Files of living processes stay.
+    """
+    folder = Path(shm_dir)
+    try:
+        names = os.listdir(folder)
+    except OSError:
+        return []
+    removed = []
+    for name in names:
+        match = _SHM_LOCK.match(name)
+        if match is None or _locked(folder / name):
+            continue
+        base = name[:-3]
+        files = [name, base] + ([f"sem.{base}_mutex"] if match[2].startswith("port") else [])
+        for file in files:
+            try:
+                os.remove(folder / file)
+                removed.append(file)
+            except OSError:
+                pass
+    return removed
+
+
+def _locked(path: Path) -> bool:
+    """Whether another process holds a lock on ``path`` (a lock we get is let go)."""
+    import fcntl  # POSIX; Fast DDS keeps these files on Linux
+
+    try:
+        with open(path, "ab") as fh:
+            fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            fcntl.flock(fh, fcntl.LOCK_UN)
+        return False
+    except OSError:
+        return True
+
+
+__all__ = ["PROFILE_FILE", "PROFILE_VARS", "clean_dead_shm", "fastdds_profile",
+           "use_profile"]

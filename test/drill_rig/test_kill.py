@@ -23,6 +23,7 @@ pytest.importorskip("rclpy")
 from ros_harness import domain_id  # noqa: E402
 
 from drill_rig.processes import node_env  # noqa: E402
+from drill_rig.transport.fastdds import clean_dead_shm  # noqa: E402
 from drill_sim.io.bags import CHUNK_MAX_S, NS_PER_S  # noqa: E402
 
 WAIT = 90.0          # s: start-up on a loaded 2-core machine
@@ -30,6 +31,13 @@ RUN_S = 4.0          # s of recording before the kill
 SLACK_S = 1.0        # s: what the recorder had not yet taken from DDS when killed
 RATE = 200.0
 START_SLACK_S = 0.25  # s: the first sample in the bag (see _check_bag)
+
+
+@pytest.fixture(autouse=True)
+def _clear_what_the_killed_left():
+    """Each test SIGKILLs a process: its Fast DDS shared memory goes after the test."""
+    yield
+    clean_dead_shm()
 
 
 def _alive(pid: int) -> bool:
