@@ -35,8 +35,9 @@ many seconds, figure 4.18c), ``kick_lower`` (add that many rad/s to omega_l), se
 constraints, figure 5.22).
 
 Time (:mod:`drill_rig.transport.pacing`): in real-time mode (the default) the ticks
-(one per batch, the commands taken before each; behind the clock, the plant waits up to
-ANSWER_GRACE of a tick for an answer it expects, :class:`AnswerPattern`) follow the
+(one per batch while a stamped controller answers, the commands taken before each;
+behind the clock, the plant waits up to ANSWER_GRACE of a tick for an answer it expects,
+:class:`AnswerPattern`) follow the
 node's ROS clock (the system clock, or ``/clock`` under ``use_sim_time``, which
 the plant then waits for, saying so) and the stamps are that clock (epoch + plant time,
 ``stamp_epoch_ns`` on ``~/status`` and ``/diagnostics``). In simulated-time mode
@@ -176,6 +177,8 @@ DIAGNOSTICS_PERIOD_S = 1.0  # wall clock
 #: tick may be for the plant to wait at all (so the waits never add up to a lag)
 ANSWER_GRACE = 0.8
 ANSWER_BEHIND = 5.0
+#: plant s since a stamped controller's last answer while it counts as answering
+ANSWERING_S = 1.0
 #: wall s between takes of hold_lower and kick_lower (a person's commands, dated when
 #: taken; a take per tick costs a lock-step plant a tenth of its rate)
 PERTURBATION_POLL_S = 0.005
@@ -396,7 +399,9 @@ class PlantNode(Node):
         epoch = self.schedule.epoch_ns
         while True:
             self._take_commands()
-            for n in self.schedule.batches(self.rig):
+            answering = self.answers.answering(self._tick_index(self.rig.t),
+                                               round(ANSWERING_S * self.rig.rate))
+            for n in self.schedule.batches(self.rig, per_tick=answering):
                 self._take_commands()
                 if self.schedule.factor > 0:
                     self._await_answer()

@@ -145,6 +145,12 @@ class AnswerPattern:
         """An answer to sample ``k`` is due and has not come."""
         return self._step is not None and k - self.last == self._step
 
+    def answering(self, k: int, window: int) -> bool:
+        """At sample ``k``, a stamped controller is answering: its last answer is at most
+        ``window`` ticks or two of its steps old (the plant then runs its ticks one at a
+        time; the window covers the answers still on their way to a batch of ticks)."""
+        return self._step is not None and k - self.last <= max(2 * self._step, window)
+
     def clear(self) -> None:
         self.last = self._step = None
 

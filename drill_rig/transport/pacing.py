@@ -5,7 +5,8 @@ callback may do depends on the mode:
 
 * real time (factor 1) and paced simulated time (``real_time_factor`` > 0): the ticks
   due by the wall clock since an anchor, in chunks of 10 ms of wall time (commands are
-  taken between chunks, so they act within that); a lag over MAX_LAG_S is dropped
+  taken between chunks, so they act within that), one tick at a time while a controller
+  answers the samples (up to a tick per wall ms); a lag over MAX_LAG_S is dropped
   (the anchor moves) instead of being caught up in a burst;
 * unpaced simulated time (factor 0): batches of ACK_BATCH ticks for as long as the
   subscribers keep up: every ACK_EVERY ticks the plant waits for their
@@ -157,9 +158,11 @@ class TickSchedule:
             self._unacked = 0
             self._wait_for_acks()
 
-    def batches(self, plant) -> Iterator[int]:
+    def batches(self, plant, per_tick: bool = False) -> Iterator[int]:
         """Tick counts to run now, one batch at a time (``plant``: its ``t`` and ``rate``
-        are read before each batch, so run the batch before asking for the next)."""
+        are read before each batch, so run the batch before asking for the next).
+        ``per_tick`` (paced modes: a controller answers the samples): one tick per batch
+        up to a tick per wall ms, else chunks of CHUNK_WALL_S."""
         start = time.monotonic()
         factor = self.factor
         if factor == 0:
@@ -186,9 +189,10 @@ class TickSchedule:
                            f"{due} ticks behind, dropping the lag")
             self.reanchor(plant.t)
             due = 1
-        # up to a tick per wall ms (real time at 1 kHz): one tick per batch, the commands
-        # taken before each, so that an answer that came in time acts at its tick
-        chunk = 1 if plant.rate * factor <= PER_TICK_HZ else max(
+        # a controller answering, up to a tick per wall ms (real time at 1 kHz): one tick
+        # per batch, the commands taken before each, so that an answer that came in time
+        # acts at its tick (a batch costs some four times a tick of a longer batch)
+        chunk = 1 if per_tick and plant.rate * factor <= PER_TICK_HZ else max(
             1, int(plant.rate * CHUNK_WALL_S * factor))
         while due > 0 and time.monotonic() - start < BATCH_WALL_S:
             if self.sim_time and self._blocked(plant.t):

@@ -94,6 +94,8 @@ def test_an_answer_is_expected_n_ticks_after_the_last_at_the_controllers_step():
     assert not p.expects(20) and p.expects(30)
     p.answered(20)                               # a second controller, same sample
     assert p.expects(30)
+    assert p.answering(30, 5) and p.answering(40, 5) and not p.answering(41, 5)
+    assert p.answering(60, 40) and not p.answering(61, 40)
     p.answered(3)                                # the ticks went back: a reset
     assert p.last == 3 and not p.expects(13)
     p.clear()

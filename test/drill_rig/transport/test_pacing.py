@@ -19,17 +19,15 @@ class _Plant:
     def t(self):
         return self.k / self.rate
 
-    def run(self, schedule):
+    def run(self, schedule, per_tick=False):
         sizes = []
-        for n in schedule.batches(self):
+        for n in schedule.batches(self, per_tick=per_tick):
             sizes.append(n)
             self.k += n
         return sizes
 
 
-def test_real_time_runs_the_ticks_due_by_the_wall_clock_one_tick_per_batch():
-    """At up to a tick per wall ms each batch is one tick, so the node takes the
-    commands before every tick; faster, 10 ms of wall time per batch."""
+def test_real_time_runs_the_ticks_due_by_the_wall_clock_in_10_ms_chunks():
     plant, warnings = _Plant(), []
     schedule = TickSchedule(False, 0.0, None, lambda: None, warnings.append)
     assert schedule.factor == 1.0 and schedule.timer_period(1000.0) == 0.001
@@ -37,12 +35,22 @@ def test_real_time_runs_the_ticks_due_by_the_wall_clock_one_tick_per_batch():
     time.sleep(0.05)
     sizes = plant.run(schedule)
     # 50 ms slept (more on a loaded machine), below the lag that is dropped
-    assert set(sizes) == {1} and 50 <= sum(sizes) < 500
+    assert max(sizes) <= 10 and 50 <= sum(sizes) < 500
     assert warnings == []
+
+
+def test_while_a_controller_answers_each_batch_is_one_tick_up_to_a_tick_per_wall_ms():
+    """So the node takes the commands before every tick; faster, 10 ms per batch."""
+    plant = _Plant()
+    schedule = TickSchedule(False, 0.0, None, lambda: None, lambda text: None)
+    schedule.reanchor(0.0)
+    time.sleep(0.05)
+    sizes = plant.run(schedule, per_tick=True)
+    assert set(sizes) == {1} and 50 <= sum(sizes) < 500
     fast = _Plant(rate=5000.0)
     schedule.reanchor(0.0)
     time.sleep(0.02)
-    sizes = fast.run(schedule)
+    sizes = fast.run(schedule, per_tick=True)
     assert max(sizes) == 50 and 100 <= sum(sizes) < 2500
 
 
