@@ -15,6 +15,13 @@ os.environ.setdefault("ROS_DOMAIN_ID", "42")
 from drill_sim import load_parameters, make_model
 
 
+def pytest_collection_modifyitems(items):
+    """The kill tests last: a SIGKILLed node can leave Fast DDS state that blocks later
+    participants (cleared after each, drill_rig.transport.fastdds.clean_dead_shm), and
+    no other test should depend on that clearing."""
+    items.sort(key=lambda item: "test_kill.py" in item.nodeid)
+
+
 @pytest.fixture(scope="session", autouse=True)
 def _no_dead_fast_dds_shared_memory():
     """The kill tests SIGKILL nodes; what such a process leaves of Fast DDS's shared

@@ -17,8 +17,10 @@ shared-memory transport (see there): the suite kills nodes on purpose.
 
 from __future__ import annotations
 
+import errno
 import os
 import re
+import time
 from collections.abc import MutableMapping
 from pathlib import Path
 
@@ -55,8 +57,9 @@ _SHM_LOCK = re.compile(r"^(fastdds|fastrtps)_(port\d{1,5}|[0-9a-z]{16})_(el|sl)$
 
 
 def clean_dead_shm(shm_dir: str | Path = "/dev/shm") -> list[str]:
-    """Remove the Fast DDS shared-memory segments and ports whose owner has died; the
-    names removed.
+    """Remove the Fast DDS shared-memory segments and ports whose owner has died, and
+    the port semaphores a killed process left taken (:func:`free_stuck_port_mutexes`);
+    the names removed.
 
     Why: an owner holds an exclusive ``flock`` on each lock file while it lives. A
     process killed with SIGKILL (the suite's kill tests, a user's ``kill -9``) leaves
@@ -84,7 +87,57 @@ def clean_dead_shm(shm_dir: str | Path = "/dev/shm") -> list[str]:
                 removed.append(file)
             except OSError:
                 pass
-    return removed
+    return removed + free_stuck_port_mutexes(folder)
+
+
+def free_stuck_port_mutexes(shm_dir: str | Path = "/dev/shm",
+                            wait_s: float = 1.0) -> list[str]:
+    """Unlink the Fast DDS port semaphores (``sem.fastdds_port<N>_mutex``) that stay
+    taken for ``wait_s``; their names.
+
+    Why: a port's semaphore guards a push into the port for microseconds; a process
+    SIGKILLed in that moment never gives it back, and every later participant that
+    opens the port (one of them is common to all participants of the host) blocks in
+    its creation for ever. A new semaphore of that name lets the new ones start; the
+    processes that hold the old one open keep it.
+    """
+    import ctypes
+
+    libc = ctypes.CDLL(None, use_errno=True)
+    libc.sem_open.restype = ctypes.c_void_p
+    libc.sem_open.argtypes = [ctypes.c_char_p, ctypes.c_int]
+    for name in ("sem_timedwait", "sem_post", "sem_close"):
+        getattr(libc, name).argtypes = [ctypes.c_void_p] + (
+            [ctypes.c_void_p] if name == "sem_timedwait" else [])
+
+    class _Timespec(ctypes.Structure):
+        _fields_ = [("tv_sec", ctypes.c_long), ("tv_nsec", ctypes.c_long)]
+
+    folder = Path(shm_dir)
+    try:
+        names = [n for n in os.listdir(folder) if _PORT_MUTEX.match(n)]
+    except OSError:
+        return []
+    freed = []
+    for name in names:
+        sem = libc.sem_open(f"/{name[len('sem.'):]}".encode(), 0)
+        if not sem or sem == ctypes.c_void_p(-1).value:      # SEM_FAILED: gone meanwhile
+            continue
+        deadline = time.time() + wait_s
+        ts = _Timespec(int(deadline), int((deadline % 1) * 1e9))
+        if libc.sem_timedwait(sem, ctypes.byref(ts)) == 0:
+            libc.sem_post(sem)
+        elif ctypes.get_errno() == errno.ETIMEDOUT:
+            try:
+                os.remove(folder / name)
+                freed.append(name)
+            except OSError:
+                pass
+        libc.sem_close(sem)
+    return freed
+
+
+_PORT_MUTEX = re.compile(r"^sem\.(fastdds|fastrtps)_port\d{1,5}_mutex$")
 
 
 def _locked(path: Path) -> bool:
@@ -101,4 +154,4 @@ def _locked(path: Path) -> bool:
 
 
 __all__ = ["PROFILE_FILE", "PROFILE_VARS", "clean_dead_shm", "fastdds_profile",
-           "use_profile"]
+           "free_stuck_port_mutexes", "use_profile"]

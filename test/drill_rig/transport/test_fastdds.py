@@ -34,3 +34,31 @@ def test_shared_memory_left_by_killed_processes_goes_and_a_living_ones_stays(tmp
     assert sorted(removed) == sorted(dead)
     assert sorted(p.name for p in tmp_path.iterdir()) == sorted(alive + other)
     assert clean_dead_shm(tmp_path / "missing") == []
+
+
+def test_a_port_semaphore_left_taken_is_unlinked_and_a_free_one_stays():
+    """A process killed while it held a port's semaphore leaves it at 0: unlinked after
+    the wait, so a new participant creates a fresh one; a free one is taken, given back
+    and kept."""
+    import ctypes
+    import os
+    import time
+
+    from drill_rig.transport.fastdds import free_stuck_port_mutexes
+
+    libc = ctypes.CDLL(None, use_errno=True)
+    libc.sem_open.restype = ctypes.c_void_p
+    libc.sem_open.argtypes = [ctypes.c_char_p, ctypes.c_int, ctypes.c_uint, ctypes.c_uint]
+    names = {0: "fastdds_port99991_mutex", 1: "fastdds_port99990_mutex"}   # by value
+    try:
+        for value, name in names.items():
+            assert libc.sem_open(f"/{name}".encode(), os.O_CREAT, 0o600, value)
+        t0 = time.monotonic()
+        assert free_stuck_port_mutexes(wait_s=0.2) == [f"sem.{names[0]}"]
+        assert time.monotonic() - t0 >= 0.2
+        assert os.path.exists(f"/dev/shm/sem.{names[1]}")
+        assert not os.path.exists(f"/dev/shm/sem.{names[0]}")
+    finally:
+        for name in names.values():
+            if os.path.exists(f"/dev/shm/sem.{name}"):
+                os.remove(f"/dev/shm/sem.{name}")
