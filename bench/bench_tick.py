@@ -15,7 +15,9 @@ call):
   on rclpy publishers with one reader in this process, emptied between the
   repetitions (skipped without rclpy).
 
-Ratios are against the array path measured in the same run.
+Last, a full garbage collection with the nodes' modules loaded, before and after
+``gc.freeze()`` (what drill_rig.runner does once a node is built). Ratios are against
+the array path measured in the same run.
 """
 
 from __future__ import annotations
@@ -135,6 +137,33 @@ def transport(ticks: int) -> None:
         rclpy.shutdown(context=context)
 
 
+def collector(repeat: int = 3) -> None:
+    """A full garbage collection with the plant node's modules loaded (what a node has
+    built when it starts spinning), before and after gc.freeze() (drill_rig.runner)."""
+    import gc
+
+    try:
+        import drill_rig.nodes.controller  # noqa: F401
+        import drill_rig.nodes.plant  # noqa: F401
+    except ImportError:
+        print("collector: rclpy not installed, skipped")
+        return
+    RigPlant(load_parameters("torsional"))      # the kernel loaded, as in the node
+
+    def full_ms():
+        t0 = time.perf_counter()
+        gc.collect()
+        return (time.perf_counter() - t0) * 1e3
+
+    before = statistics.median(full_ms() for _ in range(repeat))
+    n = len(gc.get_objects())
+    gc.freeze()
+    after = statistics.median(full_ms() for _ in range(repeat))
+    gc.unfreeze()
+    print(f"  full garbage collection with {n} start-up objects: {before:.1f} ms, "
+          f"after gc.freeze() {after:.2f} ms")
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--config", default="torsional")
@@ -142,6 +171,7 @@ def main(argv=None) -> int:
     a = p.parse_args(argv)
     core(a.config, a.ticks)
     transport(a.ticks)
+    collector()
     return 0
 
 
