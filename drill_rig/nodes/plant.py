@@ -36,8 +36,8 @@ constraints, figure 5.22).
 
 Time (:mod:`drill_rig.transport.pacing`): in real-time mode (the default) the ticks
 (one per batch while a stamped controller answers, the commands taken before each;
-behind the clock, the plant waits up to ANSWER_GRACE of a tick for an answer it expects,
-:class:`AnswerPattern`) follow the
+the plant waits for an answer it expects, :class:`AnswerPattern`, until the next tick is
+ANSWER_BEHIND ticks overdue) follow the
 node's ROS clock (the system clock, or ``/clock`` under ``use_sim_time``, which
 the plant then waits for, saying so) and the stamps are that clock (epoch + plant time,
 ``stamp_epoch_ns`` on ``~/status`` and ``/diagnostics``). In simulated-time mode
@@ -172,11 +172,14 @@ COMMAND_QUEUE_DEPTH = 1000
 ACK_TIMEOUT_S = 2.0        # unpaced sim time: longest wait for each writer's subscribers
 CLOSE_ACK_TIMEOUT_S = 3.0  # on shutdown: longest wait until the subscribers have it all
 DIAGNOSTICS_PERIOD_S = 1.0  # wall clock
-#: real time, paced simulated time: the longest wait for an expected answer before the
-#: next tick, as a fraction of a tick's wall time, and how many ticks overdue the next
-#: tick may be for the plant to wait at all (so the waits never add up to a lag)
-ANSWER_GRACE = 0.8
-ANSWER_BEHIND = 5.0
+#: real time, paced simulated time: the plant waits for an answer it expects until the
+#: next tick is ANSWER_BEHIND ticks overdue (so a controller's hiccup of up to that long
+#: loses no answer), further behind for ANSWER_CATCHING_UP of a tick (a round trip, so
+#: the answers keep acting at their ticks while the plant catches up)
+ANSWER_BEHIND = 20.0
+ANSWER_CATCHING_UP = 0.5
+#: plant s after a joint_commands publisher matched in which its first answer is expected
+FIRST_ANSWER_S = 0.1
 #: plant s since a stamped controller's last answer while it counts as answering
 ANSWERING_S = 1.0
 #: wall s between takes of hold_lower and kick_lower (a person's commands, dated when
@@ -232,6 +235,7 @@ class PlantNode(Node):
                 "plant: use_sim_time is true but this plant is the /clock source (sim_time): "
                 "it steps on its own simulation and publishes /clock, it does not wait for it")
         self._waiting_for_clock = False
+        self._started = False            # the first open timer callback anchors the clock
 
     def _status_detail(self, **more) -> dict:
         detail = {"model": self.rig.params.model, "mode": self.mode, "rate_hz": self.rig.rate,
@@ -277,6 +281,10 @@ class PlantNode(Node):
         self._joint_decoder = JointCommandDecoder()
         self.arrivals = Arrivals()
         self.answers = AnswerPattern()
+        self._state_readers = 0          # joint_states readers, at the last _per_tick
+        self._command_writers = 0        # joint_commands publishers, the same
+        self._per_tick_until = 0         # tick index: ticks one at a time until then
+        self._first_answer = (0, 0)      # tick indices: a first answer expected between
         self._voltage_decoder = VoltageDecoder()
         self._perturbations = [(RawReader.for_topic(self, topic), queue) for topic, queue in (
             (interface.HOLD_LOWER, self.rig.hold), (interface.KICK_LOWER, self.rig.kick))]
@@ -372,6 +380,10 @@ class PlantNode(Node):
         is_open, said = self.gate.poll()
         if said:
             self._say(said[0], said[1])
+        if is_open and not self._started:
+            # the clock starts now, not at construction: the node's start-up (spin, the
+            # garbage collector's freeze) would otherwise be a lag caught up at once
+            self._started = True
             self._reanchor()
             if self.lockstep:
                 self._settle_until = time.monotonic() + LOCKSTEP_SETTLE_S
@@ -399,9 +411,7 @@ class PlantNode(Node):
         epoch = self.schedule.epoch_ns
         while True:
             self._take_commands()
-            answering = self.answers.answering(self._tick_index(self.rig.t),
-                                               round(ANSWERING_S * self.rig.rate))
-            for n in self.schedule.batches(self.rig, per_tick=answering):
+            for n in self.schedule.batches(self.rig, per_tick=self._per_tick()):
                 self._take_commands()
                 if self.schedule.factor > 0:
                     self._await_answer()
@@ -414,22 +424,55 @@ class PlantNode(Node):
         if self.schedule.epoch_ns != epoch:     # the lag was dropped
             self._epoch_changed()
 
+    def _per_tick(self) -> bool:
+        """Run the ticks one at a time (paced modes): while a stamped controller answers,
+        a joint_commands publisher is matched, or for ANSWERING_S after a new reader of
+        joint_states matched (a controller's first answers can come before its publisher
+        is matched here; in chunks of ticks they would act at one tick). A new
+        joint_commands publisher opens FIRST_ANSWER_S in which its first answer is
+        expected to every later sample (:meth:`_expects`)."""
+        k = self._tick_index(self.rig.t)
+        window = round(ANSWERING_S * self.rig.rate)
+        readers = self.streams.subscribers(interface.JOINT_STATES)
+        writers = self._joint_commands.publisher_count()
+        if readers > self._state_readers:
+            self._per_tick_until = k + window
+        if writers > self._command_writers:
+            self._first_answer = (k, k + round(FIRST_ANSWER_S * self.rig.rate))
+        self._state_readers, self._command_writers = readers, writers
+        return (k < self._per_tick_until or writers > 0
+                or self.answers.answering(k, window))
+
+    def _expects(self, k: int) -> tuple[bool, bool]:
+        """(an answer to sample ``k`` is expected and has not come, it would be the
+        first): the AnswerPattern's expectation, or, before any answer, a new
+        joint_commands publisher's first answer, to the samples published after it
+        matched (within FIRST_ANSWER_S)."""
+        if self.answers.last is not None:
+            return self.answers.expects(k), False
+        after, until = self._first_answer
+        return after < k < until and self._command_writers > 0, True
+
     def _await_answer(self) -> None:
-        """Real time and paced simulated time: wait at most ANSWER_GRACE of a tick's
-        wall time for the answer expected to the last sample (AnswerPattern): a plant
-        that fell behind the clock computes ticks back to back, and an answer on its way
-        would otherwise act a tick late and be superseded. Not when the next tick is
-        already ANSWER_BEHIND ticks overdue: then the plant catches up first, so that the
-        waits for a slow controller never add up to a lag."""
+        """Real time and paced simulated time: wait for the answer expected to the last
+        sample (:meth:`_expects`) until the next tick is ANSWER_BEHIND ticks overdue, and
+        further behind for ANSWER_CATCHING_UP of a tick: an answer delayed by a hiccup of
+        the controller (or of the plant, which then computes its ticks back to back)
+        would otherwise act a tick late and be superseded. A plant further behind still
+        catches up (at least 1 / ANSWER_CATCHING_UP ticks per tick of wall time, less the
+        ticks' own cost), so that waiting for a slow controller never grows into a lag.
+        A first answer is waited for at most ANSWER_CATCHING_UP of a tick (the
+        controller may not hear the samples yet), never past the bound."""
         rig = self.rig
         k = self._tick_index(rig.t)
-        if not self.answers.expects(k):
+        expected, first = self._expects(k)
+        if not expected:
             return
         tick_wall = 1.0 / (rig.rate * self.schedule.factor)
-        if self.schedule.due_in(rig.t + 1.0 / rig.rate) < -ANSWER_BEHIND * tick_wall:
-            return
-        deadline = time.monotonic() + ANSWER_GRACE * tick_wall
-        while self.answers.expects(k):
+        budget = self.schedule.due_in(rig.t + 1.0 / rig.rate) + ANSWER_BEHIND * tick_wall
+        grace = ANSWER_CATCHING_UP * tick_wall
+        deadline = time.monotonic() + (min(budget, grace) if first else max(budget, grace))
+        while self._expects(k)[0]:
             left = deadline - time.monotonic()
             if left <= 0 or not self._command_wait.wait(left):
                 return

@@ -126,9 +126,9 @@ class Arrivals:
 class AnswerPattern:
     """Which samples stamped controllers answer, from the ticks their answers came for:
     the next answer is expected for the sample N ticks after the last one answered, N
-    the step between the last two (a free-running plant waits a little for it before
-    its next tick: the plant node's ANSWER_GRACE). Once the plant is past that sample
-    without it, none is expected until answers come again."""
+    the step between the last two, 1 after the first (a free-running plant waits a
+    little for it before its next tick: the plant node's ANSWER_BEHIND). Once the plant
+    is past that sample without it, none is expected until answers come again."""
 
     def __init__(self) -> None:
         self.last: int | None = None       # tick index of the last answered sample
@@ -142,8 +142,9 @@ class AnswerPattern:
             self.last, self._step = k, k - self.last
 
     def expects(self, k: int) -> bool:
-        """An answer to sample ``k`` is due and has not come."""
-        return self._step is not None and k - self.last == self._step
+        """An answer to sample ``k`` is due and has not come (after a first answer, the
+        next sample's: a controller's first answers are often its slowest)."""
+        return self.last is not None and k - self.last == (self._step or 1)
 
     def answering(self, k: int, window: int) -> bool:
         """At sample ``k``, a stamped controller is answering: its last answer is at most

@@ -57,11 +57,6 @@ class Followers:
         self._warn = warn
         self._state: list[list | None] = [None] * len(self.readers)  # [stamp, wall time]
 
-    def due_in(self, t: float) -> float:
-        """Paced modes: wall seconds until plant time ``t`` is due (< 0: overdue)."""
-        wall = self._wall_anchor_ns + (t - self._plant_anchor) / self.factor * 1e9
-        return (wall - self._clock_ns()) * 1e-9
-
     def blocked(self, t: float) -> bool:
         """True while a follower is more than max_ahead behind plant time ``t`` (s)."""
         now = time.monotonic()

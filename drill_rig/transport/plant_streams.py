@@ -111,6 +111,10 @@ class PlantStreams:
             self._counted_at = now
         return self._counts
 
+    def subscribers(self, topic: str) -> int:
+        """Subscribers matched on the writer of ``topic`` (counted as for the publishing)."""
+        return self._subscribers()[topic]
+
     def publish(self, s) -> None:
         """One batch of samples ``s``, tick by tick."""
         if not len(s):

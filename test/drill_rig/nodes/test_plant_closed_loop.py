@@ -274,6 +274,35 @@ def test_a_1_kHz_controller_has_its_answers_applied_at_the_tick_after_the_sample
         _check_accounting(*_answer_every_sample(proc, domain, 1000))
 
 
+def test_in_real_time_a_10_ms_hiccup_of_the_controller_loses_no_answer():
+    """The plant waits for an answer it expects up to ANSWER_BEHIND ticks, then catches
+    up waiting a round trip per tick: the answers to the samples around a 10 ms stall of
+    the controller (at its 500th answer) all act at the tick after their sample."""
+    domain = domain_id(49)
+    stalled: list[int] = []
+    calls = []
+
+    def stall_once(t, theta_u, theta_l):
+        calls.append(t)
+        if len(calls) == 500:
+            stalled.append(round(t * RATE))
+            time.sleep(0.010)
+        return _distinct(t, theta_u, theta_l)
+
+    with _plant(domain) as proc:
+        epoch = int(proc.status()["detail"]["stamp_epoch_ns"])
+        with _controller(domain, stall_once, epoch_ns=epoch) as ctl:
+            ctl.spin_until(lambda: len(calls) >= 560, WAIT, "60 answers after the stall")
+            ctl.enabled = False
+            stamps = [stamp for stamp, *_ in ctl.samples]
+    after = {a: b[3] for a, b in zip(stamps, ctl.samples[1:])}
+    around = [stamp for stamp in ctl.sent
+              if -20 <= (stamp - epoch) // NS - stalled[0] <= 40 and stamp in after]
+    assert len(around) == 61
+    late = [(stamp - epoch) // NS for stamp in around if after[stamp] != ctl.sent[stamp]]
+    assert late == []
+
+
 def test_unpaced_sim_time_paced_on_the_controllers_stamps_applies_every_answer_on_time():
     domain = domain_id(48)
     with _plant(domain, "--sim-time", ros=["-p", "pace_topic:=joint_commands",

@@ -82,12 +82,13 @@ def test_an_unstamped_command_is_dated_at_the_last_tick_published_before_it_came
 
 def test_an_answer_is_expected_n_ticks_after_the_last_at_the_controllers_step():
     """A controller answering every 10th sample: after answers to 0 and 10, one to 20 is
-    expected (not to 19 or 21); once the plant is past 20 without it, none is, until the
-    answers come again; a reset (ticks back) starts afresh."""
+    expected (not to 19 or 21); after the first answer alone, the next sample's; once the
+    plant is past 20 without it, none is, until the answers come again; a reset (ticks
+    back) starts afresh."""
     p = AnswerPattern()
     assert not p.expects(0)
     p.answered(0)
-    assert not p.expects(10)                     # one answer: no step yet
+    assert p.expects(1) and not p.expects(10)    # one answer: step 1 until a second
     p.answered(10)
     assert p.expects(20) and not p.expects(19) and not p.expects(21)
     p.answered(20)
@@ -97,6 +98,6 @@ def test_an_answer_is_expected_n_ticks_after_the_last_at_the_controllers_step():
     assert p.answering(30, 5) and p.answering(40, 5) and not p.answering(41, 5)
     assert p.answering(60, 40) and not p.answering(61, 40)
     p.answered(3)                                # the ticks went back: a reset
-    assert p.last == 3 and not p.expects(13)
+    assert p.last == 3 and p.expects(4) and not p.expects(13)
     p.clear()
     assert p.last is None and not p.expects(0)
