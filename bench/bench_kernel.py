@@ -13,7 +13,8 @@ Prints, with the load average at the start and the end:
    period and omega_l_max with the baseline.
 2. **10,000 s of the full model** on the kernel (simulate only).
 3. **Whole process** of ``drill-sim simulate --config torsional --duration 1000 --voltage 3
-   --output ...`` (CSV at 100 Hz) with the kernel's cache warm, and with ``DRILL_SIM_KERNEL=off``.
+   --output ...`` (CSV at 100 Hz) with the kernel's cache warm: ``DRILL_SIM_KERNEL=auto``
+   (the default: this short run stays on the Python loop), ``on`` and ``off``.
 4. **The plant**: CPU seconds per simulated second of ``RigPlant.advance`` at 1 kHz,
    kernel and Python loop.
 5. **Where the time goes** in a kernel run: cProfile of the remaining Python
@@ -52,6 +53,9 @@ def load() -> str:
 def env(kernel: str, **extra) -> dict:
     e = dict(os.environ, DRILL_SIM_KERNEL=kernel, PYTHONPATH=str(ROOT), **extra)
     e.pop("_ROS_WHEELS_BOOTSTRAP_COMPLETE", None)
+    # Python's default: byte-code cached (a machine that sets this recompiles every module
+    # of every process, some 0.1-0.3 s a whole process)
+    e.pop("PYTHONDONTWRITEBYTECODE", None)
     return e
 
 
@@ -120,7 +124,7 @@ def section_process(repeat: int) -> None:
     print(f"\n3. whole process: drill-sim simulate --config torsional --duration 1000 "
           f"--voltage 3 --output CSV (wall s, median (min-max) of {repeat}; load {load()})")
     with tempfile.TemporaryDirectory() as tmp:
-        for kernel in ("on", "off"):
+        for kernel in ("auto", "on", "off"):
             times = []
             for _ in range(repeat):
                 t0 = time.perf_counter()
@@ -129,7 +133,7 @@ def section_process(repeat: int) -> None:
                                 f"{tmp}/out.csv"],
                                env=env(kernel), check=True, capture_output=True)
                 times.append(time.perf_counter() - t0)
-            print(f"   DRILL_SIM_KERNEL={kernel:3s}: {statistics.median(times):.3f} "
+            print(f"   DRILL_SIM_KERNEL={kernel:4s}: {statistics.median(times):.3f} "
                   f"({min(times):.3f}-{max(times):.3f}) s")
 
 

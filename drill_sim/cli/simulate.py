@@ -31,6 +31,7 @@ from drill_sim.measure.sensors import VELOCITY_CUTOFF_RAD_S as _SENSOR_FILTER_RA
 from drill_sim.measure.sensors import SensorConfig
 from drill_sim.model.inputs import FixLateral, Hold, Kick, ReleaseLateral, read_schedule
 from drill_sim.model.models import make_model
+from drill_sim.simulate import backend
 from drill_sim.simulate.simulator import DEFAULT_RTOL, simulate
 
 #: tick rate of the plant in a closed loop (the rig's sample rate), Hz
@@ -197,6 +198,7 @@ def run(args: argparse.Namespace) -> int:
                           rtol=rtol, simulator_class=ReferenceSimulator)
     else:
         rtol = parse_float(args.rtol, "--rtol") if args.rtol else DEFAULT_RTOL
+        backend.decide_for_one_run(params.model, duration)   # this process's one run
         result = simulate(model, duration, voltage, y0=y0, perturbations=kicks,
                           rtol=rtol, method=args.method)
     if result.saturation is not None and result.saturation.count:

@@ -6,7 +6,10 @@ variable ``DRILL_SIM_KERNEL`` chooses:
 
 * ``auto`` (default): use the kernel when its cache is warm; otherwise run this
   process on the Python step loop (as fast as before the kernel existed) and compile the
-  cache in a background process, so that the next process finds it warm;
+  cache in a background process, so that the next process finds it warm. A process
+  whose whole job is one short run (``drill-sim simulate``: :func:`decide_for_one_run`)
+  stays on the Python loop when that run would take less than loading the kernel
+  (LOAD_S: numba's import and its target set-up, which no cache saves);
 * ``on``: use the kernel, compiling it now if needed (a few seconds, once);
 * ``off``: never (the Python step loop only).
 
@@ -36,6 +39,14 @@ _SOURCES = ("model/equations.py", "simulate/kernel.py", "simulate/rk.py",
             "simulate/dop853_coefficients.py", "simulate/roots.py")
 _WARM_MARKER = "warm"
 _WARMING = "warming"
+
+#: wall s a process spends importing numba and loading the cached kernel before the first
+#: phase (0.28 s import, 0.39-0.48 s first call on a quiet machine: bench_kernel.py
+#: --only process)
+LOAD_S = 0.6
+#: wall s of the Python step loop per simulated s at a few volts (stick-slip), by model
+#: (bench_kernel.py --only simulate: 1000 s at 3 V)
+PYTHON_S_PER_SIMULATED_S = {"torsional": 2e-4, "full": 1.2e-3}
 
 _state: dict = {}
 
@@ -153,6 +164,20 @@ def kernel():
             why = f"the kernel could not be loaded: {exc}"
     _state["kernel"], _state["reason"] = k, why
     return k
+
+
+def decide_for_one_run(model: str, duration: float) -> None:
+    """A process about to make one run of ``duration`` simulated s of ``model``
+    (``torsional``/``full``) and nothing else: in ``auto`` mode, if the Python step loop
+    would take less than LOAD_S, run this process on it (numba is not imported)."""
+    if "kernel" in _state or mode() != "auto":
+        return
+    python_s = PYTHON_S_PER_SIMULATED_S.get(model, max(PYTHON_S_PER_SIMULATED_S.values()))
+    python_s *= duration
+    if python_s < LOAD_S:
+        _state["kernel"] = None
+        _state["reason"] = (f"one short run: about {python_s:.2f} s on the Python loop, "
+                            f"less than loading the kernel (about {LOAD_S:g} s)")
 
 
 def reason() -> str | None:

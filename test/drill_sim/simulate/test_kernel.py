@@ -24,18 +24,25 @@ class SmallBuffer(Simulator):
     kernel_buffer = 7
 
 
-@pytest.fixture
-def kernel(monkeypatch):
-    """The kernel module, compiled now if its cache is cold."""
-    monkeypatch.setenv(backend.MODE_VARIABLE, "on")
+def _new_process(monkeypatch, mode: str):
+    """backend as a new process with DRILL_SIM_KERNEL=``mode`` finds it (no kernel decided
+    yet); a generator that puts the state back after the test."""
+    monkeypatch.setenv(backend.MODE_VARIABLE, mode)
     saved = dict(backend._state)
     backend._state.pop("kernel", None)
     backend._state.pop("reason", None)
-    k = backend.kernel()
-    assert k is not None, backend.reason()
-    yield k
+    yield
     backend._state.clear()
     backend._state.update(saved)
+
+
+@pytest.fixture
+def kernel(monkeypatch):
+    """The kernel module, compiled now if its cache is cold."""
+    for _ in _new_process(monkeypatch, "on"):
+        k = backend.kernel()
+        assert k is not None, backend.reason()
+        yield k
 
 
 def _events(result):
@@ -214,3 +221,30 @@ def test_the_cache_folder_is_per_kernel_version_and_falls_back_when_unwritable(
     finally:
         backend._state.clear()
         backend._state.update(saved)
+
+
+@pytest.fixture
+def fresh_process(monkeypatch):
+    """backend as a new process finds it, DRILL_SIM_KERNEL=auto."""
+    yield from _new_process(monkeypatch, "auto")
+
+
+def test_one_short_run_stays_on_the_python_loop_a_long_one_loads_the_kernel(fresh_process):
+    """1000 s of the torsional model take some 0.2 s on the Python loop, less than loading
+    numba (LOAD_S): that process never imports it; 1000 s of the full model (about 1.2 s)
+    and any run after the kernel was loaded do not stay on the Python loop."""
+    backend.decide_for_one_run("torsional", 1000.0)
+    assert backend.kernel() is None
+    assert backend.reason().startswith("one short run: about 0.20 s on the Python loop")
+    backend._state.clear()
+    backend.decide_for_one_run("full", 1000.0)
+    assert "kernel" not in backend._state          # left to kernel(): warm cache, numba
+    backend._state["kernel"] = object()            # loaded already: nothing to save
+    backend.decide_for_one_run("torsional", 1.0)
+    assert backend._state["kernel"] is not None
+
+
+def test_decide_for_one_run_leaves_on_and_off_alone(fresh_process, monkeypatch):
+    monkeypatch.setenv(backend.MODE_VARIABLE, "on")
+    backend.decide_for_one_run("torsional", 1.0)
+    assert "kernel" not in backend._state
