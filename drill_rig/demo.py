@@ -25,10 +25,9 @@ The model's expected class of a step comes from the bifurcation points of the co
 diagram: stuck below u_Ep (4.7); on the up sweep stick-slip up to the discontinuous fold
 E, steady rotation above; on the down sweep steady rotation down to Hopf C, stick-slip
 below. The same plan is also run on the noise-free model
-(``drill_sim.experiment.sweep.simulate_plan``); without a diagram (``--no-diagram``, or a config not
-in ``--diagram-configs``: the full model's diagram takes over 20 minutes here) that
-simulated steady state is the model's class, and the overlay shows the model's
-equilibria and those simulated stick-slip states.
+(``drill_sim.experiment.sweep.simulate_plan``); without a diagram (``--no-diagram``, or a
+config not in ``--diagram-configs``) that simulated steady state is the model's class,
+and the overlay shows the model's equilibria and those simulated stick-slip states.
 """
 
 from __future__ import annotations
@@ -133,9 +132,9 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--no-diagram", action="store_true",
                    help="skip the model's diagram (overlay the equilibria and the simulated "
                    "stick-slip states instead)")
-    p.add_argument("--diagram-configs", default="torsional",
-                   help="configs whose full diagram is computed (the full model's takes "
-                   "over 20 min here; the others get the fallback overlay)")
+    p.add_argument("--diagram-configs", default=",".join(DEMO_CONFIGS),
+                   help="configs whose diagram is computed (default all; the others get "
+                   "the fallback overlay)")
     p.add_argument("--no-bag", action="store_true", help="do not record bags")
     loop = p.add_argument_group("closed loop (drill_rig.demo_loop)")
     loop.add_argument("--no-closed-loop", action="store_true", help="skip the closed loop")
@@ -318,7 +317,8 @@ def main(argv=None) -> int:
     pool = None
     futures = {}
     if not args.no_diagram:
-        # the diagram (about a minute per config here) is computed while the plants run
+        # the diagrams (a few seconds each on the compiled kernel) are computed while the
+        # plants run
         pool = ProcessPoolExecutor(max_workers=1,
                                    mp_context=multiprocessing.get_context("spawn"))
         wanted = args.diagram_configs.split(",")
