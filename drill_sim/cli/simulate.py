@@ -32,7 +32,7 @@ from drill_sim.measure.sensors import SensorConfig
 from drill_sim.model.inputs import FixLateral, Hold, Kick, ReleaseLateral, read_schedule
 from drill_sim.model.models import make_model
 from drill_sim.simulate import backend
-from drill_sim.simulate.simulator import DEFAULT_RTOL, simulate
+from drill_sim.simulate.simulator import DEFAULT_RTOL, PythonLoopSimulator, simulate
 
 #: tick rate of the plant in a closed loop (the rig's sample rate), Hz
 PLANT_RATE = 1000.0
@@ -198,9 +198,11 @@ def run(args: argparse.Namespace) -> int:
                           rtol=rtol, simulator_class=ReferenceSimulator)
     else:
         rtol = parse_float(args.rtol, "--rtol") if args.rtol else DEFAULT_RTOL
-        backend.decide_for_one_run(params.model, duration)   # this process's one run
+        # the process's one run: on the Python loop if that is quicker than numba's load
+        quicker = backend.python_is_quicker(params.model, duration)
         result = simulate(model, duration, voltage, y0=y0, perturbations=kicks,
-                          rtol=rtol, method=args.method)
+                          rtol=rtol, method=args.method,
+                          simulator_class=PythonLoopSimulator if quicker else None)
     if result.saturation is not None and result.saturation.count:
         print(f"drill-sim: warning: {result.saturation.message(params.voltage_limit)}",
               file=sys.stderr)

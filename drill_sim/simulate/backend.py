@@ -7,9 +7,9 @@ variable ``DRILL_SIM_KERNEL`` chooses:
 * ``auto`` (default): use the kernel when its cache is warm; otherwise run this
   process on the Python step loop (as fast as before the kernel existed) and compile the
   cache in a background process, so that the next process finds it warm. A process
-  whose whole job is one short run (``drill-sim simulate``: :func:`decide_for_one_run`)
-  stays on the Python loop when that run would take less than loading the kernel
-  (LOAD_S: numba's import and its target set-up, which no cache saves);
+  whose whole job is one short run (``drill-sim simulate``: :func:`python_is_quicker`)
+  makes it on the Python loop when that takes less than loading the kernel (LOAD_S:
+  numba's import and its target set-up, which no cache saves);
 * ``on``: use the kernel, compiling it now if needed (a few seconds, once);
 * ``off``: never (the Python step loop only).
 
@@ -166,18 +166,17 @@ def kernel():
     return k
 
 
-def decide_for_one_run(model: str, duration: float) -> None:
-    """A process about to make one run of ``duration`` simulated s of ``model``
-    (``torsional``/``full``) and nothing else: in ``auto`` mode, if the Python step loop
-    would take less than LOAD_S, run this process on it (numba is not imported)."""
-    if "kernel" in _state or mode() != "auto":
-        return
+def python_is_quicker(model: str, duration: float) -> bool:
+    """In ``auto`` mode with the kernel not yet loaded by this process: whether one run of
+    ``duration`` simulated s of ``model`` (``torsional``/``full``) ends sooner on the
+    Python step loop than the kernel loads (LOAD_S). A process whose whole job is that
+    run (``drill-sim simulate``) then runs it on
+    :class:`~drill_sim.simulate.simulator.PythonLoopSimulator` and never imports numba;
+    nothing is decided for the process's other runs."""
+    if mode() != "auto" or _state.get("kernel") is not None:
+        return False
     python_s = PYTHON_S_PER_SIMULATED_S.get(model, max(PYTHON_S_PER_SIMULATED_S.values()))
-    python_s *= duration
-    if python_s < LOAD_S:
-        _state["kernel"] = None
-        _state["reason"] = (f"one short run: about {python_s:.2f} s on the Python loop, "
-                            f"less than loading the kernel (about {LOAD_S:g} s)")
+    return python_s * duration < LOAD_S
 
 
 def reason() -> str | None:

@@ -1249,6 +1249,14 @@ class Trajectory:
                           np.array([bool(mode.fixed)]))
 
 
+class PythonLoopSimulator(Simulator):
+    """The Python step loop only, never the compiled kernel: the same steps and events
+    (tests check both); quicker than loading the kernel for one short run in a fresh
+    process (:func:`drill_sim.simulate.backend.python_is_quicker`)."""
+
+    use_kernel = False
+
+
 def _voltage_step(sim: Simulator, voltage: Voltage) -> None:
     sim.voltage_step(voltage)
 

@@ -13,11 +13,9 @@ from drill_sim.model.friction import LowerFriction, register_law, unregister_law
 from drill_sim.model.inputs import Hold, Kick, ReleaseLateral, Voltage, VoltageSchedule
 from drill_sim.model.models import make_model
 from drill_sim.simulate import backend
-from drill_sim.simulate.simulator import Simulator, simulate
+from drill_sim.simulate.simulator import PythonLoopSimulator, Simulator, simulate
 
-
-class PythonLoop(Simulator):
-    use_kernel = False
+PythonLoop = PythonLoopSimulator
 
 
 class SmallBuffer(Simulator):
@@ -229,22 +227,23 @@ def fresh_process(monkeypatch):
     yield from _new_process(monkeypatch, "auto")
 
 
-def test_one_short_run_stays_on_the_python_loop_a_long_one_loads_the_kernel(fresh_process):
+def test_one_short_run_is_quicker_on_the_python_loop_a_long_one_on_the_kernel(fresh_process):
     """1000 s of the torsional model take some 0.2 s on the Python loop, less than loading
-    numba (LOAD_S): that process never imports it; 1000 s of the full model (about 1.2 s)
-    and any run after the kernel was loaded do not stay on the Python loop."""
-    backend.decide_for_one_run("torsional", 1000.0)
-    assert backend.kernel() is None
-    assert backend.reason().startswith("one short run: about 0.20 s on the Python loop")
-    backend._state.clear()
-    backend.decide_for_one_run("full", 1000.0)
-    assert "kernel" not in backend._state          # left to kernel(): warm cache, numba
-    backend._state["kernel"] = object()            # loaded already: nothing to save
-    backend.decide_for_one_run("torsional", 1.0)
-    assert backend._state["kernel"] is not None
-
-
-def test_decide_for_one_run_leaves_on_and_off_alone(fresh_process, monkeypatch):
-    monkeypatch.setenv(backend.MODE_VARIABLE, "on")
-    backend.decide_for_one_run("torsional", 1.0)
+    numba (LOAD_S); 1000 s of the full model (about 1.2 s) do not, nor does any run once
+    this process has loaded the kernel; asking decides nothing for the process."""
+    assert backend.python_is_quicker("torsional", 1000.0)
+    assert not backend.python_is_quicker("full", 1000.0)
     assert "kernel" not in backend._state
+    backend._state["kernel"] = object()            # loaded already: nothing to save
+    assert not backend.python_is_quicker("torsional", 1.0)
+
+
+def test_python_is_quicker_only_in_auto_mode(fresh_process, monkeypatch):
+    for mode in ("on", "off"):
+        monkeypatch.setenv(backend.MODE_VARIABLE, mode)
+        assert not backend.python_is_quicker("torsional", 1.0)
+
+
+def test_the_python_loop_simulator_never_uses_the_kernel(kernel, torsional):
+    r = simulate(torsional, 2.0, 3.0, simulator_class=PythonLoopSimulator)
+    assert r.simulator.backend == "python (use_kernel is False)"

@@ -20,7 +20,7 @@ from drill_sim.measure.cycles import stick_slip_metrics
 from drill_sim.measure.sensors import fixed_frame
 from drill_sim.model.inputs import InputError
 from drill_sim.simulate.reference import ReferenceSimulator
-from drill_sim.simulate.simulator import Trajectory
+from drill_sim.simulate.simulator import PythonLoopSimulator, Trajectory
 
 
 @pytest.fixture(scope="module")
@@ -121,11 +121,17 @@ def test_stick_slip_period_and_peak_agree_with_the_tight_reference(config):
 
 
 @pytest.mark.parametrize("config", ["torsional", "full"])
-def test_a_trajectory_of_one_sample_is_that_row_of_the_batch_bit_for_bit(config, request):
+@pytest.mark.parametrize("use_kernel", [True, False])
+def test_a_trajectory_of_one_sample_is_that_row_of_the_batch_to_a_few_ulp(
+        config, use_kernel, request):
     """Trajectory.build of one row (a plant's tick, scalar arithmetic) gives the numbers
-    of the array pass, in stick and in slip."""
+    of the array pass, in stick and in slip, on the states of either integrator: the
+    modes exactly, the torques to a few units in the last place (numpy's vectorised exp
+    and the C library's, which the scalar path calls, may round the last bit differently,
+    and the torques are sums of such terms)."""
     model = request.getfixturevalue(config)
-    res = simulate(model, 4.0, voltage=3.0)
+    res = simulate(model, 4.0, voltage=3.0,
+                   simulator_class=None if use_kernel else PythonLoopSimulator)
     t = np.linspace(0.01, 4.0, 400)
     Y, seg = res.simulator.sample(t)
     whole = Trajectory.build(model, t, Y, seg, res.simulator.segments)
@@ -133,9 +139,11 @@ def test_a_trajectory_of_one_sample_is_that_row_of_the_batch_bit_for_bit(config,
     for i in range(t.size):
         one = Trajectory.build(model, t[i:i + 1], Y[i:i + 1], seg[i:i + 1],
                                res.simulator.segments)
-        for field in ("u", "T_fu", "T_fl", "T_flb", "stick_upper", "stick_lower",
-                      "lateral_fixed"):
+        for field in ("stick_upper", "stick_lower", "lateral_fixed"):
             assert getattr(one, field)[0] == getattr(whole, field)[i], (field, i)
+        for field in ("u", "T_fu", "T_fl", "T_flb"):
+            np.testing.assert_array_max_ulp(getattr(one, field)[0], getattr(whole, field)[i],
+                                            maxulp=4)
 
 
 def test_runs_are_deterministic(torsional):
