@@ -58,7 +58,7 @@ from typing import TextIO
 
 from drill_rig import interface as itf
 from drill_rig.lifeline import PARENT_ENV
-from drill_rig.transport.fastdds import clean_dead_shm, fastdds_profile, use_profile
+from drill_rig.transport.fastdds import fastdds_profile, free_stuck_shm, use_profile
 from drill_rig.transport.status import StatusMonitor
 
 OUTPUT_LINES = 2000           # lines of a child's output kept for error messages
@@ -321,8 +321,9 @@ class ProcessGroup:
                 key, n = f"{proc.name}#{n}", n + 1
             codes[key] = proc.stop(timeout)
         if -signal.SIGKILL in codes.values():
-            # a child killed outright leaves its Fast DDS shared memory behind
-            clean_dead_shm()
+            # a child killed outright can leave Fast DDS shared memory that no later
+            # participant gets past (this process's own included: its status monitor)
+            free_stuck_shm()
         return dict(reversed(list(codes.items())))
 
     def __enter__(self) -> ProcessGroup:

@@ -17,7 +17,7 @@ from drill_sim import load_parameters, make_model
 
 def pytest_collection_modifyitems(items):
     """The kill tests last: a SIGKILLed node can leave Fast DDS state that blocks later
-    participants (cleared after each, drill_rig.transport.fastdds.clean_dead_shm), and
+    participants (cleared after each, drill_rig.transport.fastdds.free_stuck_shm), and
     no other test should depend on that clearing."""
     items.sort(key=lambda item: "test_kill.py" in item.nodeid)
 
@@ -25,16 +25,17 @@ def pytest_collection_modifyitems(items):
 @pytest.fixture(scope="session", autouse=True)
 def _no_dead_fast_dds_shared_memory():
     """The kill tests SIGKILL nodes; what such a process leaves of Fast DDS's shared
-    memory can block a later node's start (drill_rig.transport.fastdds.clean_dead_shm):
-    cleared before the suite and after it."""
+    memory can block a later node's start (drill_rig.transport.fastdds): all of it that is
+    dead goes before the suite, when none of its participants runs yet, and what is stuck
+    after it."""
     try:
-        from drill_rig.transport.fastdds import clean_dead_shm
+        from drill_rig.transport.fastdds import clean_dead_shm, free_stuck_shm
     except ImportError:                  # drill_sim alone, without the ROS side
         yield
         return
     clean_dead_shm()
     yield
-    clean_dead_shm()
+    free_stuck_shm()
 
 
 @pytest.fixture(scope="session")

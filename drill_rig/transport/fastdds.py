@@ -12,7 +12,9 @@ when rclpy initialises, so :func:`use_profile` must run before ``rclpy.init``; a
 profile the user has chosen (either variable set) always stays.
 
 :func:`clean_dead_shm` removes what processes killed with SIGKILL left of Fast DDS's
-shared-memory transport (see there): the suite kills nodes on purpose.
+shared-memory transport (see there): the suite kills nodes on purpose. While other
+participants run, only :func:`free_stuck_shm` is safe: it removes what is stuck for good
+and nothing a living sender may still open.
 """
 
 from __future__ import annotations
@@ -54,20 +56,22 @@ def use_profile(env: MutableMapping[str, str] = os.environ) -> str | None:
 #: ``..._el``, a port ``fastdds_port<N>`` with its lock ``..._el`` or ``..._sl`` and its
 #: semaphore ``sem.fastdds_port<N>_mutex`` (older releases: ``fastrtps_``)
 _SHM_LOCK = re.compile(r"^(fastdds|fastrtps)_(port\d{1,5}|[0-9a-z]{16})_(el|sl)$")
+_SHM_SEGMENT = re.compile(r"^(fastdds|fastrtps)_(port\d{1,5}|[0-9a-z]{16})$")
+#: the first word of a boost managed segment before its creator finished initialising it
+_UNINITIALISED = (0, 1)
 
 
 def clean_dead_shm(shm_dir: str | Path = "/dev/shm") -> list[str]:
     """Remove the Fast DDS shared-memory segments and ports whose owner has died, and
-    the port semaphores a killed process left taken (:func:`free_stuck_port_mutexes`);
-    the names removed.
+    what is stuck for good (:func:`free_stuck_shm`); the names removed. For when no
+    participant of this host runs (the suite's start): a living sender re-creates a
+    removed port when it next sends to it, and a sender stopped in that moment leaves a
+    port nobody can open.
 
     Why: an owner holds an exclusive ``flock`` on each lock file while it lives. A
     process killed with SIGKILL (the suite's kill tests, a user's ``kill -9``) leaves
-    its files behind, and a port's semaphore taken at the moment of the kill stays
-    taken: a new participant that opens that port (the same domain and participant
-    index) then blocks in its creation, for ever (a node hanging in ``Node()``). A lock
-    file that can be locked has no owner: its segment or port goes, as Fast DDS's own
-    ``fastdds shm clean`` does. Files of living processes stay.
+    its files behind. A lock file that can be locked has no owner: its segment or port
+    goes, as Fast DDS's own ``fastdds shm clean`` does. Files of living processes stay.
     """
     folder = Path(shm_dir)
     try:
@@ -79,15 +83,57 @@ def clean_dead_shm(shm_dir: str | Path = "/dev/shm") -> list[str]:
         match = _SHM_LOCK.match(name)
         if match is None or _locked(folder / name):
             continue
-        base = name[:-3]
-        files = [name, base] + ([f"sem.{base}_mutex"] if match[2].startswith("port") else [])
-        for file in files:
-            try:
-                os.remove(folder / file)
-                removed.append(file)
-            except OSError:
-                pass
-    return removed + free_stuck_port_mutexes(folder)
+        removed += _remove(folder, name[:-3], match[2].startswith("port"))
+    return removed + free_stuck_shm(folder)
+
+
+def free_stuck_shm(shm_dir: str | Path = "/dev/shm", min_age_s: float = 2.0,
+                   wait_s: float = 1.0) -> list[str]:
+    """Remove what no participant can get past, safe while others run; the names.
+
+    * a segment or port whose creator died before initialising it: Fast DDS opens ports
+      with boost's ``open_or_create``, which spins, for ever, while the file is empty or
+      its first word still says uninitialised/initialising (0 or 1; a creator sets it to
+      2 microseconds after creating the file) -- older than ``min_age_s``, it is stuck;
+    * the port semaphores left taken (:func:`free_stuck_port_mutexes`).
+
+    A new participant then creates a fresh file; one already spinning on the old one
+    stays stuck (that is why ``ProcessGroup`` calls this as soon as a child was killed).
+    """
+    folder = Path(shm_dir)
+    try:
+        names = os.listdir(folder)
+    except OSError:
+        return []
+    removed = []
+    now = time.time()
+    for name in names:
+        match = _SHM_SEGMENT.match(name)
+        if match is None:
+            continue
+        try:
+            path = folder / name
+            if now - path.stat().st_mtime < min_age_s:
+                continue
+            with open(path, "rb") as fh:
+                head = fh.read(4)
+        except OSError:
+            continue
+        if len(head) < 4 or int.from_bytes(head, "little") in _UNINITIALISED:
+            removed += _remove(folder, name, match[2].startswith("port"))
+    return removed + free_stuck_port_mutexes(folder, wait_s)
+
+
+def _remove(folder: Path, base: str, port: bool) -> list[str]:
+    """Remove a segment or port ``base`` with its lock files (and a port's semaphore)."""
+    removed = []
+    for file in [base, f"{base}_el", f"{base}_sl"] + ([f"sem.{base}_mutex"] if port else []):
+        try:
+            os.remove(folder / file)
+            removed.append(file)
+        except OSError:
+            pass
+    return removed
 
 
 def free_stuck_port_mutexes(shm_dir: str | Path = "/dev/shm",
@@ -154,4 +200,4 @@ def _locked(path: Path) -> bool:
 
 
 __all__ = ["PROFILE_FILE", "PROFILE_VARS", "clean_dead_shm", "fastdds_profile",
-           "free_stuck_port_mutexes", "use_profile"]
+           "free_stuck_port_mutexes", "free_stuck_shm", "use_profile"]

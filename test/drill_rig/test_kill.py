@@ -8,6 +8,7 @@ and the indexed mcap reader and holds every message up to at most the stated bou
 
 from __future__ import annotations
 
+import contextlib
 import os
 import re
 import signal
@@ -23,7 +24,7 @@ pytest.importorskip("rclpy")
 from ros_harness import domain_id  # noqa: E402
 
 from drill_rig.processes import node_env  # noqa: E402
-from drill_rig.transport.fastdds import clean_dead_shm  # noqa: E402
+from drill_rig.transport.fastdds import free_stuck_shm  # noqa: E402
 from drill_sim.io.bags import CHUNK_MAX_S, NS_PER_S  # noqa: E402
 
 WAIT = 90.0          # s: start-up on a loaded 2-core machine
@@ -33,11 +34,22 @@ RATE = 200.0
 START_SLACK_S = 0.25  # s: the first sample in the bag (see _check_bag)
 
 
+_STARTED: list[subprocess.Popen] = []     # the processes this module started
+
+
 @pytest.fixture(autouse=True)
 def _clear_what_the_killed_left():
-    """Each test SIGKILLs a process: its Fast DDS shared memory goes after the test."""
+    """Each test SIGKILLs a process: whatever of its session is still running after the
+    test (a failed test's) is ended, and what it left stuck of Fast DDS's shared memory
+    goes (the rest stays: other participants may still send to it)."""
     yield
-    clean_dead_shm()
+    while _STARTED:
+        proc = _STARTED.pop()
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(proc.pid, signal.SIGKILL)     # its own session: pgid = pid
+        with contextlib.suppress(subprocess.TimeoutExpired):
+            proc.wait(5)
+    free_stuck_shm()
 
 
 def _alive(pid: int) -> bool:
@@ -67,9 +79,11 @@ def _wait_gone(pids, timeout: float = 40.0) -> list[int]:
 def _start(argv, log: Path, offset: int) -> subprocess.Popen:
     env = node_env(domain_id=domain_id(offset))
     env.pop("DRILL_RIG_PARENT_PID", None)     # the test is not their drill_rig parent
-    return subprocess.Popen([sys.executable, "-m", "drill_rig.cli", *argv], env=env,
+    proc = subprocess.Popen([sys.executable, "-m", "drill_rig.cli", *argv], env=env,
                             stdin=subprocess.DEVNULL, stdout=log.open("w"),
                             stderr=subprocess.STDOUT, start_new_session=True)
+    _STARTED.append(proc)
+    return proc
 
 
 def _children(log: Path, proc: subprocess.Popen, pattern: str, n: int) -> dict[str, int]:

@@ -36,6 +36,37 @@ def test_shared_memory_left_by_killed_processes_goes_and_a_living_ones_stays(tmp
     assert clean_dead_shm(tmp_path / "missing") == []
 
 
+def test_a_port_its_creator_never_initialised_goes_and_initialised_ones_stay(tmp_path):
+    """boost's open_or_create spins for ever on a segment whose first word still says
+    uninitialised (0) or initialising (1), or on an empty file: older than min_age_s such
+    a file (with its locks and a port's semaphore) goes, even beside living participants;
+    an initialised one (2), dead or alive, and a young one stay."""
+    import os
+    import time
+
+    from drill_rig.transport.fastdds import free_stuck_shm
+
+    def segment(name, head, age):
+        (tmp_path / name).write_bytes(head)
+        t = time.time() - age
+        os.utime(tmp_path / name, (t, t))
+
+    segment("fastdds_port7024", bytes(64), 10)                     # created, never set
+    segment("fastdds_0123456789abcdef", (1).to_bytes(4, "little") + bytes(60), 10)
+    segment("fastdds_port7026", b"", 10)                           # not even truncated
+    segment("fastdds_port7025", (2).to_bytes(4, "little") + bytes(60), 10)
+    segment("fastdds_port7027", bytes(64), 0)                      # being created now
+    for extra in ("fastdds_port7024_el", "sem.fastdds_port7024_mutex",
+                  "fastdds_0123456789abcdef_el", "fastdds_port7025_el"):
+        (tmp_path / extra).write_bytes(b"")
+    removed = free_stuck_shm(tmp_path, wait_s=0.01)
+    assert sorted(removed) == sorted([
+        "fastdds_port7024", "fastdds_port7024_el", "sem.fastdds_port7024_mutex",
+        "fastdds_0123456789abcdef", "fastdds_0123456789abcdef_el", "fastdds_port7026"])
+    assert sorted(p.name for p in tmp_path.iterdir()) == [
+        "fastdds_port7025", "fastdds_port7025_el", "fastdds_port7027"]
+
+
 def test_a_port_semaphore_left_taken_is_unlinked_and_a_free_one_stays():
     """A process killed while it held a port's semaphore leaves it at 0: unlinked after
     the wait, so a new participant creates a fresh one; a free one is taken, given back
