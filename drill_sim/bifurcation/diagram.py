@@ -333,6 +333,17 @@ def _from_hopf(params, parameter, p_range, u, settings, job: PeriodicJob, known=
     return None
 
 
+def _pool_context(mp):
+    """fork (workers start at once, with this process's modules and loaded kernel) from a
+    single-threaded process; forkserver from one with other threads (a ROS node's, a
+    test runner's): a fork copies only the calling thread, and an object another
+    thread was changing at that moment can crash the worker (seen: a segfault in the
+    worker's garbage collector, in a pytest process that had run ROS nodes)."""
+    import threading
+
+    return mp.get_context("fork" if threading.active_count() == 1 else "forkserver")
+
+
 def _run_jobs(run, jobs: list[PeriodicJob], merge, workers: int, progress=None) -> None:
     """Run ``run(job, kept_prefix)`` for every job and ``merge(i, result)`` them in job
     order, so the diagram does not depend on which job finishes first.
@@ -361,8 +372,7 @@ def _run_jobs(run, jobs: list[PeriodicJob], merge, workers: int, progress=None) 
     pending: dict = {}
     order = sorted(range(len(jobs)), key=lambda i: (jobs[i].kind != "hopf", -jobs[i].p))
     nxt = merged = 0
-    with cf.ProcessPoolExecutor(max_workers=workers,
-                                mp_context=mp.get_context("fork")) as pool:
+    with cf.ProcessPoolExecutor(max_workers=workers, mp_context=_pool_context(mp)) as pool:
         while merged < len(jobs):
             while nxt < len(jobs) and len(pending) < workers:
                 i = order[nxt]
