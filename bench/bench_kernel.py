@@ -16,7 +16,8 @@ Prints, with the load average at the start and the end:
    --output ...`` (CSV at 100 Hz) with the kernel's cache warm: ``DRILL_SIM_KERNEL=auto``
    (the default: this short run stays on the Python loop), ``on`` and ``off``.
 4. **The plant**: CPU seconds per simulated second of ``RigPlant.advance`` at 1 kHz,
-   kernel and Python loop.
+   kernel and Python loop (``--checkout DIR``: also the plant of another checkout, e.g.
+   ``git worktree add /tmp/before 09999a8``, the last commit before the kernel).
 5. **Where the time goes** in a kernel run: cProfile of the remaining Python
    (cProfile slows call-heavy Python, so compare rows, not totals).
 
@@ -150,18 +151,23 @@ for cfg in ("torsional", "full"):
     p.advance(1000)
     t = time.process_time()
     p.advance(10000)
-    print(cfg, (time.process_time() - t) / 10, p.sim.backend)
+    cpu = (time.process_time() - t) / 10
+    print(cfg, cpu, getattr(p.sim, "backend", "python (before the kernel)"))
 """
 
 
-def section_plant() -> None:
+def section_plant(checkout: str | None) -> None:
+    """``checkout``: also time the RigPlant of that checkout (e.g. a ``git worktree`` of a
+    commit before the kernel), on its own Python loop."""
     print(f"\n4. plant: CPU s per simulated s, RigPlant.advance at 1 kHz, 3 V (load {load()})")
-    for kernel in ("on", "off"):
-        out = subprocess.run([PY, "-c", PLANT], env=env(kernel), capture_output=True,
-                             text=True, check=True).stdout.split("\n")
+    runs = [("on", str(ROOT)), ("off", str(ROOT))] + ([("off", checkout)] if checkout else [])
+    for kernel, source in runs:
+        out = subprocess.run([PY, "-c", PLANT], env=dict(env(kernel), PYTHONPATH=source),
+                             capture_output=True, text=True, check=True).stdout.split("\n")
         for line in filter(None, out):
             cfg, cpu, backend = line.split(" ", 2)
-            print(f"   {cfg:10s} {float(cpu) * 1e3:6.2f} ms  ({backend})")
+            where = "" if source == str(ROOT) else f", {source}"
+            print(f"   {cfg:10s} {float(cpu) * 1e3:6.2f} ms  ({backend}{where})")
 
 
 def section_profile(voltage: float) -> None:
@@ -206,6 +212,8 @@ def main() -> int:
     p.add_argument("--repeat", type=int, default=3)
     p.add_argument("--voltage", type=float, default=3.0)
     p.add_argument("--compile", action="store_true", help="also time a compile from scratch")
+    p.add_argument("--checkout", help="plant section: also time the plant of this checkout "
+                   "(a git worktree of an older commit) on its Python loop")
     p.add_argument("--only", choices=("simulate", "long", "process", "plant", "profile",
                                       "compile"),
                    help="run one section (each stays well under a minute)")
@@ -216,7 +224,8 @@ def main() -> int:
           f"{time.strftime('%Y-%m-%d %H:%M:%S')}, load {load()}\n")
     sections = {"simulate": lambda: section_simulate(a.repeat, a.voltage),
                 "long": lambda: section_long(a.voltage),
-                "process": lambda: section_process(a.repeat), "plant": section_plant,
+                "process": lambda: section_process(a.repeat),
+                "plant": lambda: section_plant(a.checkout),
                 "profile": lambda: section_profile(a.voltage), "compile": section_compile}
     for name, run in sections.items():
         if a.only == name or (a.only is None and (name != "compile" or a.compile)):
