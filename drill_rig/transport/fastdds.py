@@ -74,12 +74,8 @@ def clean_dead_shm(shm_dir: str | Path = "/dev/shm") -> list[str]:
     goes, as Fast DDS's own ``fastdds shm clean`` does. Files of living processes stay.
     """
     folder = Path(shm_dir)
-    try:
-        names = os.listdir(folder)
-    except OSError:
-        return []
     removed = []
-    for name in names:
+    for name in _names(folder):
         match = _SHM_LOCK.match(name)
         if match is None or _locked(folder / name):
             continue
@@ -101,13 +97,9 @@ def free_stuck_shm(shm_dir: str | Path = "/dev/shm", min_age_s: float = 2.0,
     stays stuck (that is why ``ProcessGroup`` calls this as soon as a child was killed).
     """
     folder = Path(shm_dir)
-    try:
-        names = os.listdir(folder)
-    except OSError:
-        return []
     removed = []
     now = time.time()
-    for name in names:
+    for name in _names(folder):
         match = _SHM_SEGMENT.match(name)
         if match is None:
             continue
@@ -122,6 +114,14 @@ def free_stuck_shm(shm_dir: str | Path = "/dev/shm", min_age_s: float = 2.0,
         if len(head) < 4 or int.from_bytes(head, "little") in _UNINITIALISED:
             removed += _remove(folder, name, match[2].startswith("port"))
     return removed + free_stuck_port_mutexes(folder, wait_s)
+
+
+def _names(folder: Path) -> list[str]:
+    """The files in ``folder`` (none if it cannot be read: no shared memory here)."""
+    try:
+        return os.listdir(folder)
+    except OSError:
+        return []
 
 
 def _remove(folder: Path, base: str, port: bool) -> list[str]:
@@ -160,12 +160,8 @@ def free_stuck_port_mutexes(shm_dir: str | Path = "/dev/shm",
         _fields_ = [("tv_sec", ctypes.c_long), ("tv_nsec", ctypes.c_long)]
 
     folder = Path(shm_dir)
-    try:
-        names = [n for n in os.listdir(folder) if _PORT_MUTEX.match(n)]
-    except OSError:
-        return []
     freed = []
-    for name in names:
+    for name in filter(_PORT_MUTEX.match, _names(folder)):
         sem = libc.sem_open(f"/{name[len('sem.'):]}".encode(), 0)
         if not sem or sem == ctypes.c_void_p(-1).value:      # SEM_FAILED: gone meanwhile
             continue
