@@ -24,7 +24,9 @@ For 3 the latency from the stamp of sample k to the tick whose applied voltage
 (``joint_states.effort[0]``, the voltage of each tick) first equals the answer to k
 (``joint_commands``): p50/p99/max in ms of plant time (1 ms = the next tick, the least
 possible), and the fraction of answers that acted at all (the others were superseded
-by a later answer for the same tick).
+by a later answer for the same tick), among the answers whose next tick the probe
+received (its reader is best effort, as a controller's is); the plant's own counts
+beside it.
 
 Prints ``uptime`` first: the machine is shared, and the figures move with its load.
 """
@@ -150,7 +152,9 @@ def _run(domain: int, config: str, law: str, setpoint: float, period: float,
 
 
 def _latency(states: list[bytes], commands: list[bytes]) -> dict:
-    """Sample stamp -> first tick applying that answer, ms of plant time."""
+    """Sample stamp -> first tick applying that answer, ms of plant time. An answer
+    whose next tick the probe did not receive (its best-effort reader lost it, or the
+    run ended) is counted apart ("unseen"), not as an answer that never acted."""
     from rclpy.serialization import deserialize_message
     from sensor_msgs.msg import JointState
 
@@ -160,21 +164,24 @@ def _latency(states: list[bytes], commands: list[bytes]) -> dict:
     ticks = [deserialize_message(d, JointState) for d in states]
     tick_ns = np.array([stamp_ns(m) for m in ticks], np.int64)
     applied = np.array([m.effort[0] if len(m.effort) else np.nan for m in ticks])
-    lat, missing = [], 0
+    step = int(np.median(np.diff(tick_ns))) if tick_ns.size > 1 else 0
+    lat, unseen = [], 0
     for d in commands:
         m = deserialize_message(d, JointState)
         k_ns, u = stamp_ns(m), m.effort[0]
         i = int(np.searchsorted(tick_ns, k_ns, side="right"))
-        hits = np.flatnonzero(applied[i:i + 200] == u)
-        if i >= tick_ns.size or not hits.size:
-            missing += 1
+        if i >= tick_ns.size or abs(tick_ns[i] - k_ns - step) > step // 2:
+            unseen += 1
             continue
-        lat.append((tick_ns[i + hits[0]] - k_ns) * 1e-6)
+        hits = np.flatnonzero(applied[i:i + 200] == u)
+        if hits.size:
+            lat.append((tick_ns[i + hits[0]] - k_ns) * 1e-6)
     lat = np.array(lat)
-    if not lat.size:
-        return {"answers": len(commands), "applied": 0}
-    return {"answers": len(commands), "applied": lat.size, "p50": np.percentile(lat, 50),
-            "p99": np.percentile(lat, 99), "max": lat.max()}
+    out = {"answers": len(commands) - unseen, "unseen": unseen, "applied": lat.size,
+           "lost_ticks": int(np.sum(np.round(np.diff(tick_ns) / step) - 1)) if step else 0}
+    if lat.size:
+        out.update(p50=np.percentile(lat, 50), p99=np.percentile(lat, 99), max=lat.max())
+    return out
 
 
 def main(argv=None) -> int:
@@ -205,7 +212,9 @@ def main(argv=None) -> int:
         print(f"{'real time, 1 kHz control':27s} {got.get('rtf', float('nan')):6.2f}x real "
               f"time   latency sample -> applied tick: p50 {got['p50']:.1f} ms, p99 "
               f"{got['p99']:.1f} ms, max {got['max']:.1f} ms; {got['applied']} of "
-              f"{got['answers']} answers applied; the plant's counts {got['counts']}   "
+              f"{got['answers']} answers applied (not counted: {got['unseen']} whose next "
+              f"tick the probe lost or did not wait for; it lost {got['lost_ticks']} "
+              f"ticks); the plant's counts {got['counts']}   "
               f"exit codes {got['codes']}")
     else:
         print(f"real time: no answer was applied ({got})")

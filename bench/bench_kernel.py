@@ -162,8 +162,10 @@ def section_plant(checkout: str | None) -> None:
     print(f"\n4. plant: CPU s per simulated s, RigPlant.advance at 1 kHz, 3 V (load {load()})")
     runs = [("on", str(ROOT)), ("off", str(ROOT))] + ([("off", checkout)] if checkout else [])
     for kernel, source in runs:
+        # cwd too: "-c" puts the working folder first on sys.path
         out = subprocess.run([PY, "-c", PLANT], env=dict(env(kernel), PYTHONPATH=source),
-                             capture_output=True, text=True, check=True).stdout.split("\n")
+                             cwd=source, capture_output=True, text=True,
+                             check=True).stdout.split("\n")
         for line in filter(None, out):
             cfg, cpu, backend = line.split(" ", 2)
             where = "" if source == str(ROOT) else f", {source}"
