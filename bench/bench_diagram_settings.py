@@ -9,8 +9,9 @@ in the first of ``--repeat`` runs, which loads the kernel), with the diagram's o
 any field of :class:`~drill_sim.periodic.branches.PeriodicSettings` (``jacobian=fd``,
 ``rtol=1e-10``, ``stop_on_repeat=False``, ...) and ``fd_step`` (the relative step of the
 finite-difference Jacobians, ``drill_sim.periodic.shooting.FD_STEP``; the diagram's
-worker pool forks, so the workers see it too). Prints each run's wall time, then the
-located points above ``--above`` V with the branch each lies on.
+worker pool forks from this single-threaded process, so the workers see it too).
+Prints each run's wall time, then the located points above ``--above`` V with the
+branch each lies on.
 
 What it showed for issue 12 (bench/README.md): the full diagram's period doublings that
 moved since the finite-difference Jacobians were replaced by the variational ones move

@@ -15,8 +15,6 @@ from drill_sim.model.models import make_model
 from drill_sim.simulate import backend
 from drill_sim.simulate.simulator import PythonLoopSimulator, Simulator, simulate
 
-PythonLoop = PythonLoopSimulator
-
 
 class SmallBuffer(Simulator):
     kernel_buffer = 7
@@ -58,7 +56,7 @@ def test_kernel_and_python_loop_take_the_same_steps_and_find_the_same_events(
     if config == "full":
         perts.append(ReleaseLateral(1.0))
     fast = simulate(model, 18.0, sched, perturbations=perts)
-    slow = simulate(model, 18.0, sched, perturbations=perts, simulator_class=PythonLoop)
+    slow = simulate(model, 18.0, sched, perturbations=perts, simulator_class=PythonLoopSimulator)
     assert fast.simulator.backend == "kernel"
     assert slow.simulator.backend.startswith("python")
     assert fast.simulator.n_steps == slow.simulator.n_steps
@@ -79,7 +77,8 @@ def test_a_phase_longer_than_the_step_buffer_continues_where_it_stopped(kernel, 
     """Phases of more steps than the kernel's buffer holds are handed over in parts; the
     step-size control (RK45's uses the previous error too) goes on as if nothing happened."""
     model = torsional if config == "torsional" else full
-    runs = [simulate(model, 30.0, 3.0, simulator_class=cls) for cls in (SmallBuffer, PythonLoop)]
+    runs = [simulate(model, 30.0, 3.0, simulator_class=cls)
+            for cls in (SmallBuffer, PythonLoopSimulator)]
     (a, b) = runs
     assert a.simulator.n_steps == b.simulator.n_steps > 100
     assert a.simulator.n_rejected == b.simulator.n_rejected
@@ -90,7 +89,7 @@ def test_a_phase_longer_than_the_step_buffer_continues_where_it_stopped(kernel, 
 def test_stopping_at_the_stick_onset_and_streaming_agree_with_the_python_loop(kernel, full):
     volt = Voltage.make(3.0, full.params.voltage_limit)
     results = []
-    for cls in (Simulator, PythonLoop):
+    for cls in (Simulator, PythonLoopSimulator):
         sim = cls(full, keep_dense=False)
         sim.stop_events = frozenset({"stick_lower"})
         stops = []
