@@ -9,7 +9,7 @@ import os
 
 import pytest
 
-os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"   # whatever the shell says
 os.environ.setdefault("ROS_DOMAIN_ID", "42")
 
 from drill_sim import load_parameters, make_model
