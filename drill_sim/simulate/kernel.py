@@ -38,7 +38,9 @@ from drill_sim.model import equations as _eq
 from drill_sim.simulate import dop853_coefficients as _d8
 from drill_sim.simulate import rk, roots
 
-njit = numba.njit(cache=True, nogil=True)
+# error_model "numpy": a division by zero gives inf/nan as in numpy instead of raising,
+# which spares the compiled code a branch at every division (some 10 % of a step)
+njit = numba.njit(cache=True, nogil=True, error_model="numpy")
 
 # the equations, compiled from their one source (calls between them go to compiled code)
 _ns = dict(vars(_eq))
@@ -451,10 +453,11 @@ def _find_event(meth, mid, P, lid, L, s_u, s_l, fixed, ts, us, chk, sgn, spd, lo
 @njit
 def phase(meth, mid, P, lid, L, s_u, s_l, fixed, chk, sgn, spd, lo, hi, ts, us,
           t, y, f, have_f, h, h_prev, fresh, err_old, t_end, rtol, atol, max_step, event_tol,
-          lookahead, can_rest, store, bt0, bh, by0, bQ, K, Q, ytmp, y_new, y_out):
+          lookahead, can_rest, store, n_from, bt0, bh, by0, bQ, K, Q, ytmp, y_new, y_out):
     """Integrate from (t, y) in mode (s_u, s_l, fixed) until t_end or the first event
     (Simulator._phase). ``y`` and ``f`` (f(t, y) if ``have_f``) are updated in place;
-    accepted steps go to the buffers bt0, bh, by0, bQ when ``store``.
+    accepted steps go to the rows n_from, n_from + 1, ... of the buffers bt0, bh, by0, bQ
+    when ``store`` (n_stored: the row after the last one written).
 
     Returns (status, n_stored, t, h, h_next, err_old, n_steps, n_rejected, n_rhs, t_event,
     event contact, event kind, event detail):
@@ -474,7 +477,7 @@ def phase(meth, mid, P, lid, L, s_u, s_l, fixed, chk, sgn, spd, lo, hi, ts, us,
     n_steps = 0
     n_rej = 0
     n_rhs = 0
-    n_stored = 0
+    n_stored = n_from
     ns = _DP5_S if meth == DP5 else _D8_S
     f_new = K[ns]
     if not have_f:
@@ -486,7 +489,7 @@ def phase(meth, mid, P, lid, L, s_u, s_l, fixed, chk, sgn, spd, lo, hi, ts, us,
             if f[i] != 0.0:
                 moving = True
         if not moving:
-            return (REST, 0, t, h, h, err_old, 0, 0, n_rhs, 0.0, -1, 0, 0)
+            return (REST, n_stored, t, h, h, err_old, 0, 0, n_rhs, 0.0, -1, 0, 0)
     if fresh or h_prev == 0.0:
         h0 = initial_step(mid, P, lid, L, s_u, s_l, fixed, ts, us, t, y, f, rtol, atol,
                           max_step, _CONTROL[meth, 0], ytmp, y_new)
@@ -574,9 +577,9 @@ def phase(meth, mid, P, lid, L, s_u, s_l, fixed, chk, sgn, spd, lo, hi, ts, us,
 # ------------------------------------------------------------------ packed entry point
 #: entries of the integer array of run_phase (inputs, then outputs)
 (I_METH, I_MID, I_LID, I_SU, I_SL, I_FIXED, I_CHK, _, I_SGN, _, I_SPD, _, I_HAVE_F, I_FRESH,
- I_LOOKAHEAD, I_CAN_REST, I_STORE, I_STATUS, I_STORED, I_STEPS, I_REJECTED, I_RHS, I_EV_C,
- I_EV_KIND, I_EV_DETAIL) = range(25)
-N_INT = 25
+ I_LOOKAHEAD, I_CAN_REST, I_STORE, I_STORE_FROM, I_STATUS, I_STORED, I_STEPS, I_REJECTED,
+ I_RHS, I_EV_C, I_EV_KIND, I_EV_DETAIL) = range(26)
+N_INT = 26
 #: entries of the float array of run_phase (inputs, then outputs)
 (F_T, F_H_PREV, F_ERR_OLD, F_T_END, F_RTOL, F_MAX_STEP, F_EVENT_TOL, F_LO, _, F_HI, _, F_T_OUT,
  F_H, F_H_NEXT, F_ERR_OLD_OUT, F_T_EV) = range(16)
@@ -597,7 +600,8 @@ def run_phase(ip, fp, P, L, ts, us, atol, W, K, Q, bth, by0, bQ):
         fp[F_HI:F_HI + 2], ts, us, fp[F_T], W[W_Y], W[W_F], ip[I_HAVE_F] != 0, 0.0,
         fp[F_H_PREV], ip[I_FRESH] != 0, fp[F_ERR_OLD], fp[F_T_END], fp[F_RTOL], atol,
         fp[F_MAX_STEP], fp[F_EVENT_TOL], ip[I_LOOKAHEAD] != 0, ip[I_CAN_REST] != 0,
-        ip[I_STORE] != 0, bth[0], bth[1], by0, bQ, K, Q, W[W_TMP], W[W_NEW], W[W_OUT])
+        ip[I_STORE] != 0, ip[I_STORE_FROM], bth[0], bth[1], by0, bQ, K, Q, W[W_TMP], W[W_NEW],
+        W[W_OUT])
     ip[I_STATUS], ip[I_STORED], ip[I_STEPS], ip[I_REJECTED], ip[I_RHS] = (
         status, n_stored, n_steps, n_rej, n_rhs)
     ip[I_EV_C], ip[I_EV_KIND], ip[I_EV_DETAIL] = ev_c, ev_kind, ev_detail
@@ -682,9 +686,10 @@ def _first_crossing(code, ctx, span, split, xtol, is_complex, step):
 @njit
 def stick_phase_event(P, u, s_u, alpha0, omega_u0, span, lo, hi, xtol):
     """First event of the torsional model's lower-stick phase, solved in closed form
-    (drill_sim.simulate.stick_phase): (status, tau, which, detail); status -1: repeated
-    eigenvalue (no closed form), 0: no event within span, 1: ``which`` 0 the upper disc
-    stops, 1 the holding torque reaches the bound ``detail`` (+1 upper, -1 lower)."""
+    (drill_sim.simulate.stick_phase): (status, tau, which, detail, alpha, omega_u);
+    status -1: repeated eigenvalue (no closed form), 0: no event within span, 1: ``which``
+    0 the upper disc stops, 1 the holding torque reaches the bound ``detail`` (+1 upper,
+    -1 lower); alpha and omega_u at tau (at span if status is 0)."""
     if s_u > 0:
         c, d = P[_eq.C_POS], P[_eq.D_POS]
     else:
@@ -694,7 +699,7 @@ def stick_phase_event(P, u, s_u, alpha0, omega_u0, span, lo, hi, xtol):
     disc = cmath.sqrt(complex((d / J) ** 2 - 4.0 * k / J, 0.0))
     l1, l2 = (-d / J + disc) / 2.0, (-d / J - disc) / 2.0
     if abs(l1 - l2) < 1e-9 * max(1.0, abs(l1)):
-        return -1, 0.0, -1, 0
+        return -1, 0.0, -1, 0, 0.0, 0.0
     da = alpha0 - alpha_star
     a1 = (omega_u0 + l2 * da) / (l2 - l1)
     a2 = da - a1
@@ -713,6 +718,11 @@ def stick_phase_event(P, u, s_u, alpha0, omega_u0, span, lo, hi, xtol):
         tau = _first_crossing(code, ctx, span, split, xtol, is_complex, step)
         if tau >= 0.0 and (tau < best_tau or (tau == best_tau and rank < best_rank)):
             best_tau, best_rank, best_which, best_detail = tau, rank, 1, sign
+    status = 1
     if best_which < 0:
-        return 0, 0.0, -1, 0
-    return 1, best_tau, best_which, best_detail
+        status, best_tau, best_detail = 0, span, 0
+    # the state there, as TorsionalStickPhase.state
+    e1, e2 = cmath.exp(l1 * best_tau), cmath.exp(l2 * best_tau)
+    alpha = alpha_star + (a1 * e1 + a2 * e2).real
+    omega_u = -(l1 * a1 * e1 + l2 * a2 * e2).real
+    return status, best_tau if status else 0.0, best_which, best_detail, alpha, omega_u

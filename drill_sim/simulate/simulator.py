@@ -37,6 +37,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -80,13 +81,12 @@ class SimulationError(RuntimeError):
     """The simulation cannot go on (e.g. endless switching at one instant)."""
 
 
-@dataclass(frozen=True)
-class Event:
+class Event(NamedTuple):
     """A discrete event of a run (a record; the functions that locate events are in
     :mod:`drill_sim.simulate.events`): ``kind`` is e.g. ``stick_lower``, ``slip_lower``
     (``detail`` = direction +1/-1), ``reverse_lower``, ``stick_upper``, ``hold_start``,
     ``kick``, ``release_lateral``, ``voltage_step``, or a user event's name (``detail``
-    +1 rising, -1 falling crossing)."""
+    +1 rising, -1 falling crossing). A named tuple: a long run records thousands."""
 
     t: float
     kind: str
@@ -129,69 +129,91 @@ _MODES: dict = {}     # one Mode object per (s_u, s_l, fixed, held)
 class _Steps:
     """Accepted steps of the run, kept for dense output.
 
-    Stored as arrays (step start t0, size h, start state y0, dense-output coefficients
-    Q: y(t0 + s h) = y0 + Q @ [s, ..., s^d], segment index), in blocks as the compiled
-    kernel hands them over. Steps of the Python step loop come as records
-    (t0, h, y0, K, segment, fun, y1) whose coefficients are computed when the steps are
-    first sampled (DOP853 needs three more right-hand sides for that); closed-form phases
-    (records whose stages K are None) evaluate their exact solution (``fun.states``).
+    Stored in growing arrays, one row per step: start t0 and size h (``th``), start
+    state y0, dense-output coefficients Q (y(t0 + s h) = y0 + Q @ [s, ..., s^d]) and
+    segment index. The compiled kernel writes its steps straight into the rows after
+    :attr:`count` (:meth:`room`, then :meth:`commit`). Steps of the Python step loop
+    come as records (t0, h, y0, K, segment, fun, y1) whose coefficients are computed
+    when the steps are first sampled (DOP853 needs three more right-hand sides for
+    that); closed-form phases (:meth:`add_closed_form`) evaluate their exact solution
+    (``fun.states``); a phase at rest has Q = 0.
     """
 
-    def __init__(self, method: rk.Method = rk.DOP853):
+    def __init__(self, method: rk.Method, n: int, capacity: int = 64):
         self.method = method
-        self.count = 0
-        self._blocks: list = []        # (t0, h, y0, Q, seg) arrays
-        self._pending: list = []       # Python-loop records not yet in a block
-        self._analytic: dict = {}      # step index -> closed-form phase
-        self._cache = None
+        self.count = 0            # rows written
+        self.th = np.empty((2, capacity))
+        self.y0 = np.empty((capacity, n))
+        self.Q = np.empty((capacity, n, 4 if method is rk.DP5 else 7))
+        self.seg = np.empty(capacity, np.int64)
+        self._pending: list = []       # Python-loop records not yet in the rows
+        self._analytic: dict = {}      # row -> closed-form phase
 
     @property
     def records(self) -> int:
         """Number of steps kept (0: nothing kept)."""
-        return self.count
+        return self.count + len(self._pending)
+
+    def room(self, rows: int = 1) -> None:
+        """Make the arrays hold at least ``rows`` more rows after the written ones (and the
+        pending records)."""
+        self._flush()
+        need = self.count + rows
+        cap = self.seg.size
+        if need <= cap:
+            return
+        cap = max(need, 2 * cap)
+        for name in ("y0", "Q", "seg"):
+            old = getattr(self, name)
+            new = np.empty((cap,) + old.shape[1:], old.dtype)
+            new[:self.count] = old[:self.count]
+            setattr(self, name, new)
+        th = np.empty((2, cap))
+        th[:, :self.count] = self.th[:, :self.count]
+        self.th = th
+
+    def commit(self, end: int, seg: int) -> None:
+        """Rows count..end were written (by the kernel) for segment ``seg``."""
+        self.seg[self.count:end] = seg
+        self.count = end
 
     def add(self, t0, h, y0, K, seg, fun, y1):
+        """A step of the Python step loop (its dense output is computed when sampled)."""
         self._pending.append((t0, h, y0, K, seg, fun, y1))
-        self.count += 1
-        self._cache = None
 
-    def add_block(self, t0, h, y0, Q, seg: int):
-        self._flush()
-        m = t0.size
-        self._blocks.append((t0.copy(), h.copy(), y0.copy(), Q.copy(), seg))
-        self.count += m
-        self._cache = None
+    def add_row(self, t0: float, h: float, y0, seg: int, closed_form=None) -> None:
+        """A phase at rest (Q = 0) or, with ``closed_form``, a closed-form phase."""
+        self.room()
+        i = self.count
+        self.th[0, i], self.th[1, i] = t0, h
+        self.y0[i] = y0
+        self.Q[i] = 0.0
+        self.seg[i] = seg
+        if closed_form is not None:
+            self._analytic[i] = closed_form
+        self.count = i + 1
 
     def _flush(self):
         if not self._pending:
             return
         recs, self._pending = self._pending, []
-        first = self.count - len(recs)
-        n = len(recs[0][2])
-        d = 4 if self.method is rk.DP5 else 7
-        Q = np.zeros((len(recs), n, d))
-        for j, (t0, h, y0, K, _, fun, y1) in enumerate(recs):
+        for t0, h, y0, K, seg, fun, y1 in recs:
             if K is None:
-                self._analytic[first + j] = fun
-            else:
-                Q[j] = self.method.dense(fun, t0, y0, h, K, y1)
-        self._blocks.append((np.array([r[0] for r in recs], float),
-                             np.array([r[1] for r in recs], float),
-                             np.array([r[2] for r in recs], float), Q,
-                             np.array([r[4] for r in recs], int)))
-        # (a block's segment: one index for a kernel block, an array for these records)
+                self.add_row(t0, h, y0, seg, fun)
+                continue
+            self.room()
+            i = self.count
+            self.th[0, i], self.th[1, i] = t0, h
+            self.y0[i] = y0
+            self.Q[i] = self.method.dense(fun, t0, y0, h, K, y1)
+            self.seg[i] = seg
+            self.count = i + 1
 
     def arrays(self):
-        """(t0, h, y0, Q, seg) of every step kept."""
-        if self._cache is None:
-            self._flush()
-            blocks = [b[:4] + (np.broadcast_to(np.asarray(b[4], int), b[0].shape),)
-                      for b in self._blocks]
-            if len(blocks) > 1:
-                blocks = [tuple(np.concatenate(parts) for parts in zip(*blocks))]
-            self._blocks = blocks
-            self._cache = blocks[0]
-        return self._cache
+        """(t0, h, y0, Q, seg) of every step kept (views)."""
+        self._flush()
+        m = self.count
+        return self.th[0, :m], self.th[1, :m], self.y0[:m], self.Q[:m], self.seg[:m]
 
     def starts(self) -> np.ndarray:
         return self.arrays()[0]
@@ -227,6 +249,21 @@ class _Steps:
         return t0[0], t0[-1] + h[-1]
 
 
+class _LazyStickPhase:
+    """A closed-form stick phase kept for dense output: its TorsionalStickPhase is built
+    when the run is first sampled inside it (most phases of a long run never are)."""
+
+    __slots__ = ("args", "_phase")
+
+    def __init__(self, *args):
+        self.args, self._phase = args, None
+
+    def states(self, t: np.ndarray) -> np.ndarray:
+        if self._phase is None:
+            self._phase = TorsionalStickPhase(*self.args)
+        return self._phase.states(t)
+
+
 class _Ahead:
     """A step taken past the requested time by a streaming simulator (see _phase), or a
     closed-form stick phase solved past it (``analytic``: its TorsionalStickPhase)."""
@@ -255,9 +292,9 @@ class _Ahead:
         return rk.evaluate(self.y0, self._Q, (t - self.t0) / self.h)
 
 
-@dataclass(frozen=True)
-class Segment:
-    """A phase of constant mode over [t0, t1] under one voltage."""
+class Segment(NamedTuple):
+    """A phase of constant mode over [t0, t1] under one voltage (a named tuple: one is
+    made at every phase)."""
 
     t0: float
     t1: float
@@ -283,8 +320,8 @@ class Simulator:
     #: integrate on the compiled kernel where it can (drill_sim.simulate.backend decides
     #: whether it is available); False: always the Python step loop
     use_kernel = True
-    #: steps the kernel hands over at a time (dense output)
-    kernel_buffer = 4096
+    #: rows of dense output made free for the kernel before a phase (more when it fills them)
+    kernel_buffer = 256
 
     def __init__(self, model: RigModel, y0=None, t0: float = 0.0, rtol: float = DEFAULT_RTOL,
                  atol=None, max_step: float = 1.0, event_tol: float = 1e-12,
@@ -335,7 +372,7 @@ class Simulator:
                              f"(choose {', '.join(rk.METHODS)})")
         self.method = rk.METHODS[method]
         self.keep_dense = keep_dense
-        self.steps = _Steps(self.method)
+        self.steps = _Steps(self.method, self.n)
         self.segments: list[Segment] = []
         self.events: list[Event] = []
         self.n_steps = 0
@@ -354,6 +391,7 @@ class Simulator:
         self.stopped: Event | None = None
         self._kernel = _UNSET            # the compiled kernel, decided at the first phase
         self._kernel_note = None
+        self._event_objects: dict = {}
 
     # ------------------------------------------------------------------ helpers
     @staticmethod
@@ -376,7 +414,7 @@ class Simulator:
         mode = _MODES.get(key)
         if mode is None:
             mode = _MODES[key] = Mode(*key)
-        return mode
+        return mode          # one object per mode: compared by identity in the step loop
 
     def record(self, kind: str, detail=0.0) -> Event:
         """Add an entry to the run's events at the current time (used by perturbations)."""
@@ -441,6 +479,24 @@ class Simulator:
         return fun
 
     # ------------------------------------------------------------------ events
+    def _speed_zero(self, c: Contact) -> SpeedZero:
+        """The SpeedZero event of contact c in its current slip direction (one object per
+        contact and direction: the kernel's phases end at one every few steps)."""
+        key = (c.name, c.sign)
+        ev = self._event_objects.get(key)
+        if ev is None:
+            ev = self._event_objects[key] = SpeedZero(c, c.sign)
+        return ev
+
+    def _stick_limit(self, c: Contact, voltage: Voltage) -> StickLimit:
+        """The StickLimit event of contact c under ``voltage`` (one object per contact for
+        the voltage in use)."""
+        key = (c.name, None)
+        ev = self._event_objects.get(key)
+        if ev is None or ev.voltage is not voltage:
+            ev = self._event_objects[key] = StickLimit(c, voltage)
+        return ev
+
     def _event_checks(self, voltage: Voltage) -> list[EventFunction]:
         """Events of the current mode: a slipping contact's speed reaching 0
         (SpeedZero), a stuck contact's holding torque leaving its stick interval
@@ -595,7 +651,7 @@ class Simulator:
     def _open_segment(self, voltage: Voltage):
         """Start a phase record, or continue the last one if nothing changed since."""
         last = self.segments[-1] if self.segments else None
-        if (last is not None and last.t1 == self.t and last.mode == self.mode
+        if (last is not None and last.t1 == self.t and last.mode is self.mode
                 and last.voltage is voltage):
             return
         if not self.keep_dense and self.segments:
@@ -624,7 +680,7 @@ class Simulator:
         self._open_segment(voltage)
         ahead, self._ahead = self._ahead, None
         if ahead is not None and (self._fresh or ahead.voltage is not voltage
-                                  or ahead.mode != self.mode):
+                                  or ahead.mode is not self.mode):
             ahead = None
         if ahead is not None:
             if ahead.event is not None and ahead.event[0] <= t_end:
@@ -774,7 +830,7 @@ class Simulator:
         if kern is None:
             self._kernel_note = backend.reason()
             return
-        n, cap = self.n, (self.kernel_buffer if self.keep_dense else 0)
+        n = self.n
         d = 4 if self.method is rk.DP5 else 7
         ip, fp = np.zeros(kern.N_INT, np.int64), np.zeros(kern.N_FLOAT)
         ip[kern.I_METH] = kern.DP5 if self.method is rk.DP5 else kern.DOP853
@@ -791,7 +847,7 @@ class Simulator:
             "L": np.ascontiguousarray(law.kernel_parameters(), float),
             "atol": np.ascontiguousarray(self.atol, float), "W": np.zeros((5, n)),
             "K": np.zeros((kern.N_STAGE_ROWS, n)), "Q": np.zeros((n, d)),
-            "bth": np.empty((2, cap)), "by0": np.empty((cap, n)), "bQ": np.empty((cap, n, d)),
+            "bth": np.empty((2, 0)), "by0": np.empty((0, n)), "bQ": np.empty((0, n, d)),
             "ns": 6 if self.method is rk.DP5 else 12, "volt": (None, None, None),
         }
         self._kernel = kern
@@ -833,9 +889,14 @@ class Simulator:
         ip[kern.I_CAN_REST] = voltage.kind == "constant"
         store = self.keep_dense
         seg = len(self.segments) - 1
-        P, L, atol, Q, bth, by0, bQ = (kb["P"], kb["L"], kb["atol"], kb["Q"], kb["bth"],
-                                       kb["by0"], kb["bQ"])
+        steps = self.steps
+        P, L, atol, Q = kb["P"], kb["L"], kb["atol"], kb["Q"]
+        bth, by0, bQ = kb["bth"], kb["by0"], kb["bQ"]      # (empty) when not storing
         while True:
+            if store:     # the kernel writes its steps into the run's rows
+                steps.room(self.kernel_buffer)
+                bth, by0, bQ = steps.th, steps.y0, steps.Q
+                ip[kern.I_STORE_FROM] = steps.count
             status = kern.run_phase(ip, fp, P, L, ts, us, atol, W, K, Q, bth, by0, bQ)
             out = ip.tolist()
             self.n_steps += out[kern.I_STEPS]
@@ -844,10 +905,8 @@ class Simulator:
             if self.n_steps > self.step_limit:
                 raise SimulationError(f"step budget exhausted at t = {float(fp[kern.F_T])!r} "
                                       f"s in mode {self.mode}")
-            n_stored = out[kern.I_STORED]
-            if n_stored:
-                self.steps.add_block(bth[0, :n_stored], bth[1, :n_stored], by0[:n_stored],
-                                     bQ[:n_stored], seg)
+            if store:
+                steps.commit(out[kern.I_STORED], seg)
             if status != kern.FULL:
                 break
             fp[kern.F_T], fp[kern.F_H_PREV] = fp[kern.F_T_OUT], fp[kern.F_H]
@@ -858,8 +917,7 @@ class Simulator:
             # (the holding torques are constant too, so no event can occur)
             if store:
                 t = float(fp[kern.F_T])
-                self.steps.add_block(np.array([t]), np.array([t_end - t]), W[kern.W_Y][None],
-                                     np.zeros((1,) + Q.shape), seg)
+                steps.add_row(t, t_end - t, W[kern.W_Y], seg)
             self.t = t_end
             self._close_segment()
             return None
@@ -872,8 +930,8 @@ class Simulator:
         ev_c, t_ev = out[kern.I_EV_C], fo[kern.F_T_EV]
         if ev_c >= 0 and t_ev != math.inf:
             c = self.contacts[ev_c]
-            ev = SpeedZero(c, c.sign) if out[kern.I_EV_KIND] == kern.SPEED else StickLimit(
-                c, voltage)
+            ev = (self._speed_zero(c) if out[kern.I_EV_KIND] == kern.SPEED else
+                  self._stick_limit(c, voltage))
             event = (t_ev, ev, out[kern.I_EV_DETAIL])
         err_old = fo[kern.F_ERR_OLD_OUT]
         if status == kern.AHEAD:
@@ -897,29 +955,42 @@ class Simulator:
     def _closed_form_stick(self, t_end: float, voltage: Voltage):
         """Lower-stick phase of the torsional model solved exactly (stick_phase.py)."""
         m = self.model
-        ph = TorsionalStickPhase(m, self.t, self.y, voltage.constant, self.s_u)
         span = t_end - self.t
         kern = self._kernel_for(voltage)
         if kern is not None:      # the same search, compiled
             # streaming: search past t_end and keep the solution for the next ticks
             search = span if self.keep_dense else max(span, STICK_LOOKAHEAD)
-            status, tau, which, detail = kern.stick_phase_event(
-                m.equation_parameters, float(voltage.constant), self.s_u, float(self.y[1]),
-                float(self.y[2]), float(search), float(m.lower.lo), float(m.lower.hi),
-                self.event_tol)
-            upper, lower = self.contacts
-            found = [] if status != 1 else [
-                (tau, 0, SpeedZero(upper, self.s_u) if which == 0 else StickLimit(lower, voltage),
-                 detail)]
-            if not self.keep_dense and (not found or tau > span):
-                event = (self.t + tau, found[0][2], detail) if found else None
+            y = self.y
+            status, tau, which, detail, alpha, omega_u = kern.stick_phase_event(
+                m.equation_parameters, float(voltage.constant), self.s_u, y[1], y[2], search,
+                m.lower.lo, m.lower.hi, self.event_tol)
+            if status < 0:
+                raise ArithmeticError("repeated eigenvalue: no closed form used")
+            event = None
+            if status == 1:
+                upper, lower = self.contacts
+                event = (self.t + tau, self._speed_zero(upper) if which == 0 else
+                         self._stick_limit(lower, voltage), detail)
+            if self.keep_dense:
+                # the solution itself is built only if the run is sampled there
+                self.n_steps += 1
+                t0, y0 = self.t, y.tolist()
+                self.steps.add_row(t0, tau if event else span, y0, len(self.segments) - 1,
+                                   _LazyStickPhase(m, t0, y0, voltage.constant, self.s_u))
+                self.t = event[0] if event else t_end
+                self.y = np.array([y0[0] - (alpha - y0[1]), alpha, omega_u, 0.0])
+                self._close_segment()
+                return event
+            ph = TorsionalStickPhase(m, self.t, y, voltage.constant, self.s_u)
+            if event is None or tau > span:
                 self._ahead = _Ahead.closed_form(ph, search, voltage, self.mode, event)
                 self._fresh = False
                 self.n_steps += 1
                 self.t, self.y = t_end, np.array(ph.state(span))
                 self._close_segment()
                 return None
-            return self._end_stick(ph, t_end, found)
+            return self._end_stick(ph, t_end, [(tau, 0) + event[1:]])
+        ph = TorsionalStickPhase(m, self.t, self.y, voltage.constant, self.s_u)
         k, lo, hi = m.params.k_theta, m.lower.lo, m.lower.hi
         (l1, l2), (a1, a2) = ph.lam, ph.amp
         s_u, tol = self.s_u, self.event_tol
@@ -947,12 +1018,12 @@ class Simulator:
         if found:
             tau, _, ev, detail = min(found, key=lambda f: f[:2])
             if self.keep_dense:
-                self.steps.add(t0, tau, y0, None, len(self.segments) - 1, ph, None)
+                self.steps.add_row(t0, tau, y0, len(self.segments) - 1, ph)
             self.t, self.y = t0 + tau, np.array(ph.state(tau))
             self._close_segment()
             return (self.t, ev, detail)
         if self.keep_dense:
-            self.steps.add(t0, span, y0, None, len(self.segments) - 1, ph, None)
+            self.steps.add_row(t0, span, y0, len(self.segments) - 1, ph)
         self.t, self.y = t_end, np.array(ph.state(span))
         self._close_segment()
         return None
@@ -1054,8 +1125,8 @@ class Simulator:
                              f"t = {self.t!r} s")
         self._resolve(voltage.value(self.t))
         last = self.segments[-1] if self.segments else None
-        if (ahead.mode != self.mode or last is None or last.t1 != self.t
-                or last.mode != ahead.mode or last.voltage is not voltage):
+        if (ahead.mode is not self.mode or last is None or last.t1 != self.t
+                or last.mode is not ahead.mode or last.voltage is not voltage):
             return i
         limit = ahead.t1 if ahead.event is None else min(ahead.t1, np.nextafter(
             ahead.event[0], -math.inf))
