@@ -21,9 +21,13 @@ projection I - f- grad_h^T / (grad_h^T f-) (the return time varies with the star
 The voltage enters as an extra state u' = 0 (``with_u``): the last column of the result
 is then d x(T) / d u, so a shooting Newton step needs the one run it evaluates.
 
-A(x) is the field's Jacobian by central differences of the vectorised field
-(:func:`field_array`) at all stage states of a phase at once; its error (~1e-10
-relative) is far below the integration tolerance of the shooting runs.
+A(x) is the field's Jacobian by central differences; its error (~1e-10 relative) is far
+below the integration tolerance of the shooting runs. A run integrated on the compiled
+kernel has its Runge-Kutta phases carried there too (``kernel.variational_steps``: the
+compiled right-hand side, the same differences and tableau); otherwise numpy takes the
+vectorised field (:func:`field_array`) at all stage states of a phase at once. The
+closed-form stick phases, the saltation matrices and the section's projection are a few
+small matrices per event and stay in numpy.
 """
 
 from __future__ import annotations
@@ -38,7 +42,8 @@ from drill_sim.simulate import rk
 
 #: Runge-Kutta tableaus (c, a, b) applied to the variational equation, per method name
 _TABLEAUS = {
-    "DOP853": (_d8.C[:_d8.N_STAGES], _d8.A[:_d8.N_STAGES, :_d8.N_STAGES], _d8.B),
+    "DOP853": tuple(np.ascontiguousarray(x, float) for x in (
+        _d8.C[:_d8.N_STAGES], _d8.A[:_d8.N_STAGES, :_d8.N_STAGES], _d8.B)),
     "RK45": (np.array(rk._DP5_C), np.array([row + [0.0] * (6 - len(row))
                                              for row in rk._DP5_A]), np.array(rk._DP5_B)),
 }
@@ -178,21 +183,24 @@ def sensitivity(flow, run, with_u: bool = False, section: bool = False) -> np.nd
     n = model.n
     u = flow.u
     k = n + 1 if with_u else n
-    c_st, a_st, b_st = _TABLEAUS[flow.method]
     if not sim.steps.records and sim.segments:
         raise ValueError("the run kept no dense output: run the flow with dense=True")
-    by_segment: dict = {}
-    for r in _step_records(sim.steps):
-        by_segment.setdefault(r[4], []).append(r)
-    Phi = np.eye(k)
+    t0, h, y0, Q, seg = sim.steps.arrays()
+    # rows without Runge-Kutta stages: closed-form phases and phases at rest
+    constant = ~Q.reshape(Q.shape[0], -1).any(axis=1)
+    constant[list(sim.steps.closed_form())] = True
     segs = sim.segments
-    for si, seg in enumerate(segs):
-        if si > 0:
-            Phi = _saltation(sim, segs[si - 1], seg, by_segment.get(si), u, with_u) @ Phi
-        recs = by_segment.get(si, [])
-        if not recs:
+    first = np.searchsorted(seg, np.arange(len(segs) + 1))   # rows of segment i: first[i:i+2]
+    tableau = _TABLEAUS[flow.method]
+    Phi = np.eye(k)
+    for si, sg in enumerate(segs):
+        lo, hi = int(first[si]), int(first[si + 1])
+        if hi == lo:
             continue
-        Phi = _phase_transition(model, sim, seg, recs, u, with_u, c_st, a_st, b_st) @ Phi
+        if si > 0:
+            Phi = _saltation(sim, segs[si - 1], sg, y0[lo], u, with_u) @ Phi
+        rows = (t0[lo:hi], h[lo:hi], y0[lo:hi], Q[lo:hi], constant[lo:hi])
+        Phi = _phase_transition(model, sim, sg, rows, u, with_u, tableau, Phi)
     if section and segs:
         last = segs[-1].mode
         y = np.asarray(sim.y, float)
@@ -205,88 +213,82 @@ def sensitivity(flow, run, with_u: bool = False, section: bool = False) -> np.nd
     return Phi[:n]
 
 
-#: a step's stages are not kept (the compiled kernel keeps the dense output only): its
-#: stage states are taken from the dense output at the stage times
-DENSE = "dense"
+def _phase_transition(model, sim, seg, rows, u, with_u, tableau, Phi) -> np.ndarray:
+    """Phi carried over one phase of constant mode by its kept steps (``rows``: t0, h, y0,
+    Q and whether each is a constant-Jacobian step), in runs of steps of one kind."""
+    t0, h, y0, Q, constant = rows
+    m = t0.size
+    j = 0
+    while j < m:
+        e = j + 1
+        while e < m and constant[e] == constant[j]:
+            e += 1
+        if constant[j]:
+            Phi = _constant_steps(model, seg, t0[j:e], h[j:e], y0[j:e], u, with_u) @ Phi
+        else:
+            Phi = _rk_transition(model, sim, seg, (t0[j:e], h[j:e], y0[j:e], Q[j:e]), u,
+                                 with_u, tableau, Phi)
+        j = e
+    return Phi
 
 
-def _step_records(steps) -> list[tuple]:
-    """(t0, h, y0, K, segment) of every step kept: K is None for a closed-form or
-    resting step (no Runge-Kutta stages), DENSE for a Runge-Kutta step."""
-    t0, h, y0, Q, seg = steps.arrays()
-    analytic = steps.closed_form()
-    resting = ~Q.reshape(Q.shape[0], -1).any(axis=1)
-    return [(float(t0[j]), float(h[j]), y0[j],
-             None if (j in analytic or resting[j]) else DENSE, int(seg[j]))
-            for j in range(t0.size)]
+def _rk_transition(model, sim, seg, rows, u, with_u, tableau, Phi) -> np.ndarray:
+    """Phi carried over Runge-Kutta steps of one phase: explicit RK steps of the variational
+    equation with the stage states from the steps' dense output at their stage times (a
+    step cut short by the phase's end event over the part inside the phase). On the
+    compiled kernel when the run was integrated there, else in numpy."""
+    c_st, a_st, b_st = tableau
+    t0, h, y0, Q = rows
+    field = sim.compiled_field() if seg.voltage.kind == "constant" else None
+    if field is not None:
+        kern, mid, P, lid, L = field
+        Phi = np.array(Phi, float)
+        mode = seg.mode
+        kern.variational_steps(mid, P, lid, L, mode.s_u, mode.s_l, mode.fixed, float(u), t0, h,
+                               y0, Q, seg.t1, model.state_scale(), with_u, JAC_STEP, c_st,
+                               a_st, b_st, Phi)
+        return Phi
+    tau = np.minimum(h, seg.t1 - t0)
+    keep = tau > 0.0
+    t0, tau = t0[keep], tau[keep]
+    if not t0.size:
+        return Phi
+    k = Phi.shape[0]
+    s = len(c_st)
+    times = np.minimum((t0[:, None] + c_st[None, :] * tau[:, None]).ravel(), seg.t1)
+    Y = sim.sample(times)[0]
+    A = field_jacobian(model, Y, u, seg.mode, with_u).reshape(t0.size, s, k, k)
+    for R in _rk_steps(A, tau, a_st, b_st):
+        Phi = R @ Phi
+    return Phi
 
 
-def _phase_transition(model, sim, seg, recs, u, with_u, c_st, a_st, b_st) -> np.ndarray:
-    """Phi over one phase of constant mode from its steps."""
+def _constant_steps(model, seg, t0, h, y0, u, with_u) -> np.ndarray:
+    """Transition over closed-form or resting steps: A is constant along each (the stick
+    phase is linear), Phi = expm(A tau)."""
+    import scipy.linalg  # only for closed-form phases: keep scipy off start-up
+
     k = model.n + 1 if with_u else model.n
     out = np.eye(k)
-    rk_t0, rk_h, full = [], [], []
-    constant = []           # (position, y0, tau): closed-form or resting steps
-    for r in recs:
-        t0, h, y0, K = r[0], r[1], r[2], r[3]
-        cut = t0 + h > seg.t1
-        tau = seg.t1 - t0 if cut else h
+    for t0j, hj, y0j in zip(t0.tolist(), h.tolist(), y0):
+        tau = min(hj, seg.t1 - t0j)
         if tau <= 0.0:
             continue
-        if K is None:
-            constant.append((len(rk_t0), np.asarray(y0, float), tau))
-            rk_t0.append(None)
-            full.append(None)
-        else:
-            rk_t0.append(t0)
-            full.append(None if (cut or K is DENSE) else (y0, K))
-        rk_h.append(tau)
-    idx = [i for i, t in enumerate(rk_t0) if t is not None]
-    mats: list = [None] * len(rk_t0)
-    if idx:
-        s = len(c_st)
-        t0 = np.array([rk_t0[i] for i in idx])
-        h = np.array([rk_h[i] for i in idx])
-        Y = np.empty((len(idx), s, model.n))
-        # whole steps: the simulator's own stage states y0 + h sum_j a_ij k_j
-        whole = [j for j, i in enumerate(idx) if full[i] is not None]
-        if whole:
-            Kw = np.array([full[idx[j]][1][:s] for j in whole], float)      # (w, s, n)
-            y0w = np.array([full[idx[j]][0] for j in whole], float)
-            Y[whole] = y0w[:, None, :] + h[whole, None, None] * np.einsum(
-                "ij,wjn->win", a_st, Kw)
-        cut = [j for j, i in enumerate(idx) if full[i] is None]
-        if cut:
-            # a step cut short by the event, or whose stages were not kept: its stage
-            # times on the dense output
-            times = np.minimum((t0[cut, None] + c_st[None, :] * h[cut, None]).ravel(),
-                               seg.t1)
-            Y[cut] = sim.sample(times)[0].reshape(len(cut), s, model.n)
-        A = field_jacobian(model, Y.reshape(-1, model.n), u, seg.mode,
-                           with_u).reshape(len(idx), s, k, k)
-        R = _rk_steps(A, h, a_st, b_st)
-        for j, i in enumerate(idx):
-            mats[i] = R[j]
-    if constant:
-        import scipy.linalg  # only for closed-form phases: keep scipy off start-up
-
-    for pos, y0, tau in constant:
-        A = field_jacobian(model, y0[None], u, seg.mode, with_u)[0]
+        A = field_jacobian(model, np.asarray(y0j, float)[None], u, seg.mode, with_u)[0]
         pieces = max(1, math.ceil(tau * np.abs(A).sum(axis=1).max() / _EXPM_MAX))
         E = scipy.linalg.expm(A * (tau / pieces))
-        mats[pos] = np.linalg.matrix_power(E, pieces)
-    for M in mats:
-        out = M @ out
+        out = np.linalg.matrix_power(E, pieces) @ out
     return out
 
 
-def _saltation(sim, before, after, recs_after, u, with_u) -> np.ndarray:
-    """Saltation matrices of the contacts whose mode changed between two phases."""
+def _saltation(sim, before, after, y_after, u, with_u) -> np.ndarray:
+    """Saltation matrices of the contacts whose mode changed between two phases
+    (``y_after``: the state right after the event)."""
     model = sim.model
     k = model.n + 1 if with_u else model.n
-    if before.mode == after.mode or not recs_after:
+    if before.mode == after.mode:
         return np.eye(k)
-    y = np.asarray(recs_after[0][2], float)           # the state right after the event
+    y = np.asarray(y_after, float)
     S = np.eye(k)
     m0 = before.mode
     changes = [(1, before.mode.s_l, after.mode.s_l), (0, before.mode.s_u, after.mode.s_u)]

@@ -726,3 +726,94 @@ def stick_phase_event(P, u, s_u, alpha0, omega_u0, span, lo, hi, xtol):
     alpha = alpha_star + (a1 * e1 + a2 * e2).real
     omega_u = -(l1 * a1 * e1 + l2 * a2 * e2).real
     return status, best_tau if status else 0.0, best_which, best_detail, alpha, omega_u
+
+
+# ------------------------------------------------------------------ variational equations
+@njit
+def variational_steps(mid, P, lid, L, s_u, s_l, fixed, u, t0s, hs, y0s, Qs, t_end, scale,
+                      with_u, jac_step, c, a, b, Phi):
+    """Phi <- R_m ... R_1 Phi over the Runge-Kutta steps (rows t0s, hs, y0s, Qs) of one
+    phase of mode (s_u, s_l, fixed) under the constant voltage u that ends at t_end
+    (drill_sim.periodic.variational, the same computation as its numpy path).
+
+    R_j is the explicit Runge-Kutta step (tableau c, a, b) of Phi' = A(x(t)) Phi over
+    tau = min(h_j, t_end - t0_j), with the stage states read from the step's dense output
+    at t0_j + c_i tau and A the field's Jacobian by central differences (relative step
+    ``jac_step`` times ``scale``; with ``with_u`` also in u, the extended (n+1) system
+    of (f, u' = 0)). Phi: k x k, k = n (+1 with_u), updated in place."""
+    n = y0s.shape[1]
+    k = Phi.shape[0]
+    s = c.size
+    X = np.empty(n)
+    Fp = np.empty(n)
+    Fm = np.empty(n)
+    A = np.zeros((s, k, k))
+    Kst = np.zeros((s, k, k))
+    G = np.empty((k, k))
+    R = np.empty((k, k))
+    out = np.empty((k, k))
+    hu = jac_step * max(1.0, abs(u))
+    for j in range(t0s.size):
+        tau = min(hs[j], t_end - t0s[j])
+        if tau <= 0.0:
+            continue
+        for i in range(s):
+            evaluate(Qs[j], y0s[j], c[i] * tau / hs[j], X)
+            for col in range(n):
+                x0 = X[col]
+                hc = jac_step * scale[col]
+                X[col] = x0 + hc
+                rhs(mid, P, lid, L, X, u, s_u, s_l, fixed, Fp)
+                X[col] = x0 - hc
+                rhs(mid, P, lid, L, X, u, s_u, s_l, fixed, Fm)
+                X[col] = x0
+                for row in range(n):
+                    A[i, row, col] = (Fp[row] - Fm[row]) / (2.0 * hc)
+            if with_u:
+                rhs(mid, P, lid, L, X, u + hu, s_u, s_l, fixed, Fp)
+                rhs(mid, P, lid, L, X, u - hu, s_u, s_l, fixed, Fm)
+                for row in range(n):
+                    A[i, row, n] = (Fp[row] - Fm[row]) / (2.0 * hu)
+        # K_i = A_i (I + tau sum_j a_ij K_j),  R = I + tau sum_i b_i K_i
+        for i in range(s):
+            for p in range(k):
+                for q in range(k):
+                    acc = 1.0 if p == q else 0.0
+                    for jj in range(i):
+                        aij = a[i, jj]
+                        if aij != 0.0:
+                            acc += tau * aij * Kst[jj, p, q]
+                    G[p, q] = acc
+            for p in range(k):
+                for q in range(k):
+                    acc = 0.0
+                    for r in range(k):
+                        acc += A[i, p, r] * G[r, q]
+                    Kst[i, p, q] = acc
+        for p in range(k):
+            for q in range(k):
+                acc = 1.0 if p == q else 0.0
+                for i in range(s):
+                    bi = b[i]
+                    if bi != 0.0:
+                        acc += tau * bi * Kst[i, p, q]
+                R[p, q] = acc
+        for p in range(k):
+            for q in range(k):
+                acc = 0.0
+                for r in range(k):
+                    acc += R[p, r] * Phi[r, q]
+                out[p, q] = acc
+        Phi[:, :] = out
+
+
+# ------------------------------------------------------------------ dense output
+@njit
+def dense_states(t0s, hs, y0s, Qs, rows, t, Y):
+    """Y[i] = the dense output of step rows[i] at time t[i] (Simulator.sample: the rows'
+    polynomials y0 + Q @ [x, ..., x^d], x = (t - t0) / h, by Horner)."""
+    for i in range(t.size):
+        j = rows[i]
+        x = (t[i] - t0s[j]) / hs[j]
+        for m in range(y0s.shape[1]):
+            Y[i, m] = component(Qs[j], y0s[j], m, x)

@@ -148,6 +148,9 @@ class _Steps:
         self.seg = np.empty(capacity, np.int64)
         self._pending: list = []       # Python-loop records not yet in the rows
         self._analytic: dict = {}      # row -> closed-form phase
+        #: the compiled kernel, set by a simulator that integrates on it: evaluates the
+        #: dense output of runs without closed-form phases (numpy otherwise)
+        self.kernel = None
 
     @property
     def records(self) -> int:
@@ -237,11 +240,17 @@ class _Steps:
             for part in np.split(order, cuts):
                 Y[part] = self._analytic[int(k[part[0]])].states(t[part])
         poly = ~analytic
-        if poly.any():
-            kp = k[poly]
-            s = (t[poly] - t0[kp]) / h[kp]
-            powers = s[:, None] ** np.arange(1, Q.shape[2] + 1)
-            Y[poly] = y0[kp] + np.einsum("knj,kj->kn", Q[kp], powers)
+        if self.kernel is not None and poly.all():
+            self.kernel.dense_states(t0, h, y0, Q, k, t, Y)
+        elif poly.any():
+            kp, tp = k[poly], t[poly]
+            if self.kernel is not None:
+                Yp = np.empty((tp.size, y0.shape[1]))
+                self.kernel.dense_states(t0, h, y0, Q, kp, tp, Yp)
+            else:
+                powers = ((tp - t0[kp]) / h[kp])[:, None] ** np.arange(1, Q.shape[2] + 1)
+                Yp = y0[kp] + np.einsum("knj,kj->kn", Q[kp], powers)
+            Y[poly] = Yp
         return Y, seg[k]
 
     def span(self) -> tuple[float, float]:
@@ -803,6 +812,14 @@ class Simulator:
             return None
         return "kernel" if self._kernel is not None else f"python ({self._kernel_note})"
 
+    def compiled_field(self):
+        """(kernel module, model id, P, law id, L): the compiled right-hand side this run's
+        phases were integrated with (``kernel.rhs``), or None on the Python step loop."""
+        if self._kernel is _UNSET or self._kernel is None:
+            return None
+        kern, kb = self._kernel, self._kb
+        return kern, int(kb["ip"][kern.I_MID]), kb["P"], int(kb["ip"][kern.I_LID]), kb["L"]
+
     def _kernel_for(self, voltage: Voltage):
         """The kernel module if this phase can run on it, else None."""
         if self._kernel is _UNSET:
@@ -830,6 +847,7 @@ class Simulator:
         if kern is None:
             self._kernel_note = backend.reason()
             return
+        self.steps.kernel = kern
         n = self.n
         d = 4 if self.method is rk.DP5 else 7
         ip, fp = np.zeros(kern.N_INT, np.int64), np.zeros(kern.N_FLOAT)
@@ -1197,7 +1215,7 @@ class Simulator:
     def sample(self, t) -> tuple[np.ndarray, np.ndarray]:
         """States at times ``t`` (array, within the integrated span) and the
         index of the segment (phase) each sample belongs to."""
-        t = np.atleast_1d(np.asarray(t, dtype=float))
+        t = np.ascontiguousarray(np.atleast_1d(np.asarray(t, dtype=float)))
         if not self.steps.records:
             raise InputError("nothing has been integrated yet")
         start, end = self.steps.span()

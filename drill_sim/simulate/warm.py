@@ -13,6 +13,8 @@ from __future__ import annotations
 import os
 import time
 
+import numpy as np
+
 from drill_sim.model.models import make_model
 from drill_sim.model.parameters import load_parameters
 from drill_sim.simulate import backend
@@ -20,13 +22,31 @@ from drill_sim.simulate.simulator import simulate
 
 
 def _run_each_signature() -> list[str]:
-    """A short run of each model on each integrator; the backends they used."""
+    """A short run of each model on each integrator, and a call of the variational step
+    kernel on its steps; the backends they used."""
     used = []
     for config in ("torsional", "full"):
         model = make_model(load_parameters(config))
         for method in ("RK45", "DOP853"):
-            used.append(simulate(model, 6.0, 3.0, method=method).simulator.backend)
+            sim = simulate(model, 6.0, 3.0, method=method).simulator
+            used.append(sim.backend)
+            sim.sample(np.linspace(0.0, 6.0, 3))          # kernel.dense_states
+            _variational_signature(sim)
     return used
+
+
+def _variational_signature(sim) -> None:
+    """Load (or compile) kernel.variational_steps with the argument types of
+    drill_sim.periodic.variational, on an empty span of the run's steps."""
+    field = sim.compiled_field()
+    if field is None:
+        return
+    kern, mid, P, lid, L = field
+    t0, h, y0, Q, _ = sim.steps.arrays()
+    c, b = np.zeros(1), np.zeros(1)
+    kern.variational_steps(mid, P, lid, L, 1, 1, True, 3.0, t0, h, y0, Q, float(t0[0]),
+                           sim.model.state_scale(), True, 1e-5, c, np.zeros((1, 1)), b,
+                           np.eye(sim.n + 1))
 
 
 def preload() -> float:
