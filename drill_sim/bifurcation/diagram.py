@@ -113,13 +113,14 @@ def _equilibrium_part(analysis: EquilibriumAnalysis, params: RigParameters, para
         bounds = [0] + cut + [len(sv) - 1]
         first = len(branches)
         seg_ends = []
+        stable = curve.stable
         for i0, i1 in zip(bounds[:-1], bounds[1:], strict=True):
             sel = np.arange(i0, i1 + 1)
             if sel.size < 2:
                 continue
             seg_ends.append(float(sv[i1]))
             pts = [BranchPoint(p=float(curve.p[i]), state=curve.states[i],
-                               stable=bool(curve.stable[i]),
+                               stable=bool(stable[i]),
                                omega_l_max=float(curve.omega[i]),
                                omega_l_min=float(curve.omega[i]), r_max=float(curve.r[i]),
                                r_min=float(curve.r[i]), eigenvalues=curve.eigenvalues[i])

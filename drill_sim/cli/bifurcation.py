@@ -240,8 +240,8 @@ def run(args: argparse.Namespace) -> int:
     for opt in ("controllers", "setpoint", "gain", "control_period"):
         if getattr(args, opt):
             raise CliError(f"--{opt.replace('_', '-')} needs --controller")
-    # imported here, not at the top: scipy.optimize adds most of a second to every
-    # drill-sim start, and only this command and equilibrium need it
+    # imported here, not at the top: the analysis packages (and scipy.linalg under them)
+    # add a few tenths of a second to every drill-sim start
     from drill_sim.bifurcation.diagram import compute_diagram, parse_variant, summary
     from drill_sim.bifurcation.plot import plot_diagram
     from drill_sim.bifurcation.stability_map import stability_map

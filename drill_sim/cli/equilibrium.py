@@ -18,8 +18,8 @@ def add_parser(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    # imported here, not at the top: scipy.optimize adds most of a second to every
-    # drill-sim start, and only this command and bifurcation need it
+    # imported here, not at the top: only this command and bifurcation need the
+    # equilibrium analysis
     from drill_sim.equilibria.points import equilibria, equilibrium_set
 
     params = load_config(args)

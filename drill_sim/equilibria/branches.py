@@ -25,7 +25,6 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.optimize import brentq
 
 from drill_sim.continuation.engine import ContinuationSettings, ConvergenceError, continue_branch
 from drill_sim.equilibria.hopf import HopfData, lyapunov_coefficient
@@ -46,6 +45,7 @@ from drill_sim.model.parameters import (
     ParameterError,
     RigParameters,
 )
+from drill_sim.simulate.roots import brent_root
 
 #: parameters that are not numbers (law names, lists, flags, seeds) or not in the
 #: equilibrium equations, and cannot be continued
@@ -244,7 +244,7 @@ def find_events(curve: _Curve, samples: EquilibriumCurve,
     if fold_test is not None:
         F = np.array([fold_test(x) for x in s])
         for i in np.flatnonzero(np.sign(F[:-1]) * np.sign(F[1:]) < 0):
-            sf = brentq(fold_test, s[i], s[i + 1], xtol=s_tol, rtol=1e-15)
+            sf = brent_root(fold_test, s[i], s[i + 1], xtol=s_tol)
             c = curve.evaluate([sf])
             events.append(CurveEvent("fold", sf, float(c.p[0]), float(c.omega[0]),
                                      c.states[0], c.eigenvalues[0]))
@@ -263,7 +263,7 @@ def find_events(curve: _Curve, samples: EquilibriumCurve,
         if single_hopf:
             ga, gb = _hopf_test(curve, a), _hopf_test(curve, b)
             if np.isfinite(ga) and np.isfinite(gb) and ga * gb < 0:
-                sh = brentq(lambda x: _hopf_test(curve, x), a, b, xtol=s_tol, rtol=1e-15)
+                sh = brent_root(lambda x: _hopf_test(curve, x), a, b, xtol=s_tol)
                 ev = curve.evaluate([sh]).eigenvalues[0]
                 crit = ev[np.argmin(np.abs(ev.real) + (np.abs(ev.imag) < 1e-9) * 1e9)]
                 if abs(crit.real) < 1e-6 * max(1.0, abs(crit.imag)) and crit.imag != 0:
@@ -298,7 +298,7 @@ def _registered_zeros(curve: _Curve, samples: EquilibriumCurve, kind,
     values = np.asarray(kind.curve_test(samples), float)
     out = []
     for i in np.flatnonzero(np.sign(values[:-1]) * np.sign(values[1:]) < 0):
-        s = brentq(g, curve.s[i], curve.s[i + 1], xtol=s_tol, rtol=1e-15)
+        s = brent_root(g, curve.s[i], curve.s[i + 1], xtol=s_tol)
         c = curve.evaluate([s])
         where = f"{curve.parameter} = {float(c.p[0]):.6g}"
         fields = {} if kind.record is None else kind.record(c, where)
@@ -359,7 +359,7 @@ def _clip_to_range(curve: _Curve, samples: EquilibriumCurve, a: float, b: float,
     for i in range(len(s)):
         if i > 0 and inside[i] != inside[i - 1]:
             edge = a if (p[i] < a or p[i - 1] < a) else b
-            se = brentq(lambda x, e=edge: curve.point(x)[0] - e, s[i - 1], s[i], xtol=1e-14)
+            se = brent_root(lambda x, e=edge: curve.point(x)[0] - e, s[i - 1], s[i], xtol=1e-14)
             cur.append(se)
             if not inside[i]:
                 pieces.append(np.array(cur))

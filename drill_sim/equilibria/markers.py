@@ -20,11 +20,11 @@ import math
 from dataclasses import asdict, dataclass
 
 import numpy as np
-from scipy.optimize import brentq
 
 from drill_sim.equilibria.points import whirl_torque
 from drill_sim.model.friction import lower_friction, upper_friction
 from drill_sim.model.parameters import RigParameters
+from drill_sim.simulate.roots import brent_root
 
 #: speed range searched for the friction markers, rad/s
 OMEGA_SEARCH = (1e-7, 300.0)
@@ -74,8 +74,8 @@ def _level_roots(fun, lo: float, hi: float, n: int = 6000) -> list[float]:
         F = fun(grid)
     out = []
     for i in np.flatnonzero(np.sign(F[:-1]) * np.sign(F[1:]) < 0):
-        out.append(brentq(lambda w: float(fun(np.array([w]))[0]), grid[i], grid[i + 1],
-                          xtol=1e-14, rtol=1e-14))
+        out.append(brent_root(lambda w: float(fun(np.array([w]))[0]), grid[i], grid[i + 1],
+                              xtol=1e-14))
     return out
 
 

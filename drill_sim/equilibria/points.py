@@ -14,11 +14,11 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import brentq
 
 from drill_sim.model.friction import lower_friction, upper_friction
 from drill_sim.model.models import make_model
 from drill_sim.model.parameters import RigParameters
+from drill_sim.simulate.roots import brent_root
 
 
 @dataclass(frozen=True)
@@ -106,8 +106,7 @@ def _roots(params: RigParameters, u: float, sign: int, n_grid: int = 4000) -> li
             continue
         if F[i + 1] == 0:
             continue
-        roots.append(brentq(lambda w: float(residual(params, u, w)), a, b, xtol=1e-14,
-                            rtol=1e-14))
+        roots.append(brent_root(lambda w: float(residual(params, u, w)), a, b, xtol=1e-14))
     return sorted(set(roots), key=abs)
 
 
