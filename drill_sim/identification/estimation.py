@@ -733,7 +733,9 @@ def plot_fit(result: FitResult, path: str | Path) -> None:
         ax.plot(t, result.data.measured[s], color="k", lw=1.0, label="measured")
         ax.plot(t, result.simulated[s], color="0.5", lw=1.0, ls="--", label="simulated")
         ax.set_ylabel(f"${labels[s]}$ [{units[s]}]")
-        ax.legend(loc="best", fontsize=8)
+        # a fixed corner: "best" tests every one of the record's samples for overlap, some
+        # 0.1 s per axes of a 60-s record at 1 kHz
+        ax.legend(loc="upper right", fontsize=8, framealpha=0.8)
         ax.set_title(f"$R^2_{{{labels[s]}}}$ = {result.r2[s]:.4f}", fontsize=9)
         ax_e.plot(t, result.data.measured[s] - result.simulated[s], color="k", lw=0.8)
         ax_e.set_ylabel(f"error [{units[s]}]")
