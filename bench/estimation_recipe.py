@@ -25,7 +25,8 @@ config/full.yaml) with J_C from table 4.1's J_A by (3.23), so that all four reco
 from one rig (:func:`one_rig`). It prints recovered against true values with relative errors and
 standard errors, R^2 (3.22) of the fit and of the validation, and each stage's wall time
 with the time inside the simulations; with profiling on, the functions that dominate.
-The CSV records, fitted YAML files and fit plots go to --output-dir if given.
+The CSV records, fitted YAML files and fit plots go to --output-dir if given (the CSV
+records are written by a second process while the fits run).
 """
 
 from __future__ import annotations
@@ -34,10 +35,12 @@ import argparse
 import cProfile
 import io
 import math
+import multiprocessing
 import pstats
 import sys
 import tempfile
 import time
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -96,15 +99,23 @@ def one_rig(table41, table51):
     return table51.replace(J_C=table41.J_A - table51.m_r * table51.e ** 2)
 
 
-def record(params, excitation, duration, path: Path | None):
-    """The virtual rig's sensor record (drill-sim simulate --sensors --rate 1000)."""
+def record(params, excitation, duration, path: Path | None, writer=None):
+    """The virtual rig's sensor record (drill-sim simulate --sensors --rate 1000); its CSV
+    is written by ``writer`` (an executor: the future is appended to ``WRITES``) or here."""
     model = make_model(params)
     result = simulate(model, duration, excitation.schedule)
     cols = sensor_table(result.sample_rate(RATE_HZ), model.has_lateral,
                         SensorConfig.from_parameters(params))
     if path is not None:
-        write_csv(path, cols)
+        if writer is not None:
+            WRITES.append(writer.submit(write_csv, path, cols))
+        else:
+            write_csv(path, cols)
     return record_from_columns(cols, str(path) if path else "virtual")
+
+
+#: CSV records being written by the writer process
+WRITES: list = []
 
 
 def baseline_ratio(result, rec) -> tuple[float, float]:
@@ -182,14 +193,18 @@ def main(argv=None) -> int:
           f"{table41.lvdt_noise_std:g} m; files in {out}")
     fitted = None
     summary = []
+    # The CSV records (eight tables of 60 s at 1 kHz, some 120 MB: two seconds of float
+    # formatting) are written by a second process while this one fits: the fits use one
+    # core. It forks from this single-threaded script.
+    writer = ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("fork"))
     for k, (name, plant, true) in enumerate(stages, start=1):
         q = quasi_random(dur, seed=k)
         v = validation(dur, seed=100 + k)
         write_excitation(out / f"{name}_quasi_random.csv", q)
         write_excitation(out / f"{name}_validation.csv", v)
         t0 = time.perf_counter()
-        rec = record(plant, q, dur, out / f"{name}_record.csv")
-        rec_v = record(plant, v, dur, out / f"{name}_validation_record.csv")
+        rec = record(plant, q, dur, out / f"{name}_record.csv", writer)
+        rec_v = record(plant, v, dur, out / f"{name}_validation_record.csv", writer)
         t_records = time.perf_counter() - t0
         if name == "upper":
             start = start_upper
@@ -250,6 +265,9 @@ def main(argv=None) -> int:
         summary.append((name, worst, min(result.r2.values()),
                         min(result.validation_r2.values()), result.elapsed_s,
                         result.converged))
+    for done in WRITES:
+        done.result()                 # (re-raises a failed write)
+    writer.shutdown()
     print("\nsummary: stage, largest |relative error|, min R^2 fit, min R^2 validation, "
           "fit wall time, converged")
     for name, worst, r2, r2v, el, conv in summary:
