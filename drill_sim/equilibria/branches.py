@@ -147,22 +147,30 @@ class CurveEvent:
 
 
 class _Curve:
-    """A curve parameterised by s with ``point(s) -> (p, omega, params)``; samples."""
+    """A curve parameterised by s with ``point(s) -> (p, omega, params)``; samples.
+    ``points``: the same for an array of s at once (p and omega arrays), where the curve
+    has a closed form."""
 
     def __init__(self, parameter: str, sign: int,
                  point: Callable[[float], tuple[float, float, RigParameters]],
-                 s: np.ndarray, u_fixed: float | None):
+                 s: np.ndarray, u_fixed: float | None, points: Callable | None = None):
         self.parameter, self.sign, self.point, self.s, self.u_fixed = (
             parameter, sign, point, np.asarray(s, float), u_fixed)
+        self.points = points
 
     def evaluate(self, s_values) -> EquilibriumCurve:
-        rows = [self.point(float(s)) for s in np.atleast_1d(s_values)]
-        p = np.array([r[0] for r in rows])
-        w = np.array([r[1] for r in rows])
+        s_arr = np.atleast_1d(np.asarray(s_values, float))
+        if self.points is not None:
+            p, w, params = self.points(s_arr)
+            rows = None
+        else:
+            rows = [self.point(float(s)) for s in s_arr]
+            p = np.array([r[0] for r in rows])
+            w = np.array([r[1] for r in rows])
+            params = rows[0][2]
         states, eig, uu, rr = [], [], [], []
         same = self.parameter == "u"
         if same:
-            params = rows[0][2]
             model = make_model(params)
             X = equilibrium_states(params, w)
             spec = spectrum(model, X, p, self.sign)
@@ -179,7 +187,7 @@ class _Curve:
         else:
             rr = np.zeros(len(p))
         return EquilibriumCurve(self.parameter, self.sign, p, w, X, np.asarray(eig), uu, rr,
-                                np.atleast_1d(np.asarray(s_values, float)))
+                                s_arr)
 
 
 def _signature(eigenvalues: np.ndarray) -> np.ndarray:
@@ -336,7 +344,10 @@ def _u_curve(params: RigParameters, sign: int, omega: np.ndarray) -> _Curve:
     # equilibria at one voltage (figure 5.16) come out without any branch switching.
     def point(s):
         return float(voltage_of_speed(params, s)), float(s), params
-    return _Curve("u", sign, point, omega, None)
+
+    def points(s):
+        return voltage_of_speed(params, s), np.array(s, float), params
+    return _Curve("u", sign, point, omega, None, points)
 
 
 @dataclass
