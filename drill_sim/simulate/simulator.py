@@ -35,6 +35,7 @@ step for callers that get their voltage as they go (the ROS plant).
 from __future__ import annotations
 
 import math
+import weakref
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import NamedTuple
@@ -124,6 +125,8 @@ class Mode:
 
 
 _MODES: dict = {}     # one Mode object per (s_u, s_l, fixed, held)
+#: model -> {settings: the kernel's arrays that depend only on them} (Simulator._setup_kernel)
+_KERNEL_SETUPS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 
 class _Steps:
@@ -139,7 +142,7 @@ class _Steps:
     (``fun.states``); a phase at rest has Q = 0.
     """
 
-    def __init__(self, method: rk.Method, n: int, capacity: int = 64):
+    def __init__(self, method: rk.Method, n: int, capacity: int = 0):
         self.method = method
         self.count = 0            # rows written
         self.th = np.empty((2, capacity))
@@ -165,7 +168,7 @@ class _Steps:
         cap = self.seg.size
         if need <= cap:
             return
-        cap = max(need, 2 * cap)
+        cap = max(need, 2 * cap, 64)
         for name in ("y0", "Q", "seg"):
             old = getattr(self, name)
             new = np.empty((cap,) + old.shape[1:], old.dtype)
@@ -339,7 +342,7 @@ class Simulator:
         self.model = model
         self.n = model.n
         y = model.rest_state() if y0 is None else np.array(y0, dtype=float)
-        if y.shape != (self.n,) or not np.all(np.isfinite(y)):
+        if y.shape != (self.n,) or not np.isfinite(y).all():
             raise InputError(f"initial state must be {self.n} finite numbers "
                              f"{model.state_names}, got {y0!r}")
         if not (rtol > 0 and max_step > 0):
@@ -850,24 +853,33 @@ class Simulator:
         self.steps.kernel = kern
         n = self.n
         d = 4 if self.method is rk.DP5 else 7
-        ip, fp = np.zeros(kern.N_INT, np.int64), np.zeros(kern.N_FLOAT)
-        ip[kern.I_METH] = kern.DP5 if self.method is rk.DP5 else kern.DOP853
-        ip[kern.I_MID] = 0 if type(m).rhs is TorsionalModel.rhs else 1
-        ip[kern.I_LID] = int(law.kernel_id)
-        ip[kern.I_SPD:kern.I_SPD + 2] = [c.speed for c in self.contacts]
-        ip[kern.I_LOOKAHEAD], ip[kern.I_STORE] = (not self.keep_dense), self.keep_dense
-        fp[kern.F_RTOL], fp[kern.F_MAX_STEP] = self.rtol, self.max_step
-        fp[kern.F_EVENT_TOL] = self.event_tol
-        fp[kern.F_LO:kern.F_LO + 2] = [c.law.lo for c in self.contacts]
-        fp[kern.F_HI:kern.F_HI + 2] = [c.law.hi for c in self.contacts]
-        self._kb = {
-            "ip": ip, "fp": fp, "P": m.equation_parameters,
-            "L": np.ascontiguousarray(law.kernel_parameters(), float),
-            "atol": np.ascontiguousarray(self.atol, float), "W": np.zeros((5, n)),
-            "K": np.zeros((kern.N_STAGE_ROWS, n)), "Q": np.zeros((n, d)),
-            "bth": np.empty((2, 0)), "by0": np.empty((0, n)), "bQ": np.empty((0, n, d)),
-            "ns": 6 if self.method is rk.DP5 else 12, "volt": (None, None, None),
-        }
+        # the arrays that depend only on the model and the settings, made once per model
+        # (shooting and continuation make thousands of short-lived simulators)
+        per_model = _KERNEL_SETUPS.setdefault(m, {})
+        key = (self.method.name, self.rtol, self.max_step, self.event_tol, self.keep_dense,
+               self.atol.tobytes())
+        fixed_part = per_model.get(key)
+        if fixed_part is None:
+            ip, fp = np.zeros(kern.N_INT, np.int64), np.zeros(kern.N_FLOAT)
+            ip[kern.I_METH] = kern.DP5 if self.method is rk.DP5 else kern.DOP853
+            ip[kern.I_MID] = 0 if type(m).rhs is TorsionalModel.rhs else 1
+            ip[kern.I_LID] = int(law.kernel_id)
+            ip[kern.I_SPD:kern.I_SPD + 2] = [c.speed for c in self.contacts]
+            ip[kern.I_LOOKAHEAD], ip[kern.I_STORE] = (not self.keep_dense), self.keep_dense
+            fp[kern.F_RTOL], fp[kern.F_MAX_STEP] = self.rtol, self.max_step
+            fp[kern.F_EVENT_TOL] = self.event_tol
+            fp[kern.F_LO:kern.F_LO + 2] = [c.law.lo for c in self.contacts]
+            fp[kern.F_HI:kern.F_HI + 2] = [c.law.hi for c in self.contacts]
+            fixed_part = per_model[key] = {
+                "ip": ip, "fp": fp, "P": m.equation_parameters,
+                "L": np.ascontiguousarray(law.kernel_parameters(), float),
+                "atol": np.ascontiguousarray(self.atol, float),
+                "bth": np.empty((2, 0)), "by0": np.empty((0, n)), "bQ": np.empty((0, n, d)),
+                "ns": 6 if self.method is rk.DP5 else 12,
+            }
+        self._kb = dict(fixed_part, ip=fixed_part["ip"].copy(), fp=fixed_part["fp"].copy(),
+                        W=np.zeros((5, n)), K=np.zeros((kern.N_STAGE_ROWS, n)),
+                        Q=np.zeros((n, d)), volt=(None, None, None))
         self._kernel = kern
 
     def _voltage_arrays(self, voltage: Voltage):
