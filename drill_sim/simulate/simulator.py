@@ -138,8 +138,8 @@ class _Steps:
     :attr:`count` (:meth:`room`, then :meth:`commit`). Steps of the Python step loop
     come as records (t0, h, y0, K, segment, fun, y1) whose coefficients are computed
     when the steps are first sampled (DOP853 needs three more right-hand sides for
-    that); closed-form phases (:meth:`add_closed_form`) evaluate their exact solution
-    (``fun.states``); a phase at rest has Q = 0.
+    that). A closed-form phase is a row whose solution (``add_row(..., closed_form)``,
+    its ``states(t)``) is evaluated instead; a phase at rest is a row with Q = 0.
     """
 
     def __init__(self, method: rk.Method, n: int, capacity: int = 0):
