@@ -132,25 +132,28 @@ _KERNEL_SETUPS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 class _Steps:
     """Accepted steps of the run, kept for dense output.
 
-    Stored in growing arrays, one row per step: start t0 and size h (``th``), start
-    state y0, dense-output coefficients Q (y(t0 + s h) = y0 + Q @ [s, ..., s^d]) and
-    segment index. The compiled kernel writes its steps straight into the rows after
-    :attr:`count` (:meth:`room`, then :meth:`commit`). Steps of the Python step loop
-    come as records (t0, h, y0, K, segment, fun, y1) whose coefficients are computed
-    when the steps are first sampled (DOP853 needs three more right-hand sides for
-    that). A closed-form phase is a row whose solution (``add_row(..., closed_form)``,
-    its ``states(t)``) is evaluated instead; a phase at rest is a row with Q = 0.
+    One row per step: start t0 and size h, start state y0, dense-output coefficients Q
+    (y(t0 + s h) = y0 + Q @ [s, ..., s^d]) and segment index, held in chunks of rows
+    (64 rows, then twice as many per chunk up to 4096: nothing is copied as a run grows;
+    :meth:`arrays` joins the chunks when the run is sampled). The compiled kernel writes
+    its steps straight into the current chunk (:meth:`room`, then :meth:`commit`). Steps
+    of the Python step loop come as records (t0, h, y0, K, segment, fun, y1) whose
+    coefficients are computed when the steps are first sampled (DOP853 needs three more
+    right-hand sides for that). A closed-form phase is a row whose solution
+    (``add_row(..., closed_form)``, its ``states(t)``) is evaluated instead; a phase at
+    rest is a row with Q = 0.
     """
 
-    def __init__(self, method: rk.Method, n: int, capacity: int = 0):
-        self.method = method
-        self.count = 0            # rows written
-        self.th = np.empty((2, capacity))
-        self.y0 = np.empty((capacity, n))
-        self.Q = np.empty((capacity, n, 4 if method is rk.DP5 else 7))
-        self.seg = np.empty(capacity, np.int64)
+    FIRST_CHUNK, LAST_CHUNK = 64, 4096
+
+    def __init__(self, method: rk.Method, n: int):
+        self.method, self.n = method, n
+        self.d = 4 if method is rk.DP5 else 7
+        self.count = 0                 # rows written
+        self._chunks: list = []        # [t0 and h (2, m), y0, Q, seg, rows used]
         self._pending: list = []       # Python-loop records not yet in the rows
         self._analytic: dict = {}      # row -> closed-form phase
+        self._cache = None
         #: the compiled kernel, set by a simulator that integrates on it: evaluates the
         #: dense output of runs without closed-form phases (numpy otherwise)
         self.kernel = None
@@ -160,66 +163,80 @@ class _Steps:
         """Number of steps kept (0: nothing kept)."""
         return self.count + len(self._pending)
 
-    def room(self, rows: int = 1) -> None:
-        """Make the arrays hold at least ``rows`` more rows after the written ones (and the
-        pending records)."""
+    def room(self, rows: int = 1) -> list:
+        """The chunk the next rows go to, with room for at least ``rows`` more: [th, y0,
+        Q, seg, rows used] (the pending records are written first)."""
         self._flush()
-        need = self.count + rows
-        cap = self.seg.size
-        if need <= cap:
-            return
-        cap = max(need, 2 * cap, 64)
-        for name in ("y0", "Q", "seg"):
-            old = getattr(self, name)
-            new = np.empty((cap,) + old.shape[1:], old.dtype)
-            new[:self.count] = old[:self.count]
-            setattr(self, name, new)
-        th = np.empty((2, cap))
-        th[:, :self.count] = self.th[:, :self.count]
-        self.th = th
+        return self._room(rows)
+
+    def _room(self, rows: int) -> list:
+        ch = self._chunks[-1] if self._chunks else None
+        if ch is None or ch[3].size - ch[4] < rows:
+            last = ch[3].size if ch is not None else self.FIRST_CHUNK // 2
+            size = max(rows, min(self.LAST_CHUNK, 2 * last))
+            ch = [np.empty((2, size)), np.empty((size, self.n)),
+                  np.empty((size, self.n, self.d)), np.empty(size, np.int64), 0]
+            self._chunks.append(ch)
+        return ch
 
     def commit(self, end: int, seg: int) -> None:
-        """Rows count..end were written (by the kernel) for segment ``seg``."""
-        self.seg[self.count:end] = seg
-        self.count = end
+        """The current chunk's rows up to ``end`` were written (by the kernel) for
+        segment ``seg``."""
+        ch = self._chunks[-1]
+        ch[3][ch[4]:end] = seg
+        self.count += end - ch[4]
+        ch[4] = end
+        self._cache = None
 
     def add(self, t0, h, y0, K, seg, fun, y1):
         """A step of the Python step loop (its dense output is computed when sampled)."""
         self._pending.append((t0, h, y0, K, seg, fun, y1))
 
     def add_row(self, t0: float, h: float, y0, seg: int, closed_form=None) -> None:
-        """A phase at rest (Q = 0) or, with ``closed_form``, a closed-form phase."""
-        self.room()
-        i = self.count
-        self.th[0, i], self.th[1, i] = t0, h
-        self.y0[i] = y0
-        self.Q[i] = 0.0
-        self.seg[i] = seg
+        """One row after the pending records: a phase at rest (Q = 0) or a closed-form
+        phase (``closed_form``)."""
+        self._flush()
+        self._write(t0, h, y0, seg, closed_form, None)
+
+    def _write(self, t0, h, y0, seg, closed_form, Q) -> None:
+        ch = self._room(1)
+        i = ch[4]
+        ch[0][0, i], ch[0][1, i] = t0, h
+        ch[1][i] = y0
+        ch[2][i] = 0.0 if Q is None else Q
+        ch[3][i] = seg
         if closed_form is not None:
-            self._analytic[i] = closed_form
-        self.count = i + 1
+            self._analytic[self.count] = closed_form
+        ch[4] = i + 1
+        self.count += 1
+        self._cache = None
 
     def _flush(self):
         if not self._pending:
             return
         recs, self._pending = self._pending, []
         for t0, h, y0, K, seg, fun, y1 in recs:
-            if K is None:
-                self.add_row(t0, h, y0, seg, fun)
-                continue
-            self.room()
-            i = self.count
-            self.th[0, i], self.th[1, i] = t0, h
-            self.y0[i] = y0
-            self.Q[i] = self.method.dense(fun, t0, y0, h, K, y1)
-            self.seg[i] = seg
-            self.count = i + 1
+            Q = None if K is None else self.method.dense(fun, t0, y0, h, K, y1)
+            self._write(t0, h, y0, seg, fun if K is None else None, Q)
 
     def arrays(self):
-        """(t0, h, y0, Q, seg) of every step kept (views)."""
+        """(t0, h, y0, Q, seg) of every step kept."""
         self._flush()
-        m = self.count
-        return self.th[0, :m], self.th[1, :m], self.y0[:m], self.Q[:m], self.seg[:m]
+        if self._cache is None:
+            used = [ch for ch in self._chunks if ch[4]]
+            if len(used) > 1:      # join them into one full chunk
+                m = self.count
+                whole = [np.concatenate([ch[0][:, :ch[4]] for ch in used], axis=1)] + [
+                    np.concatenate([ch[j][:ch[4]] for ch in used]) for j in (1, 2, 3)] + [m]
+                self._chunks = [whole]
+                used = [whole]
+            if used:
+                th, y0, Q, seg, m = used[0]
+                self._cache = (th[0, :m], th[1, :m], y0[:m], Q[:m], seg[:m])
+            else:
+                self._cache = (np.empty(0), np.empty(0), np.empty((0, self.n)),
+                               np.empty((0, self.n, self.d)), np.empty(0, np.int64))
+        return self._cache
 
     def starts(self) -> np.ndarray:
         return self.arrays()[0]
@@ -332,8 +349,9 @@ class Simulator:
     #: integrate on the compiled kernel where it can (drill_sim.simulate.backend decides
     #: whether it is available); False: always the Python step loop
     use_kernel = True
-    #: rows of dense output made free for the kernel before a phase (more when it fills them)
-    kernel_buffer = 256
+    #: free rows of dense output the kernel gets at least before a phase (a new chunk when
+    #: fewer are left; more chunks when it fills them)
+    kernel_buffer = 32
 
     def __init__(self, model: RigModel, y0=None, t0: float = 0.0, rtol: float = DEFAULT_RTOL,
                  atol=None, max_step: float = 1.0, event_tol: float = 1e-12,
@@ -924,9 +942,7 @@ class Simulator:
         bth, by0, bQ = kb["bth"], kb["by0"], kb["bQ"]      # (empty) when not storing
         while True:
             if store:     # the kernel writes its steps into the run's rows
-                steps.room(self.kernel_buffer)
-                bth, by0, bQ = steps.th, steps.y0, steps.Q
-                ip[kern.I_STORE_FROM] = steps.count
+                bth, by0, bQ, _, ip[kern.I_STORE_FROM] = steps.room(self.kernel_buffer)
             status = kern.run_phase(ip, fp, P, L, ts, us, atol, W, K, Q, bth, by0, bQ)
             out = ip.tolist()
             self.n_steps += out[kern.I_STEPS]
