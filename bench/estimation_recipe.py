@@ -1,7 +1,7 @@
 """The staged identification of thesis section 3.3.2 and 4.1, run on the virtual rig.
 
     .venv/bin/python bench/estimation_recipe.py [--duration 60] [--output-dir DIR]
-                                                 [--no-profile]
+                                                 [--no-profile] [--csv-in-process]
 
 For each stage the script makes the virtual rig's records as the rig's computer would
 (`drill-sim simulate --sensors --rate 1000`: quantised encoder angles, noisy LVDTs) with
@@ -166,6 +166,8 @@ def main(argv=None) -> int:
     ap.add_argument("--duration", type=float, default=60.0, help="record length, s")
     ap.add_argument("--output-dir", default=None, help="folder for records, YAML, plots")
     ap.add_argument("--no-profile", action="store_true", help="skip the cProfile runs")
+    ap.add_argument("--csv-in-process", action="store_true",
+                    help="write the CSV records in this process (what the writer process saves)")
     args = ap.parse_args(argv)
     out = Path(args.output_dir) if args.output_dir else Path(tempfile.mkdtemp(prefix="est_"))
     out.mkdir(parents=True, exist_ok=True)
@@ -196,7 +198,8 @@ def main(argv=None) -> int:
     # The CSV records (eight tables of 60 s at 1 kHz, some 120 MB: two seconds of float
     # formatting) are written by a second process while this one fits: the fits use one
     # core. It forks from this single-threaded script.
-    writer = ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("fork"))
+    writer = (None if args.csv_in_process else
+              ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("fork")))
     for k, (name, plant, true) in enumerate(stages, start=1):
         q = quasi_random(dur, seed=k)
         v = validation(dur, seed=100 + k)
@@ -267,7 +270,8 @@ def main(argv=None) -> int:
                         result.converged))
     for done in WRITES:
         done.result()                 # (re-raises a failed write)
-    writer.shutdown()
+    if writer is not None:
+        writer.shutdown()
     print("\nsummary: stage, largest |relative error|, min R^2 fit, min R^2 validation, "
           "fit wall time, converged")
     for name, worst, r2, r2v, el, conv in summary:
