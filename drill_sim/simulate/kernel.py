@@ -784,12 +784,7 @@ def variational_steps(mid, P, lid, L, s_u, s_l, fixed, u, t0s, hs, y0s, Qs, t_en
                         if aij != 0.0:
                             acc += tau * aij * Kst[jj, p, q]
                     G[p, q] = acc
-            for p in range(k):
-                for q in range(k):
-                    acc = 0.0
-                    for r in range(k):
-                        acc += A[i, p, r] * G[r, q]
-                    Kst[i, p, q] = acc
+            _matmul(A[i], G, Kst[i])
         for p in range(k):
             for q in range(k):
                 acc = 1.0 if p == q else 0.0
@@ -798,13 +793,20 @@ def variational_steps(mid, P, lid, L, s_u, s_l, fixed, u, t0s, hs, y0s, Qs, t_en
                     if bi != 0.0:
                         acc += tau * bi * Kst[i, p, q]
                 R[p, q] = acc
-        for p in range(k):
-            for q in range(k):
-                acc = 0.0
-                for r in range(k):
-                    acc += R[p, r] * Phi[r, q]
-                out[p, q] = acc
+        _matmul(R, Phi, out)
         Phi[:, :] = out
+
+
+@njit
+def _matmul(A, B, out):
+    """out = A @ B of small square matrices, in loops (no BLAS call per step)."""
+    k = A.shape[0]
+    for p in range(k):
+        for q in range(k):
+            acc = 0.0
+            for r in range(k):
+                acc += A[p, r] * B[r, q]
+            out[p, q] = acc
 
 
 # ------------------------------------------------------------------ dense output
