@@ -99,23 +99,20 @@ def one_rig(table41, table51):
     return table51.replace(J_C=table41.J_A - table51.m_r * table51.e ** 2)
 
 
-def record(params, excitation, duration, path: Path | None, writer=None):
+def record(params, excitation, duration, path: Path | None, writer=None, writes=None):
     """The virtual rig's sensor record (drill-sim simulate --sensors --rate 1000); its CSV
-    is written by ``writer`` (an executor: the future is appended to ``WRITES``) or here."""
+    is written by ``writer`` (an executor; the future is appended to ``writes``) or here."""
     model = make_model(params)
     result = simulate(model, duration, excitation.schedule)
     cols = sensor_table(result.sample_rate(RATE_HZ), model.has_lateral,
                         SensorConfig.from_parameters(params))
     if path is not None:
         if writer is not None:
-            WRITES.append(writer.submit(write_csv, path, cols))
+            writes.append(writer.submit(write_csv, path, cols))
         else:
             write_csv(path, cols)
     return record_from_columns(cols, str(path) if path else "virtual")
 
-
-#: CSV records being written by the writer process
-WRITES: list = []
 
 
 def baseline_ratio(result, rec) -> tuple[float, float]:
@@ -200,14 +197,15 @@ def main(argv=None) -> int:
     # core. It forks from this single-threaded script.
     writer = (None if args.csv_in_process else
               ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("fork")))
+    writes: list = []                 # the records' futures
     for k, (name, plant, true) in enumerate(stages, start=1):
         q = quasi_random(dur, seed=k)
         v = validation(dur, seed=100 + k)
         write_excitation(out / f"{name}_quasi_random.csv", q)
         write_excitation(out / f"{name}_validation.csv", v)
         t0 = time.perf_counter()
-        rec = record(plant, q, dur, out / f"{name}_record.csv", writer)
-        rec_v = record(plant, v, dur, out / f"{name}_validation_record.csv", writer)
+        rec = record(plant, q, dur, out / f"{name}_record.csv", writer, writes)
+        rec_v = record(plant, v, dur, out / f"{name}_validation_record.csv", writer, writes)
         t_records = time.perf_counter() - t0
         if name == "upper":
             start = start_upper
@@ -268,7 +266,7 @@ def main(argv=None) -> int:
         summary.append((name, worst, min(result.r2.values()),
                         min(result.validation_r2.values()), result.elapsed_s,
                         result.converged))
-    for done in WRITES:
+    for done in writes:
         done.result()                 # (re-raises a failed write)
     if writer is not None:
         writer.shutdown()

@@ -534,9 +534,9 @@ class Simulator:
         checks: list[EventFunction] = []
         for c in self.contacts:
             if c.sign != 0:
-                checks.append(SpeedZero(c, c.sign))
+                checks.append(self._speed_zero(c))
             elif not (c.holdable and self.held):
-                checks.append(StickLimit(c, voltage))
+                checks.append(self._stick_limit(c, voltage))
         checks.extend(self.user_events)
         return checks
 
@@ -1017,16 +1017,14 @@ class Simulator:
                 upper, lower = self.contacts
                 event = (self.t + tau, self._speed_zero(upper) if which == 0 else
                          self._stick_limit(lower, voltage), detail)
+            found = [] if event is None else [(tau, 0) + event[1:]]
             if self.keep_dense:
-                # the solution itself is built only if the run is sampled there
-                self.n_steps += 1
-                t0, y0 = self.t, y.tolist()
-                self.steps.add_row(t0, tau if event else span, y0, len(self.segments) - 1,
-                                   _LazyStickPhase(m, t0, y0, voltage.constant, self.s_u))
-                self.t = event[0] if event else t_end
-                self.y = np.array([y0[0] - (alpha - y0[1]), alpha, omega_u, 0.0])
-                self._close_segment()
-                return event
+                # the solution itself is built only if the run is sampled there; the end
+                # state is the kernel's
+                y0 = y.tolist()
+                return self._end_stick(
+                    _LazyStickPhase(m, self.t, y0, voltage.constant, self.s_u), t_end, found,
+                    [y0[0] - (alpha - y0[1]), alpha, omega_u, 0.0])
             ph = TorsionalStickPhase(m, self.t, y, voltage.constant, self.s_u)
             if event is None or tau > span:
                 self._ahead = _Ahead.closed_form(ph, search, voltage, self.mode, event)
@@ -1035,7 +1033,7 @@ class Simulator:
                 self.t, self.y = t_end, np.array(ph.state(span))
                 self._close_segment()
                 return None
-            return self._end_stick(ph, t_end, [(tau, 0) + event[1:]])
+            return self._end_stick(ph, t_end, found)
         ph = TorsionalStickPhase(m, self.t, self.y, voltage.constant, self.s_u)
         k, lo, hi = m.params.k_theta, m.lower.lo, m.lower.hi
         (l1, l2), (a1, a2) = ph.lam, ph.amp
@@ -1048,31 +1046,28 @@ class Simulator:
         tau = ph.first_crossing(lambda x: s_u * ph.omega_u(x), span,
                                 ph.extremum(-l1 * a1, -l2 * a2), tol)
         if tau is not None:
-            found.append((tau, 2, SpeedZero(upper, s_u), 0))
+            found.append((tau, 2, self._speed_zero(upper), 0))
         for g, sign in ((lambda x: hi + k * ph.alpha(x), 1), (lambda x: -k * ph.alpha(x) - lo, -1)):
             tau = ph.first_crossing(g, span, split_alpha, tol)
             if tau is not None:
-                found.append((tau, (1 + sign) // 2, StickLimit(lower, voltage), sign))
+                found.append((tau, (1 + sign) // 2, self._stick_limit(lower, voltage), sign))
         return self._end_stick(ph, t_end, found)
 
-    def _end_stick(self, ph, t_end: float, found):
+    def _end_stick(self, ph, t_end: float, found, y_end=None):
         """End a closed-form stick phase at its first event (found: (tau, rank, event,
-        detail) candidates) or at t_end."""
+        detail) candidates) or at t_end; ``y_end``: the state there if known (else
+        ``ph.state``)."""
         self.n_steps += 1
-        span = t_end - self.t
         t0, y0 = self.t, self.y.tolist()
+        tau, ev, detail = t_end - t0, None, 0
         if found:
             tau, _, ev, detail = min(found, key=lambda f: f[:2])
-            if self.keep_dense:
-                self.steps.add_row(t0, tau, y0, len(self.segments) - 1, ph)
-            self.t, self.y = t0 + tau, np.array(ph.state(tau))
-            self._close_segment()
-            return (self.t, ev, detail)
         if self.keep_dense:
-            self.steps.add_row(t0, span, y0, len(self.segments) - 1, ph)
-        self.t, self.y = t_end, np.array(ph.state(span))
+            self.steps.add_row(t0, tau, y0, len(self.segments) - 1, ph)
+        self.t = t0 + tau if found else t_end
+        self.y = np.array(ph.state(tau) if y_end is None else y_end)
         self._close_segment()
-        return None
+        return (self.t, ev, detail) if found else None
 
     def _handle(self, hit, voltage: Voltage) -> Event | None:
         """Act on an event found by _phase; returns its record if it ends the run."""
