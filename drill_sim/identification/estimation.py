@@ -418,10 +418,12 @@ def simulate_signals(params: RigParameters, problem: Problem, data: _Data,
     if model.has_lateral and p.lateral_fixed:
         y0[list(model.LATERAL)] = 0.0
     result = _simulate_levels(model, data.schedule, t[0], t[-1], y0, rtol)
-    tr = result.sample(t)
-    out = {"theta_u": tr["theta_u"], "theta_l": tr.theta_l}
+    # the states only: the fit compares angles and r, not the torques a Trajectory adds
+    Y = result.simulator.sample(t)[0]
+    theta_u = Y[:, model.THETA_U]
+    out = {"theta_u": theta_u, "theta_l": theta_u + Y[:, model.ALPHA]}
     if "r" in problem.signals:
-        x0, y0_ = fixed_frame(tr["x"], tr["y"], tr["theta_u"])
+        x0, y0_ = fixed_frame(Y[:, model.X], Y[:, model.Y], theta_u)
         out["r"] = _filtered_radius(x0, y0_, data.rate_hz)
     return out
 

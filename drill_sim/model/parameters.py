@@ -315,7 +315,9 @@ class RigParameters:
 
     def as_dict(self) -> dict[str, Any]:
         """Field name -> value, lists where the field is a tuple (as in a YAML file)."""
-        out = dataclasses.asdict(self)
+        # every value is a number, a string or a tuple of numbers: a shallow copy is a
+        # copy (dataclasses.asdict recurses into each; replace() runs per fit evaluation)
+        out = {name: getattr(self, name) for name in PARAMETERS}
         for name, info in PARAMETERS.items():
             if info.kind == "list":
                 out[name] = list(out[name])
