@@ -119,10 +119,7 @@ class PlantStreams:
         """One batch of samples ``s``, tick by tick."""
         if not len(s):
             return
-        if len(s) == 1:
-            sec, nanosec, encoders = self._encoders_one(s)
-        else:
-            sec, nanosec, encoders = self._encoders(s)
+        sec, nanosec, encoders = self._encoders(s)
         counts = self._subscribers()
         streams = [(self.pubs[topic].handle.publish_raw, encode())
                    for topic, encode in encoders.items() if counts[topic]]
@@ -151,46 +148,51 @@ class PlantStreams:
                     self._clock_next = t + 1.0 / self.clock_hz
                     self._clock_next_wall = wall + 1.0 / self.clock_hz
 
-    def _encoders(self, s) -> tuple:
-        """(sec, nanosec, {topic: () -> its messages}) of a batch, by arrays."""
-        zero = np.zeros(len(s))
-        sec, nanosec = cdr.stamps(s.t, self.epoch_ns)
-        encoders = {
-            interface.JOINT_STATES: lambda: self._joint.encode(
-                sec=sec, nanosec=nanosec, position=np.column_stack((s.theta_u, s.theta_l)),
-                effort=np.column_stack((s.voltage, zero))),
-            interface.LATERAL_DISPLACEMENT: lambda: self._lateral.encode(
-                sec=sec, nanosec=nanosec, vector=np.column_stack((s.x0, s.y0, zero))),
-            interface.BRAKE_FORCE: lambda: self._brake.encode(
-                sec=sec, nanosec=nanosec, wrench=np.column_stack(
-                    (s.brake_force, zero, zero, zero, zero, s.brake_torque))),
+    def _fields(self, s) -> dict:
+        """{topic: (template, {field: value})} of a batch: a value is an (N, k) array, or
+        its k columns, each a batch array or 0.0 for a slot that is always zero."""
+        fields = {
+            interface.JOINT_STATES: (self._joint, {"position": (s.theta_u, s.theta_l),
+                                                   "effort": (s.voltage, 0.0)}),
+            interface.LATERAL_DISPLACEMENT: (self._lateral, {"vector": (s.x0, s.y0, 0.0)}),
+            interface.BRAKE_FORCE: (self._brake, {"wrench": (
+                s.brake_force, 0.0, 0.0, 0.0, 0.0, s.brake_torque)}),
         }
         if s.true_state is not None:
-            encoders[interface.TRUE_STATE] = lambda: self._true.encode(
-                sec=sec, nanosec=nanosec, position=s.true_state[:, :4],
-                velocity=s.true_state[:, 4:])
-        return sec, nanosec, encoders
+            fields[interface.TRUE_STATE] = (self._true, {"position": s.true_state[:, :4],
+                                                         "velocity": s.true_state[:, 4:]})
+        return fields
 
-    def _encoders_one(self, s) -> tuple:
-        """_encoders of a batch of one tick, in plain Python (the same bytes: the stamp
-        rounds as cdr.stamps does)."""
-        sec, nanosec = divmod(round(float(s.t[0]) * 1e9) + int(self.epoch_ns), 1_000_000_000)
-        stamp = {"sec": sec, "nanosec": nanosec}
-        encoders = {
-            interface.JOINT_STATES: lambda: [self._joint.encode_one(
-                **stamp, position=(float(s.theta_u[0]), float(s.theta_l[0])),
-                effort=(float(s.voltage[0]), 0.0))],
-            interface.LATERAL_DISPLACEMENT: lambda: [self._lateral.encode_one(
-                **stamp, vector=(float(s.x0[0]), float(s.y0[0]), 0.0))],
-            interface.BRAKE_FORCE: lambda: [self._brake.encode_one(
-                **stamp, wrench=(float(s.brake_force[0]), 0.0, 0.0, 0.0, 0.0,
-                                 float(s.brake_torque[0])))],
-        }
-        if s.true_state is not None:
-            encoders[interface.TRUE_STATE] = lambda: [self._true.encode_one(
-                **stamp, position=s.true_state[0, :4].tolist(),
-                velocity=s.true_state[0, 4:].tolist())]
-        return [sec], [nanosec], encoders
+    def _encoders(self, s) -> tuple:
+        """(sec, nanosec, {topic: () -> its messages}) of a batch: by arrays, or for a
+        batch of one tick in plain Python (the same bytes: the stamp rounds as
+        cdr.stamps does)."""
+        if len(s) == 1:
+            sec, nanosec = divmod(round(float(s.t[0]) * 1e9) + int(self.epoch_ns),
+                                  1_000_000_000)
+            stamps = ([sec], [nanosec])
+
+            def row(v):
+                if v.__class__ is np.ndarray:
+                    return v[0].tolist()
+                return [c if c.__class__ is float else float(c[0]) for c in v]
+
+            def encoder(template, fields):
+                return lambda: [template.encode_one(sec=sec, nanosec=nanosec, **{
+                    name: row(v) for name, v in fields.items()})]
+        else:
+            stamps = cdr.stamps(s.t, self.epoch_ns)
+            zero = np.zeros(len(s))
+
+            def block(v):
+                if v.__class__ is np.ndarray:
+                    return v
+                return np.column_stack([zero if c.__class__ is float else c for c in v])
+
+            def encoder(template, fields):
+                return lambda: template.encode(sec=stamps[0], nanosec=stamps[1], **{
+                    name: block(v) for name, v in fields.items()})
+        return (*stamps, {topic: encoder(*spec) for topic, spec in self._fields(s).items()})
 
 
 __all__ = ["APPLIED_KEEPALIVE_S", "CLOCK_HZ", "ChangeKeepAlive", "PlantStreams",

@@ -71,3 +71,41 @@ def test_clock_goes_out_at_most_clock_hz_per_plant_and_per_wall_second():
     assert all(b > a for a, b in zip(fast, fast[1:]))
     slow = _clock_run(factor=20.0, plant_s=4.0, clock_hz=10.0)
     assert 2 <= len(slow) <= 3
+
+
+
+def _sent(samples, one_by_one: bool) -> dict:
+    """Bytes PlantStreams sends per topic for ``samples`` published as one batch, or one
+    tick at a time, every topic with a subscriber."""
+    import dataclasses
+
+    from drill_rig import interface
+    from drill_rig.transport.plant_streams import PlantStreams
+
+    pubs = {topic: _Publisher(subscribers=1) for topic in (
+        interface.JOINT_STATES, interface.LATERAL_DISPLACEMENT, interface.BRAKE_FORCE,
+        interface.TRUE_STATE, interface.APPLIED_VOLTAGE)}
+    streams = PlantStreams(pubs)
+    streams.epoch_ns = 1_700_000_000_123_456_789
+    if not one_by_one:
+        streams.publish(samples)
+    for k in range(len(samples) if one_by_one else 0):
+        streams.publish(dataclasses.replace(samples, **{
+            f.name: getattr(samples, f.name)[k:k + 1] for f in dataclasses.fields(samples)
+            if isinstance(getattr(samples, f.name), np.ndarray)}))
+    return {topic: pub.sent for topic, pub in pubs.items()}
+
+
+def test_a_tick_alone_is_encoded_to_the_same_bytes_as_in_a_batch():
+    """The one-tick path (plain Python) and the array path send the same messages."""
+    from drill_sim.model.parameters import load_parameters
+    from drill_sim.rig.plant import RigPlant
+
+    for config in ("torsional", "full"):
+        rig = RigPlant(load_parameters(config), rate=1000.0)
+        rig.command(0.0, 3.0)
+        samples = rig.advance(40, true_state=True)
+        one, batch = _sent(samples, True), _sent(samples, False)
+        assert all(len(sent) == 40 for topic, sent in one.items()
+                   if not topic.endswith("applied_voltage"))
+        assert one == batch
