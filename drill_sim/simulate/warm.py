@@ -44,8 +44,11 @@ def _variational_signature(sim) -> None:
     kern, mid, P, lid, L = field
     t0, h, y0, Q, _ = sim.steps.arrays()
     c, b = np.zeros(1), np.zeros(1)
-    kern.variational_steps(mid, P, lid, L, 1, 1, True, 3.0, t0, h, y0, Q, float(t0[0]),
-                           sim.model.state_scale(), True, 1e-5, c, np.zeros((1, 1)), b,
+    # the span ends where it starts, so no step is taken: only the argument types matter
+    # (u, the Jacobian step and the tableau are placeholders of their types)
+    u, jac_step = 3.0, 1.0
+    kern.variational_steps(mid, P, lid, L, 1, 1, True, u, t0, h, y0, Q, float(t0[0]),
+                           sim.model.state_scale(), True, jac_step, c, np.zeros((1, 1)), b,
                            np.eye(sim.n + 1))
 
 
