@@ -442,7 +442,7 @@ def _profile_of(problem, X, info):
     whether it has shrunk onto a Hopf point, and the branch point reuses it."""
     flow = problem.flow_at(float(X[-1]))
     return orbit_profile(flow, problem.state_of(X), problem.period_of(X, info),
-                         idx=problem.idx)
+                         idx=problem.idx, run=info)
 
 
 def _branch_point(problem, pt) -> tuple[BranchPoint, PeriodicOrbit]:

@@ -38,10 +38,13 @@ class OrbitProfile:
 
 
 def orbit_profile(flow: Flow, y0, T: float, samples: int = 2001,
-                  idx: np.ndarray | None = None) -> OrbitProfile:
+                  idx: np.ndarray | None = None, run=None) -> OrbitProfile:
     """Run one period T from y0 with dense output and measure it; ``sub_period`` > 1
-    when the orbit returns to y0 (reduced coordinates ``idx``) already at T / k."""
-    run = flow.run(y0, T, dense=True)
+    when the orbit returns to y0 (reduced coordinates ``idx``) already at T / k.
+    ``run``: a flow run that may be that very run (a corrector's last evaluation); it is
+    measured instead of a new one if it is: dense, from y0, over the fixed time T."""
+    if not _is_run(run, y0, T):
+        run = flow.run(y0, T, dense=True)
     t = np.linspace(0.0, run.T, samples)
     Y, _ = run.simulator.sample(t)
     m = flow.model
@@ -85,6 +88,15 @@ def orbit_profile(flow: Flow, y0, T: float, samples: int = 2001,
     return OrbitProfile(float(w.max()), float(w.min()), float(r.max()), float(r.min()),
                         stuck, stick_t, float(w.max() - w.min()), sub, half_gap, half_shift,
                         half_distance)
+
+
+def _is_run(run, y0, T: float) -> bool:
+    """Whether ``run`` is ``Flow.run(y0, T, dense=True)`` (not a run to a section)."""
+    if run is None or not hasattr(run, "simulator"):
+        return False
+    sim = run.simulator
+    return (sim.keep_dense and sim.stopped is None and not sim.stop_events and run.T == T
+            and np.array_equal(run.y0, y0))
 
 
 @dataclass
