@@ -575,17 +575,21 @@ def phase(meth, mid, P, lid, L, s_u, s_l, fixed, chk, sgn, spd, lo, hi, ts, us,
 
 
 # ------------------------------------------------------------------ packed entry point
-#: entries of the integer array of run_phase (inputs, then outputs)
+#: entries of the integer array of run_phase (inputs, then outputs), then those only
+#: run_events uses
 (I_METH, I_MID, I_LID, I_SU, I_SL, I_FIXED, I_CHK, _, I_SGN, _, I_SPD, _, I_HAVE_F, I_FRESH,
  I_LOOKAHEAD, I_CAN_REST, I_STORE, I_STORE_FROM, I_STATUS, I_STORED, I_STEPS, I_REJECTED,
- I_RHS, I_EV_C, I_EV_KIND, I_EV_DETAIL) = range(26)
-N_INT = 26
+ I_RHS, I_EV_C, I_EV_KIND, I_EV_DETAIL,
+ I_CLOSED, I_CONSTANT, I_STOP_MASK, I_SAME, I_RESUME, I_SEG_CONT, I_SEG_BASE, I_N_EV, I_N_SEG,
+ I_N_CF, I_STOP_EV) = range(37)
+N_INT = 37
 #: entries of the float array of run_phase (inputs, then outputs)
 (F_T, F_H_PREV, F_ERR_OLD, F_T_END, F_RTOL, F_MAX_STEP, F_EVENT_TOL, F_LO, _, F_HI, _, F_T_OUT,
  F_H, F_H_NEXT, F_ERR_OLD_OUT, F_T_EV) = range(16)
 N_FLOAT = 16
-#: rows of the work array W of run_phase
-W_Y, W_F, W_TMP, W_NEW, W_OUT = range(5)
+#: rows of the work array W of run_phase (W_START: run_events' state at its phase's start)
+W_Y, W_F, W_TMP, W_NEW, W_OUT, W_START = range(6)
+N_WORK = 6
 
 
 @njit
@@ -607,6 +611,222 @@ def run_phase(ip, fp, P, L, ts, us, atol, W, K, Q, bth, by0, bQ):
     ip[I_EV_C], ip[I_EV_KIND], ip[I_EV_DETAIL] = ev_c, ev_kind, ev_detail
     fp[F_T_OUT], fp[F_H], fp[F_H_NEXT], fp[F_ERR_OLD_OUT], fp[F_T_EV] = (
         t, h, h_next, err_old, t_ev)
+    return status
+
+
+# ------------------------------------------------------------------ phases and events
+#: run_events() statuses besides END, FULL and UNDERFLOW
+STOPPED, ENDLESS, OUT_FULL = 6, 7, 8
+#: event codes of run_events: 3 * contact (0 upper, 1 lower) + kind
+STICK_EV, SLIP_EV, REVERSE_EV = 0, 1, 2
+
+
+@njit
+def _decide(c, mid, P, y, u, signs, fixed, lo, hi, current):
+    """Mode of contact c whose speed is exactly 0 (Simulator._decide): stick if its holding
+    torque fits the stick interval, else slip towards the net torque."""
+    T = holding(c, mid, P, y, u, signs[0], fixed)
+    tol = 1e-12 * max(1.0, abs(hi[c]), abs(lo[c]))
+    if current > 0 and T >= hi[c] - tol:
+        return 1
+    if current < 0 and T <= lo[c] + tol:
+        return -1
+    if lo[c] <= T <= hi[c]:
+        return 0
+    return 1 if T > hi[c] else -1
+
+
+@njit
+def _record(ev_f, ev_i, n_ev, t, code, detail):
+    ev_f[n_ev, 0] = t
+    ev_f[n_ev, 1] = detail
+    ev_i[n_ev] = code
+    return n_ev + 1
+
+
+@njit
+def run_events(ip, fp, P, L, ts, us, atol, W, K, Q, bth, by0, bQ, bseg, ev_f, ev_i, seg_f,
+               seg_i, cf_i):
+    """Simulator.advance's loop of phases and events, compiled: :func:`phase` (or the
+    torsional model's closed-form stick phase, :func:`stick_phase_event`) in the current
+    mode, then the event's handling (Simulator._handle: the speed set to 0, the contacts'
+    modes decided from their holding torques, the events recorded), until t_end.
+
+    For a run that keeps its dense output, without user events, holds or step budget
+    (the simulator decides). The state, mode, step size and counters are in ``ip``,
+    ``fp`` and ``W`` as for :func:`run_phase` (W_Y the state, F_T the time, I_SU/I_SL the
+    modes); ``I_CLOSED``: closed-form stick phases allowed; ``I_CONSTANT``: the voltage
+    is constant; ``I_STOP_MASK``: event codes (bits) that end the run; ``I_SEG_CONT``:
+    the first phase continues the caller's last segment, whose index is ``I_SEG_BASE``
+    (the index of the caller's last segment in any case, -1 if none; on return the
+    index of the last one).
+
+    Written: steps into rows ``I_STORE_FROM``... of bth, by0, bQ and their segment into
+    bseg (I_STORED: the row after the last); events (t, detail) and codes into ev_f, ev_i
+    (I_N_EV); segments (t0, t1), (s_u, s_l) into seg_f, seg_i (I_N_SEG; entry 0 is the
+    continued one if I_SEG_CONT); closed-form rows (row, s_u) into cf_i (I_N_CF).
+    Returns END (t_end reached), STOPPED (event I_STOP_EV ended the run), ENDLESS (more
+    than 50 phases within 1e-9 s), FULL (no row left: call again with new rows; I_RESUME
+    set if inside a phase), OUT_FULL (the event or segment arrays are nearly full: call
+    again) or UNDERFLOW (F_T_OUT: where; the state back at its phase's start)."""
+    meth, mid, lid = ip[I_METH], ip[I_MID], ip[I_LID]
+    fixed = ip[I_FIXED] != 0
+    signs = ip[I_SU:I_SL + 1]
+    chk, sgn, spd = ip[I_CHK:I_CHK + 2], ip[I_SGN:I_SGN + 2], ip[I_SPD:I_SPD + 2]
+    lo, hi = fp[F_LO:F_LO + 2], fp[F_HI:F_HI + 2]
+    t_end, rtol, max_step, event_tol = fp[F_T_END], fp[F_RTOL], fp[F_MAX_STEP], fp[F_EVENT_TOL]
+    y, f = W[W_Y], W[W_F]
+    closed, constant, stop_mask = ip[I_CLOSED] != 0, ip[I_CONSTANT] != 0, ip[I_STOP_MASK]
+    n_rows = bth.shape[1]
+    n_stored = ip[I_STORE_FROM]
+    n_ev = n_seg = n_cf = 0
+    n_steps = n_rej = n_rhs = 0
+    t, h_prev, err_old, fresh = fp[F_T], fp[F_H_PREV], fp[F_ERR_OLD], ip[I_FRESH] != 0
+    same = ip[I_SAME]
+    seg = ip[I_SEG_BASE]
+    resume = ip[I_RESUME] != 0
+    if resume or ip[I_SEG_CONT] != 0:
+        seg_f[0, 0], seg_f[0, 1] = t, t
+        seg_i[0, 0], seg_i[0, 1] = signs[0], signs[1]
+        n_seg = 1
+    status = END
+    while t < t_end:
+        if n_ev > ev_i.size - 4 or n_seg > seg_i.shape[0] - 2 or n_cf > cf_i.shape[0] - 2:
+            status = OUT_FULL
+            break
+        t_before = t
+        u = voltage_at(t, ts, us)
+        if not resume:
+            if n_stored >= n_rows:
+                status = FULL
+                break
+            # a new segment unless the mode is that of the last one (Simulator._open_segment)
+            if n_seg == 0 or seg_i[n_seg - 1, 0] != signs[0] or seg_i[n_seg - 1, 1] != signs[1]:
+                seg += 1
+                seg_f[n_seg, 0], seg_f[n_seg, 1] = t, t
+                seg_i[n_seg, 0], seg_i[n_seg, 1] = signs[0], signs[1]
+                n_seg += 1
+                fresh = True
+            W[W_START] = y
+        ev_c, ev_kind, ev_detail = -1, 0, 0
+        done = False
+        if closed and not resume and signs[1] == 0 and signs[0] != 0:
+            cstat, tau, which, detail, alpha, omega_u = stick_phase_event(
+                P, u, signs[0], y[1], y[2], t_end - t, lo[1], hi[1], event_tol)
+            if cstat >= 0:
+                n_steps += 1
+                span = tau if cstat == 1 else t_end - t
+                bth[0, n_stored], bth[1, n_stored] = t, span
+                by0[n_stored] = y
+                bQ[n_stored] = 0.0
+                bseg[n_stored] = seg
+                cf_i[n_cf, 0], cf_i[n_cf, 1] = n_stored, signs[0]
+                n_cf += 1
+                n_stored += 1
+                y[0] = y[0] - (alpha - y[1])
+                y[1], y[2], y[3] = alpha, omega_u, 0.0
+                if cstat == 1:
+                    t = t + tau
+                    ev_c, ev_kind, ev_detail = (0, SPEED, 0) if which == 0 else (1, STICK, detail)
+                else:
+                    t = t_end
+                seg_f[n_seg - 1, 1] = t
+                done = True
+        if not done:
+            if not resume:
+                for c in range(2):
+                    sgn[c] = signs[c]
+                    chk[c] = SPEED if signs[c] != 0 else STICK
+            # (no control flow inside the call's arguments: numba cannot compile that)
+            fresh_now = fresh and not resume
+            can_rest = constant and not resume
+            (pstat, stored, t_k, h, h_next, err_k, ns_k, nr_k, nf_k, t_ev, ev_c, ev_kind,
+             ev_detail) = phase(
+                meth, mid, P, lid, L, signs[0], signs[1], fixed, chk, sgn, spd, lo, hi, ts, us,
+                t, y, f, resume, 0.0, h_prev, fresh_now, err_old, t_end, rtol, atol, max_step,
+                event_tol, False, can_rest, True, n_stored, bth[0], bth[1], by0, bQ, K, Q,
+                W[W_TMP], W[W_NEW], W[W_OUT])
+            for r in range(n_stored, stored):
+                bseg[r] = seg
+            n_stored = stored
+            n_steps += ns_k
+            n_rej += nr_k
+            n_rhs += nf_k
+            resume = False
+            if pstat == FULL:
+                t, h_prev, err_old = t_k, h, err_k
+                fresh = False
+                resume = True
+                status = FULL
+                break
+            if pstat == UNDERFLOW:
+                fp[F_T_OUT] = t_k
+                y[:] = W[W_START]
+                status = UNDERFLOW
+                break
+            if pstat == REST:
+                # at rest under a constant voltage: nothing changes until t_end
+                bth[0, n_stored], bth[1, n_stored] = t, t_end - t
+                by0[n_stored] = y
+                bQ[n_stored] = 0.0
+                bseg[n_stored] = seg
+                n_stored += 1
+                t = t_end
+                seg_f[n_seg - 1, 1] = t
+                continue
+            fresh = False
+            h_prev, err_old = h, err_k
+            if pstat == EVENT:
+                t = t_ev
+                y[:] = W[W_OUT]
+            else:
+                t = t_k
+            seg_f[n_seg - 1, 1] = t
+        if ev_c < 0:
+            continue
+        # the event (Simulator._handle): the speed is 0, the modes are decided again
+        fresh = True
+        u = voltage_at(t, ts, us)
+        y[spd[ev_c]] = 0.0
+        first = n_ev
+        forced = ev_detail
+        if ev_kind == SPEED:
+            forced = _decide(ev_c, mid, P, y, u, signs, fixed, lo, hi, 0)
+            code = 3 * ev_c + STICK_EV if forced == 0 else 3 * ev_c + REVERSE_EV
+        else:
+            code = 3 * ev_c + SLIP_EV
+        n_ev = _record(ev_f, ev_i, n_ev, t, code, float(forced))
+        for c in range(2):       # Simulator._resolve with the event's contact forced
+            if c == ev_c:
+                signs[c] = forced
+                continue
+            w = y[spd[c]]
+            if w != 0.0:
+                signs[c] = 1 if w > 0 else -1
+                continue
+            old = signs[c]
+            new = _decide(c, mid, P, y, u, signs, fixed, lo, hi, old)
+            if new != old:
+                kind = STICK_EV if new == 0 else (SLIP_EV if old == 0 else REVERSE_EV)
+                n_ev = _record(ev_f, ev_i, n_ev, t, 3 * c + kind, float(new))
+            signs[c] = new
+        stop = -1
+        for e in range(first, n_ev):
+            if stop < 0 and (stop_mask >> ev_i[e]) & 1:
+                stop = e
+        if stop >= 0:
+            ip[I_STOP_EV] = stop
+            status = STOPPED
+            break
+        same = same + 1 if t - t_before <= 1e-9 else 0
+        if same > 50:
+            status = ENDLESS
+            break
+    fp[F_T], fp[F_H_PREV], fp[F_ERR_OLD] = t, h_prev, err_old
+    ip[I_FRESH], ip[I_RESUME], ip[I_SAME] = 1 if fresh else 0, 1 if resume else 0, same
+    ip[I_STATUS], ip[I_STORED], ip[I_STEPS], ip[I_REJECTED], ip[I_RHS] = (
+        status, n_stored, n_steps, n_rej, n_rhs)
+    ip[I_N_EV], ip[I_N_SEG], ip[I_N_CF], ip[I_SEG_BASE] = n_ev, n_seg, n_cf, seg
     return status
 
 

@@ -125,6 +125,14 @@ class Mode:
 
 
 _MODES: dict = {}     # one Mode object per (s_u, s_l, fixed, held)
+
+
+def _mode(*key) -> Mode:
+    """The one Mode object of (s_u, s_l, fixed, held)."""
+    mode = _MODES.get(key)
+    if mode is None:
+        mode = _MODES[key] = Mode(*key)
+    return mode
 #: model -> {settings: the kernel's arrays that depend only on them} (Simulator._setup_kernel)
 _KERNEL_SETUPS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
@@ -184,6 +192,18 @@ class _Steps:
         segment ``seg``."""
         ch = self._chunks[-1]
         ch[3][ch[4]:end] = seg
+        self.count += end - ch[4]
+        ch[4] = end
+        self._cache = None
+
+    def commit_rows(self, end: int, closed_form=()) -> None:
+        """The current chunk's rows up to ``end`` were written by the kernel with their
+        segment indices; ``closed_form``: (row of the chunk, closed-form phase) of the
+        closed-form phases among them."""
+        ch = self._chunks[-1]
+        first = self.count - ch[4]             # the index of the chunk's row 0
+        for row, ph in closed_form:
+            self._analytic[first + row] = ph
         self.count += end - ch[4]
         ch[4] = end
         self._cache = None
@@ -352,6 +372,11 @@ class Simulator:
     #: free rows of dense output the kernel gets at least before a phase (a new chunk when
     #: fewer are left; more chunks when it fills them)
     kernel_buffer = 32
+    #: let the kernel also handle the stick/slip events between phases where it can
+    #: (kernel.run_events); False: it integrates phase by phase (kernel.run_phase)
+    compiled_events = True
+    #: events and segments the kernel's event loop reports per call at most
+    kernel_events = 64
 
     def __init__(self, model: RigModel, y0=None, t0: float = 0.0, rtol: float = DEFAULT_RTOL,
                  atol=None, max_step: float = 1.0, event_tol: float = 1e-12,
@@ -440,11 +465,8 @@ class Simulator:
 
     @property
     def mode(self) -> Mode:
-        key = (self.contacts[0].sign, self.contacts[1].sign, self.fixed, self.held)
-        mode = _MODES.get(key)
-        if mode is None:
-            mode = _MODES[key] = Mode(*key)
-        return mode          # one object per mode: compared by identity in the step loop
+        # one object per mode: compared by identity in the step loop
+        return _mode(self.contacts[0].sign, self.contacts[1].sign, self.fixed, self.held)
 
     def record(self, kind: str, detail=0.0) -> Event:
         """Add an entry to the run's events at the current time (used by perturbations)."""
@@ -896,7 +918,7 @@ class Simulator:
                 "ns": 6 if self.method is rk.DP5 else 12,
             }
         self._kb = dict(fixed_part, ip=fixed_part["ip"].copy(), fp=fixed_part["fp"].copy(),
-                        W=np.zeros((5, n)), K=np.zeros((kern.N_STAGE_ROWS, n)),
+                        W=np.zeros((kern.N_WORK, n)), K=np.zeros((kern.N_STAGE_ROWS, n)),
                         Q=np.zeros((n, d)), volt=(None, None, None))
         self._kernel = kern
 
@@ -996,6 +1018,89 @@ class Simulator:
             return event
         self.t, self.y = t_k, W[kern.W_Y].copy()
         self._close_segment()
+        return None
+
+    def _events_on_kernel(self, voltage: Voltage) -> bool:
+        """Whether advance() runs its events on the kernel too: phases on the kernel, the
+        dense output kept, no hold, no step budget, and a class that keeps the phase and
+        event handling of this one (a subclass replacing _phase, e.g. the reference
+        simulator, is not bypassed)."""
+        cls = type(self)
+        return (self.compiled_events and self.keep_dense and not self.held
+                and self.step_limit == math.inf and cls._phase is Simulator._phase
+                and cls._handle is Simulator._handle and self._kernel_for(voltage) is not None)
+
+    def _advance_kernel(self, t_end: float, voltage: Voltage) -> Event | None:
+        """advance() with its phases and their events on the compiled kernel
+        (kernel.run_events: the same phases, events and mode decisions as the loop of
+        _phase and _handle); the kernel's reports become the run's events, segments and
+        dense-output rows here."""
+        kern, kb, m = self._kernel, self._kb, self.model
+        ip, fp, W, K = kb["ip"], kb["fp"], kb["W"], kb["K"]
+        out = kb.get("reports")
+        if out is None:
+            e = self.kernel_events
+            out = kb["reports"] = (np.empty((e, 2)), np.empty(e, np.int64), np.empty((e, 2)),
+                                   np.empty((e, 2), np.int64), np.empty((e, 2), np.int64))
+        ev_f, ev_i, seg_f, seg_i, cf_i = out
+        kinds = [f"{kind}_{c.name}" for c in self.contacts for kind in ("stick", "slip",
+                                                                         "reverse")]
+        upper, lower = self.contacts
+        ip[kern.I_SU], ip[kern.I_SL], ip[kern.I_FIXED] = upper.sign, lower.sign, self.fixed
+        constant = voltage.kind == "constant"
+        ip[kern.I_CLOSED] = self.model.closed_form_stick and constant
+        ip[kern.I_CONSTANT] = constant
+        ip[kern.I_STOP_MASK] = sum(1 << i for i, k in enumerate(kinds) if k in self.stop_events)
+        ip[kern.I_SAME], ip[kern.I_RESUME], ip[kern.I_FRESH] = 0, 0, self._fresh
+        W[kern.W_Y] = self.y
+        fp[kern.F_T], fp[kern.F_H_PREV], fp[kern.F_ERR_OLD] = (self.t, self._h or 0.0,
+                                                               self._err_old)
+        fp[kern.F_T_END] = t_end
+        ts, us = self._voltage_arrays(voltage)
+        u = voltage.constant if constant else None
+        P, L, atol, Q = kb["P"], kb["L"], kb["atol"], kb["Q"]
+        steps, segments, fixed = self.steps, self.segments, self.fixed
+        while True:
+            t = float(fp[kern.F_T])
+            last = segments[-1] if segments else None
+            cont = bool(ip[kern.I_RESUME]) or (
+                last is not None and last.t1 == t and last.voltage is voltage
+                and last.mode is _mode(int(ip[kern.I_SU]), int(ip[kern.I_SL]), fixed, False))
+            ip[kern.I_SEG_CONT], ip[kern.I_SEG_BASE] = cont, len(segments) - 1
+            th, y0s, Qs, segs, ip[kern.I_STORE_FROM] = steps.room(self.kernel_buffer)
+            status = kern.run_events(ip, fp, P, L, ts, us, atol, W, K, Q, th, y0s, Qs, segs,
+                                     ev_f, ev_i, seg_f, seg_i, cf_i)
+            o = ip.tolist()
+            self.n_steps += o[kern.I_STEPS]
+            self.n_rejected += o[kern.I_REJECTED]
+            self.n_rhs += o[kern.I_RHS]
+            first_event = len(self.events)
+            self.events.extend(Event(te, kinds[code], detail) for (te, detail), code in zip(
+                ev_f[:o[kern.I_N_EV]].tolist(), ev_i[:o[kern.I_N_EV]].tolist()))
+            for j, ((t0, t1), (su, sl)) in enumerate(zip(seg_f[:o[kern.I_N_SEG]].tolist(),
+                                                         seg_i[:o[kern.I_N_SEG]].tolist())):
+                if j == 0 and cont:
+                    segments[-1] = Segment(last.t0, t1, last.mode, voltage)
+                else:
+                    segments.append(Segment(t0, t1, _mode(su, sl, fixed, False), voltage))
+            steps.commit_rows(o[kern.I_STORED], [
+                (row, _LazyStickPhase(m, float(th[0, row]), y0s[row].tolist(), u, su))
+                for row, su in cf_i[:o[kern.I_N_CF]].tolist()])
+            if status not in (kern.FULL, kern.OUT_FULL):
+                break
+        upper.sign, lower.sign = o[kern.I_SU], o[kern.I_SL]
+        self.t, self.y = float(fp[kern.F_T]), W[kern.W_Y].copy()
+        self._h, self._err_old = float(fp[kern.F_H_PREV]), float(fp[kern.F_ERR_OLD])
+        self._fresh = bool(o[kern.I_FRESH])
+        if status == kern.UNDERFLOW:
+            raise SimulationError(f"step size underflow at t = {float(fp[kern.F_T_OUT])!r} s "
+                                  f"in mode {self.mode}")
+        if status == kern.ENDLESS:
+            raise SimulationError(f"endless switching at t = {self.t!r} s "
+                                  f"(mode {self.mode}, state {self.y.tolist()})")
+        if status == kern.STOPPED:
+            self.stopped = self.events[first_event + o[kern.I_STOP_EV]]
+            return self.stopped
         return None
 
     def _closed_form_stick(self, t_end: float, voltage: Voltage):
@@ -1101,6 +1206,8 @@ class Simulator:
             raise InputError(f"cannot advance to t = {t_end!r} s from t = {self.t!r} s")
         self.stopped = None
         self._resolve(voltage.value(self.t))
+        if self._events_on_kernel(voltage):
+            return self._advance_kernel(t_end, voltage)
         same_instant = 0
         while self.t < t_end:
             t_before = self.t

@@ -15,14 +15,16 @@ import time
 
 import numpy as np
 
+from drill_sim.model.inputs import Voltage
 from drill_sim.model.models import make_model
 from drill_sim.model.parameters import load_parameters
 from drill_sim.simulate import backend
-from drill_sim.simulate.simulator import simulate
+from drill_sim.simulate.simulator import Simulator, simulate
 
 
 def _run_each_signature() -> list[str]:
-    """A short run of each model on each integrator, and a call of the variational step
+    """A short run of each model on each integrator (kernel.run_events), the same
+    streaming (kernel.run_phase: phase by phase), and a call of the variational step
     kernel on its steps; the backends they used."""
     used = []
     for config in ("torsional", "full"):
@@ -32,6 +34,9 @@ def _run_each_signature() -> list[str]:
             used.append(sim.backend)
             sim.sample(np.linspace(0.0, 6.0, 3))          # kernel.dense_states
             _variational_signature(sim)
+            streaming = Simulator(model, keep_dense=False, method=method)
+            streaming.advance(6.0, Voltage.make(3.0, model.params.voltage_limit))
+            used.append(streaming.backend)
     return used
 
 

@@ -20,6 +20,21 @@ class SmallBuffer(Simulator):
     kernel_buffer = 7
 
 
+class PhaseByPhase(Simulator):
+    """The kernel integrates the phases; the events between them are handled here."""
+
+    compiled_events = False
+
+
+class SmallReports(PhaseByPhase):
+    """The kernel's event loop with its smallest report arrays and few rows per chunk:
+    it hands back every few events and inside long phases."""
+
+    compiled_events = True
+    kernel_events = 4
+    kernel_buffer = 7
+
+
 def _new_process(monkeypatch, mode: str):
     """backend as a new process with DRILL_SIM_KERNEL=``mode`` finds it (no kernel decided
     yet); a generator that puts the state back after the test."""
@@ -246,3 +261,51 @@ def test_python_is_quicker_only_in_auto_mode(fresh_process, monkeypatch):
 def test_the_python_loop_simulator_never_uses_the_kernel(kernel, torsional):
     r = simulate(torsional, 2.0, 3.0, simulator_class=PythonLoopSimulator)
     assert r.simulator.backend == "python (use_kernel is False)"
+
+
+def _same_run(a, b) -> None:
+    """Two simulators that took exactly the same steps, events, phases and dense output."""
+    assert (a.n_steps, a.n_rejected, a.n_rhs) == (b.n_steps, b.n_rejected, b.n_rhs)
+    assert a.events == b.events
+    assert a.segments == b.segments
+    assert all(np.array_equal(x, y) for x, y in zip(a.steps.arrays(), b.steps.arrays()))
+    assert a.steps.closed_form() == b.steps.closed_form()
+    assert a.t == b.t and np.array_equal(a.y, b.y) and a.mode is b.mode
+    t = np.linspace(a.steps.span()[0], a.t, 2001)
+    assert np.array_equal(a.sample(t)[0], b.sample(t)[0])
+
+
+@pytest.mark.parametrize("config", ["torsional", "full"])
+def test_the_kernels_event_loop_takes_the_phases_and_events_of_the_loop_in_python(
+        kernel, config, torsional, full):
+    """kernel.run_events (stick/slip decisions, event records, closed-form stick phases
+    in compiled code) against kernel.run_phase with the events handled in Python: the same
+    run to the bit, at rest, in stick-slip, in reverse and under a schedule with a hold
+    and a kick; also when it hands back every few events and inside phases."""
+    model = torsional if config == "torsional" else full
+    sched = VoltageSchedule(np.array([0.0, 4.0, 9.0, 13.0]), np.array([3.0, -2.5, 1.0, 3.5]))
+    cases = [(60.0, u, ()) for u in (0.1, 1.5, 3.0, 6.0, -2.0)]
+    cases.append((18.0, sched, (Hold(2.0, 0.5), Kick(6.0, 3.0))))
+    for duration, voltage, perts in cases:
+        base = simulate(model, duration, voltage, perturbations=perts,
+                        simulator_class=PhaseByPhase).simulator
+        assert base.backend == "kernel"
+        for cls in (Simulator, SmallReports):
+            _same_run(simulate(model, duration, voltage, perturbations=perts,
+                               simulator_class=cls).simulator, base)
+
+
+def test_the_kernels_event_loop_stops_at_a_stop_event_as_the_loop_in_python(
+        kernel, torsional, full):
+    """Stopping at every stick onset of the lower disc (a Poincare section): the same
+    stops, states and runs."""
+    for model in (torsional, full):
+        volt = Voltage.make(3.0, model.params.voltage_limit)
+        sims = [cls(model) for cls in (Simulator, SmallReports, PhaseByPhase)]
+        for sim in sims:
+            sim.stop_events = frozenset({"stick_lower"})
+            stops = [sim.advance(60.0, volt) for _ in range(4)]
+            assert [s.kind for s in stops] == ["stick_lower"] * 4
+            assert sim.stopped is stops[-1] and sim.t == stops[-1].t
+        _same_run(sims[0], sims[2])
+        _same_run(sims[1], sims[2])
