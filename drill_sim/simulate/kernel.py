@@ -1,4 +1,4 @@
-"""The compiled simulation kernel (numba): a phase of constant mode, start to event.
+"""The compiled simulation kernel (numba): phases of constant mode and the events between.
 
 :func:`phase` integrates the rig's equations (:mod:`drill_sim.model.equations`, compiled
 here from that one source) in one stick/slip mode with the embedded Runge-Kutta pairs of
@@ -11,11 +11,18 @@ the simulator's Python step loop does:
 * a stuck disc's holding torque leaving its stick interval (tested at the step's ends
   and middle, located on the interpolant);
 
-to ``event_tol`` seconds, returned on the far side of the crossing. It returns to Python
-only at the phase's end: an event, the end time, a step kept past the end time for a
-streaming caller, or a full step buffer. The event bookkeeping (mode decisions, event
-records, perturbations, schedules, the closed-form stick phase of the torsional model,
-user events) stays in :class:`drill_sim.simulate.simulator.Simulator`.
+to ``event_tol`` seconds, returned on the far side of the crossing. :func:`run_phase`
+runs one phase and returns to Python at its end: an event, the end time, a step kept past
+the end time for a streaming caller, or a full step buffer.
+
+:func:`run_events` runs the loop of :meth:`Simulator.advance
+<drill_sim.simulate.simulator.Simulator.advance>` itself: phase after phase (the
+torsional model's closed-form stick phase, :func:`stick_phase_event`, where it applies),
+each event handled as ``Simulator._handle`` and ``_resolve`` do (the speed set to 0, the
+contacts' modes decided from their holding torques, the events and segments reported),
+until the end time or a stop event. The simulator uses it for runs that keep their dense
+output; it keeps perturbations, schedule steps, user events, holds, streaming and the
+step budget, and turns the kernel's reports into its event and segment records.
 
 The voltage is piecewise constant, u(t) = us[i] for ts[i] <= t < ts[i+1] (a constant is
 one piece). Lower friction laws enter as a law id and a parameter array
