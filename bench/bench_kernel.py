@@ -70,8 +70,10 @@ def simulate_run(config: str, integrator: str, kernel: str, duration: float,
 
 
 def section_simulate(repeat: int, voltage: float) -> None:
-    """In one process, interleaved (a load burst then hits all three alike): the baseline,
-    the Python step loop (Simulator.use_kernel = False) and the kernel; min over repeats."""
+    """In one process, interleaved (a load burst then hits all alike): the baseline, the
+    Python step loop (Simulator.use_kernel = False), the kernel phase by phase with the
+    events handled in Python (Simulator.compiled_events = False) and the kernel with its
+    event loop (the default); min over repeats."""
     os.environ["DRILL_SIM_KERNEL"] = "on"
     from drill_sim.measure.cycles import stick_slip_metrics
     from drill_sim.model.models import make_model
@@ -82,12 +84,18 @@ def section_simulate(repeat: int, voltage: float) -> None:
     class PythonLoop(Simulator):
         use_kernel = False
 
+    class PhaseByPhase(Simulator):
+        compiled_events = False
+
     cases = (("baseline", {"rtol": 1e-10, "simulator_class": ReferenceSimulator}),
-             ("python", {"simulator_class": PythonLoop}), ("kernel", {}))
+             ("python", {"simulator_class": PythonLoop}),
+             ("phases", {"simulator_class": PhaseByPhase}), ("kernel", {}))
     print(f"1. simulation only, 1000 s at {voltage} V: simulate() seconds, min (median) of "
-          f"{repeat} interleaved runs in one process (load {load()})")
-    print(f"{'config':10s} {'baseline':>17s} {'python loop':>17s} {'kernel':>17s} "
-          f"{'base/kern':>9s} {'py/kern':>8s} {'d period':>9s} {'d w_l max':>9s}")
+          f"{repeat} interleaved runs in one process (load {load()}); 'kernel, phases': the "
+          "kernel phase by phase, the events in Python")
+    print(f"{'config':10s} {'baseline':>17s} {'python loop':>17s} {'kernel, phases':>17s} "
+          f"{'kernel':>17s} {'base/kern':>9s} {'py/kern':>8s} {'ph/kern':>8s} "
+          f"{'d period':>9s} {'d w_l max':>9s}")
     for config in ("torsional", "full"):
         model = make_model(load_parameters(config))
         simulate(model, 1.0, voltage)                       # load the kernel
@@ -107,8 +115,10 @@ def section_simulate(repeat: int, voltage: float) -> None:
             return f"{min(v):.4f} ({statistics.median(v):.4f})"
 
         print(f"{config:10s} {fmt(times['baseline']):>17s} {fmt(times['python']):>17s} "
-              f"{fmt(times['kernel']):>17s} {best['baseline'] / best['kernel']:8.1f}x "
-              f"{best['python'] / best['kernel']:7.1f}x {dp:9.2e} {dw:9.2e}")
+              f"{fmt(times['phases']):>17s} {fmt(times['kernel']):>17s} "
+              f"{best['baseline'] / best['kernel']:8.1f}x "
+              f"{best['python'] / best['kernel']:7.1f}x {best['phases'] / best['kernel']:7.1f}x "
+              f"{dp:9.2e} {dw:9.2e}")
         k, b = results["kernel"].simulator, results["baseline"].simulator
         print(f"{'':10s} steps: baseline {b.n_steps}, kernel {k.n_steps} ({k.n_rejected} "
               f"rejected, {len(results['kernel'].events)} events), backend {k.backend!r}")
