@@ -1,7 +1,7 @@
 """The bifurcation diagram under other shooting settings: its time and located points.
 
     .venv/bin/python bench/bench_diagram_settings.py [--config full] [--range 0 12]
-        [--workers 2] [--repeat 1] [--above 8.7] [SETTING=VALUE ...]
+        [--workers 2] [--repeat 1] [--above 8.7] [--profile ROWS] [SETTING=VALUE ...]
 
 ``compute_diagram`` in this process (imports and the kernel's load are not timed, except
 in the first of ``--repeat`` runs, which loads the kernel), with the diagram's own
@@ -40,6 +40,72 @@ def _value(name: str, text: str, fields: dict):
     return kind(text) if kind in (int, float, str) else float(text)
 
 
+def _compiled_time(run) -> None:
+    """One run with the kernel's entry points timed (wall s inside each, per cent of the
+    run): what is left is Python."""
+    from drill_sim.simulate import backend
+
+    kern = backend.kernel()
+    if kern is None:
+        print(f"  no kernel: {backend.reason()}")
+        return
+    names = ("run_events", "run_phase", "stick_phase_event", "variational_steps",
+             "dense_states")
+    spent = {name: [0, 0.0] for name in names}
+    originals = {name: getattr(kern, name) for name in names}
+
+    def timed(name, fn):
+        def call(*args):
+            t0 = time.perf_counter()
+            try:
+                return fn(*args)
+            finally:
+                spent[name][0] += 1
+                spent[name][1] += time.perf_counter() - t0
+        return call
+
+    for name, fn in originals.items():
+        setattr(kern, name, timed(name, fn))
+    try:
+        t0 = time.perf_counter()
+        run()
+        total = time.perf_counter() - t0
+    finally:
+        for name, fn in originals.items():
+            setattr(kern, name, fn)
+    inside = sum(v[1] for v in spent.values())
+    print(f"  a run with the kernel's entry points timed: {total:.2f} s, {inside:.2f} s "
+          f"({100 * inside / total:.0f} %) in compiled code:")
+    for name, (calls, seconds) in spent.items():
+        print(f"    {name:18s} {calls:6d} calls {seconds:7.3f} s {100 * seconds / total:5.1f} %")
+
+
+def _profile(run, rows: int) -> None:
+    """cProfile of one run: the top ``rows`` functions by cumulative and by own time, in
+    per cent of the profiled total (cProfile slows call-heavy Python: compare rows; it
+    also credits part of a compiled call's time to the built-in call after it, so the
+    compiled share is measured apart first)."""
+    import cProfile
+    import io
+    import pstats
+
+    _compiled_time(run)
+    prof = cProfile.Profile()
+    prof.runcall(run)
+    total = pstats.Stats(prof).total_tt
+    print(f"  profiled run: {total:.2f} s under cProfile")
+    for key, title in (("cumulative", "cumulative"), ("tottime", "own")):
+        out = io.StringIO()
+        st = pstats.Stats(prof, stream=out)
+        st.sort_stats(key)
+        print(f"  top {rows} by {title} time (% of the profiled total):")
+        for func in st.fcn_list[:rows]:
+            cc, nc, tt, ct, _ = st.stats[func]
+            value = ct if key == "cumulative" else tt
+            name = f"{Path(func[0]).name}:{func[1]}({func[2]})"
+            print(f"    {100 * value / total:5.1f} %  {nc:7d} calls  {name}")
+
+
 def main(argv=None) -> int:
     from drill_sim.bifurcation.diagram import compute_diagram, default_periodic_settings
     from drill_sim.model.parameters import load_parameters
@@ -51,6 +117,9 @@ def main(argv=None) -> int:
     p.add_argument("--workers", type=int, default=2)
     p.add_argument("--repeat", type=int, default=1)
     p.add_argument("--above", type=float, default=-1e9, help="list the points above this u")
+    p.add_argument("--profile", type=int, default=0, metavar="ROWS",
+                   help="one more run under cProfile (after the timed ones): its top ROWS "
+                        "functions by cumulative and by own time")
     p.add_argument("settings", nargs="*", metavar="SETTING=VALUE")
     a = p.parse_args(argv)
     settings = default_periodic_settings(a.config)
@@ -73,6 +142,9 @@ def main(argv=None) -> int:
         d = compute_diagram(params, "u", tuple(a.range), settings=settings,
                             workers=a.workers)
         print(f"  run {i + 1}: {time.perf_counter() - t0:.2f} s wall")
+    if a.profile:
+        _profile(lambda: compute_diagram(params, "u", tuple(a.range), settings=settings,
+                                         workers=a.workers), a.profile)
     for b in sorted(d.bifurcations, key=lambda b: b.p):
         if b.p > a.above:
             branch = d.branches[b.branch] if b.branch is not None else None
