@@ -68,10 +68,12 @@ DEMO_PERTURBATION = "up=hold:0.5"
 DEMO_RATE = 100.0
 #: the closed loop of the demo: the law, its set-point (rad/s: open loop at its voltage,
 #: 2.9 V, sticks and slips on the torsional rig), plant time (s) and rate (Hz);
-#: the last LOOP_WINDOW s are judged
+#: the last LOOP_WINDOW s are judged: three stick-slip periods of the open loop (4.76 s at
+#: 2.9 V), so that its steady-state class is a limit cycle (over 10 s, fewer than two whole
+#: periods, classify() could not tell it from an equilibrium)
 LOOP_CONFIG, LOOP_LAW, LOOP_SETPOINT, LOOP_DURATION, LOOP_RATE = (
     "torsional", "soft_torque", 5.0, 60.0, 1000.0)
-LOOP_WINDOW = 10.0
+LOOP_WINDOW = 20.0
 #: thesis values (section 4.3.1), used if the diagram cannot be computed
 THESIS_C, THESIS_E = 1.6865, 3.835
 
