@@ -313,6 +313,11 @@ class ProcessGroup:
 
     def stop_all(self, timeout: float = DEFAULT_STOP_TIMEOUT_S) -> dict[str, int]:
         """Stop every child, last started first; exit codes by name (``name#2`` if twice)."""
+        if any((p.returncode or 0) < 0 for p in self.processes):
+            # a child already killed outright (a signal) may have left a port semaphore of
+            # Fast DDS's shared memory taken that a survivor waits on: freed first, so that
+            # the survivors can stop cleanly (a recorder closing its bag)
+            free_stuck_shm()
         codes: dict[str, int] = {}
         for proc in reversed(self.processes):
             key = proc.name

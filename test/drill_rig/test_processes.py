@@ -119,7 +119,14 @@ def test_a_node_that_fails_at_start_up_raises_with_its_error_line():
         proc.stop()
 
 
-def test_a_group_stops_in_reverse_start_order_and_reports_exit_codes():
+def test_a_group_stops_in_reverse_start_order_and_reports_exit_codes(monkeypatch):
+    """A child killed outright: the shared memory it may have left taken is freed before
+    the others are stopped (and again after), and the others stop cleanly."""
+    from drill_rig import processes
+
+    freed = []
+    monkeypatch.setattr(processes, "free_stuck_shm",
+                        lambda: freed.append([p.alive() for p in group.processes]))
     with ProcessGroup(domain_id=domain_id(33)) as group:
         filt = group.start("filter")
         plant = group.start("plant", ["--config", "torsional", "--sim-time"])
@@ -132,6 +139,7 @@ def test_a_group_stops_in_reverse_start_order_and_reports_exit_codes():
         codes = group.stop_all()
     assert codes == {"filter": 0, "plant": -signal.SIGKILL}
     assert not filt.alive()
+    assert freed[0] == [True, False]               # the filter still running
 
 
 #: a child that reports "starting", then "ready" after DELAY s, then waits to be stopped
