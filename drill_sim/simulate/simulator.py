@@ -133,6 +133,8 @@ def _mode(*key) -> Mode:
     if mode is None:
         mode = _MODES[key] = Mode(*key)
     return mode
+
+
 #: model -> {settings: the kernel's arrays that depend only on them} (Simulator._setup_kernel)
 _KERNEL_SETUPS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
@@ -375,7 +377,8 @@ class Simulator:
     #: let the kernel also handle the stick/slip events between phases where it can
     #: (kernel.run_events); False: it integrates phase by phase (kernel.run_phase)
     compiled_events = True
-    #: events and segments the kernel's event loop reports per call at most
+    #: events and segments the kernel's event loop reports per call at most (4 or more:
+    #: one event's handling reports up to two)
     kernel_events = 64
 
     def __init__(self, model: RigModel, y0=None, t0: float = 0.0, rtol: float = DEFAULT_RTOL,
@@ -1039,7 +1042,7 @@ class Simulator:
         ip, fp, W, K = kb["ip"], kb["fp"], kb["W"], kb["K"]
         out = kb.get("reports")
         if out is None:
-            e = self.kernel_events
+            e = max(4, int(self.kernel_events))
             out = kb["reports"] = (np.empty((e, 2)), np.empty(e, np.int64), np.empty((e, 2)),
                                    np.empty((e, 2), np.int64), np.empty((e, 2), np.int64))
         ev_f, ev_i, seg_f, seg_i, cf_i = out
