@@ -967,7 +967,7 @@ class Simulator:
         bth, by0, bQ = kb["bth"], kb["by0"], kb["bQ"]      # (empty) when not storing
         while True:
             if store:     # the kernel writes its steps into the run's rows
-                bth, by0, bQ, _, ip[kern.I_STORE_FROM] = steps.room(self.kernel_buffer)
+                bth, by0, bQ, _, ip[kern.I_STORE_FROM] = steps.room(max(1, self.kernel_buffer))
             status = kern.run_phase(ip, fp, P, L, ts, us, atol, W, K, Q, bth, by0, bQ)
             out = ip.tolist()
             self.n_steps += out[kern.I_STEPS]
@@ -1070,7 +1070,7 @@ class Simulator:
                 last is not None and last.t1 == t and last.voltage is voltage
                 and last.mode is _mode(int(ip[kern.I_SU]), int(ip[kern.I_SL]), fixed, False))
             ip[kern.I_SEG_CONT], ip[kern.I_SEG_BASE] = cont, len(segments) - 1
-            th, y0s, Qs, segs, ip[kern.I_STORE_FROM] = steps.room(self.kernel_buffer)
+            th, y0s, Qs, segs, ip[kern.I_STORE_FROM] = steps.room(max(1, self.kernel_buffer))
             status = kern.run_events(ip, fp, P, L, ts, us, atol, W, K, Q, th, y0s, Qs, segs,
                                      ev_f, ev_i, seg_f, seg_i, cf_i)
             o = ip.tolist()
