@@ -478,7 +478,7 @@ def phase(meth, mid, P, lid, L, s_u, s_l, fixed, chk, sgn, spd, lo, hi, ts, us,
       it is returned too (else t_event = inf);
     * FULL: the step buffer is full; call again from (t, y, f) with have_f, not fresh;
     * REST: f(t, y) = 0 under a constant voltage (``can_rest``): nothing moves;
-    * UNDERFLOW: the step size fell below 1e-14 t.
+    * UNDERFLOW: the step size fell below 1e-14 t (or is no number).
     """
     n = y.size
     n_steps = 0
@@ -513,6 +513,10 @@ def phase(meth, mid, P, lid, L, s_u, s_l, fixed, chk, sgn, spd, lo, hi, ts, us,
         if remaining <= 0:
             break
         h, last = _clip_step(h, remaining, max_step, lookahead)
+        if not last and not h >= 1e-14 * max(1.0, abs(t)):
+            # a step that cannot move t (or no number: a state too large to step)
+            return (UNDERFLOW, n_stored, t, h, h, err_old, n_steps, n_rej, n_rhs, 0.0,
+                    -1, 0, 0)
         for i in range(n):
             K[0, i] = f[i]
         err = _step(meth, mid, P, lid, L, s_u, s_l, fixed, ts, us, t, y, h, rtol, atol, K,
@@ -521,7 +525,7 @@ def phase(meth, mid, P, lid, L, s_u, s_l, fixed, chk, sgn, spd, lo, hi, ts, us,
         if not err <= 1.0:
             n_rej += 1
             h *= _rejected_factor(meth, err)
-            if h < 1e-14 * max(1.0, abs(t)):
+            if not h >= 1e-14 * max(1.0, abs(t)):
                 return (UNDERFLOW, n_stored, t, h, h, err_old, n_steps, n_rej, n_rhs, 0.0,
                         -1, 0, 0)
             continue
@@ -591,9 +595,10 @@ def phase(meth, mid, P, lid, L, s_u, s_l, fixed, chk, sgn, spd, lo, hi, ts, us,
  I_N_CF, I_STOP_EV) = range(37)
 N_INT = 37
 #: entries of the float array of run_phase (inputs, then outputs)
+#: (F_T_START: run_events' time at its phase's start)
 (F_T, F_H_PREV, F_ERR_OLD, F_T_END, F_RTOL, F_MAX_STEP, F_EVENT_TOL, F_LO, _, F_HI, _, F_T_OUT,
- F_H, F_H_NEXT, F_ERR_OLD_OUT, F_T_EV) = range(16)
-N_FLOAT = 16
+ F_H, F_H_NEXT, F_ERR_OLD_OUT, F_T_EV, F_T_START) = range(17)
+N_FLOAT = 17
 #: rows of the work array W of run_phase (W_START: run_events' state at its phase's start)
 W_Y, W_F, W_TMP, W_NEW, W_OUT, W_START = range(6)
 N_WORK = 6
@@ -675,7 +680,7 @@ def run_events(ip, fp, P, L, ts, us, atol, W, K, Q, bth, by0, bQ, bseg, ev_f, ev
     Returns END (t_end reached), STOPPED (event I_STOP_EV ended the run), ENDLESS (more
     than 50 phases within 1e-9 s), FULL (no row left: call again with new rows; I_RESUME
     set if inside a phase), OUT_FULL (the event or segment arrays are nearly full: call
-    again) or UNDERFLOW (F_T_OUT: where; the state back at its phase's start)."""
+    again) or UNDERFLOW (F_T_OUT: where; the time and state back at its phase's start)."""
     meth, mid, lid = ip[I_METH], ip[I_MID], ip[I_LID]
     fixed = ip[I_FIXED] != 0
     signs = ip[I_SU:I_SL + 1]
@@ -715,6 +720,7 @@ def run_events(ip, fp, P, L, ts, us, atol, W, K, Q, bth, by0, bQ, bseg, ev_f, ev
                 n_seg += 1
                 fresh = True
             W[W_START] = y
+            fp[F_T_START] = t
         ev_c, ev_kind, ev_detail = -1, 0, 0
         done = False
         if closed and not resume and signs[1] == 0 and signs[0] != 0:
@@ -767,7 +773,9 @@ def run_events(ip, fp, P, L, ts, us, atol, W, K, Q, bth, by0, bQ, bseg, ev_f, ev
                 status = FULL
                 break
             if pstat == UNDERFLOW:
+                # back to the phase's start (also when it was handed back full before)
                 fp[F_T_OUT] = t_k
+                t = fp[F_T_START]
                 y[:] = W[W_START]
                 status = UNDERFLOW
                 break

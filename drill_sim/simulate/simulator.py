@@ -796,13 +796,15 @@ class Simulator:
             if remaining <= 0:
                 break
             h, last = rk.clip_step(h, remaining, max_step, lookahead)
+            if not last and not h >= 1e-14 * max(1.0, abs(t)):
+                # a step that cannot move t (or no number: a state too large to step)
+                raise self._underflow(t)
             y_new, f_new, err, K = step(fun, t, y, f, h, rtol, atol)
             if not err <= 1.0:
                 self.n_rejected += 1
                 h *= method.rejected_factor(err)
-                if h < 1e-14 * max(1.0, abs(t)):
-                    raise SimulationError(f"step size underflow at t = {t!r} s in mode "
-                                          f"{self.mode}")
+                if not h >= 1e-14 * max(1.0, abs(t)):
+                    raise self._underflow(t)
                 continue
             self.n_steps += 1
             if self.n_steps > step_limit:
@@ -847,6 +849,12 @@ class Simulator:
         self.t, self.y = t, np.array(y, dtype=float)
         self._close_segment()
         return None
+
+    def _underflow(self, t: float) -> SimulationError:
+        """The error of a step size that fell below 1e-14 t at t, in the phase that started
+        at (self.t, self.y)."""
+        return SimulationError(f"step size underflow at t = {t!r} s in mode {self.mode} "
+                               f"(the phase from t = {self.t!r} s, state {self.y.tolist()})")
 
     # ------------------------------------------------------------------ compiled kernel
     @property
@@ -996,7 +1004,7 @@ class Simulator:
         fo = fp.tolist()
         t_k, h = fo[kern.F_T_OUT], fo[kern.F_H]
         if status == kern.UNDERFLOW:
-            raise SimulationError(f"step size underflow at t = {t_k!r} s in mode {self.mode}")
+            raise self._underflow(t_k)
         event = None
         ev_c, t_ev = out[kern.I_EV_C], fo[kern.F_T_EV]
         if ev_c >= 0 and t_ev != math.inf:
@@ -1096,8 +1104,7 @@ class Simulator:
         self._h, self._err_old = float(fp[kern.F_H_PREV]), float(fp[kern.F_ERR_OLD])
         self._fresh = bool(o[kern.I_FRESH])
         if status == kern.UNDERFLOW:
-            raise SimulationError(f"step size underflow at t = {float(fp[kern.F_T_OUT])!r} s "
-                                  f"in mode {self.mode}")
+            raise self._underflow(float(fp[kern.F_T_OUT]))
         if status == kern.ENDLESS:
             raise SimulationError(f"endless switching at t = {self.t!r} s "
                                   f"(mode {self.mode}, state {self.y.tolist()})")
@@ -1214,7 +1221,11 @@ class Simulator:
         same_instant = 0
         while self.t < t_end:
             t_before = self.t
-            hit = self._phase(t_end, voltage)
+            try:
+                hit = self._phase(t_end, voltage)
+            except OverflowError as exc:       # Python's float arithmetic on a huge state
+                raise SimulationError(f"arithmetic overflow at t = {self.t!r} s in mode "
+                                      f"{self.mode} (state {self.y.tolist()}): {exc}") from exc
             if hit is None:
                 break
             n_events = len(self.events)

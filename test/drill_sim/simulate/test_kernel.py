@@ -309,3 +309,47 @@ def test_the_kernels_event_loop_stops_at_a_stop_event_as_the_loop_in_python(
             assert sim.stopped is stops[-1] and sim.t == stops[-1].t
         _same_run(sims[0], sims[2])
         _same_run(sims[1], sims[2])
+
+
+_HUGE_STATE = """
+import resource, sys
+resource.setrlimit(resource.RLIMIT_AS, (3 << 30, 3 << 30))   # a runaway fails, not the machine
+from drill_sim.model.inputs import Voltage
+from drill_sim.model.models import make_model
+from drill_sim.model.parameters import load_parameters
+from drill_sim.simulate.simulator import PythonLoopSimulator, SimulationError, Simulator
+
+class PhaseByPhase(Simulator):
+    compiled_events = False
+
+for config in ("torsional", "full"):
+    model = make_model(load_parameters(config))
+    y0 = model.rest_state()
+    y0[model.OMEGA_L] = 1e200
+    for cls in (Simulator, PhaseByPhase, PythonLoopSimulator):
+        sim = cls(model, y0=y0)
+        try:
+            sim.advance(10.0, Voltage.make(3.0, model.params.voltage_limit))
+            print(config, cls.__name__, "no error")
+        except SimulationError as exc:
+            print(config, cls.__name__, sim.backend, "|", exc)
+"""
+
+
+def test_a_state_too_large_to_step_ends_in_an_error_naming_it_on_every_path(run_bounded):
+    """omega_l = 1e200 rad/s: the first step size is 0 (its estimate overflows). Each path
+    ends at once with a SimulationError that names the state, instead of stepping on the
+    spot until the memory is gone (the kernel's paths) or an OverflowError (Python's)."""
+    import os
+    import sys
+
+    env = dict(os.environ, DRILL_SIM_KERNEL="on")
+    code, out = run_bounded([sys.executable, "-c", _HUGE_STATE], env, 180)
+    assert code == 0, out
+    lines = [line for line in out.splitlines() if "|" in line]
+    assert len(lines) == 6, out
+    for line in lines:
+        assert ("step size underflow at t = 0.0 s" in line
+                or "arithmetic overflow at t = 0.0 s" in line), line
+        assert "1e+200" in line, line
+    assert sum(" kernel |" in line for line in lines) == 4, out
