@@ -114,7 +114,6 @@ def record(params, excitation, duration, path: Path | None, writer=None, writes=
     return record_from_columns(cols, str(path) if path else "virtual")
 
 
-
 def baseline_ratio(result, rec) -> tuple[float, float]:
     """One simulation of the fitted stage: simulate() with the schedule (baseline) and
     the level-by-level drive the fit uses; seconds each (best of 3)."""

@@ -29,6 +29,33 @@ from collections.abc import Callable
 
 from drill_sim.model.inputs import InputError
 
+#: the kinds of a contact's mode switch (an event's ``kind`` is ``<switch>_<contact>``, e.g.
+#: ``stick_lower``), indexed as :func:`switch_kind` returns them
+SWITCHES = ("stick", "slip", "reverse")
+
+
+def stick_or_slip(T: float, lo: float, hi: float, current: int) -> int:
+    """The mode of a contact whose speed is exactly 0, from its holding torque T and
+    the stick interval [lo, hi] of its friction law: 0 stick if T fits, else slip (+1/-1)
+    towards the net torque; a contact just released (``current`` +1/-1) with T at its
+    bound (to 1e-12 relative) keeps going. Plain arithmetic: the compiled kernel
+    compiles this same function."""
+    tol = 1e-12 * max(1.0, abs(hi), abs(lo))
+    if current > 0 and T >= hi - tol:
+        return 1
+    if current < 0 and T <= lo + tol:
+        return -1
+    if lo <= T <= hi:
+        return 0
+    return 1 if T > hi else -1
+
+
+def switch_kind(old: int, new: int) -> int:
+    """Index in :data:`SWITCHES` of a contact's change of mode from ``old`` to ``new``
+    (0 stuck, +1/-1 slipping): it sticks, starts slipping, or slips on (the other way,
+    or the same way after its speed reached 0)."""
+    return 0 if new == 0 else (1 if old == 0 else 2)
+
 
 class EventFunction:
     """g(t, y) = 0 marks the event; subclass and define ``__call__``."""

@@ -43,7 +43,7 @@ import numpy as np
 
 from drill_sim.model import equations as _eq
 from drill_sim.simulate import dop853_coefficients as _d8
-from drill_sim.simulate import rk, roots
+from drill_sim.simulate import events, rk, roots
 
 # error_model "numpy": a division by zero gives inf/nan as in numpy instead of raising,
 # which spares the compiled code a branch at every division (some 10 % of a step)
@@ -92,6 +92,8 @@ NO_CHECK, SPEED, STICK = 0, 1, 2
 _G_SPEED, _G_SLOPE, _G_STICK = 0, 1, 2
 _brent_step = njit(roots.brent_step)
 _clip_step = njit(rk.clip_step)
+_stick_or_slip = njit(events.stick_or_slip)
+_switch_kind = njit(events.switch_kind)
 
 
 # ------------------------------------------------------------------ model
@@ -458,6 +460,17 @@ def _find_event(meth, mid, P, lid, L, s_u, s_l, fixed, ts, us, chk, sgn, spd, lo
 
 # ------------------------------------------------------------------ the phase loop
 @njit
+def _store(bt0, bh, by0, bQ, r, t, h, y, Q):
+    """Row r of the dense output: step start t, size h, start state y, coefficients Q (0
+    for a closed-form phase or one at rest); returns the next row."""
+    bt0[r] = t
+    bh[r] = h
+    by0[r] = y
+    bQ[r] = Q
+    return r + 1
+
+
+@njit
 def phase(meth, mid, P, lid, L, s_u, s_l, fixed, chk, sgn, spd, lo, hi, ts, us,
           t, y, f, have_f, h, h_prev, fresh, err_old, t_end, rtol, atol, max_step, event_tol,
           lookahead, can_rest, store, n_from, bt0, bh, by0, bQ, K, Q, ytmp, y_new, y_out):
@@ -558,11 +571,7 @@ def phase(meth, mid, P, lid, L, s_u, s_l, fixed, chk, sgn, spd, lo, hi, ts, us,
                     n_rhs += dense(meth, mid, P, lid, L, s_u, s_l, fixed, ts, us, t, y, h,
                                    K, y_new, Q, ytmp)
                 if store:
-                    bt0[n_stored] = t
-                    bh[n_stored] = h
-                    by0[n_stored] = y
-                    bQ[n_stored] = Q
-                    n_stored += 1
+                    n_stored = _store(bt0, bh, by0, bQ, n_stored, t, h, y, Q)
                 evaluate(Q, y, (t_ev - t) / h, y_out)
             else:
                 y_out[:] = y
@@ -572,11 +581,7 @@ def phase(meth, mid, P, lid, L, s_u, s_l, fixed, chk, sgn, spd, lo, hi, ts, us,
             if not have_Q:
                 n_rhs += dense(meth, mid, P, lid, L, s_u, s_l, fixed, ts, us, t, y, h, K,
                                y_new, Q, ytmp)
-            bt0[n_stored] = t
-            bh[n_stored] = h
-            by0[n_stored] = y
-            bQ[n_stored] = Q
-            n_stored += 1
+            n_stored = _store(bt0, bh, by0, bQ, n_stored, t, h, y, Q)
         t = t_end if last else t + h
         y[:] = y_new
         f[:] = f_new
@@ -627,25 +632,15 @@ def run_phase(ip, fp, P, L, ts, us, atol, W, K, Q, bth, by0, bQ):
 
 
 # ------------------------------------------------------------------ phases and events
-#: run_events() statuses besides END, FULL and UNDERFLOW
+#: run_events() statuses besides END, FULL and UNDERFLOW; its event codes are
+#: 3 * contact (0 upper, 1 lower) + events.switch_kind
 STOPPED, ENDLESS, OUT_FULL = 6, 7, 8
-#: event codes of run_events: 3 * contact (0 upper, 1 lower) + kind
-STICK_EV, SLIP_EV, REVERSE_EV = 0, 1, 2
 
 
 @njit
 def _decide(c, mid, P, y, u, signs, fixed, lo, hi, current):
-    """Mode of contact c whose speed is exactly 0 (Simulator._decide): stick if its holding
-    torque fits the stick interval, else slip towards the net torque."""
-    T = holding(c, mid, P, y, u, signs[0], fixed)
-    tol = 1e-12 * max(1.0, abs(hi[c]), abs(lo[c]))
-    if current > 0 and T >= hi[c] - tol:
-        return 1
-    if current < 0 and T <= lo[c] + tol:
-        return -1
-    if lo[c] <= T <= hi[c]:
-        return 0
-    return 1 if T > hi[c] else -1
+    """Mode of contact c whose speed is exactly 0 (Simulator._decide)."""
+    return _stick_or_slip(holding(c, mid, P, y, u, signs[0], fixed), lo[c], hi[c], current)
 
 
 @njit
@@ -729,13 +724,10 @@ def run_events(ip, fp, P, L, ts, us, atol, W, K, Q, bth, by0, bQ, bseg, ev_f, ev
             if cstat >= 0:
                 n_steps += 1
                 span = tau if cstat == 1 else t_end - t
-                bth[0, n_stored], bth[1, n_stored] = t, span
-                by0[n_stored] = y
-                bQ[n_stored] = 0.0
                 bseg[n_stored] = seg
                 cf_i[n_cf, 0], cf_i[n_cf, 1] = n_stored, signs[0]
                 n_cf += 1
-                n_stored += 1
+                n_stored = _store(bth[0], bth[1], by0, bQ, n_stored, t, span, y, 0.0)
                 y[0] = y[0] - (alpha - y[1])
                 y[1], y[2], y[3] = alpha, omega_u, 0.0
                 if cstat == 1:
@@ -781,11 +773,8 @@ def run_events(ip, fp, P, L, ts, us, atol, W, K, Q, bth, by0, bQ, bseg, ev_f, ev
                 break
             if pstat == REST:
                 # at rest under a constant voltage: nothing changes until t_end
-                bth[0, n_stored], bth[1, n_stored] = t, t_end - t
-                by0[n_stored] = y
-                bQ[n_stored] = 0.0
                 bseg[n_stored] = seg
-                n_stored += 1
+                n_stored = _store(bth[0], bth[1], by0, bQ, n_stored, t, t_end - t, y, 0.0)
                 t = t_end
                 seg_f[n_seg - 1, 1] = t
                 continue
@@ -807,9 +796,7 @@ def run_events(ip, fp, P, L, ts, us, atol, W, K, Q, bth, by0, bQ, bseg, ev_f, ev
         forced = ev_detail
         if ev_kind == SPEED:
             forced = _decide(ev_c, mid, P, y, u, signs, fixed, lo, hi, 0)
-            code = 3 * ev_c + STICK_EV if forced == 0 else 3 * ev_c + REVERSE_EV
-        else:
-            code = 3 * ev_c + SLIP_EV
+        code = 3 * ev_c + _switch_kind(signs[ev_c], forced)
         n_ev = _record(ev_f, ev_i, n_ev, t, code, float(forced))
         for c in range(2):       # Simulator._resolve with the event's contact forced
             if c == ev_c:
@@ -822,8 +809,7 @@ def run_events(ip, fp, P, L, ts, us, atol, W, K, Q, bth, by0, bQ, bseg, ev_f, ev
             old = signs[c]
             new = _decide(c, mid, P, y, u, signs, fixed, lo, hi, old)
             if new != old:
-                kind = STICK_EV if new == 0 else (SLIP_EV if old == 0 else REVERSE_EV)
-                n_ev = _record(ev_f, ev_i, n_ev, t, 3 * c + kind, float(new))
+                n_ev = _record(ev_f, ev_i, n_ev, t, 3 * c + _switch_kind(old, new), float(new))
             signs[c] = new
         stop = -1
         for e in range(first, n_ev):

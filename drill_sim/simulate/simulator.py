@@ -47,11 +47,14 @@ from drill_sim.model.inputs import InputError, Perturbation, Voltage, check_pert
 from drill_sim.model.models import FullModel, RigModel, TorsionalModel
 from drill_sim.simulate import rk
 from drill_sim.simulate.events import (
+    SWITCHES,
     EventFunction,
     ScheduledEvent,
     SpeedZero,
     StickLimit,
     as_event,
+    stick_or_slip,
+    switch_kind,
 )
 from drill_sim.simulate.roots import brent_root
 from drill_sim.simulate.stick_phase import TorsionalStickPhase
@@ -194,9 +197,7 @@ class _Steps:
         segment ``seg``."""
         ch = self._chunks[-1]
         ch[3][ch[4]:end] = seg
-        self.count += end - ch[4]
-        ch[4] = end
-        self._cache = None
+        self.commit_rows(end)
 
     def commit_rows(self, end: int, closed_form=()) -> None:
         """The current chunk's rows up to ``end`` were written by the kernel with their
@@ -480,16 +481,12 @@ class Simulator:
     def _decide(self, c: Contact, y, u, current: int) -> int:
         """Mode of a contact whose speed is exactly 0: stick if the holding torque
         fits the stick interval, else slip towards the net torque."""
-        T = c.holding(y, u)
-        lo, hi = c.law.lo, c.law.hi
-        tol = 1e-12 * max(1.0, abs(hi), abs(lo))
-        if current > 0 and T >= hi - tol:
-            return 1          # just released upwards: keep going
-        if current < 0 and T <= lo + tol:
-            return -1
-        if lo <= T <= hi:
-            return 0
-        return 1 if T > hi else -1
+        return stick_or_slip(c.holding(y, u), c.law.lo, c.law.hi, current)
+
+    def _switch(self, t: float, c: Contact, old: int, new: int) -> None:
+        """Record contact c's change of mode from ``old`` to ``new`` at t."""
+        self.events.append(Event(t, f"{SWITCHES[switch_kind(old, new)]}_{c.name}",
+                                 float(new)))
 
     def _resolve(self, u, forced: tuple[Contact, int] | None = None):
         """Make every contact at rest consistent with its holding torque; ``forced``:
@@ -508,9 +505,7 @@ class Simulator:
             old = c.sign
             new = self._decide(c, y, u, old)
             if new != old:
-                kind = (f"stick_{c.name}" if new == 0 else
-                        (f"slip_{c.name}" if old == 0 else f"reverse_{c.name}"))
-                self.events.append(Event(self.t, kind, float(new)))
+                self._switch(self.t, c, old, new)
             c.sign = new
 
     def _phase_function(self, voltage: Voltage):
@@ -856,6 +851,11 @@ class Simulator:
         return SimulationError(f"step size underflow at t = {t!r} s in mode {self.mode} "
                                f"(the phase from t = {self.t!r} s, state {self.y.tolist()})")
 
+    def _endless(self) -> SimulationError:
+        """The error of more than 50 events at one instant (the state after the last)."""
+        return SimulationError(f"endless switching at t = {self.t!r} s "
+                               f"(mode {self.mode}, state {self.y.tolist()})")
+
     # ------------------------------------------------------------------ compiled kernel
     @property
     def backend(self) -> str:
@@ -1054,8 +1054,8 @@ class Simulator:
             out = kb["reports"] = (np.empty((e, 2)), np.empty(e, np.int64), np.empty((e, 2)),
                                    np.empty((e, 2), np.int64), np.empty((e, 2), np.int64))
         ev_f, ev_i, seg_f, seg_i, cf_i = out
-        kinds = [f"{kind}_{c.name}" for c in self.contacts for kind in ("stick", "slip",
-                                                                         "reverse")]
+        # the kernel's event codes: 3 * contact + switch_kind
+        kinds = [f"{kind}_{c.name}" for c in self.contacts for kind in SWITCHES]
         upper, lower = self.contacts
         ip[kern.I_SU], ip[kern.I_SL], ip[kern.I_FIXED] = upper.sign, lower.sign, self.fixed
         constant = voltage.kind == "constant"
@@ -1106,8 +1106,7 @@ class Simulator:
         if status == kern.UNDERFLOW:
             raise self._underflow(float(fp[kern.F_T_OUT]))
         if status == kern.ENDLESS:
-            raise SimulationError(f"endless switching at t = {self.t!r} s "
-                                  f"(mode {self.mode}, state {self.y.tolist()})")
+            raise self._endless()
         if status == kern.STOPPED:
             self.stopped = self.events[first_event + o[kern.I_STOP_EV]]
             return self.stopped
@@ -1195,15 +1194,11 @@ class Simulator:
         c = ev.contact
         u = voltage.value(t_ev)
         self.y[c.speed] = 0.0                     # the speed reached 0: exactly
-        if ev.kind == "speed":
-            new = self._decide(c, self.y, u, 0)
-            c.sign = new
-            self.events.append(Event(t_ev, f"stick_{c.name}" if new == 0 else
-                                     f"reverse_{c.name}", float(new)))
-            self._resolve(u, forced=(c, new))
-        else:
-            self.events.append(Event(t_ev, f"slip_{c.name}", float(detail)))
-            self._resolve(u, forced=(c, detail))
+        # a slipping contact's speed reached 0: stick or slip on; a stuck one's holding
+        # torque left its interval: slip that way
+        new = self._decide(c, self.y, u, 0) if ev.kind == "speed" else detail
+        self._switch(t_ev, c, c.sign, new)
+        self._resolve(u, forced=(c, new))
         return None
 
     def advance(self, t_end: float, voltage: Voltage) -> Event | None:
@@ -1238,8 +1233,7 @@ class Simulator:
                 return stop
             same_instant = same_instant + 1 if self.t - t_before <= 1e-9 else 0
             if same_instant > 50:
-                raise SimulationError(f"endless switching at t = {self.t!r} s "
-                                      f"(mode {self.mode}, state {self.y.tolist()})")
+                raise self._endless()
 
     def advance_ticks(self, times: np.ndarray, voltage: Voltage,
                       steps_per_tick: float = math.inf) -> tuple[np.ndarray, list]:
